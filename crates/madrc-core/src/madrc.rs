@@ -1,0 +1,449 @@
+//! The modified ADRC of section 4: filter Q0 (eq. 9), new output z (eq. 7), extended state
+//! observer (eq. 18) and the law `u_dot = -zeta_hat(n+1)` (eq. 21), discretised at sample time Ts.
+//!
+//! # Architecture
+//! The design ([`Madrc`]) is immutable and holds only discrete coefficients; the state
+//! ([`MadrcState`]) is a plain value. One design serves any number of states (Monte Carlo),
+//! and a reset is `MadrcState::default()`.
+//!
+//! # One sample
+//! At sample k, with measurement y(k) and reference y*(k):
+//! 1. `e = y - y*` (eq. 8) and `z = beta e + u_f` (eq. 7), `beta = K0 sign(b)`;
+//! 2. `u_dot = -zeta_hat(n+1)` from the current estimate (eq. 21), then limited in rate and, through
+//!    `u = u(k-1) + Ts u_dot`, in magnitude;
+//! 3. the filter (eq. 9) and the ESO (eq. 18) advance one sample driven by the *applied* rate, so
+//!    that neither winds up while the valve is saturated ("feed the applied command back");
+//! 4. `u` is returned, to be held over the next sample interval.
+//!
+//! The ESO is predictive: the estimate used at sample k was formed from z up to k-1, which is
+//! what the exact zero-order-hold discretisation of eq. (18) with z held over the interval gives.
+
+use crate::design::{
+    discretize, filter_alpha, filter_matrices, observer_matrices, place_observer, Discretization,
+};
+use crate::error::{finite, positive, DesignError};
+use crate::linalg::DMAX;
+use num_traits::Float;
+
+/// Actuator limits. Infinite values mean "no limit".
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Limits {
+    /// Lowest valve command [V].
+    pub u_min: f64,
+    /// Highest valve command [V].
+    pub u_max: f64,
+    /// Largest |u_dot| [V/s].
+    pub rate_max: f64,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            u_min: f64::NEG_INFINITY,
+            u_max: f64::INFINITY,
+            rate_max: f64::INFINITY,
+        }
+    }
+}
+
+impl Limits {
+    /// Symmetric magnitude limit `|u| <= u_max` [V], no rate limit.
+    pub fn symmetric(u_max: f64) -> Self {
+        Limits {
+            u_min: -u_max,
+            u_max,
+            ..Self::default()
+        }
+    }
+
+    /// Checks `u_min < u_max` (neither NaN) and `rate_max > 0`.
+    pub fn validate(&self) -> Result<(), DesignError> {
+        if self.u_min.is_nan() || self.u_min == f64::INFINITY {
+            return Err(DesignError::OutOfRange {
+                param: "u_min",
+                value: self.u_min,
+                allowed: "a number below u_max (-inf allowed)",
+            });
+        }
+        if self.u_max.is_nan() || self.u_max <= self.u_min {
+            return Err(DesignError::OutOfRange {
+                param: "u_max",
+                value: self.u_max,
+                allowed: "a number above u_min (+inf allowed)",
+            });
+        }
+        if self.rate_max.is_nan() || self.rate_max <= 0.0 {
+            return Err(DesignError::OutOfRange {
+                param: "rate_max",
+                value: self.rate_max,
+                allowed: "> 0 (+inf allowed)",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// How the ESO gains L are chosen.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ObserverGains<const M: usize> {
+    /// Place every pole of `A_m - L C` at `-w0` [rad/s] for `A_m` as written in eq. (17).
+    Bandwidth {
+        /// Observer bandwidth [rad/s].
+        w0: f64,
+    },
+    /// Use these gains verbatim, `L = [L1, .., L(n+1)]` (units 1/s^i).
+    Explicit([f64; M]),
+}
+
+/// The controller in design units (`f64`), before discretisation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MadrcConfig<const N: usize, const M: usize> {
+    /// Filter pole gamma [rad/s], `(s + gamma)^n` (Algorithm 1: gamma > n).
+    pub gamma: f64,
+    /// Output gain magnitude K0 > 0 (eq. 31); `beta = K0 sign(b)` [V/m for the EHA].
+    pub k0: f64,
+    /// Known sign of the control gain b: `+1.0` or `-1.0` (Assumption 3).
+    pub b_sign: f64,
+    /// ESO gains (eq. 18).
+    pub observer: ObserverGains<M>,
+    /// Magnitude and rate limits on u.
+    pub limits: Limits,
+    /// Discretisation of filter and ESO.
+    pub discretization: Discretization,
+}
+
+impl<const N: usize, const M: usize> MadrcConfig<N, M> {
+    /// Filter coefficients alpha of eq. (10).
+    pub fn alpha(&self) -> [f64; N] {
+        filter_alpha::<N>(self.gamma)
+    }
+
+    /// `beta = K0 sign(b)` (eq. 31).
+    pub fn beta(&self) -> f64 {
+        self.k0 * self.b_sign
+    }
+
+    /// The ESO gains L, placed or explicit.
+    pub fn observer_gains(&self) -> Result<[f64; M], DesignError> {
+        match self.observer {
+            ObserverGains::Bandwidth { w0 } => {
+                positive("w0", w0)?;
+                Ok(place_observer::<N, M>(&self.alpha(), w0))
+            }
+            ObserverGains::Explicit(l) => {
+                for &li in &l {
+                    finite("observer_gains", li)?;
+                }
+                Ok(l)
+            }
+        }
+    }
+
+    /// Checks every parameter and discretises at sample time `ts` [s].
+    pub fn try_build<T: Float>(&self, ts: f64) -> Result<Madrc<T, N, M>, DesignError> {
+        #[allow(clippy::let_unit_value)]
+        let () = Madrc::<T, N, M>::DIMS_OK;
+        positive("ts", ts)?;
+        positive("gamma", self.gamma)?;
+        positive("k0", self.k0)?;
+        if self.b_sign != 1.0 && self.b_sign != -1.0 {
+            return Err(DesignError::OutOfRange {
+                param: "b_sign",
+                value: self.b_sign,
+                allowed: "+1 or -1",
+            });
+        }
+        self.limits.validate()?;
+        let alpha = self.alpha();
+        let l = self.observer_gains()?;
+
+        let (af, bf) = filter_matrices(&alpha);
+        let f = discretize(&af, &bf, 1, ts, self.discretization);
+        let (ao, bo) = observer_matrices(&alpha, &l);
+        let o = discretize(&ao, &bo, 2, ts, self.discretization);
+
+        let mut d = Madrc {
+            config: *self,
+            beta: cast(self.beta()),
+            ts: cast(ts),
+            phi_f: [[T::zero(); N]; N],
+            gam_f: [T::zero(); N],
+            phi_o: [[T::zero(); M]; M],
+            gam_ou: [T::zero(); M],
+            gam_oz: [T::zero(); M],
+            u_min: cast(self.limits.u_min),
+            u_max: cast(self.limits.u_max),
+            rate_max: cast(self.limits.rate_max),
+            alpha,
+            l,
+        };
+        for i in 0..N {
+            for j in 0..N {
+                d.phi_f[i][j] = cast(f.phi.a[i][j]);
+            }
+            d.gam_f[i] = cast(f.gam[i][0]);
+        }
+        for i in 0..M {
+            for j in 0..M {
+                d.phi_o[i][j] = cast(o.phi.a[i][j]);
+            }
+            d.gam_ou[i] = cast(o.gam[i][0]);
+            d.gam_oz[i] = cast(o.gam[i][1]);
+        }
+        for x in d.phi_f.iter().flatten().chain(d.phi_o.iter().flatten()) {
+            if !x.is_finite() {
+                return Err(DesignError::NonFinite {
+                    param: "ts",
+                    value: ts,
+                });
+            }
+        }
+        Ok(d)
+    }
+}
+
+fn cast<T: Float>(x: f64) -> T {
+    // Infallible for f32 and f64 (overflow gives +-inf); NaN for exotic types that refuse.
+    T::from(x).unwrap_or_else(T::nan)
+}
+
+/// A discretised modified-ADRC design, order `N` (plant order n), `M = N + 1` ESO states.
+/// Built by [`MadrcConfig::try_build`]; immutable while running.
+#[derive(Clone, Copy, Debug)]
+pub struct Madrc<T, const N: usize, const M: usize> {
+    config: MadrcConfig<N, M>,
+    beta: T,
+    ts: T,
+    phi_f: [[T; N]; N],
+    gam_f: [T; N],
+    phi_o: [[T; M]; M],
+    gam_ou: [T; M],
+    gam_oz: [T; M],
+    u_min: T,
+    u_max: T,
+    rate_max: T,
+    alpha: [f64; N],
+    l: [f64; M],
+}
+
+/// Mutable controller state. `Default` is the paper's initial condition (all zero).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MadrcState<T, const N: usize, const M: usize> {
+    /// Filter state `sigma_u = [u_f, u_f', .., u_f^(n-1)]` (eq. 11), u_f in V.
+    pub sigma: [T; N],
+    /// ESO estimate `zeta_hat = [z, z', .., z^(n-1), Omega]` (eq. 16).
+    pub zeta_hat: [T; M],
+    /// Valve command held since the last sample [V].
+    pub u: T,
+}
+
+impl<T: Float, const N: usize, const M: usize> Default for MadrcState<T, N, M> {
+    fn default() -> Self {
+        MadrcState {
+            sigma: [T::zero(); N],
+            zeta_hat: [T::zero(); M],
+            u: T::zero(),
+        }
+    }
+}
+
+/// What one sample computed; every field in SI units.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MadrcOutput<T, const M: usize> {
+    /// Valve command to hold until the next sample [V].
+    pub u: T,
+    /// Applied rate (after limits) [V/s].
+    pub u_dot: T,
+    /// Rate asked for by eq. (21), `-zeta_hat(n+1)`, before limits [V/s].
+    pub u_dot_law: T,
+    /// Tracking error `e = y - y*` (eq. 8) [m].
+    pub e: T,
+    /// New output `z = beta e + u_f` (eq. 7) [V].
+    pub z: T,
+    /// ESO estimate at this sample, before its update (eq. 16).
+    pub zeta_hat: [T; M],
+    /// Estimated total disturbance `Omega_hat = zeta_hat(n+1)` (eq. 14) [V/s^n].
+    pub omega_hat: T,
+    /// True when a magnitude or rate limit changed the command.
+    pub limited: bool,
+    /// False when the measurement was not finite and was ignored (see [`Madrc::step`]).
+    pub measurement_ok: bool,
+}
+
+impl<T: Float, const N: usize, const M: usize> Madrc<T, N, M> {
+    /// Compile-time check of the dimensions.
+    const DIMS_OK: () = assert!(
+        N >= 1 && M == N + 1 && M + 2 <= DMAX,
+        "Madrc<T, N, M> needs 1 <= N, M = N + 1 and N <= 13"
+    );
+
+    /// The configuration this design was built from.
+    pub fn config(&self) -> &MadrcConfig<N, M> {
+        &self.config
+    }
+
+    /// Filter coefficients alpha (eq. 10).
+    pub fn alpha(&self) -> &[f64; N] {
+        &self.alpha
+    }
+
+    /// ESO gains L in use (eq. 18).
+    pub fn observer_gains(&self) -> &[f64; M] {
+        &self.l
+    }
+
+    /// Sample time [s].
+    pub fn ts(&self) -> T {
+        self.ts
+    }
+
+    /// Advance one sample with measured output `y` [m] and reference `y_ref` [m].
+    ///
+    /// A non-finite `y` is ignored: the ESO runs open loop on its own prediction (`z = z_hat`) for
+    /// that sample, so no NaN or infinity enters the state; `measurement_ok` is false.
+    #[inline]
+    pub fn step(&self, s: &mut MadrcState<T, N, M>, y: T, y_ref: T) -> MadrcOutput<T, M> {
+        let e = y - y_ref;
+        let measurement_ok = e.is_finite();
+        let z = if measurement_ok {
+            self.beta * e + s.sigma[0]
+        } else {
+            s.zeta_hat[0]
+        };
+        let zeta_hat = s.zeta_hat;
+        let omega_hat = zeta_hat[M - 1];
+
+        // Law (21), then the rate and magnitude limits.
+        let u_dot_law = -omega_hat;
+        let u_dot_rated = u_dot_law.max(-self.rate_max).min(self.rate_max);
+        let u_free = s.u + self.ts * u_dot_rated;
+        let u = u_free.max(self.u_min).min(self.u_max);
+        // The rate actually applied: exact when unclamped, else what the clamp let through.
+        let u_dot = if u == u_free {
+            u_dot_rated
+        } else {
+            (u - s.u) / self.ts
+        };
+        let limited = u_dot != u_dot_law;
+
+        // Filter Q0 (eq. 9) and ESO (eq. 18), both fed the applied rate (anti-windup).
+        let sigma = s.sigma;
+        for i in 0..N {
+            let mut acc = self.gam_f[i] * u_dot;
+            for j in 0..N {
+                acc = acc + self.phi_f[i][j] * sigma[j];
+            }
+            s.sigma[i] = acc;
+        }
+        for i in 0..M {
+            let mut acc = self.gam_ou[i] * u_dot + self.gam_oz[i] * z;
+            for j in 0..M {
+                acc = acc + self.phi_o[i][j] * zeta_hat[j];
+            }
+            s.zeta_hat[i] = acc;
+        }
+        s.u = u;
+
+        MadrcOutput {
+            u,
+            u_dot,
+            u_dot_law,
+            e,
+            z,
+            zeta_hat,
+            omega_hat,
+            limited,
+            measurement_ok,
+        }
+    }
+}
+
+/// Shorthand for common orders: `Madrc3<f64>` is the paper's third-order design.
+pub type Madrc1<T> = Madrc<T, 1, 2>;
+/// Second order.
+pub type Madrc2<T> = Madrc<T, 2, 3>;
+/// Third order (the EHA of the paper).
+pub type Madrc3<T> = Madrc<T, 3, 4>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper() -> MadrcConfig<3, 4> {
+        MadrcConfig {
+            gamma: 15.0,
+            k0: 2.7,
+            b_sign: 1.0,
+            observer: ObserverGains::Explicit([400.0, 6.0e4, 4.0e6, 1.0e8]),
+            limits: Limits::default(),
+            discretization: Discretization::ZeroOrderHold,
+        }
+    }
+
+    /// A NaN measurement leaves every state finite.
+    #[test]
+    fn nan_measurement_never_enters_state() {
+        let d = paper().try_build::<f64>(1e-3).unwrap();
+        let mut s = MadrcState::default();
+        d.step(&mut s, 0.001, 0.0);
+        let out = d.step(&mut s, f64::NAN, 0.0);
+        assert!(!out.measurement_ok);
+        assert!(s.zeta_hat.iter().chain(&s.sigma).all(|x| x.is_finite()));
+        assert!(s.u.is_finite());
+    }
+
+    /// Each invalid parameter is refused, naming itself.
+    #[test]
+    fn invalid_parameters_are_named() {
+        let mut c = paper();
+        c.gamma = -1.0;
+        assert!(matches!(
+            c.try_build::<f64>(1e-3),
+            Err(DesignError::NonPositive { param: "gamma", .. })
+        ));
+        let c = paper();
+        assert!(matches!(
+            c.try_build::<f64>(0.0),
+            Err(DesignError::NonPositive { param: "ts", .. })
+        ));
+        let mut c = paper();
+        c.b_sign = 0.5;
+        assert!(matches!(
+            c.try_build::<f64>(1e-3),
+            Err(DesignError::OutOfRange { param: "b_sign", .. })
+        ));
+        let mut c = paper();
+        c.observer = ObserverGains::Bandwidth { w0: f64::NAN };
+        assert!(matches!(
+            c.try_build::<f64>(1e-3),
+            Err(DesignError::NonPositive { param: "w0", .. })
+        ));
+        let mut c = paper();
+        c.limits = Limits {
+            u_min: 1.0,
+            u_max: -1.0,
+            rate_max: 1.0,
+        };
+        assert!(matches!(
+            c.try_build::<f64>(1e-3),
+            Err(DesignError::OutOfRange { param: "u_max", .. })
+        ));
+    }
+
+    /// The magnitude limit holds and the applied rate is reported, not the law's.
+    #[test]
+    fn magnitude_limit_holds() {
+        let mut c = paper();
+        c.limits = Limits::symmetric(0.1);
+        let d = c.try_build::<f64>(1e-3).unwrap();
+        let mut s = MadrcState::default();
+        for _ in 0..2000 {
+            let o = d.step(&mut s, -0.01, 0.0);
+            assert!(o.u.abs() <= 0.1 + 1e-15);
+            if o.limited {
+                assert!(o.u_dot.abs() <= o.u_dot_law.abs());
+            }
+        }
+        assert!((s.u - 0.1).abs() < 1e-12);
+    }
+}
