@@ -65,3 +65,5 @@ pub(crate) fn finite(param: &'static str, value: f64) -> Result<f64, DesignError
         Err(DesignError::NonFinite { param, value })
     }
 }
+
+impl core::error::Error for DesignError {}

@@ -1,1 +1,16 @@
+//! `madrc`: design, simulation and plotting for the modified ADRC of electro-hydraulic actuators
+//! and n-th order plants with uncertain parameters and uncertain control gain.
+//!
+//! The controller itself lives in the `no_std` crate [`madrc_core`]; this crate adds the plants
+//! (eq. 1 and eq. 3), references, a sampled-data simulator, metrics, scenario files and plots.
+#![warn(missing_docs)]
 
+pub mod controller;
+pub mod integrate;
+pub mod metrics;
+pub mod plant;
+pub mod reference;
+pub mod signal;
+pub mod sim;
+
+pub use madrc_core as core;

@@ -1,0 +1,310 @@
+//! Continuous-time plants `x' = f(t, x, v)` driven by the held valve command v.
+//!
+//! [`NthOrderPlant`] is the class of eq. (3), `y^(n) = -a0 y - .. - a(n-1) y^(n-1) + g(t) + b DZ(u)`,
+//! written with the sign convention of eq. (1): the coefficients given here are the `a_i` of
+//! eq. (1), i.e. the negated entries of eq. (3)'s vector. The EHA of eq. (1) is the case n = 3 with
+//! the coefficients and the valve-flow gain derived from [`EhaPhysical`].
+
+use crate::signal::{self, Signal};
+use serde::{Deserialize, Serialize};
+
+/// Largest plant order handled by the simulator.
+pub const MAX_ORDER: usize = 8;
+
+/// Continuous-time dynamics with a scalar input held between samples.
+pub trait Plant: Sync {
+    /// State dimension.
+    fn dim(&self) -> usize;
+    /// Measured output y [m] for state `x`.
+    fn output(&self, x: &[f64]) -> f64 {
+        x[0]
+    }
+    /// `dx = f(t, x, u)` with `u` the valve command [V].
+    fn deriv(&self, t: f64, x: &[f64], u: f64, dx: &mut [f64]);
+}
+
+/// Spool-overlap dead-zone (MODEL.md section 1): `DZ(u) = mr (u - dr)` for `u >= dr`, `0` between
+/// the breakpoints, `ml (u - dl)` for `u <= dl`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DeadZone {
+    /// Left breakpoint dl [V], `dl <= dr`.
+    pub left: f64,
+    /// Right breakpoint dr [V].
+    pub right: f64,
+    /// Left slope ml [-], > 0.
+    #[serde(default = "one")]
+    pub slope_left: f64,
+    /// Right slope mr [-], > 0.
+    #[serde(default = "one")]
+    pub slope_right: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+impl DeadZone {
+    /// The symmetric +-0.05 V dead-zone of MODEL.md.
+    pub fn paper() -> Self {
+        DeadZone {
+            left: -0.05,
+            right: 0.05,
+            slope_left: 1.0,
+            slope_right: 1.0,
+        }
+    }
+
+    /// DZ(u) [V].
+    #[inline]
+    pub fn apply(&self, u: f64) -> f64 {
+        if u >= self.right {
+            self.slope_right * (u - self.right)
+        } else if u <= self.left {
+            self.slope_left * (u - self.left)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Physical parameters of the EHA (MODEL.md section 1), SI units.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EhaPhysical {
+    /// Effective bulk modulus be [Pa].
+    pub bulk_modulus: f64,
+    /// Total actuator volume Vt [m^3].
+    pub volume: f64,
+    /// Total leakage coefficient Ctl [m^3/(s Pa)].
+    pub leakage: f64,
+    /// Load mass m [kg].
+    pub mass: f64,
+    /// Load spring k [N/m].
+    pub spring: f64,
+    /// Load damper c [N s/m].
+    pub damper: f64,
+    /// Piston area A [m^2].
+    pub area: f64,
+    /// Supply pressure Ps [Pa].
+    pub supply_pressure: f64,
+    /// Valve flow gain Kv [m^3/(s V sqrt(Pa))].
+    pub valve_gain: f64,
+}
+
+impl Default for EhaPhysical {
+    /// MODEL.md's default set, which reproduces the paper's a = [28, 16838, 93.73].
+    fn default() -> Self {
+        EhaPhysical {
+            bulk_modulus: 7.0e8,
+            volume: 4.0e-4,
+            leakage: 2.0e-12,
+            mass: 250.0,
+            spring: 500.0,
+            damper: 19932.5,
+            area: 7.4928e-4,
+            supply_pressure: 7.0e6,
+            valve_gain: 1.8e-9,
+        }
+    }
+}
+
+impl EhaPhysical {
+    /// `[a0, a1, a2]` of eq. (1): a0 = 4 be Ctl k/(Vt m) [1/s^3], a1 = k/m + 4 be (A^2 + Ctl c)/(Vt m)
+    /// [1/s^2], a2 = c/m + 4 be Ctl/Vt [1/s].
+    pub fn coefficients(&self) -> [f64; 3] {
+        let g = 4.0 * self.bulk_modulus / self.volume;
+        [
+            g * self.leakage * self.spring / self.mass,
+            self.spring / self.mass
+                + g * (self.area * self.area + self.leakage * self.damper) / self.mass,
+            self.damper / self.mass + g * self.leakage,
+        ]
+    }
+
+    /// Load pressure `P_L = (m y'' + c y' + k y) / A` [Pa] for `Y = [y, y', y'']`.
+    pub fn load_pressure(&self, y: &[f64]) -> f64 {
+        (self.mass * y[2] + self.damper * y[1] + self.spring * y[0]) / self.area
+    }
+
+    /// Control gain `b(Y, v) = (4 be A Kv/(Vt m)) sqrt(max(Ps - sgn(v) P_L, 0))` [m/(s^3 V)].
+    pub fn gain(&self, y: &[f64], v: f64) -> f64 {
+        let dp = if v > 0.0 {
+            self.supply_pressure - self.load_pressure(y)
+        } else if v < 0.0 {
+            self.supply_pressure + self.load_pressure(y)
+        } else {
+            self.supply_pressure
+        };
+        self.gain_constant() * dp.max(0.0).sqrt()
+    }
+
+    /// `4 be A Kv/(Vt m)` [m/(s^3 V sqrt(Pa))].
+    fn gain_constant(&self) -> f64 {
+        4.0 * self.bulk_modulus * self.area * self.valve_gain / (self.volume * self.mass)
+    }
+
+    /// `b(0, v)`, the gain at rest [m/(s^3 V)] (about 99.9 for the default set).
+    pub fn gain_at_rest(&self) -> f64 {
+        self.gain_constant() * self.supply_pressure.sqrt()
+    }
+}
+
+/// How the control gain b is formed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum GainLaw {
+    /// Constant b [units of y^(n) per V].
+    Constant(f64),
+    /// The EHA valve-flow law b(Y, v) from the physical parameters.
+    ValveFlow(EhaPhysical),
+}
+
+/// `y^(n) = -sum a_i y^(i) + g(t) + b DZ(u)`, state `[y, y', .., y^(n-1)]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NthOrderPlant {
+    n: usize,
+    a: [f64; MAX_ORDER],
+    gain: GainLaw,
+    dead_zone: Option<DeadZone>,
+    disturbance: Vec<Signal>,
+}
+
+impl NthOrderPlant {
+    /// Plant with coefficients `a = [a0, .., a(n-1)]` of eq. (1) and a gain law; `1 <= n <= MAX_ORDER`
+    /// (callers validate; longer inputs are truncated).
+    pub fn new(a: &[f64], gain: GainLaw) -> Self {
+        let n = a.len().clamp(1, MAX_ORDER);
+        let mut arr = [0.0; MAX_ORDER];
+        arr[..n].copy_from_slice(&a[..n]);
+        NthOrderPlant {
+            n,
+            a: arr,
+            gain,
+            dead_zone: None,
+            disturbance: Vec::new(),
+        }
+    }
+
+    /// The EHA of eq. (1) from physical parameters, with the valve-flow gain law.
+    pub fn eha(p: EhaPhysical) -> Self {
+        Self::new(&p.coefficients(), GainLaw::ValveFlow(p))
+    }
+
+    /// Adds the dead-zone between the command and the valve.
+    pub fn with_dead_zone(mut self, dz: DeadZone) -> Self {
+        self.dead_zone = Some(dz);
+        self
+    }
+
+    /// Adds the disturbance g(t), the sum of `terms`.
+    pub fn with_disturbance(mut self, terms: Vec<Signal>) -> Self {
+        self.disturbance = terms;
+        self
+    }
+
+    /// Coefficients `[a0, .., a(n-1)]` (eq. 1 convention).
+    pub fn a(&self) -> &[f64] {
+        &self.a[..self.n]
+    }
+
+    /// The gain law.
+    pub fn gain_law(&self) -> &GainLaw {
+        &self.gain
+    }
+
+    /// The dead-zone, if any.
+    pub fn dead_zone(&self) -> Option<&DeadZone> {
+        self.dead_zone.as_ref()
+    }
+
+    /// The disturbance terms.
+    pub fn disturbance(&self) -> &[Signal] {
+        &self.disturbance
+    }
+
+    /// Nominal b: the constant, or b(0, v) for the valve-flow law.
+    pub fn b_nominal(&self) -> f64 {
+        match self.gain {
+            GainLaw::Constant(b) => b,
+            GainLaw::ValveFlow(p) => p.gain_at_rest(),
+        }
+    }
+}
+
+impl Plant for NthOrderPlant {
+    fn dim(&self) -> usize {
+        self.n
+    }
+
+    #[inline]
+    fn deriv(&self, t: f64, x: &[f64], u: f64, dx: &mut [f64]) {
+        let n = self.n;
+        let v = match &self.dead_zone {
+            Some(dz) => dz.apply(u),
+            None => u,
+        };
+        let b = match &self.gain {
+            GainLaw::Constant(b) => *b,
+            GainLaw::ValveFlow(p) => p.gain(x, v),
+        };
+        let mut top = b * v;
+        for i in 0..n {
+            top -= self.a[i] * x[i];
+        }
+        if !self.disturbance.is_empty() {
+            top += signal::sum(&self.disturbance, t);
+        }
+        dx[..n - 1].copy_from_slice(&x[1..n]);
+        dx[n - 1] = top;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// MODEL.md: the default physical set gives a = [28, 16838, 93.73] to four significant figures,
+    /// and b(0, v) of about 99.9.
+    #[test]
+    fn default_physical_set_gives_paper_coefficients() {
+        let p = EhaPhysical::default();
+        let a = p.coefficients();
+        for (got, want) in a.iter().zip([28.0, 16838.0, 93.73]) {
+            assert!(
+                ((got - want) / want).abs() < 5e-4,
+                "a = {a:?}, want {want} to 4 significant figures"
+            );
+        }
+        assert!((p.gain_at_rest() - 99.9).abs() < 0.05, "{}", p.gain_at_rest());
+    }
+
+    /// The dead-zone with non-symmetric breakpoints and slopes, at each branch.
+    #[test]
+    fn dead_zone_branches() {
+        let dz = DeadZone {
+            left: -0.1,
+            right: 0.05,
+            slope_left: 2.0,
+            slope_right: 0.5,
+        };
+        assert_eq!(dz.apply(0.0), 0.0);
+        assert_eq!(dz.apply(0.05), 0.0);
+        assert!((dz.apply(1.05) - 0.5).abs() < 1e-15);
+        assert!((dz.apply(-1.1) + 2.0).abs() < 1e-15);
+        assert_eq!(dz.apply(-0.1), 0.0);
+    }
+
+    /// Pushing against the load lowers b: the valve sees Ps - P_L.
+    #[test]
+    fn valve_flow_gain_follows_load_pressure() {
+        let p = EhaPhysical::default();
+        let y = [0.01, 0.0, 0.0]; // spring compressed: P_L = k y / A > 0
+        let pl = p.load_pressure(&y);
+        assert!((pl - 500.0 * 0.01 / 7.4928e-4).abs() < 1e-9);
+        let b_pos = p.gain(&y, 1.0);
+        let b_neg = p.gain(&y, -1.0);
+        assert!(b_pos < p.gain_at_rest() && b_neg > p.gain_at_rest());
+        let k = p.gain_at_rest() / p.supply_pressure.sqrt();
+        assert!((b_pos - k * (p.supply_pressure - pl).sqrt()).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,269 @@
+//! Reference trajectories y*(t) [m] with analytic derivatives of every order.
+
+use serde::{Deserialize, Serialize};
+
+/// A reference trajectory. Each kind gives y* and its derivatives exactly.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Reference {
+    /// The paper's eq. (57): `amplitude sin(w1 t) cos(w2 t)`; paper values 0.005 m, 0.2 rad/s, 0.5 rad/s.
+    Paper {
+        /// Amplitude [m].
+        amplitude: f64,
+        /// Frequency of the sine factor [rad/s].
+        w1: f64,
+        /// Frequency of the cosine factor [rad/s].
+        w2: f64,
+    },
+    /// `offset + amplitude sin(frequency t + phase)`.
+    Sine {
+        /// Amplitude [m].
+        amplitude: f64,
+        /// Angular frequency [rad/s].
+        frequency: f64,
+        /// Phase [rad].
+        #[serde(default)]
+        phase: f64,
+        /// Offset [m].
+        #[serde(default)]
+        offset: f64,
+    },
+    /// A step from `offset` to `offset + height`, smoothed over `[start, start + duration]` by the
+    /// polynomial smoothstep of degree 15, whose derivatives up to order 7 are continuous.
+    SmoothStep {
+        /// Start of the transition [s].
+        start: f64,
+        /// Length of the transition [s], > 0.
+        duration: f64,
+        /// Height [m].
+        height: f64,
+        /// Initial level [m].
+        #[serde(default)]
+        offset: f64,
+    },
+    /// `c0 + c1 t + c2 t^2 + ..` with `coefficients = [c0, c1, ..]` [m/s^i].
+    Polynomial {
+        /// Coefficients in ascending powers of t.
+        coefficients: Vec<f64>,
+    },
+}
+
+/// Order m of the smoothstep: derivatives 0..=m continuous; degree 2m + 1.
+const SMOOTH_M: usize = 7;
+
+impl Reference {
+    /// The paper's reference, eq. (57).
+    pub fn paper() -> Self {
+        Reference::Paper {
+            amplitude: 0.005,
+            w1: 0.2,
+            w2: 0.5,
+        }
+    }
+
+    /// y*(t) [m].
+    pub fn value(&self, t: f64) -> f64 {
+        let mut d = [0.0];
+        self.derivatives(t, &mut d);
+        d[0]
+    }
+
+    /// Fills `out[k] = d^k y*/dt^k (t)` for `k = 0..out.len()`.
+    pub fn derivatives(&self, t: f64, out: &mut [f64]) {
+        match self {
+            Reference::Paper { amplitude, w1, w2 } => {
+                // Leibniz: (f g)^(k) = sum_j C(k, j) f^(j) g^(k-j), with
+                // d^j sin(w t) = w^j sin(w t + j pi/2), d^j cos(w t) = w^j cos(w t + j pi/2).
+                let half_pi = core::f64::consts::FRAC_PI_2;
+                for (k, o) in out.iter_mut().enumerate() {
+                    let mut acc = 0.0;
+                    let mut binom = 1.0;
+                    for j in 0..=k {
+                        let f = w1.powi(j as i32) * (w1 * t + j as f64 * half_pi).sin();
+                        let g = w2.powi((k - j) as i32) * (w2 * t + (k - j) as f64 * half_pi).cos();
+                        acc += binom * f * g;
+                        binom = binom * (k - j) as f64 / (j + 1) as f64;
+                    }
+                    *o = amplitude * acc;
+                }
+            }
+            Reference::Sine {
+                amplitude,
+                frequency,
+                phase,
+                offset,
+            } => {
+                let half_pi = core::f64::consts::FRAC_PI_2;
+                for (k, o) in out.iter_mut().enumerate() {
+                    *o = amplitude
+                        * frequency.powi(k as i32)
+                        * (frequency * t + phase + k as f64 * half_pi).sin();
+                }
+                if let Some(o) = out.first_mut() {
+                    *o += offset;
+                }
+            }
+            Reference::SmoothStep {
+                start,
+                duration,
+                height,
+                offset,
+            } => {
+                out.iter_mut().for_each(|o| *o = 0.0);
+                let x = (t - start) / duration;
+                if x >= 1.0 {
+                    if let Some(o) = out.first_mut() {
+                        *o = offset + height;
+                    }
+                } else if x <= 0.0 {
+                    if let Some(o) = out.first_mut() {
+                        *o = *offset;
+                    }
+                } else {
+                    let c = smoothstep_coefficients();
+                    poly_derivatives(&c, x, out);
+                    let mut scale = *height;
+                    for o in out.iter_mut() {
+                        *o *= scale;
+                        scale /= duration;
+                    }
+                    out[0] += offset;
+                }
+            }
+            Reference::Polynomial { coefficients } => poly_derivatives(coefficients, t, out),
+        }
+    }
+
+    /// `sup_t |y*^(k)(t)|` for k = 0..=n, used by the bound of Theorem 1 (eq. 54). Exact for the
+    /// sine; for the paper's product `amplitude (w1 + w2)^k` (from its two-sine form); sampled on a
+    /// fine grid over `[0, horizon]` for the other kinds.
+    pub fn derivative_bounds(&self, n: usize, horizon: f64) -> Vec<f64> {
+        match self {
+            Reference::Paper { amplitude, w1, w2 } => {
+                // sin(a)cos(b) = (sin(a + b) + sin(a - b)) / 2
+                (0..=n)
+                    .map(|k| {
+                        0.5 * amplitude.abs()
+                            * ((w1 + w2).abs().powi(k as i32) + (w1 - w2).abs().powi(k as i32))
+                    })
+                    .collect()
+            }
+            Reference::Sine {
+                amplitude,
+                frequency,
+                offset,
+                ..
+            } => (0..=n)
+                .map(|k| {
+                    amplitude.abs() * frequency.abs().powi(k as i32)
+                        + if k == 0 { offset.abs() } else { 0.0 }
+                })
+                .collect(),
+            _ => {
+                let mut best = vec![0.0; n + 1];
+                let mut d = vec![0.0; n + 1];
+                let samples = 20_000;
+                for i in 0..=samples {
+                    self.derivatives(horizon * i as f64 / samples as f64, &mut d);
+                    for (b, v) in best.iter_mut().zip(&d) {
+                        *b = f64::max(*b, v.abs());
+                    }
+                }
+                best
+            }
+        }
+    }
+}
+
+/// Coefficients (ascending) of the smoothstep S(x) = sum_k C(m+k, k) C(2m+1, m-k) (-1)^k x^(m+k+1).
+fn smoothstep_coefficients() -> [f64; 2 * SMOOTH_M + 2] {
+    let m = SMOOTH_M;
+    let mut c = [0.0; 2 * SMOOTH_M + 2];
+    for k in 0..=m {
+        let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+        c[m + k + 1] = sign * binomial(m + k, k) * binomial(2 * m + 1, m - k);
+    }
+    c
+}
+
+fn binomial(n: usize, k: usize) -> f64 {
+    (0..k).fold(1.0, |acc, i| acc * (n - i) as f64 / (i + 1) as f64)
+}
+
+/// `out[k]` = k-th derivative at x of the polynomial with ascending coefficients `c`.
+fn poly_derivatives(c: &[f64], x: f64, out: &mut [f64]) {
+    for (k, o) in out.iter_mut().enumerate() {
+        // sum_{i >= k} c_i i!/(i-k)! x^(i-k), by Horner
+        let mut acc = 0.0;
+        for i in (k..c.len()).rev() {
+            let falling = ((i - k + 1)..=i).fold(1.0, |a, f| a * f as f64);
+            acc = acc * x + c[i] * falling;
+        }
+        *o = acc;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Each analytic derivative agrees with a central difference of the one below it.
+    #[test]
+    fn derivatives_match_finite_differences() {
+        let refs = [
+            Reference::paper(),
+            Reference::Sine {
+                amplitude: 0.01,
+                frequency: 3.0,
+                phase: 0.2,
+                offset: 0.1,
+            },
+            Reference::SmoothStep {
+                start: 0.5,
+                duration: 2.0,
+                height: 0.02,
+                offset: 0.0,
+            },
+            Reference::Polynomial {
+                coefficients: vec![1.0, -2.0, 0.5, 0.25],
+            },
+        ];
+        let h = 1e-5;
+        for r in &refs {
+            for &t in &[0.7, 1.3, 2.1] {
+                let mut d = [0.0; 5];
+                let mut dp = [0.0; 5];
+                let mut dm = [0.0; 5];
+                r.derivatives(t, &mut d);
+                r.derivatives(t + h, &mut dp);
+                r.derivatives(t - h, &mut dm);
+                for k in 0..4 {
+                    let fd = (dp[k] - dm[k]) / (2.0 * h);
+                    let scale = d[k + 1].abs().max(1e-3 * r.derivative_bounds(4, 4.0)[k + 1]).max(1e-12);
+                    assert!(
+                        (fd - d[k + 1]).abs() <= 1e-5 * scale,
+                        "{r:?} t={t} k={k}: fd {fd} vs {}",
+                        d[k + 1]
+                    );
+                }
+            }
+        }
+    }
+
+    /// Eq. (57) at a hand-computed instant, and the smoothstep's end levels.
+    #[test]
+    fn values_at_known_points() {
+        let r = Reference::paper();
+        let t = 3.0;
+        assert!((r.value(t) - 0.005 * (0.6f64).sin() * (1.5f64).cos()).abs() < 1e-18);
+        let s = Reference::SmoothStep {
+            start: 1.0,
+            duration: 1.0,
+            height: 2.0,
+            offset: 1.0,
+        };
+        assert_eq!(s.value(0.0), 1.0);
+        assert_eq!(s.value(5.0), 3.0);
+        assert!((s.value(1.5) - 2.0).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,190 @@
+//! Sampled-data simulation: the controller runs every Ts, its command is held (zero-order hold),
+//! and the plant is integrated between samples.
+
+use crate::controller::AnyMadrc;
+use crate::integrate::{IntegrationError, Integrator, Method, Stats};
+use crate::metrics::{Metrics, MetricsAccumulator};
+use crate::plant::{Plant, MAX_ORDER};
+use crate::reference::Reference;
+use num_traits::Float;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::Serialize;
+
+/// Measurement imperfections of y.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Measurement {
+    /// Standard deviation of white Gaussian noise added to y [m] (0 = none).
+    pub noise_std: f64,
+    /// Quantisation step of the sensor [m] (0 = none): `y_meas = q round(y / q)`.
+    pub quantization: f64,
+    /// Seed of the noise generator (ChaCha8).
+    pub seed: u64,
+}
+
+/// Simulation settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Settings {
+    /// Controller sample time Ts [s].
+    pub ts: f64,
+    /// Length of the run [s]; `round(duration / ts)` samples are taken.
+    pub duration: f64,
+    /// Plant integration between samples.
+    pub method: Method,
+    /// The run stops as diverged when |y| exceeds this [m].
+    pub divergence_bound: f64,
+    /// Sensor model.
+    pub measurement: Measurement,
+}
+
+impl Settings {
+    /// Number of controller samples.
+    pub fn steps(&self) -> u64 {
+        (self.duration / self.ts).round() as u64
+    }
+}
+
+/// One controller sample, SI units.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Sample {
+    /// Time [s].
+    pub t: f64,
+    /// Plant output y [m].
+    pub y: f64,
+    /// Measured output fed to the controller [m].
+    pub y_meas: f64,
+    /// Reference y* [m].
+    pub y_ref: f64,
+    /// Tracking error e = y - y* [m].
+    pub e: f64,
+    /// Valve command held until the next sample [V].
+    pub u: f64,
+    /// Applied command rate [V/s].
+    pub u_dot: f64,
+    /// New output z (eq. 7) [V].
+    pub z: f64,
+    /// ESO estimate of z [V].
+    pub z_hat: f64,
+    /// Estimated total disturbance Omega_hat (eq. 14) [V/s^n].
+    pub omega_hat: f64,
+}
+
+/// Why a run stopped early.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum SimError {
+    /// The plant state or the command left the allowed region.
+    #[error("simulation diverged at t = {time} s: {reason}; plant state {state:?}")]
+    Diverged {
+        /// Time of detection [s].
+        time: f64,
+        /// What was seen.
+        reason: String,
+        /// Plant state at that time.
+        state: Vec<f64>,
+    },
+    /// The adaptive integrator could not proceed.
+    #[error("integration failed at t = {time} s: step size below 1e-14 s; plant state {state:?}")]
+    StepSizeTooSmall {
+        /// Time [s].
+        time: f64,
+        /// Plant state.
+        state: Vec<f64>,
+    },
+}
+
+/// What a finished run reports.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Outcome {
+    /// Tracking metrics.
+    pub metrics: Metrics,
+    /// Integrator work.
+    pub integrator: Stats,
+}
+
+/// Runs the closed loop from plant state `x0` and a zero controller state, calling `sink` with
+/// every sample. Allocation-free inside the loop (the sink decides what to keep).
+pub fn simulate<T: Float>(
+    plant: &dyn Plant,
+    controller: &AnyMadrc<T>,
+    reference: &Reference,
+    settings: &Settings,
+    x0: &[f64],
+    mut sink: impl FnMut(&Sample),
+) -> Result<Outcome, SimError> {
+    let n = plant.dim();
+    let mut x = [0.0; MAX_ORDER];
+    x[..n].copy_from_slice(&x0[..n]);
+    let mut state = controller.new_state();
+    let mut integrator = Integrator::new(settings.method);
+    let mut acc = MetricsAccumulator::new(settings.ts, settings.duration, 0.0);
+    let meas = settings.measurement;
+    let mut rng = ChaCha8Rng::seed_from_u64(meas.seed);
+    let noise = Normal::new(0.0, meas.noise_std.max(0.0)).ok();
+    let ts = settings.ts;
+    let diverged = |time: f64, reason: String, x: &[f64]| SimError::Diverged {
+        time,
+        reason,
+        state: x.to_vec(),
+    };
+
+    for k in 0..settings.steps() {
+        let t = k as f64 * ts;
+        let y = plant.output(&x[..n]);
+        let mut y_meas = y;
+        if meas.noise_std > 0.0 {
+            if let Some(d) = &noise {
+                y_meas += d.sample(&mut rng);
+            }
+        }
+        if meas.quantization > 0.0 {
+            y_meas = meas.quantization * (y_meas / meas.quantization).round();
+        }
+        let y_ref = reference.value(t);
+        let r = controller.step(&mut state, cast(y_meas), cast(y_ref));
+        let u = r.u.to_f64().unwrap_or(f64::NAN);
+        if !u.is_finite() {
+            return Err(diverged(t, format!("controller output u = {u}"), &x[..n]));
+        }
+        let e = y - y_ref;
+        acc.push(t, e, u);
+        sink(&Sample {
+            t,
+            y,
+            y_meas,
+            y_ref,
+            e,
+            u,
+            u_dot: r.u_dot.to_f64().unwrap_or(f64::NAN),
+            z: r.z.to_f64().unwrap_or(f64::NAN),
+            z_hat: r.z_hat.to_f64().unwrap_or(f64::NAN),
+            omega_hat: r.omega_hat.to_f64().unwrap_or(f64::NAN),
+        });
+        let t1 = (k + 1) as f64 * ts;
+        integrator
+            .advance(plant, t, t1, &mut x[..n], u)
+            .map_err(|IntegrationError::StepSizeTooSmall { time }| SimError::StepSizeTooSmall {
+                time,
+                state: x[..n].to_vec(),
+            })?;
+        if let Some(i) = x[..n].iter().position(|v| !v.is_finite()) {
+            return Err(diverged(t1, format!("plant state x[{i}] is not finite"), &x[..n]));
+        }
+        let y1 = plant.output(&x[..n]);
+        if y1.abs() > settings.divergence_bound {
+            return Err(diverged(
+                t1,
+                format!("|y| = {:.6e} m exceeds divergence_bound = {:.6e} m", y1.abs(), settings.divergence_bound),
+                &x[..n],
+            ));
+        }
+    }
+    Ok(Outcome {
+        metrics: acc.finish(),
+        integrator: integrator.stats,
+    })
+}
+
+fn cast<T: Float>(x: f64) -> T {
+    T::from(x).unwrap_or_else(T::nan)
+}
