@@ -1,1 +1,194 @@
-fn main() {}
+//! `madrc`: the command line. Thin: parses arguments, calls the `madrc` library, prints, and maps
+//! errors to exit codes (0 success, 1 the simulation diverged, 2 bad input).
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use madrc::output::{self, Staged, TRAJECTORY_COLUMNS};
+use madrc::scenario::{Model, Scenario};
+use madrc::sim::{Outcome, Sample};
+use std::io::{self, Write};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+#[derive(Parser)]
+#[command(name = "madrc", version, about = "Modified ADRC for electro-hydraulic actuators and uncertain n-th order plants")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Simulate a scenario (default: the paper's built-in scenario) and write its outputs.
+    Simulate {
+        /// Scenario TOML file; without it, the built-in paper scenario.
+        scenario: Option<PathBuf>,
+        /// Output directory.
+        #[arg(long, default_value = "madrc-out")]
+        out: PathBuf,
+    },
+    /// Work with scenario files.
+    Scenario {
+        #[command(subcommand)]
+        action: ScenarioAction,
+    },
+}
+
+#[derive(Subcommand)]
+enum ScenarioAction {
+    /// Print the built-in paper scenario as TOML that `madrc simulate` accepts unchanged.
+    Show,
+}
+
+/// Failures, by exit code.
+enum Failure {
+    /// Bad input: exit 2.
+    Input(anyhow::Error),
+    /// Diverged or failed run: exit 1.
+    Run(anyhow::Error),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Simulate { scenario, out } => simulate(scenario.as_deref(), &out),
+        Command::Scenario {
+            action: ScenarioAction::Show,
+        } => print(&Scenario::paper().to_toml()).map_err(|e| Failure::Run(e.into())),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Failure::Input(e)) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+        Err(Failure::Run(e)) => {
+            // A closed stdout (e.g. `| head`) is not an error.
+            if let Some(io) = e.downcast_ref::<io::Error>() {
+                if io.kind() == io::ErrorKind::BrokenPipe {
+                    return ExitCode::SUCCESS;
+                }
+            }
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn print(s: &str) -> io::Result<()> {
+    let mut out = io::stdout().lock();
+    out.write_all(s.as_bytes())?;
+    out.flush()
+}
+
+fn load(path: Option<&Path>) -> Result<(String, Scenario, Model), Failure> {
+    match path {
+        None => {
+            let s = Scenario::paper();
+            let m = s
+                .build()
+                .context("the built-in scenario")
+                .map_err(Failure::Input)?;
+            Ok(("built-in paper scenario".into(), s, m))
+        }
+        Some(p) => {
+            let (s, m) = Scenario::load(p).map_err(|e| Failure::Input(e.into()))?;
+            Ok((p.display().to_string(), s, m))
+        }
+    }
+}
+
+fn simulate(path: Option<&Path>, out: &Path) -> Result<(), Failure> {
+    let (name, _scenario, model) = load(path)?;
+    let mut samples: Vec<Sample> = Vec::with_capacity(model.settings.steps() as usize);
+    let start = Instant::now();
+    let outcome = model
+        .run(|s| samples.push(*s))
+        .with_context(|| format!("{name}"))
+        .map_err(Failure::Run)?;
+    let wall = start.elapsed().as_secs_f64();
+    write_outputs(&name, &model, &samples, &outcome, wall, out).map_err(Failure::Run)?;
+    let m = &outcome.metrics;
+    let table = format!(
+        "{name}: {} samples at Ts = {} s, wall time {:.3} s\n\
+         {:<26}{:>14}\n{:<26}{:>14.6e}\n{:<26}{:>14.6e}\n{:<26}{:>14.6e}\n{:<26}{:>14.6e}\n{:<26}{:>14.6e}\n{:<26}{:>14.6e}\n{:<26}{:>14.6e}\n\
+         outputs in {}\n",
+        m.steps,
+        model.settings.ts,
+        wall,
+        "metric",
+        "value",
+        "rms_error [m]",
+        m.rms_error,
+        "max_abs_error [m]",
+        m.max_abs_error,
+        "rms_error_second_half [m]",
+        m.rms_error_second_half,
+        "iae [m s]",
+        m.iae,
+        "itae [m s^2]",
+        m.itae,
+        "max_abs_u [V]",
+        m.max_abs_u,
+        "total_variation_u [V]",
+        m.total_variation_u,
+        out.display()
+    );
+    print(&table).map_err(|e| Failure::Run(e.into()))
+}
+
+fn write_outputs(
+    name: &str,
+    model: &Model,
+    samples: &[Sample],
+    outcome: &Outcome,
+    wall: f64,
+    out: &Path,
+) -> anyhow::Result<()> {
+    let mut staged = Staged::new(out)?;
+    let csv = staged.path("trajectory.csv");
+    output::write_trajectory_csv(samples, &csv)?;
+    let m = &outcome.metrics;
+    let units: serde_json::Map<String, serde_json::Value> = TRAJECTORY_COLUMNS
+        .iter()
+        .map(|(c, u)| (c.to_string(), serde_json::Value::from(*u)))
+        .collect();
+    let summary = serde_json::json!({
+        "scenario": name,
+        "rms_error": m.rms_error,
+        "max_abs_error": m.max_abs_error,
+        "rms_error_second_half": m.rms_error_second_half,
+        "max_abs_error_second_half": m.max_abs_error_second_half,
+        "iae": m.iae,
+        "itae": m.itae,
+        "max_abs_u": m.max_abs_u,
+        "total_variation_u": m.total_variation_u,
+        "steps": m.steps,
+        "ts": model.settings.ts,
+        "duration": model.settings.duration,
+        "wall_time_s": wall,
+        "integrator": outcome.integrator,
+        "observer_gains": model_gains(model),
+        "units": {
+            "rms_error": "m", "max_abs_error": "m", "rms_error_second_half": "m",
+            "max_abs_error_second_half": "m", "iae": "m s", "itae": "m s^2", "max_abs_u": "V",
+            "total_variation_u": "V", "ts": "s", "duration": "s", "wall_time_s": "s",
+            "trajectory_columns": units,
+        },
+    });
+    staged.write("summary.json", serde_json::to_string_pretty(&summary)?.as_bytes())?;
+    let fig = output::tracking_figure(samples, &format!("madrc: tracking, {name}"));
+    let svg = staged.path("tracking.svg");
+    madrc::plot::write_svg(&fig, &svg)?;
+    let png = staged.path("tracking.png");
+    madrc::plot::write_png(&fig, &png)?;
+    staged.commit()?;
+    Ok(())
+}
+
+fn model_gains(model: &Model) -> Vec<f64> {
+    madrc::controller::AnyMadrc::<f64>::build(&model.controller, model.settings.ts)
+        .map(|c| c.observer_gains())
+        .unwrap_or_default()
+}

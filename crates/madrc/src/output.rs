@@ -1,0 +1,151 @@
+//! Output files written all-or-nothing: each file is staged under a temporary name in the target
+//! directory and renamed into place only when every file of the run has been written, so a failed
+//! run never leaves a half-written file and never replaces earlier output.
+
+use crate::plot::{self, Figure, Panel, Series, PALETTE};
+use crate::sim::Sample;
+use std::fs;
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+/// Files staged for one run.
+#[derive(Debug)]
+pub struct Staged {
+    dir: PathBuf,
+    files: Vec<(PathBuf, PathBuf)>,
+}
+
+/// Writing an output failed.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    /// File-system error.
+    #[error("{path}: {source}")]
+    Io {
+        /// File or directory.
+        path: String,
+        /// Cause.
+        source: io::Error,
+    },
+    /// A plot could not be drawn.
+    #[error(transparent)]
+    Plot(#[from] plot::PlotError),
+}
+
+fn io_err(path: &Path) -> impl FnOnce(io::Error) -> OutputError + '_ {
+    move |source| OutputError::Io {
+        path: path.display().to_string(),
+        source,
+    }
+}
+
+impl Staged {
+    /// Stages into `dir`, creating it if needed.
+    pub fn new(dir: &Path) -> Result<Self, OutputError> {
+        fs::create_dir_all(dir).map_err(io_err(dir))?;
+        Ok(Staged {
+            dir: dir.to_path_buf(),
+            files: Vec::new(),
+        })
+    }
+
+    /// The temporary path under which `name` is staged; the caller writes it.
+    pub fn path(&mut self, name: &str) -> PathBuf {
+        let tmp = self.dir.join(format!(".madrc-tmp-{}-{name}", std::process::id()));
+        self.files.push((tmp.clone(), self.dir.join(name)));
+        tmp
+    }
+
+    /// Stages a file with the given contents.
+    pub fn write(&mut self, name: &str, contents: &[u8]) -> Result<(), OutputError> {
+        let p = self.path(name);
+        fs::write(&p, contents).map_err(io_err(&p))
+    }
+
+    /// Renames every staged file into place; returns the final paths.
+    pub fn commit(mut self) -> Result<Vec<PathBuf>, OutputError> {
+        let files = std::mem::take(&mut self.files);
+        let mut done = Vec::new();
+        for (tmp, dst) in files {
+            fs::rename(&tmp, &dst).map_err(io_err(&dst))?;
+            done.push(dst);
+        }
+        Ok(done)
+    }
+}
+
+impl Drop for Staged {
+    fn drop(&mut self) {
+        // Not committed: remove whatever was staged.
+        for (tmp, _) in &self.files {
+            let _ = fs::remove_file(tmp);
+        }
+    }
+}
+
+/// Column names of `trajectory.csv`, with their units.
+pub const TRAJECTORY_COLUMNS: [(&str, &str); 10] = [
+    ("t", "s"),
+    ("y", "m"),
+    ("y_ref", "m"),
+    ("e", "m"),
+    ("u", "V"),
+    ("u_dot", "V/s"),
+    ("z", "V"),
+    ("z_hat", "V"),
+    ("omega_hat", "V/s^n"),
+    ("y_meas", "m"),
+];
+
+/// Writes the samples as CSV: a header row of [`TRAJECTORY_COLUMNS`], then one row per sample.
+pub fn write_trajectory_csv(samples: &[Sample], path: &Path) -> Result<(), OutputError> {
+    let f = fs::File::create(path).map_err(io_err(path))?;
+    let mut w = BufWriter::new(f);
+    let header: Vec<&str> = TRAJECTORY_COLUMNS.iter().map(|c| c.0).collect();
+    let write = |w: &mut BufWriter<fs::File>| -> io::Result<()> {
+        writeln!(w, "{}", header.join(","))?;
+        for s in samples {
+            writeln!(
+                w,
+                "{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e}",
+                s.t, s.y, s.y_ref, s.e, s.u, s.u_dot, s.z, s.z_hat, s.omega_hat, s.y_meas
+            )?;
+        }
+        w.flush()
+    };
+    write(&mut w).map_err(io_err(path))
+}
+
+/// The paper's Figure 6 (y and y* against t) with panels for e(t), u(t) and z - z_hat.
+pub fn tracking_figure(samples: &[Sample], title: &str) -> Figure {
+    let col = |f: fn(&Sample) -> f64| -> Vec<(f64, f64)> {
+        let pts: Vec<(f64, f64)> = samples.iter().map(|s| (s.t, f(s))).collect();
+        plot::decimate(&pts, 1500)
+    };
+    let series = |label: &str, points, k: usize| Series {
+        label: label.into(),
+        points,
+        color: PALETTE[k],
+    };
+    Figure {
+        title: title.into(),
+        x_label: "t [s]".into(),
+        panels: vec![
+            Panel {
+                y_label: "position [m]".into(),
+                series: vec![series("y", col(|s| s.y), 0), series("y* (eq. 57)", col(|s| s.y_ref), 1)],
+            },
+            Panel {
+                y_label: "e = y - y* [m]".into(),
+                series: vec![series("e", col(|s| s.e), 3)],
+            },
+            Panel {
+                y_label: "u [V]".into(),
+                series: vec![series("u", col(|s| s.u), 2)],
+            },
+            Panel {
+                y_label: "z - z_hat [V]".into(),
+                series: vec![series("observer error z - z_hat", col(|s| s.z - s.z_hat), 4)],
+            },
+        ],
+    }
+}

@@ -1,0 +1,200 @@
+//! Stacked line-plot figures sharing one time axis, written as SVG and PNG.
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::Path;
+use std::sync::Once;
+
+/// One curve.
+#[derive(Clone, Debug)]
+pub struct Series {
+    /// Legend text.
+    pub label: String,
+    /// Points (x, y).
+    pub points: Vec<(f64, f64)>,
+    /// Colour as RGB.
+    pub color: (u8, u8, u8),
+}
+
+/// One panel: curves sharing a y axis.
+#[derive(Clone, Debug)]
+pub struct Panel {
+    /// Y-axis label with unit, e.g. `"e [m]"`.
+    pub y_label: String,
+    /// Curves.
+    pub series: Vec<Series>,
+}
+
+/// Panels stacked vertically over a common x axis.
+#[derive(Clone, Debug)]
+pub struct Figure {
+    /// Title above the first panel.
+    pub title: String,
+    /// X-axis label with unit.
+    pub x_label: String,
+    /// Panels from top to bottom.
+    pub panels: Vec<Panel>,
+}
+
+/// Plotting failed (an I/O or backend error).
+#[derive(Debug, thiserror::Error)]
+#[error("cannot draw {path}: {message}")]
+pub struct PlotError {
+    /// Target file.
+    pub path: String,
+    /// Backend message.
+    pub message: String,
+}
+
+/// Blue, orange, green, red, purple.
+pub const PALETTE: [(u8, u8, u8); 5] = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189)];
+
+/// Keeps at most about `2 * buckets` points while preserving each bucket's extremes, so that a
+/// 60 000-sample run plots as fast and looks the same as the full data.
+pub fn decimate(points: &[(f64, f64)], buckets: usize) -> Vec<(f64, f64)> {
+    if points.len() <= 2 * buckets || buckets == 0 {
+        return points.to_vec();
+    }
+    let per = points.len().div_ceil(buckets);
+    let mut out = Vec::with_capacity(2 * buckets + 2);
+    for chunk in points.chunks(per) {
+        let (mut lo, mut hi) = (0, 0);
+        for (i, p) in chunk.iter().enumerate() {
+            if p.1 < chunk[lo].1 {
+                lo = i;
+            }
+            if p.1 > chunk[hi].1 {
+                hi = i;
+            }
+        }
+        let (a, b) = if lo <= hi { (lo, hi) } else { (hi, lo) };
+        out.push(chunk[a]);
+        if b != a {
+            out.push(chunk[b]);
+        }
+    }
+    out
+}
+
+const SIZE: (u32, u32) = (1200, 1400);
+
+fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // Bundled so that PNG text renders identically on any machine, with no system fonts.
+        let bytes: &'static [u8] = include_bytes!("../../../assets/fonts/DejaVuSans.ttf");
+        // The bundled file is a valid TrueType font; should it ever fail, text is simply omitted.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, bytes);
+    });
+}
+
+/// Writes the figure as SVG.
+pub fn write_svg(fig: &Figure, path: &Path) -> Result<(), PlotError> {
+    register_font();
+    let root = SVGBackend::new(path, SIZE).into_drawing_area();
+    draw(fig, root).map_err(|message| PlotError {
+        path: path.display().to_string(),
+        message,
+    })
+}
+
+/// Writes the figure as PNG.
+pub fn write_png(fig: &Figure, path: &Path) -> Result<(), PlotError> {
+    register_font();
+    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    draw(fig, root).map_err(|message| PlotError {
+        path: path.display().to_string(),
+        message,
+    })
+}
+
+fn draw<DB: DrawingBackend>(fig: &Figure, root: DrawingArea<DB, Shift>) -> Result<(), String> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(err)?;
+    let (title_area, body) = root.split_vertically(40);
+    title_area
+        .titled(&fig.title, ("sans-serif", 24))
+        .map_err(err)?;
+    let areas = body.split_evenly((fig.panels.len().max(1), 1));
+    let (x0, x1) = fig
+        .panels
+        .iter()
+        .flat_map(|p| p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0)))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+    let (x0, x1) = if x0.is_finite() && x1 > x0 { (x0, x1) } else { (0.0, 1.0) };
+    for (panel, area) in fig.panels.iter().zip(areas.iter()) {
+        let (mut y0, mut y1) = panel
+            .series
+            .iter()
+            .flat_map(|s| s.points.iter().map(|q| q.1))
+            .filter(|y| y.is_finite())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| (a.min(y), b.max(y)));
+        if !(y0.is_finite() && y1.is_finite()) {
+            (y0, y1) = (-1.0, 1.0);
+        }
+        let pad = if y1 > y0 { 0.05 * (y1 - y0) } else { y0.abs().max(1e-12) * 0.1 };
+        let mut chart = ChartBuilder::on(area)
+            .margin(12)
+            .x_label_area_size(42)
+            .y_label_area_size(95)
+            .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc(fig.x_label.as_str())
+            .y_desc(panel.y_label.as_str())
+            .y_label_formatter(&|v| format_tick(*v))
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 16))
+            .draw()
+            .map_err(err)?;
+        for s in &panel.series {
+            let color = RGBColor(s.color.0, s.color.1, s.color.2);
+            chart
+                .draw_series(LineSeries::new(s.points.iter().copied(), color.stroke_width(2)))
+                .map_err(err)?
+                .label(s.label.as_str())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+        }
+        if !panel.series.is_empty() {
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 14))
+                .position(SeriesLabelPosition::UpperRight)
+                .draw()
+                .map_err(err)?;
+        }
+    }
+    root.present().map_err(err)?;
+    Ok(())
+}
+
+fn format_tick(v: f64) -> String {
+    if v == 0.0 {
+        "0".into()
+    } else if v.abs() < 1e-15 {
+        "0".into()
+    } else if v.abs() >= 1e-2 && v.abs() < 1e4 {
+        format!("{v:.3}").trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        format!("{v:.2e}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Decimation keeps every bucket's minimum and maximum, so peaks survive.
+    #[test]
+    fn decimation_keeps_extremes() {
+        let pts: Vec<(f64, f64)> = (0..10_000).map(|i| (i as f64, if i == 4321 { 9.0 } else { (i as f64 * 0.01).sin() })).collect();
+        let d = decimate(&pts, 100);
+        assert!(d.len() <= 202);
+        assert!(d.iter().any(|p| p.1 == 9.0));
+        let min = pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+        assert!(d.iter().any(|p| p.1 == min));
+    }
+}

@@ -1,0 +1,633 @@
+//! Scenario files: one TOML document describing plant, controller, reference, limits, noise and
+//! simulation settings. Unknown fields are rejected. [`Scenario::paper`] is MODEL.md's paper
+//! scenario, exactly.
+//!
+//! Two stages, as the user wrote it ([`Scenario`], serde) and validated and built ([`Model`]).
+
+use crate::controller::{AnyMadrc, ControllerSpec, Observer, SpecError};
+use crate::integrate::Method;
+use crate::plant::{DeadZone, EhaPhysical, GainLaw, NthOrderPlant, MAX_ORDER};
+use crate::reference::Reference;
+use crate::signal::Signal;
+use crate::sim::{self, Measurement, Outcome, Sample, SimError, Settings};
+use madrc_core::{Discretization, Limits};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// A scenario exactly as written in its TOML file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// The plant.
+    pub plant: PlantSection,
+    /// The modified ADRC.
+    pub controller: ControllerSection,
+    /// The reference trajectory y*(t).
+    pub reference: Reference,
+    /// Sampling, integration and stopping.
+    pub simulation: SimulationSection,
+    /// Sensor noise and quantisation.
+    #[serde(default)]
+    pub measurement: MeasurementSection,
+}
+
+/// `[plant]`: either `a` and `b` given directly, or an `[plant.eha]` table of physical parameters
+/// from which a = [a0, a1, a2] and b(Y, v) follow (MODEL.md section 1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantSection {
+    /// Order n of the plant (1 ..= 8); 3 for the EHA.
+    pub order: usize,
+    /// `[a0, .., a(n-1)]` of eq. (1): `y^(n) = -a0 y - .. - a(n-1) y^(n-1) + g + b DZ(u)` [1/s^(n-i)].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub a: Option<Vec<f64>>,
+    /// Constant control gain b [units of y^(n) per V; m/(s^3 V) for the EHA].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub b: Option<f64>,
+    /// `"valve_flow"` (b(Y, v) from the orifice law, default with `eha`) or `"constant"`
+    /// (b = b(0, v) with `eha`, or `b`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub b_law: Option<GainLawName>,
+    /// Initial plant state `[y, y', .., y^(n-1)]` [m, m/s, ..]; zero when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_state: Option<Vec<f64>>,
+    /// Dead-zone between command and valve.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dead_zone: Option<DeadZone>,
+    /// Physical EHA parameters (SI).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eha: Option<EhaPhysical>,
+    /// Disturbance g(t) of eq. (3), the sum of these terms [units of y^(n)].
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub disturbance: Vec<Signal>,
+}
+
+/// Name of a gain law in a scenario.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GainLawName {
+    /// b constant.
+    Constant,
+    /// b(Y, v) from the valve-flow law.
+    ValveFlow,
+}
+
+/// `[controller]`: the modified ADRC (section 4) and its limits.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSection {
+    /// Filter pole gamma [rad/s]: `(s + gamma)^n` gives alpha (eq. 10).
+    pub gamma: f64,
+    /// Output gain magnitude K0 > 0; `beta = K0 sign(b)` (eq. 31).
+    pub k0: f64,
+    /// sign(b): 1 or -1 (Assumption 3).
+    pub b_sign: f64,
+    /// ESO bandwidth w0 [rad/s]: gains placed at `(s + w0)^(n+1)` for A_m as in eq. (17).
+    /// Exactly one of `w0` and `observer_gains`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub w0: Option<f64>,
+    /// ESO gains `[L1, .., L(n+1)]` used verbatim.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub observer_gains: Option<Vec<f64>>,
+    /// `"zoh"` (exact zero-order hold, default) or `"euler"` (forward Euler).
+    #[serde(default)]
+    pub discretization: DiscretizationName,
+    /// Upper command limit [V] (absent: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub u_max: Option<f64>,
+    /// Lower command limit [V] (absent: `-u_max`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub u_min: Option<f64>,
+    /// Rate limit on |u_dot| [V/s] (absent: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate_max: Option<f64>,
+}
+
+/// Name of a discretisation in a scenario.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DiscretizationName {
+    /// Exact zero-order hold.
+    #[default]
+    Zoh,
+    /// Forward Euler.
+    Euler,
+}
+
+/// `[simulation]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationSection {
+    /// Sample time Ts [s].
+    pub ts: f64,
+    /// Duration [s].
+    pub duration: f64,
+    /// `"rk4"` (fixed step, default) or `"dopri5"` (adaptive).
+    #[serde(default)]
+    pub integrator: IntegratorName,
+    /// RK4 steps per sample (default 10).
+    #[serde(default = "default_substeps")]
+    pub substeps: usize,
+    /// Dopri5 relative tolerance (default 1e-8).
+    #[serde(default = "default_rtol")]
+    pub rtol: f64,
+    /// Dopri5 absolute tolerance (default 1e-12) [state units].
+    #[serde(default = "default_atol")]
+    pub atol: f64,
+    /// The run stops as diverged when |y| exceeds this [m] (default 1).
+    #[serde(default = "default_bound")]
+    pub divergence_bound: f64,
+    /// Arithmetic of the controller: `"f64"` (default) or `"f32"`.
+    #[serde(default)]
+    pub precision: Precision,
+}
+
+fn default_substeps() -> usize {
+    10
+}
+fn default_rtol() -> f64 {
+    1e-8
+}
+fn default_atol() -> f64 {
+    1e-12
+}
+fn default_bound() -> f64 {
+    1.0
+}
+
+/// Integrator name in a scenario.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IntegratorName {
+    /// Fixed-step RK4.
+    #[default]
+    Rk4,
+    /// Adaptive Dormand-Prince 5(4).
+    Dopri5,
+}
+
+/// Controller arithmetic.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Precision {
+    /// Double precision.
+    #[default]
+    F64,
+    /// Single precision (as on a microcontroller FPU).
+    F32,
+}
+
+/// `[measurement]`.
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeasurementSection {
+    /// Standard deviation of Gaussian noise on y [m].
+    #[serde(default)]
+    pub noise_std: f64,
+    /// Sensor quantisation step [m] (0 = none).
+    #[serde(default)]
+    pub quantization: f64,
+    /// Noise seed.
+    #[serde(default)]
+    pub seed: u64,
+}
+
+/// A field that failed validation: its dotted path, its value and what is allowed.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("field `{field}` = {value}: {allowed}")]
+pub struct FieldError {
+    /// Dotted path, e.g. `controller.w0`.
+    pub field: String,
+    /// The value as written.
+    pub value: String,
+    /// What is allowed.
+    pub allowed: String,
+}
+
+fn invalid(field: impl Into<String>, value: impl std::fmt::Display, allowed: impl Into<String>) -> FieldError {
+    FieldError {
+        field: field.into(),
+        value: value.to_string(),
+        allowed: allowed.into(),
+    }
+}
+
+/// Loading a scenario file failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// The file could not be read.
+    #[error("{path}: cannot read: {source}")]
+    Io {
+        /// File.
+        path: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// Malformed TOML, an unknown field or a wrong type (the message has line and column).
+    #[error("{path}: {message}")]
+    Parse {
+        /// File.
+        path: String,
+        /// Parser's message.
+        message: String,
+    },
+    /// A value out of range.
+    #[error("{path}: {error}")]
+    Invalid {
+        /// File.
+        path: String,
+        /// The field.
+        error: FieldError,
+    },
+}
+
+/// A validated scenario, ready to run.
+#[derive(Clone, Debug)]
+pub struct Model {
+    /// Plant.
+    pub plant: NthOrderPlant,
+    /// Controller configuration.
+    pub controller: ControllerSpec,
+    /// Reference.
+    pub reference: Reference,
+    /// Simulation settings.
+    pub settings: Settings,
+    /// Initial plant state.
+    pub x0: Vec<f64>,
+    /// Controller arithmetic.
+    pub precision: Precision,
+}
+
+impl Scenario {
+    /// MODEL.md section 3: the EHA with the default physical set and the +-0.05 V dead-zone, the
+    /// paper's gains (gamma = 15, K0 = 2.7, published L), Ts = 1 ms with ZOH, RK4 with 10 substeps,
+    /// eq. (57) for 60 s from rest. The +-10 V valve limit is set; it is never reached.
+    pub fn paper() -> Self {
+        Scenario {
+            plant: PlantSection {
+                order: 3,
+                a: None,
+                b: None,
+                b_law: Some(GainLawName::ValveFlow),
+                initial_state: Some(vec![0.0; 3]),
+                dead_zone: Some(DeadZone::paper()),
+                eha: Some(EhaPhysical::default()),
+                disturbance: Vec::new(),
+            },
+            controller: ControllerSection {
+                gamma: 15.0,
+                k0: 2.7,
+                b_sign: 1.0,
+                w0: None,
+                observer_gains: Some(vec![400.0, 6.0e4, 4.0e6, 1.0e8]),
+                discretization: DiscretizationName::Zoh,
+                u_max: Some(10.0),
+                u_min: Some(-10.0),
+                rate_max: None,
+            },
+            reference: Reference::paper(),
+            simulation: SimulationSection {
+                ts: 1e-3,
+                duration: 60.0,
+                integrator: IntegratorName::Rk4,
+                substeps: 10,
+                rtol: default_rtol(),
+                atol: default_atol(),
+                divergence_bound: default_bound(),
+                precision: Precision::F64,
+            },
+            measurement: MeasurementSection::default(),
+        }
+    }
+
+    /// Parses TOML text; `path` only names the source in errors.
+    pub fn from_toml(text: &str, path: &str) -> Result<Self, ScenarioError> {
+        toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            path: path.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        })
+    }
+
+    /// Reads, parses and validates a scenario file.
+    pub fn load(path: &Path) -> Result<(Self, Model), ScenarioError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            path: p.clone(),
+            source,
+        })?;
+        let s = Self::from_toml(&text, &p)?;
+        let m = s.build().map_err(|error| ScenarioError::Invalid { path: p, error })?;
+        Ok((s, m))
+    }
+
+    /// The scenario as TOML that [`Scenario::from_toml`] accepts unchanged.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a scenario always serialises to TOML")
+    }
+
+    /// Validates every field and builds the plant, controller and settings.
+    pub fn build(&self) -> Result<Model, FieldError> {
+        let p = &self.plant;
+        let n = p.order;
+        if !(1..=MAX_ORDER).contains(&n) {
+            return Err(invalid("plant.order", n, format!("an integer in 1 ..= {MAX_ORDER}")));
+        }
+        let plant = if let Some(eha) = &p.eha {
+            if n != 3 {
+                return Err(invalid("plant.order", n, "3 when [plant.eha] is given"));
+            }
+            if p.a.is_some() {
+                return Err(invalid("plant.a", "[..]", "absent when [plant.eha] is given (a follows from it)"));
+            }
+            if let Some(b) = p.b {
+                return Err(invalid("plant.b", b, "absent when [plant.eha] is given (b follows from it)"));
+            }
+            for (name, v) in eha_fields(eha) {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(invalid(format!("plant.eha.{name}"), v, "finite and > 0"));
+                }
+            }
+            match p.b_law.unwrap_or(GainLawName::ValveFlow) {
+                GainLawName::ValveFlow => NthOrderPlant::eha(*eha),
+                GainLawName::Constant => {
+                    NthOrderPlant::new(&eha.coefficients(), GainLaw::Constant(eha.gain_at_rest()))
+                }
+            }
+        } else {
+            let a = p
+                .a
+                .as_ref()
+                .ok_or_else(|| invalid("plant.a", "(missing)", "a list of n numbers, or a [plant.eha] table"))?;
+            if a.len() != n {
+                return Err(invalid("plant.a", format!("{a:?}"), format!("exactly plant.order = {n} numbers")));
+            }
+            if let Some(i) = a.iter().position(|v| !v.is_finite()) {
+                return Err(invalid(format!("plant.a[{i}]"), a[i], "a finite number"));
+            }
+            let b = p
+                .b
+                .ok_or_else(|| invalid("plant.b", "(missing)", "a finite non-zero number, or a [plant.eha] table"))?;
+            if !b.is_finite() || b == 0.0 {
+                return Err(invalid("plant.b", b, "a finite non-zero number"));
+            }
+            if p.b_law == Some(GainLawName::ValveFlow) {
+                return Err(invalid("plant.b_law", "valve_flow", "\"constant\" unless [plant.eha] is given"));
+            }
+            NthOrderPlant::new(a, GainLaw::Constant(b))
+        };
+        let mut plant = plant;
+        if let Some(dz) = p.dead_zone {
+            for (name, v) in [("left", dz.left), ("right", dz.right)] {
+                if !v.is_finite() {
+                    return Err(invalid(format!("plant.dead_zone.{name}"), v, "a finite number [V]"));
+                }
+            }
+            if dz.left > dz.right {
+                return Err(invalid(
+                    "plant.dead_zone.left",
+                    dz.left,
+                    format!("<= plant.dead_zone.right = {}", dz.right),
+                ));
+            }
+            for (name, v) in [("slope_left", dz.slope_left), ("slope_right", dz.slope_right)] {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(invalid(format!("plant.dead_zone.{name}"), v, "finite and > 0"));
+                }
+            }
+            plant = plant.with_dead_zone(dz);
+        }
+        for (i, term) in p.disturbance.iter().enumerate() {
+            for (name, v) in term.fields() {
+                if !v.is_finite() {
+                    return Err(invalid(format!("plant.disturbance[{i}].{name}"), v, "a finite number"));
+                }
+            }
+        }
+        plant = plant.with_disturbance(p.disturbance.clone());
+        let x0 = match &p.initial_state {
+            None => vec![0.0; n],
+            Some(x) if x.len() != n => {
+                return Err(invalid(
+                    "plant.initial_state",
+                    format!("{x:?}"),
+                    format!("exactly plant.order = {n} numbers"),
+                ))
+            }
+            Some(x) => {
+                if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+                    return Err(invalid(format!("plant.initial_state[{i}]"), x[i], "a finite number"));
+                }
+                x.clone()
+            }
+        };
+
+        let c = &self.controller;
+        positive("controller.gamma", c.gamma)?;
+        positive("controller.k0", c.k0)?;
+        if c.b_sign != 1.0 && c.b_sign != -1.0 {
+            return Err(invalid("controller.b_sign", c.b_sign, "1 or -1"));
+        }
+        let observer = match (&c.w0, &c.observer_gains) {
+            (Some(w0), None) => {
+                positive("controller.w0", *w0)?;
+                Observer::Bandwidth(*w0)
+            }
+            (None, Some(l)) => {
+                if l.len() != n + 1 {
+                    return Err(invalid(
+                        "controller.observer_gains",
+                        format!("{l:?}"),
+                        format!("exactly n + 1 = {} numbers", n + 1),
+                    ));
+                }
+                if let Some(i) = l.iter().position(|v| !v.is_finite()) {
+                    return Err(invalid(format!("controller.observer_gains[{i}]"), l[i], "a finite number"));
+                }
+                Observer::Explicit(l.clone())
+            }
+            (Some(_), Some(_)) => {
+                return Err(invalid("controller.w0", "(given)", "absent when controller.observer_gains is given"))
+            }
+            (None, None) => {
+                return Err(invalid("controller.w0", "(missing)", "w0 [rad/s] or observer_gains is required"))
+            }
+        };
+        let u_max = c.u_max.unwrap_or(f64::INFINITY);
+        let u_min = c.u_min.unwrap_or(-u_max);
+        if u_max.is_nan() || u_max <= 0.0 && c.u_min.is_none() {
+            return Err(invalid("controller.u_max", u_max, "> 0 (inf allowed)"));
+        }
+        if u_min.is_nan() || u_min >= u_max {
+            return Err(invalid("controller.u_min", u_min, format!("< controller.u_max = {u_max}")));
+        }
+        let rate_max = c.rate_max.unwrap_or(f64::INFINITY);
+        if rate_max.is_nan() || rate_max <= 0.0 {
+            return Err(invalid("controller.rate_max", rate_max, "> 0 [V/s] (inf allowed)"));
+        }
+        let spec = ControllerSpec {
+            order: n,
+            gamma: c.gamma,
+            k0: c.k0,
+            b_sign: c.b_sign,
+            observer,
+            limits: Limits {
+                u_min,
+                u_max,
+                rate_max,
+            },
+            discretization: match c.discretization {
+                DiscretizationName::Zoh => Discretization::ZeroOrderHold,
+                DiscretizationName::Euler => Discretization::ForwardEuler,
+            },
+        };
+
+        validate_reference(&self.reference)?;
+
+        let s = &self.simulation;
+        positive("simulation.ts", s.ts)?;
+        positive("simulation.duration", s.duration)?;
+        if s.duration < s.ts {
+            return Err(invalid("simulation.duration", s.duration, format!(">= simulation.ts = {}", s.ts)));
+        }
+        if s.duration / s.ts > 1.0e9 {
+            return Err(invalid("simulation.duration", s.duration, "at most 1e9 samples (duration / ts)"));
+        }
+        positive("simulation.divergence_bound", s.divergence_bound)?;
+        let method = match s.integrator {
+            IntegratorName::Rk4 => {
+                if !(1..=10_000).contains(&s.substeps) {
+                    return Err(invalid("simulation.substeps", s.substeps, "an integer in 1 ..= 10000"));
+                }
+                Method::Rk4 { substeps: s.substeps }
+            }
+            IntegratorName::Dopri5 => {
+                if !(s.rtol.is_finite() && s.rtol >= 1e-14 && s.rtol < 1.0) {
+                    return Err(invalid("simulation.rtol", s.rtol, "in [1e-14, 1)"));
+                }
+                positive("simulation.atol", s.atol)?;
+                Method::Dopri5 {
+                    rtol: s.rtol,
+                    atol: s.atol,
+                }
+            }
+        };
+        let m = &self.measurement;
+        if !(m.noise_std.is_finite() && m.noise_std >= 0.0) {
+            return Err(invalid("measurement.noise_std", m.noise_std, "finite and >= 0 [m]"));
+        }
+        if !(m.quantization.is_finite() && m.quantization >= 0.0) {
+            return Err(invalid("measurement.quantization", m.quantization, "finite and >= 0 [m]"));
+        }
+        let settings = Settings {
+            ts: s.ts,
+            duration: s.duration,
+            method,
+            divergence_bound: s.divergence_bound,
+            measurement: Measurement {
+                noise_std: m.noise_std,
+                quantization: m.quantization,
+                seed: m.seed,
+            },
+        };
+        // Any remaining design failure (e.g. a discretisation overflowing) names its parameter.
+        AnyMadrc::<f64>::build(&spec, s.ts).map_err(|e| match e {
+            SpecError::Design(d) => invalid("controller", d, "a buildable design"),
+            other => invalid("controller", other, "a buildable design"),
+        })?;
+        Ok(Model {
+            plant,
+            controller: spec,
+            reference: self.reference.clone(),
+            settings,
+            x0,
+            precision: s.precision,
+        })
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<(), FieldError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(field, v, "finite and > 0"))
+    }
+}
+
+fn eha_fields(p: &EhaPhysical) -> [(&'static str, f64); 9] {
+    [
+        ("bulk_modulus", p.bulk_modulus),
+        ("volume", p.volume),
+        ("leakage", p.leakage),
+        ("mass", p.mass),
+        ("spring", p.spring),
+        ("damper", p.damper),
+        ("area", p.area),
+        ("supply_pressure", p.supply_pressure),
+        ("valve_gain", p.valve_gain),
+    ]
+}
+
+fn validate_reference(r: &Reference) -> Result<(), FieldError> {
+    let fin = |name: &str, v: f64| {
+        if v.is_finite() {
+            Ok(())
+        } else {
+            Err(invalid(format!("reference.{name}"), v, "a finite number"))
+        }
+    };
+    match r {
+        Reference::Paper { amplitude, w1, w2 } => {
+            fin("amplitude", *amplitude)?;
+            fin("w1", *w1)?;
+            fin("w2", *w2)
+        }
+        Reference::Sine {
+            amplitude,
+            frequency,
+            phase,
+            offset,
+        } => {
+            fin("amplitude", *amplitude)?;
+            fin("frequency", *frequency)?;
+            fin("phase", *phase)?;
+            fin("offset", *offset)
+        }
+        Reference::SmoothStep {
+            start,
+            duration,
+            height,
+            offset,
+        } => {
+            fin("start", *start)?;
+            positive("reference.duration", *duration)?;
+            fin("height", *height)?;
+            fin("offset", *offset)
+        }
+        Reference::Polynomial { coefficients } => {
+            if coefficients.is_empty() {
+                return Err(invalid("reference.coefficients", "[]", "at least one number"));
+            }
+            for (i, c) in coefficients.iter().enumerate() {
+                fin(&format!("coefficients[{i}]"), *c)?;
+            }
+            Ok(())
+        }
+    }
+}
+
+impl Model {
+    /// Runs the scenario in its precision, calling `sink` with every sample.
+    pub fn run(&self, sink: impl FnMut(&Sample)) -> Result<Outcome, SimError> {
+        match self.precision {
+            Precision::F64 => self.run_as::<f64>(sink),
+            Precision::F32 => self.run_as::<f32>(sink),
+        }
+    }
+
+    /// Runs with the controller in arithmetic `T`.
+    pub fn run_as<T: num_traits::Float>(&self, sink: impl FnMut(&Sample)) -> Result<Outcome, SimError> {
+        let ctrl = AnyMadrc::<T>::build(&self.controller, self.settings.ts)
+            .expect("the controller was validated when the model was built");
+        sim::simulate(&self.plant, &ctrl, &self.reference, &self.settings, &self.x0, sink)
+    }
+}
