@@ -12,7 +12,11 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 #[derive(Parser)]
-#[command(name = "madrc", version, about = "Modified ADRC for electro-hydraulic actuators and uncertain n-th order plants")]
+#[command(
+    name = "madrc",
+    version,
+    about = "Modified ADRC for electro-hydraulic actuators and uncertain n-th order plants"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -177,7 +181,10 @@ fn write_outputs(
             "trajectory_columns": units,
         },
     });
-    staged.write("summary.json", serde_json::to_string_pretty(&summary)?.as_bytes())?;
+    staged.write(
+        "summary.json",
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )?;
     let fig = output::tracking_figure(samples, &format!("madrc: tracking, {name}"));
     let svg = staged.path("tracking.svg");
     madrc::plot::write_svg(&fig, &svg)?;

@@ -84,7 +84,13 @@ pub enum Discretization {
 }
 
 /// Discretise `x' = A x + B w` (with at most two inputs, the columns of `b`) at sample time `ts` [s].
-pub fn discretize(a: &Mat, b: &[[f64; 2]; DMAX], inputs: usize, ts: f64, how: Discretization) -> Discrete {
+pub fn discretize(
+    a: &Mat,
+    b: &[[f64; 2]; DMAX],
+    inputs: usize,
+    ts: f64,
+    how: Discretization,
+) -> Discrete {
     let n = a.n;
     let mut out = Discrete {
         phi: Mat::zeros(n),

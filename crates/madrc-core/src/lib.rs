@@ -33,5 +33,6 @@ pub mod madrc;
 pub use design::Discretization;
 pub use error::DesignError;
 pub use madrc::{
-    Limits, Madrc, Madrc1, Madrc2, Madrc3, MadrcConfig, MadrcOutput, MadrcState, ObserverGains,
+    Eso, FilterQ0, Limits, Madrc, Madrc1, Madrc2, Madrc3, MadrcConfig, MadrcOutput, MadrcState,
+    ObserverGains,
 };

@@ -157,54 +157,133 @@ impl<const N: usize, const M: usize> MadrcConfig<N, M> {
         let alpha = self.alpha();
         let l = self.observer_gains()?;
 
-        let (af, bf) = filter_matrices(&alpha);
-        let f = discretize(&af, &bf, 1, ts, self.discretization);
-        let (ao, bo) = observer_matrices(&alpha, &l);
-        let o = discretize(&ao, &bo, 2, ts, self.discretization);
-
-        let mut d = Madrc {
+        let filter = FilterQ0::new(&alpha, ts, self.discretization);
+        let eso = Eso::new(&alpha, &l, ts, self.discretization);
+        if !(filter.is_finite() && eso.is_finite()) {
+            return Err(DesignError::NonFinite {
+                param: "ts",
+                value: ts,
+            });
+        }
+        Ok(Madrc {
             config: *self,
             beta: cast(self.beta()),
             ts: cast(ts),
-            phi_f: [[T::zero(); N]; N],
-            gam_f: [T::zero(); N],
-            phi_o: [[T::zero(); M]; M],
-            gam_ou: [T::zero(); M],
-            gam_oz: [T::zero(); M],
+            filter,
+            eso,
             u_min: cast(self.limits.u_min),
             u_max: cast(self.limits.u_max),
             rate_max: cast(self.limits.rate_max),
             alpha,
             l,
-        };
-        for i in 0..N {
-            for j in 0..N {
-                d.phi_f[i][j] = cast(f.phi.a[i][j]);
-            }
-            d.gam_f[i] = cast(f.gam[i][0]);
-        }
-        for i in 0..M {
-            for j in 0..M {
-                d.phi_o[i][j] = cast(o.phi.a[i][j]);
-            }
-            d.gam_ou[i] = cast(o.gam[i][0]);
-            d.gam_oz[i] = cast(o.gam[i][1]);
-        }
-        for x in d.phi_f.iter().flatten().chain(d.phi_o.iter().flatten()) {
-            if !x.is_finite() {
-                return Err(DesignError::NonFinite {
-                    param: "ts",
-                    value: ts,
-                });
-            }
-        }
-        Ok(d)
+        })
     }
 }
 
 fn cast<T: Float>(x: f64) -> T {
     // Infallible for f32 and f64 (overflow gives +-inf); NaN for exotic types that refuse.
     T::from(x).unwrap_or_else(T::nan)
+}
+
+/// The filter Q0 of eq. (9), discretised: `sigma(k+1) = Phi sigma(k) + Gamma u_dot(k)`, where
+/// `sigma = [u_f, .., u_f^(n-1)]` (eq. 11) and `u_f / u = s / (s + gamma)^n`.
+#[derive(Clone, Copy, Debug)]
+pub struct FilterQ0<T, const N: usize> {
+    phi: [[T; N]; N],
+    gam: [T; N],
+}
+
+impl<T: Float, const N: usize> FilterQ0<T, N> {
+    /// Discretises the filter with coefficients `alpha` (eq. 10) at `ts` [s].
+    pub fn new(alpha: &[f64; N], ts: f64, how: Discretization) -> Self {
+        let (a, b) = filter_matrices(alpha);
+        let d = discretize(&a, &b, 1, ts, how);
+        let mut f = FilterQ0 {
+            phi: [[T::zero(); N]; N],
+            gam: [T::zero(); N],
+        };
+        for i in 0..N {
+            for j in 0..N {
+                f.phi[i][j] = cast(d.phi.a[i][j]);
+            }
+            f.gam[i] = cast(d.gam[i][0]);
+        }
+        f
+    }
+
+    fn is_finite(&self) -> bool {
+        self.phi
+            .iter()
+            .flatten()
+            .chain(&self.gam)
+            .all(|x| x.is_finite())
+    }
+
+    /// One sample with the rate `u_dot` [V/s] held over it.
+    #[inline]
+    pub fn step(&self, sigma: &mut [T; N], u_dot: T) {
+        let old = *sigma;
+        for i in 0..N {
+            let mut acc = self.gam[i] * u_dot;
+            for j in 0..N {
+                acc = acc + self.phi[i][j] * old[j];
+            }
+            sigma[i] = acc;
+        }
+    }
+}
+
+/// The extended state observer of eq. (18), discretised:
+/// `zeta_hat(k+1) = Phi zeta_hat(k) + Gamma_u u_dot(k) + Gamma_z z(k)` with `Phi` from `A_m - L C`.
+/// `M = n + 1` states `[z, z', .., z^(n-1), Omega]` (eq. 16).
+#[derive(Clone, Copy, Debug)]
+pub struct Eso<T, const M: usize> {
+    phi: [[T; M]; M],
+    gam_u: [T; M],
+    gam_z: [T; M],
+}
+
+impl<T: Float, const M: usize> Eso<T, M> {
+    /// Discretises the ESO for filter coefficients `alpha` (length n = M - 1) and gains `l`.
+    pub fn new(alpha: &[f64], l: &[f64; M], ts: f64, how: Discretization) -> Self {
+        let (a, b) = observer_matrices(alpha, l);
+        let d = discretize(&a, &b, 2, ts, how);
+        let mut o = Eso {
+            phi: [[T::zero(); M]; M],
+            gam_u: [T::zero(); M],
+            gam_z: [T::zero(); M],
+        };
+        for i in 0..M {
+            for j in 0..M {
+                o.phi[i][j] = cast(d.phi.a[i][j]);
+            }
+            o.gam_u[i] = cast(d.gam[i][0]);
+            o.gam_z[i] = cast(d.gam[i][1]);
+        }
+        o
+    }
+
+    fn is_finite(&self) -> bool {
+        self.phi
+            .iter()
+            .flatten()
+            .chain(&self.gam_u)
+            .chain(&self.gam_z)
+            .all(|x| x.is_finite())
+    }
+
+    /// One sample with the measured `z` [V] and the applied `u_dot` [V/s] held over it.
+    #[inline]
+    pub fn step(&self, zeta_hat: &mut [T; M], z: T, u_dot: T) {
+        let old = *zeta_hat;
+        for i in 0..M {
+            let mut acc = self.gam_u[i] * u_dot + self.gam_z[i] * z;
+            for j in 0..M {
+                acc = acc + self.phi[i][j] * old[j];
+            }
+            zeta_hat[i] = acc;
+        }
+    }
 }
 
 /// A discretised modified-ADRC design, order `N` (plant order n), `M = N + 1` ESO states.
@@ -214,11 +293,8 @@ pub struct Madrc<T, const N: usize, const M: usize> {
     config: MadrcConfig<N, M>,
     beta: T,
     ts: T,
-    phi_f: [[T; N]; N],
-    gam_f: [T; N],
-    phi_o: [[T; M]; M],
-    gam_ou: [T; M],
-    gam_oz: [T; M],
+    filter: FilterQ0<T, N>,
+    eso: Eso<T, M>,
     u_min: T,
     u_max: T,
     rate_max: T,
@@ -292,6 +368,16 @@ impl<T: Float, const N: usize, const M: usize> Madrc<T, N, M> {
         &self.l
     }
 
+    /// The discretised filter Q0.
+    pub fn filter(&self) -> &FilterQ0<T, N> {
+        &self.filter
+    }
+
+    /// The discretised ESO.
+    pub fn eso(&self) -> &Eso<T, M> {
+        &self.eso
+    }
+
     /// Sample time [s].
     pub fn ts(&self) -> T {
         self.ts
@@ -327,21 +413,8 @@ impl<T: Float, const N: usize, const M: usize> Madrc<T, N, M> {
         let limited = u_dot != u_dot_law;
 
         // Filter Q0 (eq. 9) and ESO (eq. 18), both fed the applied rate (anti-windup).
-        let sigma = s.sigma;
-        for i in 0..N {
-            let mut acc = self.gam_f[i] * u_dot;
-            for j in 0..N {
-                acc = acc + self.phi_f[i][j] * sigma[j];
-            }
-            s.sigma[i] = acc;
-        }
-        for i in 0..M {
-            let mut acc = self.gam_ou[i] * u_dot + self.gam_oz[i] * z;
-            for j in 0..M {
-                acc = acc + self.phi_o[i][j] * zeta_hat[j];
-            }
-            s.zeta_hat[i] = acc;
-        }
+        self.filter.step(&mut s.sigma, u_dot);
+        self.eso.step(&mut s.zeta_hat, z, u_dot);
         s.u = u;
 
         MadrcOutput {
@@ -410,7 +483,10 @@ mod tests {
         c.b_sign = 0.5;
         assert!(matches!(
             c.try_build::<f64>(1e-3),
-            Err(DesignError::OutOfRange { param: "b_sign", .. })
+            Err(DesignError::OutOfRange {
+                param: "b_sign",
+                ..
+            })
         ));
         let mut c = paper();
         c.observer = ObserverGains::Bandwidth { w0: f64::NAN };

@@ -2,7 +2,9 @@
 //! const-generic designs of `madrc-core` for orders 1 to [`MAX_ORDER`].
 
 use crate::plant::MAX_ORDER;
-use madrc_core::{DesignError, Discretization, Limits, Madrc, MadrcConfig, MadrcState, ObserverGains};
+use madrc_core::{
+    DesignError, Discretization, Limits, Madrc, MadrcConfig, MadrcState, ObserverGains,
+};
 use num_traits::Float;
 
 /// ESO gains, with the length known only at run time.
@@ -157,7 +159,9 @@ macro_rules! any_order {
 
 any_order!(O1 1 2, O2 2 3, O3 3 4, O4 4 5, O5 5 6, O6 6 7, O7 7 8, O8 8 9);
 
-fn config<const N: usize, const M: usize>(spec: &ControllerSpec) -> Result<MadrcConfig<N, M>, SpecError> {
+fn config<const N: usize, const M: usize>(
+    spec: &ControllerSpec,
+) -> Result<MadrcConfig<N, M>, SpecError> {
     let observer = match &spec.observer {
         Observer::Bandwidth(w0) => ObserverGains::Bandwidth { w0: *w0 },
         Observer::Explicit(l) => {

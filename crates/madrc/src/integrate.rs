@@ -184,7 +184,11 @@ impl Integrator {
                 x[..n].copy_from_slice(&xs[..n]);
                 k[0] = k[6];
                 self.stats.steps += 1;
-                let fac = if err == 0.0 { 5.0 } else { (0.9 * err.powf(-0.2)).clamp(0.2, 5.0) };
+                let fac = if err == 0.0 {
+                    5.0
+                } else {
+                    (0.9 * err.powf(-0.2)).clamp(0.2, 5.0)
+                };
                 if !last {
                     self.h = h * fac;
                 } else {
@@ -193,7 +197,11 @@ impl Integrator {
                 }
             } else {
                 self.stats.rejected += 1;
-                let fac = if err.is_finite() { (0.9 * err.powf(-0.2)).clamp(0.1, 0.9) } else { 0.1 };
+                let fac = if err.is_finite() {
+                    (0.9 * err.powf(-0.2)).clamp(0.1, 0.9)
+                } else {
+                    0.1
+                };
                 self.h = h * fac;
                 if self.h <= 1e-14 * (1.0 + t.abs()) {
                     return Err(IntegrationError::StepSizeTooSmall { time: t });
@@ -246,7 +254,8 @@ mod tests {
             let mut it = Integrator::new(m);
             let mut x = [0.2];
             for k in 0..10 {
-                it.advance(&p, k as f64 * 0.1, (k + 1) as f64 * 0.1, &mut x, 1.0).unwrap();
+                it.advance(&p, k as f64 * 0.1, (k + 1) as f64 * 0.1, &mut x, 1.0)
+                    .unwrap();
             }
             (x[0] - exact(1.0)).abs()
         };
@@ -273,7 +282,8 @@ mod tests {
         let mut x = [1.0, 0.0];
         let ts = 1e-3;
         for k in 0..2000 {
-            it.advance(&p, k as f64 * ts, (k + 1) as f64 * ts, &mut x, 0.0).unwrap();
+            it.advance(&p, k as f64 * ts, (k + 1) as f64 * ts, &mut x, 0.0)
+                .unwrap();
         }
         assert!((x[0] - (w * 2.0f64).cos()).abs() < 1e-6, "{}", x[0]);
         assert!(it.stats.steps >= 2000);

@@ -7,13 +7,14 @@
 
 pub mod controller;
 pub mod integrate;
+pub mod linear;
 pub mod metrics;
 pub mod output;
 pub mod plant;
 pub mod plot;
 pub mod reference;
-pub mod signal;
 pub mod scenario;
+pub mod signal;
 pub mod sim;
 
 pub use madrc_core as core;

@@ -91,7 +91,10 @@ mod tests {
     #[test]
     fn metrics_by_hand() {
         let mut acc = MetricsAccumulator::new(0.5, 2.0, 0.0);
-        for (k, (e, u)) in [(1.0, 1.0), (1.0, 2.0), (-2.0, 1.0), (-2.0, 3.0)].iter().enumerate() {
+        for (k, (e, u)) in [(1.0, 1.0), (1.0, 2.0), (-2.0, 1.0), (-2.0, 3.0)]
+            .iter()
+            .enumerate()
+        {
             acc.push(k as f64 * 0.5, *e, *u);
         }
         let m = acc.finish();

@@ -50,7 +50,9 @@ impl Staged {
 
     /// The temporary path under which `name` is staged; the caller writes it.
     pub fn path(&mut self, name: &str) -> PathBuf {
-        let tmp = self.dir.join(format!(".madrc-tmp-{}-{name}", std::process::id()));
+        let tmp = self
+            .dir
+            .join(format!(".madrc-tmp-{}-{name}", std::process::id()));
         self.files.push((tmp.clone(), self.dir.join(name)));
         tmp
     }
@@ -132,7 +134,10 @@ pub fn tracking_figure(samples: &[Sample], title: &str) -> Figure {
         panels: vec![
             Panel {
                 y_label: "position [m]".into(),
-                series: vec![series("y", col(|s| s.y), 0), series("y* (eq. 57)", col(|s| s.y_ref), 1)],
+                series: vec![
+                    series("y", col(|s| s.y), 0),
+                    series("y* (eq. 57)", col(|s| s.y_ref), 1),
+                ],
             },
             Panel {
                 y_label: "e = y - y* [m]".into(),
@@ -144,7 +149,11 @@ pub fn tracking_figure(samples: &[Sample], title: &str) -> Figure {
             },
             Panel {
                 y_label: "z - z_hat [V]".into(),
-                series: vec![series("observer error z - z_hat", col(|s| s.z - s.z_hat), 4)],
+                series: vec![series(
+                    "observer error z - z_hat",
+                    col(|s| s.z - s.z_hat),
+                    4,
+                )],
             },
         ],
     }

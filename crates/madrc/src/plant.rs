@@ -275,7 +275,11 @@ mod tests {
                 "a = {a:?}, want {want} to 4 significant figures"
             );
         }
-        assert!((p.gain_at_rest() - 99.9).abs() < 0.05, "{}", p.gain_at_rest());
+        assert!(
+            (p.gain_at_rest() - 99.9).abs() < 0.05,
+            "{}",
+            p.gain_at_rest()
+        );
     }
 
     /// The dead-zone with non-symmetric breakpoints and slopes, at each branch.

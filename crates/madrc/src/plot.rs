@@ -47,7 +47,13 @@ pub struct PlotError {
 }
 
 /// Blue, orange, green, red, purple.
-pub const PALETTE: [(u8, u8, u8); 5] = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189)];
+pub const PALETTE: [(u8, u8, u8); 5] = [
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+];
 
 /// Keeps at most about `2 * buckets` points while preserving each bucket's extremes, so that a
 /// 60 000-sample run plots as fast and looks the same as the full data.
@@ -120,19 +126,31 @@ fn draw<DB: DrawingBackend>(fig: &Figure, root: DrawingArea<DB, Shift>) -> Resul
         .panels
         .iter()
         .flat_map(|p| p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0)))
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
-    let (x0, x1) = if x0.is_finite() && x1 > x0 { (x0, x1) } else { (0.0, 1.0) };
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+            (a.min(x), b.max(x))
+        });
+    let (x0, x1) = if x0.is_finite() && x1 > x0 {
+        (x0, x1)
+    } else {
+        (0.0, 1.0)
+    };
     for (panel, area) in fig.panels.iter().zip(areas.iter()) {
         let (mut y0, mut y1) = panel
             .series
             .iter()
             .flat_map(|s| s.points.iter().map(|q| q.1))
             .filter(|y| y.is_finite())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| (a.min(y), b.max(y)));
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| {
+                (a.min(y), b.max(y))
+            });
         if !(y0.is_finite() && y1.is_finite()) {
             (y0, y1) = (-1.0, 1.0);
         }
-        let pad = if y1 > y0 { 0.05 * (y1 - y0) } else { y0.abs().max(1e-12) * 0.1 };
+        let pad = if y1 > y0 {
+            0.05 * (y1 - y0)
+        } else {
+            y0.abs().max(1e-12) * 0.1
+        };
         let mut chart = ChartBuilder::on(area)
             .margin(12)
             .x_label_area_size(42)
@@ -151,10 +169,15 @@ fn draw<DB: DrawingBackend>(fig: &Figure, root: DrawingArea<DB, Shift>) -> Resul
         for s in &panel.series {
             let color = RGBColor(s.color.0, s.color.1, s.color.2);
             chart
-                .draw_series(LineSeries::new(s.points.iter().copied(), color.stroke_width(2)))
+                .draw_series(LineSeries::new(
+                    s.points.iter().copied(),
+                    color.stroke_width(2),
+                ))
                 .map_err(err)?
                 .label(s.label.as_str())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
         }
         if !panel.series.is_empty() {
             chart
@@ -177,7 +200,10 @@ fn format_tick(v: f64) -> String {
     } else if v.abs() < 1e-15 {
         "0".into()
     } else if v.abs() >= 1e-2 && v.abs() < 1e4 {
-        format!("{v:.3}").trim_end_matches('0').trim_end_matches('.').to_string()
+        format!("{v:.3}")
+            .trim_end_matches('0')
+            .trim_end_matches('.')
+            .to_string()
     } else {
         format!("{v:.2e}")
     }
@@ -190,7 +216,18 @@ mod tests {
     /// Decimation keeps every bucket's minimum and maximum, so peaks survive.
     #[test]
     fn decimation_keeps_extremes() {
-        let pts: Vec<(f64, f64)> = (0..10_000).map(|i| (i as f64, if i == 4321 { 9.0 } else { (i as f64 * 0.01).sin() })).collect();
+        let pts: Vec<(f64, f64)> = (0..10_000)
+            .map(|i| {
+                (
+                    i as f64,
+                    if i == 4321 {
+                        9.0
+                    } else {
+                        (i as f64 * 0.01).sin()
+                    },
+                )
+            })
+            .collect();
         let d = decimate(&pts, 100);
         assert!(d.len() <= 202);
         assert!(d.iter().any(|p| p.1 == 9.0));

@@ -239,7 +239,10 @@ mod tests {
                 r.derivatives(t - h, &mut dm);
                 for k in 0..4 {
                     let fd = (dp[k] - dm[k]) / (2.0 * h);
-                    let scale = d[k + 1].abs().max(1e-3 * r.derivative_bounds(4, 4.0)[k + 1]).max(1e-12);
+                    let scale = d[k + 1]
+                        .abs()
+                        .max(1e-3 * r.derivative_bounds(4, 4.0)[k + 1])
+                        .max(1e-12);
                     assert!(
                         (fd - d[k + 1]).abs() <= 1e-5 * scale,
                         "{r:?} t={t} k={k}: fd {fd} vs {}",

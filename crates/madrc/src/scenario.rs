@@ -9,7 +9,7 @@ use crate::integrate::Method;
 use crate::plant::{DeadZone, EhaPhysical, GainLaw, NthOrderPlant, MAX_ORDER};
 use crate::reference::Reference;
 use crate::signal::Signal;
-use crate::sim::{self, Measurement, Outcome, Sample, SimError, Settings};
+use crate::sim::{self, Measurement, Outcome, Sample, Settings, SimError};
 use madrc_core::{Discretization, Limits};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -204,7 +204,11 @@ pub struct FieldError {
     pub allowed: String,
 }
 
-fn invalid(field: impl Into<String>, value: impl std::fmt::Display, allowed: impl Into<String>) -> FieldError {
+fn invalid(
+    field: impl Into<String>,
+    value: impl std::fmt::Display,
+    allowed: impl Into<String>,
+) -> FieldError {
     FieldError {
         field: field.into(),
         value: value.to_string(),
@@ -316,7 +320,9 @@ impl Scenario {
             source,
         })?;
         let s = Self::from_toml(&text, &p)?;
-        let m = s.build().map_err(|error| ScenarioError::Invalid { path: p, error })?;
+        let m = s
+            .build()
+            .map_err(|error| ScenarioError::Invalid { path: p, error })?;
         Ok((s, m))
     }
 
@@ -330,17 +336,29 @@ impl Scenario {
         let p = &self.plant;
         let n = p.order;
         if !(1..=MAX_ORDER).contains(&n) {
-            return Err(invalid("plant.order", n, format!("an integer in 1 ..= {MAX_ORDER}")));
+            return Err(invalid(
+                "plant.order",
+                n,
+                format!("an integer in 1 ..= {MAX_ORDER}"),
+            ));
         }
         let plant = if let Some(eha) = &p.eha {
             if n != 3 {
                 return Err(invalid("plant.order", n, "3 when [plant.eha] is given"));
             }
             if p.a.is_some() {
-                return Err(invalid("plant.a", "[..]", "absent when [plant.eha] is given (a follows from it)"));
+                return Err(invalid(
+                    "plant.a",
+                    "[..]",
+                    "absent when [plant.eha] is given (a follows from it)",
+                ));
             }
             if let Some(b) = p.b {
-                return Err(invalid("plant.b", b, "absent when [plant.eha] is given (b follows from it)"));
+                return Err(invalid(
+                    "plant.b",
+                    b,
+                    "absent when [plant.eha] is given (b follows from it)",
+                ));
             }
             for (name, v) in eha_fields(eha) {
                 if !(v.is_finite() && v > 0.0) {
@@ -354,24 +372,39 @@ impl Scenario {
                 }
             }
         } else {
-            let a = p
-                .a
-                .as_ref()
-                .ok_or_else(|| invalid("plant.a", "(missing)", "a list of n numbers, or a [plant.eha] table"))?;
+            let a = p.a.as_ref().ok_or_else(|| {
+                invalid(
+                    "plant.a",
+                    "(missing)",
+                    "a list of n numbers, or a [plant.eha] table",
+                )
+            })?;
             if a.len() != n {
-                return Err(invalid("plant.a", format!("{a:?}"), format!("exactly plant.order = {n} numbers")));
+                return Err(invalid(
+                    "plant.a",
+                    format!("{a:?}"),
+                    format!("exactly plant.order = {n} numbers"),
+                ));
             }
             if let Some(i) = a.iter().position(|v| !v.is_finite()) {
                 return Err(invalid(format!("plant.a[{i}]"), a[i], "a finite number"));
             }
-            let b = p
-                .b
-                .ok_or_else(|| invalid("plant.b", "(missing)", "a finite non-zero number, or a [plant.eha] table"))?;
+            let b = p.b.ok_or_else(|| {
+                invalid(
+                    "plant.b",
+                    "(missing)",
+                    "a finite non-zero number, or a [plant.eha] table",
+                )
+            })?;
             if !b.is_finite() || b == 0.0 {
                 return Err(invalid("plant.b", b, "a finite non-zero number"));
             }
             if p.b_law == Some(GainLawName::ValveFlow) {
-                return Err(invalid("plant.b_law", "valve_flow", "\"constant\" unless [plant.eha] is given"));
+                return Err(invalid(
+                    "plant.b_law",
+                    "valve_flow",
+                    "\"constant\" unless [plant.eha] is given",
+                ));
             }
             NthOrderPlant::new(a, GainLaw::Constant(b))
         };
@@ -379,7 +412,11 @@ impl Scenario {
         if let Some(dz) = p.dead_zone {
             for (name, v) in [("left", dz.left), ("right", dz.right)] {
                 if !v.is_finite() {
-                    return Err(invalid(format!("plant.dead_zone.{name}"), v, "a finite number [V]"));
+                    return Err(invalid(
+                        format!("plant.dead_zone.{name}"),
+                        v,
+                        "a finite number [V]",
+                    ));
                 }
             }
             if dz.left > dz.right {
@@ -389,9 +426,16 @@ impl Scenario {
                     format!("<= plant.dead_zone.right = {}", dz.right),
                 ));
             }
-            for (name, v) in [("slope_left", dz.slope_left), ("slope_right", dz.slope_right)] {
+            for (name, v) in [
+                ("slope_left", dz.slope_left),
+                ("slope_right", dz.slope_right),
+            ] {
                 if !(v.is_finite() && v > 0.0) {
-                    return Err(invalid(format!("plant.dead_zone.{name}"), v, "finite and > 0"));
+                    return Err(invalid(
+                        format!("plant.dead_zone.{name}"),
+                        v,
+                        "finite and > 0",
+                    ));
                 }
             }
             plant = plant.with_dead_zone(dz);
@@ -399,7 +443,11 @@ impl Scenario {
         for (i, term) in p.disturbance.iter().enumerate() {
             for (name, v) in term.fields() {
                 if !v.is_finite() {
-                    return Err(invalid(format!("plant.disturbance[{i}].{name}"), v, "a finite number"));
+                    return Err(invalid(
+                        format!("plant.disturbance[{i}].{name}"),
+                        v,
+                        "a finite number",
+                    ));
                 }
             }
         }
@@ -415,7 +463,11 @@ impl Scenario {
             }
             Some(x) => {
                 if let Some(i) = x.iter().position(|v| !v.is_finite()) {
-                    return Err(invalid(format!("plant.initial_state[{i}]"), x[i], "a finite number"));
+                    return Err(invalid(
+                        format!("plant.initial_state[{i}]"),
+                        x[i],
+                        "a finite number",
+                    ));
                 }
                 x.clone()
             }
@@ -441,15 +493,27 @@ impl Scenario {
                     ));
                 }
                 if let Some(i) = l.iter().position(|v| !v.is_finite()) {
-                    return Err(invalid(format!("controller.observer_gains[{i}]"), l[i], "a finite number"));
+                    return Err(invalid(
+                        format!("controller.observer_gains[{i}]"),
+                        l[i],
+                        "a finite number",
+                    ));
                 }
                 Observer::Explicit(l.clone())
             }
             (Some(_), Some(_)) => {
-                return Err(invalid("controller.w0", "(given)", "absent when controller.observer_gains is given"))
+                return Err(invalid(
+                    "controller.w0",
+                    "(given)",
+                    "absent when controller.observer_gains is given",
+                ))
             }
             (None, None) => {
-                return Err(invalid("controller.w0", "(missing)", "w0 [rad/s] or observer_gains is required"))
+                return Err(invalid(
+                    "controller.w0",
+                    "(missing)",
+                    "w0 [rad/s] or observer_gains is required",
+                ))
             }
         };
         let u_max = c.u_max.unwrap_or(f64::INFINITY);
@@ -458,11 +522,19 @@ impl Scenario {
             return Err(invalid("controller.u_max", u_max, "> 0 (inf allowed)"));
         }
         if u_min.is_nan() || u_min >= u_max {
-            return Err(invalid("controller.u_min", u_min, format!("< controller.u_max = {u_max}")));
+            return Err(invalid(
+                "controller.u_min",
+                u_min,
+                format!("< controller.u_max = {u_max}"),
+            ));
         }
         let rate_max = c.rate_max.unwrap_or(f64::INFINITY);
         if rate_max.is_nan() || rate_max <= 0.0 {
-            return Err(invalid("controller.rate_max", rate_max, "> 0 [V/s] (inf allowed)"));
+            return Err(invalid(
+                "controller.rate_max",
+                rate_max,
+                "> 0 [V/s] (inf allowed)",
+            ));
         }
         let spec = ControllerSpec {
             order: n,
@@ -487,18 +559,32 @@ impl Scenario {
         positive("simulation.ts", s.ts)?;
         positive("simulation.duration", s.duration)?;
         if s.duration < s.ts {
-            return Err(invalid("simulation.duration", s.duration, format!(">= simulation.ts = {}", s.ts)));
+            return Err(invalid(
+                "simulation.duration",
+                s.duration,
+                format!(">= simulation.ts = {}", s.ts),
+            ));
         }
         if s.duration / s.ts > 1.0e9 {
-            return Err(invalid("simulation.duration", s.duration, "at most 1e9 samples (duration / ts)"));
+            return Err(invalid(
+                "simulation.duration",
+                s.duration,
+                "at most 1e9 samples (duration / ts)",
+            ));
         }
         positive("simulation.divergence_bound", s.divergence_bound)?;
         let method = match s.integrator {
             IntegratorName::Rk4 => {
                 if !(1..=10_000).contains(&s.substeps) {
-                    return Err(invalid("simulation.substeps", s.substeps, "an integer in 1 ..= 10000"));
+                    return Err(invalid(
+                        "simulation.substeps",
+                        s.substeps,
+                        "an integer in 1 ..= 10000",
+                    ));
                 }
-                Method::Rk4 { substeps: s.substeps }
+                Method::Rk4 {
+                    substeps: s.substeps,
+                }
             }
             IntegratorName::Dopri5 => {
                 if !(s.rtol.is_finite() && s.rtol >= 1e-14 && s.rtol < 1.0) {
@@ -513,10 +599,18 @@ impl Scenario {
         };
         let m = &self.measurement;
         if !(m.noise_std.is_finite() && m.noise_std >= 0.0) {
-            return Err(invalid("measurement.noise_std", m.noise_std, "finite and >= 0 [m]"));
+            return Err(invalid(
+                "measurement.noise_std",
+                m.noise_std,
+                "finite and >= 0 [m]",
+            ));
         }
         if !(m.quantization.is_finite() && m.quantization >= 0.0) {
-            return Err(invalid("measurement.quantization", m.quantization, "finite and >= 0 [m]"));
+            return Err(invalid(
+                "measurement.quantization",
+                m.quantization,
+                "finite and >= 0 [m]",
+            ));
         }
         let settings = Settings {
             ts: s.ts,
@@ -605,7 +699,11 @@ fn validate_reference(r: &Reference) -> Result<(), FieldError> {
         }
         Reference::Polynomial { coefficients } => {
             if coefficients.is_empty() {
-                return Err(invalid("reference.coefficients", "[]", "at least one number"));
+                return Err(invalid(
+                    "reference.coefficients",
+                    "[]",
+                    "at least one number",
+                ));
             }
             for (i, c) in coefficients.iter().enumerate() {
                 fin(&format!("coefficients[{i}]"), *c)?;
@@ -625,9 +723,19 @@ impl Model {
     }
 
     /// Runs with the controller in arithmetic `T`.
-    pub fn run_as<T: num_traits::Float>(&self, sink: impl FnMut(&Sample)) -> Result<Outcome, SimError> {
+    pub fn run_as<T: num_traits::Float>(
+        &self,
+        sink: impl FnMut(&Sample),
+    ) -> Result<Outcome, SimError> {
         let ctrl = AnyMadrc::<T>::build(&self.controller, self.settings.ts)
             .expect("the controller was validated when the model was built");
-        sim::simulate(&self.plant, &ctrl, &self.reference, &self.settings, &self.x0, sink)
+        sim::simulate(
+            &self.plant,
+            &ctrl,
+            &self.reference,
+            &self.settings,
+            &self.x0,
+            sink,
+        )
     }
 }

@@ -61,7 +61,9 @@ impl Signal {
                 frequency,
                 ..
             } => (amplitude.abs(), (amplitude * frequency).abs()),
-            Signal::Step { value, .. } => (value.abs(), if value == 0.0 { 0.0 } else { f64::INFINITY }),
+            Signal::Step { value, .. } => {
+                (value.abs(), if value == 0.0 { 0.0 } else { f64::INFINITY })
+            }
         }
     }
 

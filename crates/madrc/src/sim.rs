@@ -161,20 +161,28 @@ pub fn simulate<T: Float>(
             omega_hat: r.omega_hat.to_f64().unwrap_or(f64::NAN),
         });
         let t1 = (k + 1) as f64 * ts;
-        integrator
-            .advance(plant, t, t1, &mut x[..n], u)
-            .map_err(|IntegrationError::StepSizeTooSmall { time }| SimError::StepSizeTooSmall {
+        integrator.advance(plant, t, t1, &mut x[..n], u).map_err(
+            |IntegrationError::StepSizeTooSmall { time }| SimError::StepSizeTooSmall {
                 time,
                 state: x[..n].to_vec(),
-            })?;
+            },
+        )?;
         if let Some(i) = x[..n].iter().position(|v| !v.is_finite()) {
-            return Err(diverged(t1, format!("plant state x[{i}] is not finite"), &x[..n]));
+            return Err(diverged(
+                t1,
+                format!("plant state x[{i}] is not finite"),
+                &x[..n],
+            ));
         }
         let y1 = plant.output(&x[..n]);
         if y1.abs() > settings.divergence_bound {
             return Err(diverged(
                 t1,
-                format!("|y| = {:.6e} m exceeds divergence_bound = {:.6e} m", y1.abs(), settings.divergence_bound),
+                format!(
+                    "|y| = {:.6e} m exceeds divergence_bound = {:.6e} m",
+                    y1.abs(),
+                    settings.divergence_bound
+                ),
                 &x[..n],
             ));
         }

@@ -1,0 +1,263 @@
+//! The closed loop as an exact linear system, for a plant with constant b and no dead-zone.
+//!
+//! Continuous time, state `X = [Y (n), sigma_u (n), zeta_hat (n+1), u]`, input y*:
+//!
+//! ```text
+//! Y' = A_p Y + b e_n u                       (eq. 1 / eq. 3 with g = 0)
+//! u' = u_dot = -zeta_hat(n+1)                (eq. 21)
+//! sigma_u' = A_f sigma_u + e_n u_dot         (eq. 9)
+//! zeta_hat' = (A_m - L C) zeta_hat + B_zeta u_dot + L z,  z = beta (y - y*) + u_f   (eq. 7, 18)
+//! ```
+//!
+//! Sampled data, exactly as [`crate::sim::simulate`] runs it: at sample k the law uses the current
+//! estimate, the held command becomes `u(k) = u(k-1) + Ts u_dot(k)`, the plant advances by its exact
+//! zero-order-hold map (matrix exponential) and the filter and ESO by the controller's
+//! discretisation. All matrices here are built from the continuous model with nalgebra's own
+//! matrix exponential, independently of `madrc-core`'s discretisation.
+
+use crate::controller::{ControllerSpec, Observer};
+use madrc_core::design::{filter_alpha, place_observer};
+use madrc_core::Discretization;
+use nalgebra::{DMatrix, DVector};
+
+/// A linear system `x' = A x + B r` (or `x(k+1) = A x(k) + B r(k)`), output `y = C x`.
+#[derive(Clone, Debug)]
+pub struct LinearSystem {
+    /// State matrix.
+    pub a: DMatrix<f64>,
+    /// Input vector (the reference y*).
+    pub b: DVector<f64>,
+    /// Output row selecting y.
+    pub c: DVector<f64>,
+}
+
+/// Filter and ESO coefficients of a run-time spec: `(alpha, L)`.
+pub fn coefficients(spec: &ControllerSpec) -> (Vec<f64>, Vec<f64>) {
+    macro_rules! by_order {
+        ($($n:literal $m:literal),*) => {
+            match spec.order {
+                $($n => {
+                    let alpha = filter_alpha::<$n>(spec.gamma);
+                    let l = match &spec.observer {
+                        Observer::Bandwidth(w0) => place_observer::<$n, $m>(&alpha, *w0).to_vec(),
+                        Observer::Explicit(l) => l.clone(),
+                    };
+                    (alpha.to_vec(), l)
+                })*
+                _ => (Vec::new(), Vec::new()),
+            }
+        };
+    }
+    by_order!(1 2, 2 3, 3 4, 4 5, 5 6, 6 7, 7 8, 8 9)
+}
+
+struct Blocks {
+    n: usize,
+    ap: DMatrix<f64>,
+    bp: DVector<f64>,
+    af: DMatrix<f64>,
+    bf: DVector<f64>,
+    ao: DMatrix<f64>,
+    bou: DVector<f64>,
+    boz: DVector<f64>,
+    beta: f64,
+}
+
+fn blocks(a: &[f64], b: f64, spec: &ControllerSpec) -> Blocks {
+    let n = a.len();
+    let (alpha, l) = coefficients(spec);
+    let companion = |coef: &[f64]| {
+        let k = coef.len();
+        let mut m = DMatrix::zeros(k, k);
+        for i in 0..k - 1 {
+            m[(i, i + 1)] = 1.0;
+        }
+        for (j, c) in coef.iter().enumerate() {
+            m[(k - 1, j)] = -c;
+        }
+        m
+    };
+    let ap = companion(a);
+    let mut bp = DVector::zeros(n);
+    bp[n - 1] = b;
+    let af = companion(&alpha);
+    let mut bf = DVector::zeros(n);
+    bf[n - 1] = 1.0;
+    // A_m of eq. (17), then A_m - L C.
+    let mut ao = DMatrix::zeros(n + 1, n + 1);
+    for i in 0..n {
+        ao[(i, i + 1)] = 1.0;
+    }
+    for (j, al) in alpha.iter().enumerate() {
+        ao[(n - 1, j)] -= al;
+    }
+    for (i, li) in l.iter().enumerate() {
+        ao[(i, 0)] -= li;
+    }
+    let mut bou = DVector::zeros(n + 1);
+    bou[n - 1] = 1.0;
+    let boz = DVector::from_vec(l);
+    Blocks {
+        n,
+        ap,
+        bp,
+        af,
+        bf,
+        ao,
+        bou,
+        boz,
+        beta: spec.k0 * spec.b_sign,
+    }
+}
+
+/// Index ranges of the loop state.
+fn idx(n: usize) -> (usize, usize, usize, usize) {
+    (0, n, 2 * n, 3 * n + 1)
+}
+
+/// The continuous-time closed loop of plant `a` (eq. 1 convention), constant `b`, and `spec`.
+pub fn continuous_loop(a: &[f64], b: f64, spec: &ControllerSpec) -> LinearSystem {
+    let k = blocks(a, b, spec);
+    let n = k.n;
+    let (ip, is, io, iu) = idx(n);
+    let dim = 3 * n + 2;
+    let mut m = DMatrix::zeros(dim, dim);
+    let mut bin = DVector::zeros(dim);
+    // u_dot = -zeta_hat(n+1) as a row over X
+    let mut udot = DVector::zeros(dim);
+    udot[io + n] = -1.0;
+    m.view_mut((ip, ip), (n, n)).copy_from(&k.ap);
+    for i in 0..n {
+        m[(ip + i, iu)] += k.bp[i];
+    }
+    m.view_mut((is, is), (n, n)).copy_from(&k.af);
+    m.view_mut((io, io), (n + 1, n + 1)).copy_from(&k.ao);
+    for j in 0..dim {
+        for i in 0..n {
+            m[(is + i, j)] += k.bf[i] * udot[j];
+        }
+        for i in 0..=n {
+            m[(io + i, j)] += k.bou[i] * udot[j];
+        }
+        m[(iu, j)] += udot[j];
+    }
+    // z = beta y - beta y* + u_f
+    for i in 0..=n {
+        m[(io + i, ip)] += k.boz[i] * k.beta;
+        m[(io + i, is)] += k.boz[i];
+        bin[io + i] -= k.boz[i] * k.beta;
+    }
+    let mut c = DVector::zeros(dim);
+    c[ip] = 1.0;
+    LinearSystem { a: m, b: bin, c }
+}
+
+/// Zero-order-hold map of `x' = A x + B w`: `(exp(A Ts), int_0^Ts exp(A s) ds B)`.
+fn zoh(a: &DMatrix<f64>, b: &DMatrix<f64>, ts: f64) -> (DMatrix<f64>, DMatrix<f64>) {
+    let (n, m) = (a.nrows(), b.ncols());
+    let mut aug = DMatrix::zeros(n + m, n + m);
+    aug.view_mut((0, 0), (n, n)).copy_from(&(a * ts));
+    aug.view_mut((0, n), (n, m)).copy_from(&(b * ts));
+    let e = aug.exp();
+    (
+        e.view((0, 0), (n, n)).into_owned(),
+        e.view((0, n), (n, m)).into_owned(),
+    )
+}
+
+fn discretise(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    ts: f64,
+    how: Discretization,
+) -> (DMatrix<f64>, DMatrix<f64>) {
+    match how {
+        Discretization::ZeroOrderHold => zoh(a, b, ts),
+        Discretization::ForwardEuler => (DMatrix::identity(a.nrows(), a.ncols()) + a * ts, b * ts),
+    }
+}
+
+/// The sampled-data closed loop at sample time `ts`, state `[Y, sigma_u, zeta_hat, u_held]` at the
+/// sample instants, input y*(k).
+pub fn sampled_loop(a: &[f64], b: f64, spec: &ControllerSpec, ts: f64) -> LinearSystem {
+    let k = blocks(a, b, spec);
+    let n = k.n;
+    let (ip, is, io, iu) = idx(n);
+    let dim = 3 * n + 2;
+    let (phi_p, gam_p) = zoh(
+        &k.ap,
+        &DMatrix::from_column_slice(n, 1, k.bp.as_slice()),
+        ts,
+    );
+    let (phi_f, gam_f) = discretise(
+        &k.af,
+        &DMatrix::from_column_slice(n, 1, k.bf.as_slice()),
+        ts,
+        spec.discretization,
+    );
+    let mut bo = DMatrix::zeros(n + 1, 2);
+    bo.set_column(0, &k.bou);
+    bo.set_column(1, &k.boz);
+    let (phi_o, gam_o) = discretise(&k.ao, &bo, ts, spec.discretization);
+
+    // Row maps over X(k): u_dot(k), z(k), u(k) = u(k-1) + ts u_dot(k).
+    let mut udot = DVector::zeros(dim);
+    udot[io + n] = -1.0;
+    let mut z = DVector::zeros(dim);
+    z[ip] = k.beta;
+    z[is] = 1.0;
+    let z_r = -k.beta;
+    let mut unew = udot.clone() * ts;
+    unew[iu] += 1.0;
+
+    let mut f = DMatrix::zeros(dim, dim);
+    let mut g = DVector::zeros(dim);
+    f.view_mut((ip, ip), (n, n)).copy_from(&phi_p);
+    f.view_mut((is, is), (n, n)).copy_from(&phi_f);
+    f.view_mut((io, io), (n + 1, n + 1)).copy_from(&phi_o);
+    for j in 0..dim {
+        for i in 0..n {
+            f[(ip + i, j)] += gam_p[(i, 0)] * unew[j];
+            f[(is + i, j)] += gam_f[(i, 0)] * udot[j];
+        }
+        for i in 0..=n {
+            f[(io + i, j)] += gam_o[(i, 0)] * udot[j] + gam_o[(i, 1)] * z[j];
+        }
+        f[(iu, j)] = unew[j];
+    }
+    for i in 0..=n {
+        g[io + i] = gam_o[(i, 1)] * z_r;
+    }
+    let mut c = DVector::zeros(dim);
+    c[ip] = 1.0;
+    LinearSystem { a: f, b: g, c }
+}
+
+/// Exact response of a continuous system `x' = A x + B r` to a constant `r` from `x(0) = 0`, at
+/// times `t_k = k dt`, `k = 0..count`: the output `C x(t_k)`.
+pub fn continuous_step_response(sys: &LinearSystem, r: f64, dt: f64, count: usize) -> Vec<f64> {
+    let n = sys.a.nrows();
+    let (phi, gam) = zoh(
+        &sys.a,
+        &DMatrix::from_column_slice(n, 1, sys.b.as_slice()),
+        dt,
+    );
+    let mut x = DVector::zeros(n);
+    let mut out = Vec::with_capacity(count);
+    for _ in 0..count {
+        out.push(sys.c.dot(&x));
+        x = &phi * &x + gam.column(0) * r;
+    }
+    out
+}
+
+/// Output sequence of a discrete system driven by `r(k)` from `x(0) = 0`.
+pub fn discrete_response(sys: &LinearSystem, r: impl Fn(usize) -> f64, count: usize) -> Vec<f64> {
+    let mut x = DVector::zeros(sys.a.nrows());
+    let mut out = Vec::with_capacity(count);
+    for k in 0..count {
+        out.push(sys.c.dot(&x));
+        x = &sys.a * &x + &sys.b * r(k);
+    }
+    out
+}
