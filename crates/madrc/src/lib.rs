@@ -9,6 +9,7 @@ pub mod controller;
 pub mod integrate;
 pub mod linear;
 pub mod metrics;
+pub mod models;
 pub mod output;
 pub mod plant;
 pub mod plot;
