@@ -109,7 +109,7 @@ fn simulate(path: Option<&Path>, out: &Path) -> Result<(), Failure> {
     let start = Instant::now();
     let outcome = model
         .run(|s| samples.push(*s))
-        .with_context(|| format!("{name}"))
+        .with_context(|| name.clone())
         .map_err(Failure::Run)?;
     let wall = start.elapsed().as_secs_f64();
     write_outputs(&name, &model, &samples, &outcome, wall, out).map_err(Failure::Run)?;

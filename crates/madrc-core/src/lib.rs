@@ -24,6 +24,10 @@
 //! ```
 #![cfg_attr(not(test), no_std)]
 #![warn(missing_docs)]
+// Index loops mirror the matrix equations they implement (row i, column j).
+#![allow(clippy::needless_range_loop)]
+// Units are written in square brackets, as in `[V]` or `[m/s]`; they are not links.
+#![allow(rustdoc::broken_intra_doc_links)]
 
 pub mod design;
 pub mod error;

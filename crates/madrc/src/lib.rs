@@ -4,6 +4,10 @@
 //! The controller itself lives in the `no_std` crate [`madrc_core`]; this crate adds the plants
 //! (eq. 1 and eq. 3), references, a sampled-data simulator, metrics, scenario files and plots.
 #![warn(missing_docs)]
+// Index loops mirror the matrix equations they implement (row i, column j).
+#![allow(clippy::needless_range_loop)]
+// Units are written in square brackets, as in `[V]` or `[m/s]`; they are not links.
+#![allow(rustdoc::broken_intra_doc_links)]
 
 pub mod controller;
 pub mod integrate;

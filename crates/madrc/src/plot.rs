@@ -195,9 +195,7 @@ fn draw<DB: DrawingBackend>(fig: &Figure, root: DrawingArea<DB, Shift>) -> Resul
 }
 
 fn format_tick(v: f64) -> String {
-    if v == 0.0 {
-        "0".into()
-    } else if v.abs() < 1e-15 {
+    if v.abs() < 1e-15 {
         "0".into()
     } else if v.abs() >= 1e-2 && v.abs() < 1e4 {
         format!("{v:.3}")

@@ -1,0 +1,191 @@
+//! The `madrc` executable: outputs, round trip of the built-in scenario, exit codes and messages.
+
+use std::fs;
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn madrc(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_madrc"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("the madrc binary runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+/// `madrc simulate` with no file runs the paper scenario and writes every output.
+#[test]
+fn simulate_default_writes_all_outputs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = madrc(&["simulate", "--out", "out"], tmp.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = tmp.path().join("out");
+    let csv = fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    for col in ["t", "y", "y_ref", "e", "u", "z", "z_hat", "omega_hat"] {
+        assert!(header.contains(&col), "missing column {col}");
+    }
+    assert_eq!(lines.count(), 60_000);
+    let s = summary(&out);
+    assert_eq!(s["steps"], 60_000);
+    for k in [
+        "rms_error",
+        "max_abs_error",
+        "rms_error_second_half",
+        "max_abs_u",
+    ] {
+        let v = s[k].as_f64().unwrap();
+        assert!(v.is_finite() && v > 0.0, "{k} = {v}");
+    }
+    assert!(s["rms_error"].as_f64().unwrap() < 1e-4);
+    let svg = fs::read_to_string(out.join("tracking.svg")).unwrap();
+    assert!(svg.contains("t [s]") && svg.contains("u [V]"));
+    let png = fs::read(out.join("tracking.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    // No staging leftovers.
+    assert!(fs::read_dir(&out).unwrap().all(|e| !e
+        .unwrap()
+        .file_name()
+        .to_string_lossy()
+        .starts_with('.')));
+}
+
+/// `madrc scenario show` prints TOML that `madrc simulate` accepts unchanged, with identical results.
+#[test]
+fn scenario_show_round_trips() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = madrc(&["scenario", "show"], tmp.path());
+    assert!(o.status.success());
+    let text = String::from_utf8(o.stdout).unwrap();
+    assert_eq!(
+        madrc::scenario::Scenario::from_toml(&text, "shown").unwrap(),
+        madrc::scenario::Scenario::paper()
+    );
+    fs::write(tmp.path().join("paper.toml"), &text).unwrap();
+    let a = madrc(&["simulate", "paper.toml", "--out", "a"], tmp.path());
+    assert!(a.status.success(), "{}", stderr(&a));
+    let b = madrc(&["simulate", "--out", "b"], tmp.path());
+    assert!(b.status.success());
+    let (sa, sb) = (
+        summary(&tmp.path().join("a")),
+        summary(&tmp.path().join("b")),
+    );
+    for k in ["rms_error", "max_abs_error", "max_abs_u", "steps"] {
+        assert_eq!(sa[k], sb[k], "{k}");
+    }
+}
+
+fn paper_toml_with(edit: impl Fn(&str) -> String) -> String {
+    edit(&madrc::scenario::Scenario::paper().to_toml())
+}
+
+const GAINS: &str = "observer_gains = [400.0, 60000.0, 4000000.0, 100000000.0]";
+
+/// Each kind of bad input exits with 2 and one message naming the file and the field; no output.
+#[test]
+fn bad_input_is_refused_with_exit_code_2() {
+    let cases: Vec<(&str, String, Vec<&str>)> = vec![
+        (
+            "malformed.toml",
+            "[plant\norder = 3".into(),
+            vec!["malformed.toml", "line 1"],
+        ),
+        (
+            "unknown.toml",
+            paper_toml_with(|s| s.replace("[controller]\n", "[controller]\nwo = 3.0\n")),
+            vec!["unknown.toml", "unknown field `wo`", "line"],
+        ),
+        (
+            "ts.toml",
+            paper_toml_with(|s| s.replace("ts = 0.001", "ts = -0.001")),
+            vec!["ts.toml", "simulation.ts", "-0.001", "> 0"],
+        ),
+        (
+            "order.toml",
+            paper_toml_with(|s| s.replace("order = 3", "order = 0")),
+            vec!["order.toml", "plant.order", "1 ..= 8"],
+        ),
+        (
+            "nan.toml",
+            paper_toml_with(|s| s.replace("gamma = 15.0", "gamma = nan")),
+            vec!["nan.toml", "controller.gamma", "NaN"],
+        ),
+        (
+            "w0.toml",
+            paper_toml_with(|s| s.replace(GAINS, "w0 = 0.0")),
+            vec!["w0.toml", "controller.w0", "> 0"],
+        ),
+        (
+            "deadzone.toml",
+            paper_toml_with(|s| s.replace("left = -0.05", "left = 0.5")),
+            vec![
+                "deadzone.toml",
+                "plant.dead_zone.left",
+                "0.5",
+                "<= plant.dead_zone.right",
+            ],
+        ),
+        (
+            "gains.toml",
+            paper_toml_with(|s| s.replace(GAINS, "observer_gains = [400.0]")),
+            vec!["gains.toml", "controller.observer_gains", "n + 1 = 4"],
+        ),
+        (
+            "type.toml",
+            paper_toml_with(|s| s.replace("k0 = 2.7", "k0 = \"big\"")),
+            vec!["type.toml", "k0", "line"],
+        ),
+    ];
+    for (name, text, needles) in cases {
+        let tmp = tempfile::tempdir().unwrap();
+        fs::write(tmp.path().join(name), text).unwrap();
+        let o = madrc(&["simulate", name, "--out", "out"], tmp.path());
+        let msg = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{name}: {msg}");
+        for n in needles {
+            assert!(msg.contains(n), "{name}: message lacks {n:?}:\n{msg}");
+        }
+        assert!(
+            !msg.contains("panicked") && !msg.contains("RUST_BACKTRACE"),
+            "{msg}"
+        );
+        assert!(
+            !tmp.path().join("out").exists(),
+            "{name}: output written for bad input"
+        );
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let o = madrc(&["simulate", "missing.toml"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("missing.toml"));
+}
+
+/// A diverging run (the wrong sign of b, no valve limit) exits 1 naming the time, and leaves
+/// earlier output untouched.
+#[test]
+fn divergence_exits_1_and_keeps_previous_output() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ok = madrc(&["simulate", "--out", "out"], tmp.path());
+    assert!(ok.status.success());
+    let before = fs::read(tmp.path().join("out/summary.json")).unwrap();
+    let text = paper_toml_with(|s| {
+        s.replace("b_sign = 1.0", "b_sign = -1.0")
+            .replace("u_max = 10.0\nu_min = -10.0\n", "")
+    });
+    fs::write(tmp.path().join("bad.toml"), text).unwrap();
+    let o = madrc(&["simulate", "bad.toml", "--out", "out"], tmp.path());
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("diverged at t ="), "{}", stderr(&o));
+    assert_eq!(
+        fs::read(tmp.path().join("out/summary.json")).unwrap(),
+        before
+    );
+}
