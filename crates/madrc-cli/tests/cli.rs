@@ -189,3 +189,18 @@ fn divergence_exits_1_and_keeps_previous_output() {
         before
     );
 }
+
+/// Every scenario checked into `scenarios/` loads and validates.
+#[test]
+fn shipped_scenarios_are_valid() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios");
+    let mut count = 0;
+    for e in fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            madrc::scenario::Scenario::load(&p).unwrap_or_else(|e| panic!("{e}"));
+            count += 1;
+        }
+    }
+    assert!(count >= 1);
+}

@@ -506,6 +506,32 @@ mod tests {
         ));
     }
 
+    /// The rate limit holds sample to sample, and filter and ESO see the applied rate: the filter
+    /// state equals that of a filter driven by the reported u_dot.
+    #[test]
+    fn rate_limit_holds_and_is_fed_back() {
+        let mut c = paper();
+        c.limits = Limits {
+            rate_max: 2.0,
+            ..Limits::default()
+        };
+        let d = c.try_build::<f64>(1e-3).unwrap();
+        let mut s = MadrcState::default();
+        let mut shadow = [0.0; 3];
+        let mut limited = 0;
+        for k in 0..3000 {
+            let y = if k < 100 { 0.0 } else { -0.002 };
+            let u_before = s.u;
+            let o = d.step(&mut s, y, 0.0);
+            assert!((o.u - u_before).abs() <= 2.0 * 1e-3 * (1.0 + 1e-12));
+            assert!(o.u_dot.abs() <= 2.0);
+            limited += o.limited as usize;
+            d.filter().step(&mut shadow, o.u_dot);
+            assert_eq!(shadow, s.sigma);
+        }
+        assert!(limited > 10, "the scenario must hit the rate limit");
+    }
+
     /// The magnitude limit holds and the applied rate is reported, not the law's.
     #[test]
     fn magnitude_limit_holds() {

@@ -485,3 +485,89 @@ mod paper_scenario {
         }
     }
 }
+
+mod simulator {
+    use super::*;
+    use madrc::plant::{GainLaw, NthOrderPlant};
+    use madrc::signal::Signal;
+
+    /// The paper scenario under adaptive Dormand-Prince (rtol 1e-10) and under RK4 with 10
+    /// substeps agree to 1e-9 m: RK4's step is small enough and the event-free ZOH interval
+    /// handling of both is the same.
+    #[test]
+    fn dopri5_and_rk4_agree_on_the_paper_scenario() {
+        let mut s = Scenario::paper();
+        s.simulation.duration = 5.0;
+        let rk4 = s.build().unwrap();
+        s.simulation.integrator = madrc::scenario::IntegratorName::Dopri5;
+        s.simulation.rtol = 1e-10;
+        s.simulation.atol = 1e-14;
+        let dp = s.build().unwrap();
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        rk4.run(|x| a.push(x.y)).unwrap();
+        let out = dp.run(|x| b.push(x.y)).unwrap();
+        let d = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        assert!(d < 1e-9, "max |y_rk4 - y_dopri5| = {d:e}");
+        assert!(out.integrator.steps >= 5000);
+    }
+
+    /// Noise is reproducible from its seed and changes with it; quantisation puts every measured
+    /// value on the grid.
+    #[test]
+    fn measurement_noise_is_seeded_and_quantised() {
+        let mut s = Scenario::paper();
+        s.simulation.duration = 1.0;
+        s.measurement.noise_std = 1e-6;
+        s.measurement.quantization = 1e-6;
+        s.measurement.seed = 7;
+        let run = |s: &Scenario| {
+            let mut v = Vec::new();
+            s.build().unwrap().run(|x| v.push(x.y_meas)).unwrap();
+            v
+        };
+        let a = run(&s);
+        assert_eq!(a, run(&s));
+        assert!(a
+            .iter()
+            .all(|y| ((y / 1e-6) - (y / 1e-6).round()).abs() < 1e-6));
+        s.measurement.seed = 8;
+        assert_ne!(a, run(&s));
+    }
+
+    /// A constant disturbance g on a plant of the class of eq. (3) is part of Omega (eq. 14):
+    /// the ESO estimates it and the set-point error still goes to zero (Corollary 1).
+    #[test]
+    fn constant_disturbance_is_rejected() {
+        let plant = NthOrderPlant::new(&[0.0, 4.0], GainLaw::Constant(2.0)).with_disturbance(vec![
+            Signal::Constant { value: 3.0 },
+            Signal::Step {
+                time: 2.0,
+                value: -5.0,
+            },
+        ]);
+        let mut spec = paper_controller();
+        spec.order = 2;
+        spec.gamma = 4.0;
+        spec.k0 = 10.0;
+        spec.observer = Observer::Bandwidth(60.0);
+        spec.limits = Limits::default();
+        let r = Reference::Polynomial {
+            coefficients: vec![0.5],
+        };
+        let sim = run(&plant, &spec, &r, &settings(1e-3, 12.0, 10));
+        let before = sim[(1.9 / 1e-3) as usize].e.abs();
+        let end = sim.last().unwrap().e.abs();
+        assert!(before < 1e-4, "e(1.9 s) = {before:e}");
+        assert!(end < 1e-6, "e(12 s) = {end:e}");
+        let bump = sim
+            .iter()
+            .filter(|x| x.t > 2.0)
+            .map(|x| x.e.abs())
+            .fold(0.0, f64::max);
+        assert!(bump > 10.0 * end, "the step must disturb the loop");
+    }
+}
