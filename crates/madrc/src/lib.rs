@@ -9,6 +9,7 @@
 // Units are written in square brackets, as in `[V]` or `[m/s]`; they are not links.
 #![allow(rustdoc::broken_intra_doc_links)]
 
+pub mod analysis;
 pub mod controller;
 pub mod integrate;
 pub mod linear;

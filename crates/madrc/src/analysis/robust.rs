@@ -1,0 +1,547 @@
+//! Stability of the real loop: closed-loop poles in continuous time and sampled data, the stable
+//! range of b, robust stability over an uncertainty box (vertices and a dense grid), Kharitonov's
+//! theorem on the paper's interval polynomial, two-parameter stability maps, and a practical robust
+//! design search.
+//!
+//! Everything here is for the linearised loop: b constant, no dead-zone, no limits.
+
+use super::poly;
+use crate::controller::{ControllerSpec, Observer};
+use crate::linear::{self, LinearSystem};
+use nalgebra::Complex;
+use serde::{Deserialize, Serialize};
+
+/// A closed interval `[lo, hi]`, with a sampling distribution for Monte Carlo use.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Interval {
+    /// Lower end.
+    pub lo: f64,
+    /// Upper end.
+    pub hi: f64,
+    /// How Monte Carlo samples it (analysis uses only the ends).
+    #[serde(default)]
+    pub distribution: Distribution,
+}
+
+/// Sampling distribution of an uncertain quantity.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Distribution {
+    /// Uniform on [lo, hi].
+    #[default]
+    Uniform,
+    /// log(x) uniform on [log lo, log hi] (lo > 0).
+    LogUniform,
+    /// Normal with mean (lo + hi)/2 and standard deviation (hi - lo)/4, truncated to [lo, hi].
+    Normal,
+}
+
+impl Interval {
+    /// A point interval.
+    pub fn point(x: f64) -> Self {
+        Interval {
+            lo: x,
+            hi: x,
+            distribution: Distribution::Uniform,
+        }
+    }
+
+    /// `lo + f (hi - lo)`, geometric for log-uniform intervals.
+    pub fn at(&self, f: f64) -> f64 {
+        match self.distribution {
+            Distribution::LogUniform if self.lo > 0.0 => self.lo * (self.hi / self.lo).powf(f),
+            _ => self.lo + f * (self.hi - self.lo),
+        }
+    }
+}
+
+/// The uncertain plant parameters of the linearised loop.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParameterBox {
+    /// Intervals of a0 .. a(n-1) (eq. 1 convention).
+    pub a: Vec<Interval>,
+    /// Interval of b.
+    pub b: Interval,
+}
+
+/// A plant in the box.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PlantPoint {
+    /// a0 .. a(n-1).
+    pub a: Vec<f64>,
+    /// b.
+    pub b: f64,
+}
+
+/// Poles and margins of one loop.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct LoopPoles {
+    /// Continuous-time closed-loop poles [rad/s], as [re, im].
+    pub continuous: Vec<[f64; 2]>,
+    /// Sampled-data closed-loop poles (z-plane), as [re, im].
+    pub sampled: Vec<[f64; 2]>,
+    /// Largest real part of the continuous poles [rad/s] (< 0: stable).
+    pub max_real_continuous: f64,
+    /// Largest |z| of the sampled poles (< 1: stable).
+    pub max_abs_sampled: f64,
+}
+
+fn pairs(v: &[Complex<f64>]) -> Vec<[f64; 2]> {
+    v.iter().map(|z| [z.re, z.im]).collect()
+}
+
+fn sorted_eigs(sys: &LinearSystem) -> Vec<Complex<f64>> {
+    let mut e: Vec<Complex<f64>> = sys.a.complex_eigenvalues().iter().copied().collect();
+    e.sort_by(|a, b| b.norm().total_cmp(&a.norm()).then(b.im.total_cmp(&a.im)));
+    e
+}
+
+/// Largest real part of the continuous loop's poles.
+pub fn continuous_margin(a: &[f64], b: f64, spec: &ControllerSpec) -> f64 {
+    linear::continuous_loop(a, b, spec)
+        .a
+        .complex_eigenvalues()
+        .iter()
+        .map(|z| z.re)
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+/// Largest |z| of the sampled loop's poles at `ts`.
+pub fn sampled_margin(a: &[f64], b: f64, spec: &ControllerSpec, ts: f64) -> f64 {
+    linear::sampled_loop(a, b, spec, ts)
+        .a
+        .complex_eigenvalues()
+        .iter()
+        .map(|z| z.norm())
+        .fold(0.0, f64::max)
+}
+
+/// Both loops' poles for one plant.
+pub fn loop_poles(a: &[f64], b: f64, spec: &ControllerSpec, ts: f64) -> LoopPoles {
+    let mut c = linear::continuous_loop(a, b, spec).a.complex_eigenvalues().iter().copied().collect::<Vec<_>>();
+    c.sort_by(|x, y| y.re.total_cmp(&x.re).then(y.im.total_cmp(&x.im)));
+    let s = sorted_eigs(&linear::sampled_loop(a, b, spec, ts));
+    LoopPoles {
+        max_real_continuous: c.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max),
+        max_abs_sampled: s.iter().map(|z| z.norm()).fold(0.0, f64::max),
+        continuous: pairs(&c),
+        sampled: pairs(&s),
+    }
+}
+
+/// Poles of the ESO error dynamics `A_m - L C` (eq. 20) [rad/s].
+pub fn observer_poles(spec: &ControllerSpec) -> Vec<[f64; 2]> {
+    let (alpha, l) = linear::coefficients(spec);
+    let n = alpha.len();
+    let m = nalgebra::DMatrix::from_fn(n + 1, n + 1, |i, j| {
+        let mut v = if j == i + 1 { 1.0 } else { 0.0 };
+        if i == n - 1 && j < n {
+            v -= alpha[j];
+        }
+        if j == 0 {
+            v -= l[i];
+        }
+        v
+    });
+    let mut e: Vec<Complex<f64>> = m.complex_eigenvalues().iter().copied().collect();
+    e.sort_by(|x, y| y.re.total_cmp(&x.re).then(y.im.total_cmp(&x.im)));
+    pairs(&e)
+}
+
+/// The connected stable range `[lo, hi]` of a scalar parameter around `nominal` (> 0, stable),
+/// each end found by bisection in log space to `rel_tol` relative. An end is 0 or infinity when
+/// the loop stays stable down to `nominal * 1e-9` or up to `nominal * 1e9`. `None` when the
+/// nominal point is itself unstable.
+pub fn stable_range(nominal: f64, rel_tol: f64, stable: impl Fn(f64) -> bool) -> Option<(f64, f64)> {
+    if !stable(nominal) {
+        return None;
+    }
+    let edge = |up: bool| -> f64 {
+        let step: f64 = if up { 2.0 } else { 0.5 };
+        let (mut good, mut bad) = (nominal, nominal * step);
+        while stable(bad) {
+            good = bad;
+            bad *= step;
+            if !(1e-9..=1e9).contains(&(bad / nominal)) {
+                return if up { f64::INFINITY } else { 0.0 };
+            }
+        }
+        while (bad / good - 1.0).abs() > rel_tol {
+            let mid = (good * bad).sqrt();
+            if stable(mid) {
+                good = mid;
+            } else {
+                bad = mid;
+            }
+        }
+        good
+    };
+    Some((edge(false), edge(true)))
+}
+
+/// Kharitonov's theorem for `sum [lo_i, hi_i] s^i` (ascending; the leading interval must not
+/// contain 0): the four polynomials and whether all are Hurwitz (then, and only then, every member
+/// of the family is).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Kharitonov {
+    /// The four Kharitonov polynomials, ascending coefficients.
+    pub polynomials: Vec<Vec<f64>>,
+    /// Each one Hurwitz?
+    pub hurwitz: Vec<bool>,
+    /// The whole interval family is Hurwitz.
+    pub robustly_stable: bool,
+}
+
+/// Applies Kharitonov's theorem.
+pub fn kharitonov(lo: &[f64], hi: &[f64]) -> Kharitonov {
+    // Patterns over i mod 4 (ascending powers): K1 = (l, l, h, h), K2 = (h, h, l, l),
+    // K3 = (l, h, h, l), K4 = (h, l, l, h).
+    const PAT: [[bool; 4]; 4] = [
+        [false, false, true, true],
+        [true, true, false, false],
+        [false, true, true, false],
+        [true, false, false, true],
+    ];
+    let polynomials: Vec<Vec<f64>> = PAT
+        .iter()
+        .map(|p| (0..lo.len()).map(|i| if p[i % 4] { hi[i] } else { lo[i] }).collect())
+        .collect();
+    let hurwitz: Vec<bool> = polynomials.iter().map(|c| poly::is_hurwitz(c)).collect();
+    Kharitonov {
+        robustly_stable: hurwitz.iter().all(|&h| h),
+        polynomials,
+        hurwitz,
+    }
+}
+
+/// Coefficient intervals of the paper's P(s) (eq. 30) over the box, with c0 in `[c0_lo, c0_hi]`.
+pub fn paper_interval_polynomial(bx: &ParameterBox, k0: f64, gamma: f64, c0: (f64, f64)) -> (Vec<f64>, Vec<f64>) {
+    let n = bx.a.len();
+    let q = poly::binomial(gamma, n);
+    // c0 beta b = c0 K0 |b| > 0 for b of the known sign.
+    let bl = bx.b.lo.abs().min(bx.b.hi.abs());
+    let bh = bx.b.lo.abs().max(bx.b.hi.abs());
+    let (g_lo, g_hi) = (c0.0 * k0 * bl, c0.1 * k0 * bh);
+    let mut lo = vec![0.0; n + 2];
+    let mut hi = vec![0.0; n + 2];
+    lo[n + 1] = 1.0;
+    hi[n + 1] = 1.0;
+    for k in 0..=n {
+        let (al, ah) = if k >= 1 { (bx.a[k - 1].lo, bx.a[k - 1].hi) } else { (0.0, 0.0) };
+        lo[k] = al + g_lo * q[k];
+        hi[k] = ah + g_hi * q[k];
+    }
+    (lo, hi)
+}
+
+/// Result of a robust-stability check over a box.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Robust {
+    /// Stable at every point checked, continuous-time loop.
+    pub stable_continuous: bool,
+    /// Stable at every point checked, sampled-data loop.
+    pub stable_sampled: bool,
+    /// Worst continuous margin (largest real part) [rad/s] and where.
+    pub worst_continuous: f64,
+    /// Plant where the continuous margin is worst.
+    pub worst_continuous_point: PlantPoint,
+    /// Worst sampled margin (largest |z|) and where.
+    pub worst_sampled: f64,
+    /// Plant where the sampled margin is worst.
+    pub worst_sampled_point: PlantPoint,
+    /// Points checked: the 2^(n+1) vertices and a grid of `grid^(n+1)`.
+    pub points_checked: usize,
+}
+
+/// Checks every vertex of the box and a `grid^(n+1)` grid (`grid >= 2`; 0 for vertices only).
+pub fn robust_check(bx: &ParameterBox, spec: &ControllerSpec, ts: f64, grid: usize) -> Robust {
+    let dims = bx.a.len() + 1;
+    let interval = |d: usize| if d < bx.a.len() { bx.a[d] } else { bx.b };
+    let mut points: Vec<Vec<f64>> = Vec::new();
+    for v in 0..(1usize << dims) {
+        points.push((0..dims).map(|d| interval(d).at(((v >> d) & 1) as f64)).collect());
+    }
+    if grid >= 2 {
+        let total = grid.pow(dims as u32);
+        for idx in 0..total {
+            let mut r = idx;
+            points.push(
+                (0..dims)
+                    .map(|d| {
+                        let i = r % grid;
+                        r /= grid;
+                        interval(d).at(i as f64 / (grid - 1) as f64)
+                    })
+                    .collect(),
+            );
+        }
+    }
+    let mut out = Robust {
+        stable_continuous: true,
+        stable_sampled: true,
+        worst_continuous: f64::NEG_INFINITY,
+        worst_continuous_point: PlantPoint { a: vec![], b: 0.0 },
+        worst_sampled: 0.0,
+        worst_sampled_point: PlantPoint { a: vec![], b: 0.0 },
+        points_checked: points.len(),
+    };
+    for p in &points {
+        let (a, b) = (&p[..dims - 1], p[dims - 1]);
+        let c = continuous_margin(a, b, spec);
+        let s = sampled_margin(a, b, spec, ts);
+        if c > out.worst_continuous {
+            out.worst_continuous = c;
+            out.worst_continuous_point = PlantPoint { a: a.to_vec(), b };
+        }
+        if s > out.worst_sampled {
+            out.worst_sampled = s;
+            out.worst_sampled_point = PlantPoint { a: a.to_vec(), b };
+        }
+    }
+    out.stable_continuous = out.worst_continuous < 0.0;
+    out.stable_sampled = out.worst_sampled < 1.0;
+    out
+}
+
+/// A parameter a stability map can vary.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MapParam {
+    /// Plant gain b.
+    B,
+    /// Output gain K0.
+    K0,
+    /// Observer bandwidth w0 (gains placed).
+    W0,
+    /// Filter pole gamma.
+    Gamma,
+}
+
+impl MapParam {
+    /// Parses `b`, `k0`, `w0`, `gamma`.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "b" => Some(MapParam::B),
+            "k0" => Some(MapParam::K0),
+            "w0" => Some(MapParam::W0),
+            "gamma" => Some(MapParam::Gamma),
+            _ => None,
+        }
+    }
+
+    /// Axis label with unit.
+    pub fn label(&self) -> &'static str {
+        match self {
+            MapParam::B => "b [m/(s^3 V)]",
+            MapParam::K0 => "K0 [V/m]",
+            MapParam::W0 => "w0 [rad/s]",
+            MapParam::Gamma => "gamma [rad/s]",
+        }
+    }
+
+    fn apply(&self, v: f64, b: &mut f64, spec: &mut ControllerSpec) {
+        match self {
+            MapParam::B => *b = v,
+            MapParam::K0 => spec.k0 = v,
+            MapParam::W0 => spec.observer = Observer::Bandwidth(v),
+            MapParam::Gamma => spec.gamma = v,
+        }
+    }
+}
+
+/// A stability map: the sampled-data margin `max |z|` on a log-spaced grid of two parameters.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct StabilityMap {
+    /// X values.
+    pub x: Vec<f64>,
+    /// Y values.
+    pub y: Vec<f64>,
+    /// `margin[j][i]` = largest |z| at (x[i], y[j]) (< 1 stable).
+    pub margin: Vec<Vec<f64>>,
+}
+
+/// Computes a map over `px` in `[x0, x1]` and `py` in `[y0, y1]`, `res` points each (log-spaced).
+#[allow(clippy::too_many_arguments)]
+pub fn stability_map(
+    a: &[f64],
+    b: f64,
+    spec: &ControllerSpec,
+    ts: f64,
+    px: MapParam,
+    (x0, x1): (f64, f64),
+    py: MapParam,
+    (y0, y1): (f64, f64),
+    res: usize,
+) -> StabilityMap {
+    let x = super::paper::logspace(x0, x1, res);
+    let y = super::paper::logspace(y0, y1, res);
+    let margin = y
+        .iter()
+        .map(|&yv| {
+            x.iter()
+                .map(|&xv| {
+                    let (mut bb, mut s) = (b, spec.clone());
+                    px.apply(xv, &mut bb, &mut s);
+                    py.apply(yv, &mut bb, &mut s);
+                    sampled_margin(a, bb, &s, ts)
+                })
+                .collect()
+        })
+        .collect();
+    StabilityMap { x, y, margin }
+}
+
+/// Options of the practical robust design search.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PracticalOptions {
+    /// Sample time [s].
+    pub ts: f64,
+    /// Required decay rate: every sampled pole inside `|z| <= exp(-sigma ts)` over the box [1/s].
+    pub sigma: f64,
+    /// Grid points per parameter for the final robust verification.
+    pub grid: usize,
+}
+
+/// The design found.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Practical {
+    /// Filter pole [rad/s].
+    pub gamma: f64,
+    /// Output gain K0.
+    pub k0: f64,
+    /// Observer bandwidth [rad/s].
+    pub w0: f64,
+    /// Objective: RMS tracking error of the nominal linearised loop on the reference [m].
+    pub rms_error_nominal: f64,
+    /// Worst sampled |z| over vertices and grid.
+    pub worst_abs_z: f64,
+    /// Candidates evaluated.
+    pub candidates: usize,
+}
+
+/// Searches K0, gamma and w0 for the smallest RMS tracking error of `reference` on the nominal
+/// linearised plant, subject to sampled-data robust stability with decay rate `sigma` over the box
+/// (vertices during the search; vertices and a dense grid for the design returned). A coarse
+/// log-spaced grid is followed by a coordinate pattern search around the best feasible point.
+pub fn practical_design(
+    nominal: &PlantPoint,
+    bx: &ParameterBox,
+    base: &ControllerSpec,
+    reference: &crate::reference::Reference,
+    horizon: f64,
+    opt: &PracticalOptions,
+) -> Option<Practical> {
+    let n = nominal.a.len();
+    let ts = opt.ts;
+    let zmax = (-opt.sigma * ts).exp();
+    let steps = (horizon / ts).round() as usize;
+    let r: Vec<f64> = (0..steps).map(|k| reference.value(k as f64 * ts)).collect();
+    let mut count = 0usize;
+    let spec_of = |g: f64, k: f64, w: f64| {
+        let mut s = base.clone();
+        s.gamma = g;
+        s.k0 = k;
+        s.observer = Observer::Bandwidth(w);
+        s
+    };
+    let mut eval = |g: f64, k: f64, w: f64| -> Option<f64> {
+        count += 1;
+        if g <= n as f64 * 0.5 || k <= 0.0 || w <= 0.0 {
+            return None;
+        }
+        let s = spec_of(g, k, w);
+        let rb = robust_check(bx, &s, ts, 0);
+        if rb.worst_sampled > zmax {
+            return None;
+        }
+        let sys = linear::sampled_loop(&nominal.a, nominal.b, &s, ts);
+        let y = linear::discrete_response(&sys, |i| r[i], steps);
+        let e2: f64 = y.iter().zip(&r).map(|(y, r)| (y - r) * (y - r)).sum();
+        Some((e2 / steps as f64).sqrt())
+    };
+    let mut best: Option<(f64, f64, f64, f64)> = None;
+    let gammas = super::paper::logspace(n as f64 + 0.5, 60.0, 6);
+    let k0s = super::paper::logspace(0.05, 200.0, 10);
+    let w0s = super::paper::logspace(10.0, 0.6 / ts, 9);
+    for &g in &gammas {
+        for &k in &k0s {
+            for &w in &w0s {
+                if let Some(j) = eval(g, k, w) {
+                    if best.is_none_or(|b| j < b.3) {
+                        best = Some((g, k, w, j));
+                    }
+                }
+            }
+        }
+    }
+    let (mut g, mut k, mut w, mut j) = best?;
+    let mut step = 1.5f64;
+    while step > 1.01 {
+        let mut improved = false;
+        for (dg, dk, dw) in [
+            (step, 1.0, 1.0),
+            (1.0 / step, 1.0, 1.0),
+            (1.0, step, 1.0),
+            (1.0, 1.0 / step, 1.0),
+            (1.0, 1.0, step),
+            (1.0, 1.0, 1.0 / step),
+        ] {
+            if let Some(jj) = eval(g * dg, k * dk, w * dw) {
+                if jj < j {
+                    (g, k, w, j) = (g * dg, k * dk, w * dw, jj);
+                    improved = true;
+                }
+            }
+        }
+        if !improved {
+            step = step.sqrt();
+        }
+    }
+    // Final verification on the dense grid; back off K0 until it holds.
+    let mut s = spec_of(g, k, w);
+    let mut rb = robust_check(bx, &s, ts, opt.grid);
+    while rb.worst_sampled > zmax && s.k0 > 1e-6 {
+        s.k0 *= 0.9;
+        rb = robust_check(bx, &s, ts, opt.grid);
+        let sys = linear::sampled_loop(&nominal.a, nominal.b, &s, ts);
+        let y = linear::discrete_response(&sys, |i| r[i], steps);
+        j = (y.iter().zip(&r).map(|(y, r)| (y - r) * (y - r)).sum::<f64>() / steps as f64).sqrt();
+    }
+    Some(Practical {
+        gamma: s.gamma,
+        k0: s.k0,
+        w0: w,
+        rms_error_nominal: j,
+        worst_abs_z: rb.worst_sampled,
+        candidates: count,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Bisection recovers the Routh-Hurwitz boundary of s^3 + 3 s^2 + 2 s + K (0 < K < 6) to 1e-6.
+    #[test]
+    fn stable_range_recovers_routh_boundary() {
+        let (lo, hi) = stable_range(1.0, 1e-7, |k| poly::is_hurwitz(&[k, 2.0, 3.0, 1.0])).unwrap();
+        assert_eq!(lo, 0.0, "stable down to K -> 0+");
+        assert!((hi - 6.0).abs() / 6.0 < 1e-6, "upper end {hi}");
+        // A range closed on both sides: K (s + 1)^2 + s^3 - s... use s^2 + (K - 1) s + (4 - K):
+        // stable for 1 < K < 4.
+        let (lo, hi) = stable_range(2.0, 1e-8, |k| poly::is_hurwitz(&[4.0 - k, k - 1.0, 1.0])).unwrap();
+        assert!((lo - 1.0).abs() < 1e-6 && (hi - 4.0).abs() / 4.0 < 1e-6, "[{lo}, {hi}]");
+        assert!(stable_range(5.0, 1e-6, |k| poly::is_hurwitz(&[4.0 - k, k - 1.0, 1.0])).is_none());
+    }
+
+    /// Kharitonov on a textbook family: s^3 + [3, 4] s^2 + [2, 3] s + [1, 5] is robustly stable
+    /// (the worst corner 3 * 2 > 5 still holds), while [1, 7] in the constant term is not (3 * 2 < 7).
+    #[test]
+    fn kharitonov_textbook_verdicts() {
+        let k = kharitonov(&[1.0, 2.0, 3.0, 1.0], &[5.0, 3.0, 4.0, 1.0]);
+        assert!(k.robustly_stable, "{k:?}");
+        let k = kharitonov(&[1.0, 2.0, 3.0, 1.0], &[7.0, 3.0, 4.0, 1.0]);
+        assert!(!k.robustly_stable);
+        assert_eq!(k.hurwitz.iter().filter(|h| !**h).count(), 1, "only the (h, l, l, h) polynomial fails");
+    }
+}
