@@ -32,6 +32,37 @@ enum Command {
         #[arg(long, default_value = "madrc-out")]
         out: PathBuf,
     },
+    /// Poles, stable ranges, the paper's polynomial, Lemma 1, Theorem 1, robust stability and
+    /// stability maps of a scenario (default: the paper scenario).
+    Analyze {
+        /// Scenario TOML file; without it, the built-in paper scenario.
+        scenario: Option<PathBuf>,
+        /// Print the report as JSON instead of text.
+        #[arg(long)]
+        json: bool,
+        /// Output directory for analysis.json and the plots.
+        #[arg(long, default_value = "madrc-out")]
+        out: PathBuf,
+    },
+    /// Algorithm 1 from parameter bounds, optionally beside a practical robust design.
+    Design {
+        /// Bounds TOML file (order, h_max, d_max, h_rate_max, d_rate_max, a_max, b_min, b_sign, ...).
+        #[arg(long)]
+        bounds: PathBuf,
+        /// Also search a practical design: best RMS tracking on the nominal plant subject to
+        /// sampled-data robust stability over the box.
+        #[arg(long)]
+        practical: bool,
+        /// Scenario giving the nominal plant, reference, Ts and (optionally) the box for --practical.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+        /// Write the designed `[controller]` section to this file.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Work with scenario files.
     Scenario {
         #[command(subcommand)]
@@ -41,12 +72,20 @@ enum Command {
 
 #[derive(Subcommand)]
 enum ScenarioAction {
-    /// Print the built-in paper scenario as TOML that `madrc simulate` accepts unchanged.
-    Show,
+    /// Print a built-in scenario as TOML that `madrc simulate` accepts unchanged.
+    Show {
+        /// `paper` (MODEL.md's scenario) or `paper-uncertain` (the same with a_i +-20 % and
+        /// b in [50, 200] as an `[uncertainty]` section).
+        #[arg(default_value = "paper")]
+        name: String,
+    },
 }
 
+mod analyze;
+mod design;
+
 /// Failures, by exit code.
-enum Failure {
+pub(crate) enum Failure {
     /// Bad input: exit 2.
     Input(anyhow::Error),
     /// Diverged or failed run: exit 1.
@@ -57,9 +96,35 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Simulate { scenario, out } => simulate(scenario.as_deref(), &out),
+        Command::Analyze {
+            scenario,
+            json,
+            out,
+        } => analyze::run(scenario.as_deref(), json, &out),
+        Command::Design {
+            bounds,
+            practical,
+            scenario,
+            json,
+            out,
+        } => design::run(
+            &bounds,
+            practical,
+            scenario.as_deref(),
+            json,
+            out.as_deref(),
+        ),
         Command::Scenario {
-            action: ScenarioAction::Show,
-        } => print(&Scenario::paper().to_toml()).map_err(|e| Failure::Run(e.into())),
+            action: ScenarioAction::Show { name },
+        } => match name.as_str() {
+            "paper" => print(&Scenario::paper().to_toml()).map_err(|e| Failure::Run(e.into())),
+            "paper-uncertain" => {
+                print(&Scenario::paper_uncertain().to_toml()).map_err(|e| Failure::Run(e.into()))
+            }
+            other => Err(Failure::Input(anyhow::anyhow!(
+                "scenario `{other}`: allowed `paper` or `paper-uncertain`"
+            ))),
+        },
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -80,13 +145,13 @@ fn main() -> ExitCode {
     }
 }
 
-fn print(s: &str) -> io::Result<()> {
+pub(crate) fn print(s: &str) -> io::Result<()> {
     let mut out = io::stdout().lock();
     out.write_all(s.as_bytes())?;
     out.flush()
 }
 
-fn load(path: Option<&Path>) -> Result<(String, Scenario, Model), Failure> {
+pub(crate) fn load(path: Option<&Path>) -> Result<(String, Scenario, Model), Failure> {
     match path {
         None => {
             let s = Scenario::paper();

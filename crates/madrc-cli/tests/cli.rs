@@ -204,3 +204,81 @@ fn shipped_scenarios_are_valid() {
     }
     assert!(count >= 1);
 }
+
+/// `madrc analyze --json` carries the fields the issue names, with poles as [re, im] pairs.
+#[test]
+fn analyze_json_fields() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scen = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/paper-uncertain.toml");
+    let o = madrc(
+        &["analyze", scen.to_str().unwrap(), "--json", "--out", "out"],
+        tmp.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for k in [
+        "observer_poles",
+        "closed_loop_poles_continuous",
+        "closed_loop_poles_sampled",
+        "stable_continuous",
+        "stable_sampled",
+        "stable_b_range_continuous",
+        "stable_b_range_sampled",
+        "paper_polynomial_roots",
+        "robust",
+    ] {
+        assert!(!v[k].is_null(), "missing {k}");
+    }
+    assert_eq!(
+        v["closed_loop_poles_sampled"][0].as_array().unwrap().len(),
+        2
+    );
+    assert_eq!(v["stable_b_range_sampled"].as_array().unwrap().len(), 2);
+    for f in [
+        "analysis.json",
+        "bode.svg",
+        "bode.png",
+        "stability_b_k0.svg",
+        "stability_b_w0.png",
+    ] {
+        assert!(tmp.path().join("out").join(f).exists(), "{f}");
+    }
+}
+
+/// `madrc design` prints every step and writes a controller section that a scenario accepts; bad
+/// bounds exit 2 naming the field.
+#[test]
+fn design_writes_a_usable_controller_section() {
+    let tmp = tempfile::tempdir().unwrap();
+    fs::write(
+        tmp.path().join("b.toml"),
+        "order = 3\na_max = 17000.0\nb_min = 50.0\nb_sign = 1.0\nw0_factor = 1.5\nl0 = 1.2\ngamma = 5.0\n",
+    )
+    .unwrap();
+    let o = madrc(
+        &["design", "--bounds", "b.toml", "--out", "ctrl.toml"],
+        tmp.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    for step in ["w_c", "w0", "K0", "beta", "[controller]"] {
+        assert!(out.contains(step), "{step} missing:\n{out}");
+    }
+    let section = fs::read_to_string(tmp.path().join("ctrl.toml")).unwrap();
+    let base = madrc::scenario::Scenario::paper().to_toml();
+    let start = base.find("[controller]").unwrap();
+    let end = start + base[start..].find("\n[reference]").unwrap();
+    let scenario = format!("{}{}\n{}", &base[..start], section, &base[end..]);
+    let s = madrc::scenario::Scenario::from_toml(&scenario, "spliced").unwrap();
+    assert_eq!(s.controller.w0, Some(1.5 * 5.0 * 5.0));
+    s.build().unwrap();
+
+    fs::write(
+        tmp.path().join("bad.toml"),
+        "order = 3\na_max = 17000.0\nb_min = -1.0\nb_sign = 1.0\n",
+    )
+    .unwrap();
+    let o = madrc(&["design", "--bounds", "bad.toml"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("bad.toml") && stderr(&o).contains("b_min"));
+}

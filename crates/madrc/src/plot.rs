@@ -207,6 +207,142 @@ fn format_tick(v: f64) -> String {
     }
 }
 
+/// Writes a stability map as a heatmap (log axes): stable cells in blue, darker with more margin,
+/// unstable cells in red, and the stability boundary (max |z| = 1) drawn in black.
+pub fn write_heatmap(
+    map: &crate::analysis::robust::StabilityMap,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    path: &Path,
+    png: bool,
+) -> Result<(), PlotError> {
+    register_font();
+    let size = (900, 760);
+    let res = if png {
+        let root = BitMapBackend::new(path, size).into_drawing_area();
+        draw_heatmap(map, title, x_label, y_label, root)
+    } else {
+        let root = SVGBackend::new(path, size).into_drawing_area();
+        draw_heatmap(map, title, x_label, y_label, root)
+    };
+    res.map_err(|message| PlotError {
+        path: path.display().to_string(),
+        message,
+    })
+}
+
+fn cell_edges(v: &[f64]) -> Vec<f64> {
+    // geometric midpoints between log-spaced centres
+    let mut e = Vec::with_capacity(v.len() + 1);
+    let r = if v.len() > 1 {
+        (v[1] / v[0]).sqrt()
+    } else {
+        2.0
+    };
+    e.push(v[0] / r);
+    for w in v.windows(2) {
+        e.push((w[0] * w[1]).sqrt());
+    }
+    e.push(v[v.len() - 1] * r);
+    e
+}
+
+fn draw_heatmap<DB: DrawingBackend>(
+    map: &crate::analysis::robust::StabilityMap,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    root: DrawingArea<DB, Shift>,
+) -> Result<(), String> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(err)?;
+    let xe = cell_edges(&map.x);
+    let ye = cell_edges(&map.y);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(80)
+        .build_cartesian_2d(
+            (xe[0]..xe[xe.len() - 1]).log_scale(),
+            (ye[0]..ye[ye.len() - 1]).log_scale(),
+        )
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .x_label_formatter(&|v| format_tick(*v))
+        .y_label_formatter(&|v| format_tick(*v))
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 16))
+        .draw()
+        .map_err(err)?;
+    let color = |m: f64| -> RGBColor {
+        if !m.is_finite() || m >= 1.0 {
+            // unstable: red, brighter the further out
+            let k = ((m - 1.0).max(0.0).ln_1p() / 2.0).min(1.0);
+            RGBColor(
+                200 + (55.0 * k) as u8,
+                (120.0 * (1.0 - k)) as u8,
+                (120.0 * (1.0 - k)) as u8,
+            )
+        } else {
+            // stable: decay per sample -ln|z|, mapped on a log scale
+            let d = (-m.ln()).max(1e-6);
+            let k = ((d.log10() + 4.0) / 4.0).clamp(0.0, 1.0);
+            RGBColor(
+                (220.0 * (1.0 - k)) as u8 + 20,
+                (230.0 * (1.0 - k)) as u8 + 20,
+                255 - (90.0 * k) as u8,
+            )
+        }
+    };
+    for (j, row) in map.margin.iter().enumerate() {
+        for (i, &m) in row.iter().enumerate() {
+            chart
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(xe[i], ye[j]), (xe[i + 1], ye[j + 1])],
+                    color(m).filled(),
+                )))
+                .map_err(err)?;
+        }
+    }
+    // Boundary: edges between a stable and an unstable cell.
+    let stable = |i: usize, j: usize| map.margin[j][i] < 1.0;
+    let mut segs = Vec::new();
+    for j in 0..map.y.len() {
+        for i in 0..map.x.len() {
+            if i + 1 < map.x.len() && stable(i, j) != stable(i + 1, j) {
+                segs.push(vec![(xe[i + 1], ye[j]), (xe[i + 1], ye[j + 1])]);
+            }
+            if j + 1 < map.y.len() && stable(i, j) != stable(i, j + 1) {
+                segs.push(vec![(xe[i], ye[j + 1]), (xe[i + 1], ye[j + 1])]);
+            }
+        }
+    }
+    chart
+        .draw_series(
+            segs.into_iter()
+                .map(|s| PathElement::new(s, BLACK.stroke_width(3))),
+        )
+        .map_err(err)?
+        .label("stability boundary, max |z| = 1 (red: unstable)")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(3)));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .position(SeriesLabelPosition::LowerRight)
+        .draw()
+        .map_err(err)?;
+    root.present().map_err(err)?;
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -4,6 +4,7 @@
 //!
 //! Two stages, as the user wrote it ([`Scenario`], serde) and validated and built ([`Model`]).
 
+use crate::analysis::robust::{Distribution, Interval, ParameterBox};
 use crate::controller::{AnyMadrc, ControllerSpec, Observer, SpecError};
 use crate::integrate::Method;
 use crate::plant::{DeadZone, EhaPhysical, GainLaw, NthOrderPlant, MAX_ORDER};
@@ -29,6 +30,41 @@ pub struct Scenario {
     /// Sensor noise and quantisation.
     #[serde(default)]
     pub measurement: MeasurementSection,
+    /// Uncertain quantities: intervals for robust analysis, distributions for Monte Carlo.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uncertainty: Option<UncertaintySection>,
+}
+
+/// `[uncertainty]`: each entry an interval `{ lo, hi, distribution }` (distribution `"uniform"`,
+/// `"log_uniform"` or `"normal"`, used by Monte Carlo; analysis uses the ends). Absent entries are
+/// certain (nominal).
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UncertaintySection {
+    /// Intervals of a0 .. a(n-1) (eq. 1 convention), one per coefficient.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub a: Option<Vec<Interval>>,
+    /// Interval of b [m/(s^3 V)]; for a valve-flow EHA it scales the valve gain so b(0, v) is the sample.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub b: Option<Interval>,
+    /// Dead-zone left breakpoint [V].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dead_zone_left: Option<Interval>,
+    /// Dead-zone right breakpoint [V].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dead_zone_right: Option<Interval>,
+    /// Dead-zone slopes (both) [-].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dead_zone_slope: Option<Interval>,
+    /// Factor on every disturbance term [-].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub disturbance_scale: Option<Interval>,
+    /// Measurement noise standard deviation [m].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_std: Option<Interval>,
+    /// Initial position y(0) [m].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_position: Option<Interval>,
 }
 
 /// `[plant]`: either `a` and `b` given directly, or an `[plant.eha]` table of physical parameters
@@ -301,7 +337,33 @@ impl Scenario {
                 precision: Precision::F64,
             },
             measurement: MeasurementSection::default(),
+            uncertainty: None,
         }
+    }
+
+    /// The paper scenario with `[uncertainty]`: each a_i within +-20 % and b in [50, 200]
+    /// (log-uniform), as used for robust analysis and Monte Carlo.
+    pub fn paper_uncertain() -> Self {
+        let mut s = Self::paper();
+        let a = EhaPhysical::default().coefficients();
+        s.uncertainty = Some(UncertaintySection {
+            a: Some(
+                a.iter()
+                    .map(|&x| Interval {
+                        lo: 0.8 * x,
+                        hi: 1.2 * x,
+                        distribution: Distribution::Uniform,
+                    })
+                    .collect(),
+            ),
+            b: Some(Interval {
+                lo: 50.0,
+                hi: 200.0,
+                distribution: Distribution::LogUniform,
+            }),
+            ..UncertaintySection::default()
+        });
+        s
     }
 
     /// Parses TOML text; `path` only names the source in errors.
@@ -623,6 +685,9 @@ impl Scenario {
                 seed: m.seed,
             },
         };
+        if let Some(u) = &self.uncertainty {
+            validate_uncertainty(u, n)?;
+        }
         // Any remaining design failure (e.g. a discretisation overflowing) names its parameter.
         AnyMadrc::<f64>::build(&spec, s.ts).map_err(|e| match e {
             SpecError::Design(d) => invalid("controller", d, "a buildable design"),
@@ -637,6 +702,84 @@ impl Scenario {
             precision: s.precision,
         })
     }
+}
+
+fn validate_interval(field: &str, i: &Interval) -> Result<(), FieldError> {
+    if !(i.lo.is_finite() && i.hi.is_finite()) {
+        return Err(invalid(
+            format!("{field}.lo"),
+            format!("[{}, {}]", i.lo, i.hi),
+            "finite ends",
+        ));
+    }
+    if i.lo > i.hi {
+        return Err(invalid(
+            format!("{field}.lo"),
+            i.lo,
+            format!("<= {field}.hi = {}", i.hi),
+        ));
+    }
+    if i.distribution == Distribution::LogUniform && i.lo <= 0.0 {
+        return Err(invalid(
+            format!("{field}.lo"),
+            i.lo,
+            "> 0 for a log_uniform distribution",
+        ));
+    }
+    Ok(())
+}
+
+fn validate_uncertainty(u: &UncertaintySection, n: usize) -> Result<(), FieldError> {
+    if let Some(a) = &u.a {
+        if a.len() != n {
+            return Err(invalid(
+                "uncertainty.a",
+                format!("{} intervals", a.len()),
+                format!("exactly plant.order = {n}"),
+            ));
+        }
+        for (i, iv) in a.iter().enumerate() {
+            validate_interval(&format!("uncertainty.a[{i}]"), iv)?;
+        }
+    }
+    let named = [
+        ("uncertainty.b", &u.b),
+        ("uncertainty.dead_zone_left", &u.dead_zone_left),
+        ("uncertainty.dead_zone_right", &u.dead_zone_right),
+        ("uncertainty.dead_zone_slope", &u.dead_zone_slope),
+        ("uncertainty.disturbance_scale", &u.disturbance_scale),
+        ("uncertainty.noise_std", &u.noise_std),
+        ("uncertainty.initial_position", &u.initial_position),
+    ];
+    for (f, iv) in named {
+        if let Some(iv) = iv {
+            validate_interval(f, iv)?;
+        }
+    }
+    if let Some(b) = &u.b {
+        if b.lo <= 0.0 {
+            return Err(invalid(
+                "uncertainty.b.lo",
+                b.lo,
+                "> 0 (the sign of b is known: give |b|)",
+            ));
+        }
+    }
+    for (f, iv) in [
+        ("uncertainty.dead_zone_slope", &u.dead_zone_slope),
+        ("uncertainty.noise_std", &u.noise_std),
+    ] {
+        if let Some(iv) = iv {
+            if iv.lo < 0.0 || (f.ends_with("slope") && iv.lo == 0.0) {
+                return Err(invalid(
+                    format!("{f}.lo"),
+                    iv.lo,
+                    if f.ends_with("slope") { "> 0" } else { ">= 0" },
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 fn positive(field: &str, v: f64) -> Result<(), FieldError> {
@@ -714,6 +857,20 @@ fn validate_reference(r: &Reference) -> Result<(), FieldError> {
 }
 
 impl Model {
+    /// The linearised plant's parameter box: the scenario's intervals for a and b, or points at
+    /// the nominal values.
+    pub fn parameter_box(&self, uncertainty: Option<&UncertaintySection>) -> ParameterBox {
+        let a_nom = self.plant.a();
+        let a = match uncertainty.and_then(|u| u.a.clone()) {
+            Some(a) => a,
+            None => a_nom.iter().map(|&x| Interval::point(x)).collect(),
+        };
+        let b = uncertainty
+            .and_then(|u| u.b)
+            .unwrap_or_else(|| Interval::point(self.plant.b_nominal().abs()));
+        ParameterBox { a, b }
+    }
+
     /// Runs the scenario in its precision, calling `sink` with every sample.
     pub fn run(&self, sink: impl FnMut(&Sample)) -> Result<Outcome, SimError> {
         match self.precision {

@@ -68,6 +68,8 @@ pub struct Sample {
     pub z_hat: f64,
     /// Estimated total disturbance Omega_hat (eq. 14) [V/s^n].
     pub omega_hat: f64,
+    /// Plant state at t, `[y, y', .., y^(n-1)]` (unused entries zero).
+    pub state: [f64; MAX_ORDER],
 }
 
 /// Why a run stopped early.
@@ -159,6 +161,7 @@ pub fn simulate<T: Float>(
             z: r.z.to_f64().unwrap_or(f64::NAN),
             z_hat: r.z_hat.to_f64().unwrap_or(f64::NAN),
             omega_hat: r.omega_hat.to_f64().unwrap_or(f64::NAN),
+            state: x,
         });
         let t1 = (k + 1) as f64 * ts;
         integrator.advance(plant, t, t1, &mut x[..n], u).map_err(

@@ -3,4 +3,5 @@
 
 pub mod paper;
 pub mod poly;
+pub mod report;
 pub mod robust;

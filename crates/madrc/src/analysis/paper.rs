@@ -30,6 +30,9 @@ pub struct Bounds {
     pub b_min: f64,
     /// sign(b), +1 or -1 (Assumption 3).
     pub b_sign: f64,
+    /// Upper bound of |b|, used only by the practical design's box; default 4 b_min.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub b_max: Option<f64>,
     /// Filter pole gamma [rad/s]; default 5 n (15 for n = 3, the paper's choice). Must exceed n.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gamma: Option<f64>,
@@ -92,7 +95,13 @@ impl Bounds {
     /// Runs Algorithm 1.
     pub fn algorithm1(&self) -> Result<Algorithm1, BoundsError> {
         let n = self.order;
-        let err = |field, value: f64, allowed| Err(BoundsError { field, value, allowed });
+        let err = |field, value: f64, allowed| {
+            Err(BoundsError {
+                field,
+                value,
+                allowed,
+            })
+        };
         if !(1..=crate::plant::MAX_ORDER).contains(&n) {
             return err("order", n as f64, "an integer in 1 ..= 8");
         }
@@ -115,9 +124,18 @@ impl Bounds {
         if self.b_sign != 1.0 && self.b_sign != -1.0 {
             return err("b_sign", self.b_sign, "1 or -1");
         }
+        if let Some(bm) = self.b_max {
+            if !(bm.is_finite() && bm >= self.b_min) {
+                return err("b_max", bm, "finite and >= b_min");
+            }
+        }
         let gamma = self.gamma.unwrap_or(5.0 * n as f64);
         if !(gamma.is_finite() && gamma > n as f64) {
-            return err("gamma", gamma, "finite and > n (Algorithm 1, Filter Q0 step 1)");
+            return err(
+                "gamma",
+                gamma,
+                "finite and > n (Algorithm 1, Filter Q0 step 1)",
+            );
         }
         let c0 = self.c0.unwrap_or(0.5);
         if !(c0 > 0.0 && c0 < 1.0) {
@@ -273,14 +291,25 @@ fn point(w: f64, g: Complex<f64>) -> FreqPoint {
 /// `M(jw) = (w0 / (jw + w0))^(n+1)` (eq. 25) on `ws`.
 pub fn m_response(w0: f64, n: usize, ws: &[f64]) -> Vec<FreqPoint> {
     ws.iter()
-        .map(|&w| point(w, (Complex::new(w0, 0.0) / Complex::new(w0, w)).powi(n as i32 + 1)))
+        .map(|&w| {
+            point(
+                w,
+                (Complex::new(w0, 0.0) / Complex::new(w0, w)).powi(n as i32 + 1),
+            )
+        })
         .collect()
 }
 
 /// `G(jw) = 1 - M(jw)` (eq. 24), the transfer from Omega to its estimation error.
 pub fn g_response(w0: f64, n: usize, ws: &[f64]) -> Vec<FreqPoint> {
     ws.iter()
-        .map(|&w| point(w, Complex::new(1.0, 0.0) - (Complex::new(w0, 0.0) / Complex::new(w0, w)).powi(n as i32 + 1)))
+        .map(|&w| {
+            point(
+                w,
+                Complex::new(1.0, 0.0)
+                    - (Complex::new(w0, 0.0) / Complex::new(w0, w)).powi(n as i32 + 1),
+            )
+        })
         .collect()
 }
 
@@ -295,7 +324,9 @@ pub fn logspace(lo: f64, hi: f64, count: usize) -> Vec<f64> {
 /// `(H + D) / gamma^(n-k+1) + ||y*^(k)||_inf`.
 pub fn theorem1_bound(gamma: f64, n: usize, h_plus_d: f64, ref_bounds: &[f64]) -> Vec<f64> {
     (1..=n)
-        .map(|k| h_plus_d / gamma.powi((n - k + 1) as i32) + ref_bounds.get(k).copied().unwrap_or(0.0))
+        .map(|k| {
+            h_plus_d / gamma.powi((n - k + 1) as i32) + ref_bounds.get(k).copied().unwrap_or(0.0)
+        })
         .collect()
 }
 
@@ -315,6 +346,7 @@ mod tests {
             a_max: 17000.0,
             b_min: 50.0,
             b_sign: 1.0,
+            b_max: None,
             gamma: None,
             l0: None,
             c0: None,

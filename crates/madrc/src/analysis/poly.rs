@@ -35,7 +35,9 @@ pub fn add(a: &[f64], b: &[f64]) -> Vec<f64> {
 
 /// Value at complex `s`.
 pub fn eval(c: &[f64], s: Complex<f64>) -> Complex<f64> {
-    c.iter().rev().fold(Complex::new(0.0, 0.0), |acc, &x| acc * s + x)
+    c.iter()
+        .rev()
+        .fold(Complex::new(0.0, 0.0), |acc, &x| acc * s + x)
 }
 
 /// Roots, as eigenvalues of the companion matrix (leading coefficient must be non-zero).
@@ -105,7 +107,13 @@ mod tests {
     /// s^3 + 3 s^2 + 2 s + K is Hurwitz exactly for 0 < K < 6 (Routh: 3 * 2 > K).
     #[test]
     fn routh_on_textbook_cubic() {
-        for &(k, want) in &[(0.5, true), (5.99, true), (6.01, false), (-1.0, false), (6.0, false)] {
+        for &(k, want) in &[
+            (0.5, true),
+            (5.99, true),
+            (6.01, false),
+            (-1.0, false),
+            (6.0, false),
+        ] {
             assert_eq!(is_hurwitz(&[k, 2.0, 3.0, 1.0]), want, "K = {k}");
         }
         // (s + 1)^6 is stable; s^2 + 1 is not strictly.
@@ -133,11 +141,18 @@ mod tests {
             let c: Vec<f64> = (0..6)
                 .map(|i| {
                     x = (x * 9301.0 + 49297.0) % 233280.0 / 233280.0;
-                    if i == 5 { 1.0 } else { 0.2 + 4.0 * x }
+                    if i == 5 {
+                        1.0
+                    } else {
+                        0.2 + 4.0 * x
+                    }
                 })
                 .collect();
             let by_roots = roots(&c).iter().all(|z| z.re < -1e-9);
-            let margin = roots(&c).iter().map(|z| z.re.abs()).fold(f64::INFINITY, f64::min);
+            let margin = roots(&c)
+                .iter()
+                .map(|z| z.re.abs())
+                .fold(f64::INFINITY, f64::min);
             if margin > 1e-6 {
                 assert_eq!(is_hurwitz(&c), by_roots, "{c:?}");
             }

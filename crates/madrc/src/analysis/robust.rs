@@ -119,7 +119,12 @@ pub fn sampled_margin(a: &[f64], b: f64, spec: &ControllerSpec, ts: f64) -> f64 
 
 /// Both loops' poles for one plant.
 pub fn loop_poles(a: &[f64], b: f64, spec: &ControllerSpec, ts: f64) -> LoopPoles {
-    let mut c = linear::continuous_loop(a, b, spec).a.complex_eigenvalues().iter().copied().collect::<Vec<_>>();
+    let mut c = linear::continuous_loop(a, b, spec)
+        .a
+        .complex_eigenvalues()
+        .iter()
+        .copied()
+        .collect::<Vec<_>>();
     c.sort_by(|x, y| y.re.total_cmp(&x.re).then(y.im.total_cmp(&x.im)));
     let s = sorted_eigs(&linear::sampled_loop(a, b, spec, ts));
     LoopPoles {
@@ -153,7 +158,11 @@ pub fn observer_poles(spec: &ControllerSpec) -> Vec<[f64; 2]> {
 /// each end found by bisection in log space to `rel_tol` relative. An end is 0 or infinity when
 /// the loop stays stable down to `nominal * 1e-9` or up to `nominal * 1e9`. `None` when the
 /// nominal point is itself unstable.
-pub fn stable_range(nominal: f64, rel_tol: f64, stable: impl Fn(f64) -> bool) -> Option<(f64, f64)> {
+pub fn stable_range(
+    nominal: f64,
+    rel_tol: f64,
+    stable: impl Fn(f64) -> bool,
+) -> Option<(f64, f64)> {
     if !stable(nominal) {
         return None;
     }
@@ -205,7 +214,11 @@ pub fn kharitonov(lo: &[f64], hi: &[f64]) -> Kharitonov {
     ];
     let polynomials: Vec<Vec<f64>> = PAT
         .iter()
-        .map(|p| (0..lo.len()).map(|i| if p[i % 4] { hi[i] } else { lo[i] }).collect())
+        .map(|p| {
+            (0..lo.len())
+                .map(|i| if p[i % 4] { hi[i] } else { lo[i] })
+                .collect()
+        })
         .collect();
     let hurwitz: Vec<bool> = polynomials.iter().map(|c| poly::is_hurwitz(c)).collect();
     Kharitonov {
@@ -216,7 +229,12 @@ pub fn kharitonov(lo: &[f64], hi: &[f64]) -> Kharitonov {
 }
 
 /// Coefficient intervals of the paper's P(s) (eq. 30) over the box, with c0 in `[c0_lo, c0_hi]`.
-pub fn paper_interval_polynomial(bx: &ParameterBox, k0: f64, gamma: f64, c0: (f64, f64)) -> (Vec<f64>, Vec<f64>) {
+pub fn paper_interval_polynomial(
+    bx: &ParameterBox,
+    k0: f64,
+    gamma: f64,
+    c0: (f64, f64),
+) -> (Vec<f64>, Vec<f64>) {
     let n = bx.a.len();
     let q = poly::binomial(gamma, n);
     // c0 beta b = c0 K0 |b| > 0 for b of the known sign.
@@ -228,7 +246,11 @@ pub fn paper_interval_polynomial(bx: &ParameterBox, k0: f64, gamma: f64, c0: (f6
     lo[n + 1] = 1.0;
     hi[n + 1] = 1.0;
     for k in 0..=n {
-        let (al, ah) = if k >= 1 { (bx.a[k - 1].lo, bx.a[k - 1].hi) } else { (0.0, 0.0) };
+        let (al, ah) = if k >= 1 {
+            (bx.a[k - 1].lo, bx.a[k - 1].hi)
+        } else {
+            (0.0, 0.0)
+        };
         lo[k] = al + g_lo * q[k];
         hi[k] = ah + g_hi * q[k];
     }
@@ -260,7 +282,11 @@ pub fn robust_check(bx: &ParameterBox, spec: &ControllerSpec, ts: f64, grid: usi
     let interval = |d: usize| if d < bx.a.len() { bx.a[d] } else { bx.b };
     let mut points: Vec<Vec<f64>> = Vec::new();
     for v in 0..(1usize << dims) {
-        points.push((0..dims).map(|d| interval(d).at(((v >> d) & 1) as f64)).collect());
+        points.push(
+            (0..dims)
+                .map(|d| interval(d).at(((v >> d) & 1) as f64))
+                .collect(),
+        );
     }
     if grid >= 2 {
         let total = grid.pow(dims as u32);
@@ -460,7 +486,7 @@ pub fn practical_design(
         Some((e2 / steps as f64).sqrt())
     };
     let mut best: Option<(f64, f64, f64, f64)> = None;
-    let gammas = super::paper::logspace(n as f64 + 0.5, 60.0, 6);
+    let gammas = super::paper::logspace(n as f64 + 0.5, (0.3 / ts).max(2.0 * n as f64 + 1.0), 8);
     let k0s = super::paper::logspace(0.05, 200.0, 10);
     let w0s = super::paper::logspace(10.0, 0.6 / ts, 9);
     for &g in &gammas {
@@ -505,7 +531,13 @@ pub fn practical_design(
         rb = robust_check(bx, &s, ts, opt.grid);
         let sys = linear::sampled_loop(&nominal.a, nominal.b, &s, ts);
         let y = linear::discrete_response(&sys, |i| r[i], steps);
-        j = (y.iter().zip(&r).map(|(y, r)| (y - r) * (y - r)).sum::<f64>() / steps as f64).sqrt();
+        j = (y
+            .iter()
+            .zip(&r)
+            .map(|(y, r)| (y - r) * (y - r))
+            .sum::<f64>()
+            / steps as f64)
+            .sqrt();
     }
     Some(Practical {
         gamma: s.gamma,
@@ -529,8 +561,12 @@ mod tests {
         assert!((hi - 6.0).abs() / 6.0 < 1e-6, "upper end {hi}");
         // A range closed on both sides: K (s + 1)^2 + s^3 - s... use s^2 + (K - 1) s + (4 - K):
         // stable for 1 < K < 4.
-        let (lo, hi) = stable_range(2.0, 1e-8, |k| poly::is_hurwitz(&[4.0 - k, k - 1.0, 1.0])).unwrap();
-        assert!((lo - 1.0).abs() < 1e-6 && (hi - 4.0).abs() / 4.0 < 1e-6, "[{lo}, {hi}]");
+        let (lo, hi) =
+            stable_range(2.0, 1e-8, |k| poly::is_hurwitz(&[4.0 - k, k - 1.0, 1.0])).unwrap();
+        assert!(
+            (lo - 1.0).abs() < 1e-6 && (hi - 4.0).abs() / 4.0 < 1e-6,
+            "[{lo}, {hi}]"
+        );
         assert!(stable_range(5.0, 1e-6, |k| poly::is_hurwitz(&[4.0 - k, k - 1.0, 1.0])).is_none());
     }
 
@@ -542,6 +578,10 @@ mod tests {
         assert!(k.robustly_stable, "{k:?}");
         let k = kharitonov(&[1.0, 2.0, 3.0, 1.0], &[7.0, 3.0, 4.0, 1.0]);
         assert!(!k.robustly_stable);
-        assert_eq!(k.hurwitz.iter().filter(|h| !**h).count(), 1, "only the (h, l, l, h) polynomial fails");
+        assert_eq!(
+            k.hurwitz.iter().filter(|h| !**h).count(),
+            1,
+            "only the (h, l, l, h) polynomial fails"
+        );
     }
 }

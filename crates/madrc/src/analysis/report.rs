@@ -1,0 +1,390 @@
+//! `madrc analyze`: everything the paper states about a scenario, beside what the real loop does.
+
+use super::paper::{self, FreqPoint, Lemma1};
+use super::robust::{self, Kharitonov, LoopPoles, Robust, StabilityMap};
+use crate::scenario::{Model, Scenario};
+use crate::sim::SimError;
+use serde::Serialize;
+
+/// The analysis of one scenario. Poles are [re, im] pairs; SI units throughout.
+#[derive(Clone, Debug, Serialize)]
+pub struct Report {
+    /// Sample time [s].
+    pub ts: f64,
+    /// Plant coefficients a0 .. a(n-1) (eq. 1) and nominal b used by the linear analysis.
+    pub plant_a: Vec<f64>,
+    /// Nominal b [m/(s^3 V)].
+    pub plant_b: f64,
+    /// Filter coefficients alpha (eq. 10).
+    pub alpha: Vec<f64>,
+    /// ESO gains in use.
+    pub observer_gains: Vec<f64>,
+    /// beta = K0 sign(b).
+    pub beta: f64,
+    /// Poles of A_m - L C (eq. 20) [rad/s].
+    pub observer_poles: Vec<[f64; 2]>,
+    /// Continuous-time closed-loop poles [rad/s].
+    pub closed_loop_poles_continuous: Vec<[f64; 2]>,
+    /// Sampled-data closed-loop poles (z-plane).
+    pub closed_loop_poles_sampled: Vec<[f64; 2]>,
+    /// All continuous poles in the open left half-plane.
+    pub stable_continuous: bool,
+    /// All sampled poles inside the unit circle.
+    pub stable_sampled: bool,
+    /// Largest real part of the continuous poles [rad/s].
+    pub max_real_continuous: f64,
+    /// Largest |z| of the sampled poles.
+    pub max_abs_sampled: f64,
+    /// Connected stable range of b around the nominal, continuous loop (bisection to 1e-6) [m/(s^3 V)].
+    pub stable_b_range_continuous: Option<[f64; 2]>,
+    /// The same for the sampled-data loop.
+    pub stable_b_range_sampled: Option<[f64; 2]>,
+    /// c0 used for the paper's polynomial (Remark 3).
+    pub c0: f64,
+    /// P(s) of eq. (29)-(30), ascending coefficients.
+    pub paper_polynomial: Vec<f64>,
+    /// Roots of P(s) [rad/s].
+    pub paper_polynomial_roots: Vec<[f64; 2]>,
+    /// Roots of the approximation (36): -c0 beta b and -gamma (n times) [rad/s].
+    pub paper_approximation_roots: Vec<[f64; 2]>,
+    /// Lemma 1 with d0 = gamma, B0 = c0 K0 b.
+    pub lemma1: Lemma1,
+    /// Theorem 1 (ii) / eq. (54) against the simulation.
+    pub theorem1: Option<Theorem1>,
+    /// Eq. (55)-(56) against the simulated u.
+    pub eq56: Option<Eq56>,
+    /// Robust stability over the scenario's `[uncertainty]` box.
+    pub robust: Option<RobustReport>,
+}
+
+/// Theorem 1's bound beside the simulated errors.
+#[derive(Clone, Debug, Serialize)]
+pub struct Theorem1 {
+    /// H + D used: sup |g| of the disturbance terms plus b |dead-zone breakpoint| [m/s^n].
+    pub h_plus_d: f64,
+    /// Bound on lim sup |e^(k)| for k = 1..n (|1 - c0_bar| -> 1) [m/s^k].
+    pub bound: Vec<f64>,
+    /// max |e^(k)| over the second half of the simulation, k = 1..n [m/s^k].
+    pub simulated: Vec<f64>,
+    /// Each simulated value within its bound.
+    pub holds: Vec<bool>,
+    /// The simulation stopped early (diverged); then `simulated` is empty.
+    pub simulation_error: Option<String>,
+}
+
+/// Eq. (56) beside the simulated command.
+#[derive(Clone, Debug, Serialize)]
+pub struct Eq56 {
+    /// RMS of the simulated u [V].
+    pub rms_u: f64,
+    /// RMS of u minus eq. (56) as printed, `-c0 beta b/(s + c0 beta b) v` [V].
+    pub rms_diff_as_written: f64,
+    /// RMS of u minus the dimensionally consistent form `(1/b) c0 beta b/(s + c0 beta b) v` [V].
+    pub rms_diff_rescaled: f64,
+}
+
+/// Robust stability over the box, two ways.
+#[derive(Clone, Debug, Serialize)]
+pub struct RobustReport {
+    /// The full loops on vertices and a dense grid.
+    pub full_loop: Robust,
+    /// Kharitonov's theorem on the paper's interval polynomial P(s) with c0 in [0.25, 1).
+    pub kharitonov: Kharitonov,
+    /// "the paper's approximation says X, the full loop says Y".
+    pub verdict: String,
+}
+
+/// Plots of the analysis.
+pub struct Figures {
+    /// |M|, |G| and phases against frequency.
+    pub bode: crate::plot::Figure,
+    /// Stability map over b x K0.
+    pub map_b_k0: StabilityMap,
+    /// Stability map over b x w0 (gains placed for each w0).
+    pub map_b_w0: StabilityMap,
+    /// u simulated against eq. (56).
+    pub eq56: Option<crate::plot::Figure>,
+}
+
+/// Frequency responses of M(s) (eq. 25) and G(s) (eq. 24) for `w0`, order `n`.
+pub fn bode(w0: f64, n: usize) -> (Vec<FreqPoint>, Vec<FreqPoint>) {
+    let ws = paper::logspace(w0 * 1e-3, w0 * 1e2, 400);
+    (paper::m_response(w0, n, &ws), paper::g_response(w0, n, &ws))
+}
+
+/// Analyses a scenario; runs its simulation once for Theorem 1 and eq. (56).
+pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
+    let spec = &model.controller;
+    let ts = model.settings.ts;
+    let a = model.plant.a().to_vec();
+    let b = model.plant.b_nominal().abs();
+    let n = a.len();
+    let (alpha, l) = crate::linear::coefficients(spec);
+    let beta = spec.k0 * spec.b_sign;
+    let poles: LoopPoles = robust::loop_poles(&a, b, spec, ts);
+    let range = |sampled: bool| {
+        robust::stable_range(b, 1e-6, |bb| {
+            if sampled {
+                robust::sampled_margin(&a, bb, spec, ts) < 1.0
+            } else {
+                robust::continuous_margin(&a, bb, spec) < 0.0
+            }
+        })
+        .map(|(lo, hi)| [lo, hi])
+    };
+    let c0 = 0.5;
+    let p = paper::paper_polynomial(&a, b, spec.k0, spec.gamma, c0);
+    let proots = super::poly::roots(&p);
+    let mut approx = vec![[-c0 * spec.k0 * b, 0.0]];
+    approx.extend(std::iter::repeat_n([-spec.gamma, 0.0], n));
+    let lemma1 = paper::lemma1(spec.gamma, n, c0 * spec.k0 * b);
+
+    // One simulation for Theorem 1 and eq. (56).
+    let mut states: Vec<[f64; crate::plant::MAX_ORDER]> = Vec::new();
+    let mut us = Vec::new();
+    let sim = model.run(|s| {
+        states.push(s.state);
+        us.push(s.u);
+    });
+    let dz = model
+        .plant
+        .dead_zone()
+        .map(|d| b * d.left.abs().max(d.right.abs()))
+        .unwrap_or(0.0);
+    let g_sup: f64 = model.plant.disturbance().iter().map(|s| s.bounds().0).sum();
+    let h_plus_d = g_sup + dz;
+    let ref_bounds = model
+        .reference
+        .derivative_bounds(n, model.settings.duration);
+    let bound = paper::theorem1_bound(spec.gamma, n, h_plus_d, &ref_bounds);
+    let (theorem1, eq56) = match &sim {
+        Ok(_) => {
+            let half = states.len() / 2;
+            let mut d = vec![0.0; n + 1];
+            let mut simulated = vec![0.0f64; n];
+            for k in half.max(1)..states.len().saturating_sub(1) {
+                let t = k as f64 * ts;
+                model.reference.derivatives(t, &mut d);
+                for (j, s) in simulated.iter_mut().enumerate().take(n) {
+                    let order = j + 1;
+                    let yk = if order < n {
+                        states[k][order]
+                    } else {
+                        (states[k + 1][n - 1] - states[k - 1][n - 1]) / (2.0 * ts)
+                    };
+                    *s = s.max((yk - d[order]).abs());
+                }
+            }
+            let holds = simulated.iter().zip(&bound).map(|(s, b)| s <= b).collect();
+            // Eq. (56): u ~ -p/(s + p) v as printed, or (1/b) p/(s + p) v, p = c0 K0 |b|,
+            // v = g + (s^n + a(n-1) s^(n-1) + .. + a0) y*.
+            let pole = c0 * spec.k0 * b;
+            let f = (-pole * ts).exp();
+            let mut x = 0.0;
+            let (mut s_u, mut s_w, mut s_r) = (0.0, 0.0, 0.0);
+            for (k, &u) in us.iter().enumerate() {
+                let t = k as f64 * ts;
+                model.reference.derivatives(t, &mut d);
+                let mut v = d[n] + crate::signal::sum(model.plant.disturbance(), t);
+                for i in 0..n {
+                    v += a[i] * d[i];
+                }
+                s_u += u * u;
+                s_w += (u + x) * (u + x);
+                s_r += (u - x / b) * (u - x / b);
+                x = f * x + (1.0 - f) * v;
+            }
+            let m = us.len().max(1) as f64;
+            (
+                Some(Theorem1 {
+                    h_plus_d,
+                    bound: bound.clone(),
+                    simulated,
+                    holds,
+                    simulation_error: None,
+                }),
+                Some(Eq56 {
+                    rms_u: (s_u / m).sqrt(),
+                    rms_diff_as_written: (s_w / m).sqrt(),
+                    rms_diff_rescaled: (s_r / m).sqrt(),
+                }),
+            )
+        }
+        Err(e) => (
+            Some(Theorem1 {
+                h_plus_d,
+                bound: bound.clone(),
+                simulated: Vec::new(),
+                holds: Vec::new(),
+                simulation_error: Some(sim_error(e)),
+            }),
+            None,
+        ),
+    };
+
+    let robust = scenario.uncertainty.as_ref().map(|u| {
+        let bx = model.parameter_box(Some(u));
+        let full = robust::robust_check(&bx, spec, ts, 7);
+        let (lo, hi) = robust::paper_interval_polynomial(&bx, spec.k0, spec.gamma, (0.25, 1.0));
+        let kh = robust::kharitonov(&lo, &hi);
+        let say = |ok: bool| if ok { "stable" } else { "not proven stable" };
+        let verdict = format!(
+            "the paper's interval polynomial P(s) (Kharitonov, c0 in [0.25, 1)) says {}; the full continuous loop says {} (worst max Re = {:.4e} rad/s); the sampled-data loop at Ts = {ts} s says {} (worst max |z| = {:.6})",
+            say(kh.robustly_stable),
+            if full.stable_continuous { "stable" } else { "UNSTABLE somewhere in the box" },
+            full.worst_continuous,
+            if full.stable_sampled { "stable" } else { "UNSTABLE somewhere in the box" },
+            full.worst_sampled,
+        );
+        RobustReport {
+            full_loop: full,
+            kharitonov: kh,
+            verdict,
+        }
+    });
+
+    let w0_axis = match &spec.observer {
+        crate::controller::Observer::Bandwidth(w) => *w,
+        crate::controller::Observer::Explicit(l) => l[0] / (n + 1) as f64,
+    };
+    let map_b_k0 = robust::stability_map(
+        &a,
+        b,
+        spec,
+        ts,
+        robust::MapParam::B,
+        (b / 100.0, b * 100.0),
+        robust::MapParam::K0,
+        (spec.k0 / 100.0, spec.k0 * 100.0),
+        40,
+    );
+    let map_b_w0 = robust::stability_map(
+        &a,
+        b,
+        spec,
+        ts,
+        robust::MapParam::B,
+        (b / 100.0, b * 100.0),
+        robust::MapParam::W0,
+        (w0_axis / 20.0, (w0_axis * 20.0).min(3.0 / ts)),
+        40,
+    );
+    let (m, g) = bode(w0_axis, n);
+    let series = |label: &str, pts: Vec<(f64, f64)>, k: usize| crate::plot::Series {
+        label: label.into(),
+        points: pts,
+        color: crate::plot::PALETTE[k],
+    };
+    let bode_fig = crate::plot::Figure {
+        title: format!("M(s) (eq. 25) and G(s) = 1 - M(s) (eq. 24), w0 = {w0_axis} rad/s, n = {n}"),
+        x_label: "log10(w) [w in rad/s]".into(),
+        panels: vec![
+            crate::plot::Panel {
+                y_label: "magnitude [dB]".into(),
+                series: vec![
+                    series(
+                        "|M(jw)|",
+                        m.iter().map(|p| (p.w.log10(), p.magnitude_db)).collect(),
+                        0,
+                    ),
+                    series(
+                        "|G(jw)|",
+                        g.iter().map(|p| (p.w.log10(), p.magnitude_db)).collect(),
+                        1,
+                    ),
+                ],
+            },
+            crate::plot::Panel {
+                y_label: "phase [deg]".into(),
+                series: vec![
+                    series(
+                        "arg M(jw)",
+                        m.iter().map(|p| (p.w.log10(), p.phase_deg)).collect(),
+                        0,
+                    ),
+                    series(
+                        "arg G(jw)",
+                        g.iter().map(|p| (p.w.log10(), p.phase_deg)).collect(),
+                        1,
+                    ),
+                ],
+            },
+        ],
+    };
+    let eq56_fig = eq56.as_ref().map(|_| {
+        let pole = c0 * spec.k0 * b;
+        let f = (-pole * ts).exp();
+        let mut x = 0.0;
+        let mut d = vec![0.0; n + 1];
+        let mut approx = Vec::with_capacity(us.len());
+        for k in 0..us.len() {
+            let t = k as f64 * ts;
+            approx.push((t, x / b));
+            model.reference.derivatives(t, &mut d);
+            let mut v = d[n] + crate::signal::sum(model.plant.disturbance(), t);
+            for i in 0..n {
+                v += a[i] * d[i];
+            }
+            x = f * x + (1.0 - f) * v;
+        }
+        let sim: Vec<(f64, f64)> = us
+            .iter()
+            .enumerate()
+            .map(|(k, &u)| (k as f64 * ts, u))
+            .collect();
+        crate::plot::Figure {
+            title: "u: simulation against eq. (56) rescaled by 1/b".into(),
+            x_label: "t [s]".into(),
+            panels: vec![crate::plot::Panel {
+                y_label: "u [V]".into(),
+                series: vec![
+                    series("simulated u", crate::plot::decimate(&sim, 1500), 2),
+                    series(
+                        "(1/b) p/(s + p) v, p = c0 K0 b",
+                        crate::plot::decimate(&approx, 1500),
+                        1,
+                    ),
+                ],
+            }],
+        }
+    });
+
+    let report = Report {
+        ts,
+        plant_a: a.clone(),
+        plant_b: b,
+        alpha,
+        observer_gains: l,
+        beta,
+        observer_poles: robust::observer_poles(spec),
+        stable_continuous: poles.max_real_continuous < 0.0,
+        stable_sampled: poles.max_abs_sampled < 1.0,
+        max_real_continuous: poles.max_real_continuous,
+        max_abs_sampled: poles.max_abs_sampled,
+        closed_loop_poles_continuous: poles.continuous,
+        closed_loop_poles_sampled: poles.sampled,
+        stable_b_range_continuous: range(false),
+        stable_b_range_sampled: range(true),
+        c0,
+        paper_polynomial: p,
+        paper_polynomial_roots: proots.iter().map(|z| [z.re, z.im]).collect(),
+        paper_approximation_roots: approx,
+        lemma1,
+        theorem1,
+        eq56,
+        robust,
+    };
+    (
+        report,
+        Figures {
+            bode: bode_fig,
+            map_b_k0,
+            map_b_w0,
+            eq56: eq56_fig,
+        },
+    )
+}
+
+fn sim_error(e: &SimError) -> String {
+    e.to_string()
+}
