@@ -68,21 +68,34 @@ impl Integrator {
         }
     }
 
-    /// Integrates `x` from `t0` to `t1` with the input `u` held.
-    pub fn advance(
+    /// Integrates `x` from `t0` to `t1` with the command `u` held (the plant's actuator map is
+    /// applied once).
+    #[inline]
+    pub fn advance<P: Plant + ?Sized>(
         &mut self,
-        plant: &dyn Plant,
+        plant: &P,
         t0: f64,
         t1: f64,
         x: &mut [f64],
         u: f64,
     ) -> Result<(), IntegrationError> {
+        let u = plant.actuator(u);
         match self.method {
             Method::Rk4 { substeps } => {
-                let h = (t1 - t0) / substeps as f64;
-                for i in 0..substeps {
-                    rk4_step(plant, t0 + i as f64 * h, h, x, u);
+                macro_rules! fixed {
+                    ($($n:literal)*) => {
+                        match x.len() {
+                            $($n => rk4_fixed::<P, $n>(plant, t0, t1, substeps, x, u),)*
+                            _ => {
+                                let h = (t1 - t0) / substeps as f64;
+                                for i in 0..substeps {
+                                    rk4_step(plant, t0 + i as f64 * h, h, x, u);
+                                }
+                            }
+                        }
+                    };
                 }
+                fixed!(1 2 3 4 5 6 7 8);
                 self.stats.rhs_evals += 4 * substeps as u64;
                 self.stats.steps += substeps as u64;
                 Ok(())
@@ -92,9 +105,9 @@ impl Integrator {
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn dopri5(
+    fn dopri5<P: Plant + ?Sized>(
         &mut self,
-        plant: &dyn Plant,
+        plant: &P,
         t0: f64,
         t1: f64,
         x: &mut [f64],
@@ -152,7 +165,7 @@ impl Integrator {
         let mut t = t0;
         let mut k: [V; 7] = [[0.0; MAX_ORDER]; 7];
         // The input jumps at the sample instant, so the first stage is always evaluated afresh.
-        plant.deriv(t, x, u, &mut k[0]);
+        plant.deriv(t, &x[..n], u, &mut k[0]);
         self.stats.rhs_evals += 1;
         while t < t1 {
             let last = t + self.h >= t1 - 1e-12 * span;
@@ -212,16 +225,54 @@ impl Integrator {
     }
 }
 
+/// `substeps` RK4 steps over `[t0, t1]` for a state of compile-time length `N`: the same arithmetic
+/// as [`rk4_step`], with the state in registers and the loops unrolled.
+#[inline]
+fn rk4_fixed<P: Plant + ?Sized, const N: usize>(
+    plant: &P,
+    t0: f64,
+    t1: f64,
+    substeps: usize,
+    x: &mut [f64],
+    u: f64,
+) {
+    let h = (t1 - t0) / substeps as f64;
+    let mut s = [0.0; N];
+    s.copy_from_slice(&x[..N]);
+    let (mut k1, mut k2, mut k3, mut k4, mut xs) =
+        ([0.0; N], [0.0; N], [0.0; N], [0.0; N], [0.0; N]);
+    for step in 0..substeps {
+        let t = t0 + step as f64 * h;
+        plant.deriv(t, &s, u, &mut k1);
+        for i in 0..N {
+            xs[i] = s[i] + 0.5 * h * k1[i];
+        }
+        plant.deriv(t + 0.5 * h, &xs, u, &mut k2);
+        for i in 0..N {
+            xs[i] = s[i] + 0.5 * h * k2[i];
+        }
+        plant.deriv(t + 0.5 * h, &xs, u, &mut k3);
+        for i in 0..N {
+            xs[i] = s[i] + h * k3[i];
+        }
+        plant.deriv(t + h, &xs, u, &mut k4);
+        for i in 0..N {
+            s[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+    }
+    x[..N].copy_from_slice(&s);
+}
+
 /// One classic RK4 step of size `h` from `t` with input `u`.
 #[inline]
-fn rk4_step(plant: &dyn Plant, t: f64, h: f64, x: &mut [f64], u: f64) {
+fn rk4_step<P: Plant + ?Sized>(plant: &P, t: f64, h: f64, x: &mut [f64], u: f64) {
     let n = plant.dim();
     let mut k1 = [0.0; MAX_ORDER];
     let mut k2 = [0.0; MAX_ORDER];
     let mut k3 = [0.0; MAX_ORDER];
     let mut k4 = [0.0; MAX_ORDER];
     let mut xs = [0.0; MAX_ORDER];
-    plant.deriv(t, x, u, &mut k1);
+    plant.deriv(t, &x[..n], u, &mut k1);
     for i in 0..n {
         xs[i] = x[i] + 0.5 * h * k1[i];
     }

@@ -19,8 +19,13 @@ pub trait Plant: Sync {
     fn output(&self, x: &[f64]) -> f64 {
         x[0]
     }
-    /// `dx = f(t, x, u)` with `u` the valve command [V].
-    fn deriv(&self, t: f64, x: &[f64], u: f64, dx: &mut [f64]);
+    /// The static actuator map from the held command u [V] to the input the dynamics see (the
+    /// valve dead-zone); evaluated once per sample interval. Identity by default.
+    fn actuator(&self, u: f64) -> f64 {
+        u
+    }
+    /// `dx = f(t, x, v)` with `v = actuator(u)`.
+    fn deriv(&self, t: f64, x: &[f64], v: f64, dx: &mut [f64]);
 }
 
 /// Spool-overlap dead-zone (MODEL.md section 1): `DZ(u) = mr (u - dr)` for `u >= dr`, `0` between
@@ -159,12 +164,43 @@ pub enum GainLaw {
     ValveFlow(EhaPhysical),
 }
 
+/// `b(Y, v)` of the valve-flow law with its constants folded once:
+/// `b = k sqrt(max(Ps - sgn(v) (c_y y + c_v y' + c_a y''), 0))`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct ValveFlowGain {
+    k: f64,
+    ps: f64,
+    pl: [f64; 3],
+}
+
+impl ValveFlowGain {
+    fn new(p: &EhaPhysical) -> Self {
+        ValveFlowGain {
+            k: p.gain_constant(),
+            ps: p.supply_pressure,
+            pl: [p.spring / p.area, p.damper / p.area, p.mass / p.area],
+        }
+    }
+
+    #[inline]
+    fn times(&self, x: &[f64], v: f64) -> f64 {
+        if v == 0.0 {
+            return 0.0;
+        }
+        let pl = self.pl[0] * x[0] + (self.pl[1] * x[1] + self.pl[2] * x[2]);
+        let dp = if v > 0.0 { self.ps - pl } else { self.ps + pl };
+        // k v does not wait for the square root.
+        (self.k * v) * dp.max(0.0).sqrt()
+    }
+}
+
 /// `y^(n) = -sum a_i y^(i) + g(t) + b DZ(u)`, state `[y, y', .., y^(n-1)]`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct NthOrderPlant {
     n: usize,
     a: [f64; MAX_ORDER],
     gain: GainLaw,
+    valve: Option<ValveFlowGain>,
     dead_zone: Option<DeadZone>,
     disturbance: Vec<Signal>,
 }
@@ -180,6 +216,10 @@ impl NthOrderPlant {
             n,
             a: arr,
             gain,
+            valve: match &gain {
+                GainLaw::ValveFlow(p) if n == 3 => Some(ValveFlowGain::new(p)),
+                _ => None,
+            },
             dead_zone: None,
             disturbance: Vec::new(),
         }
@@ -237,24 +277,36 @@ impl Plant for NthOrderPlant {
     }
 
     #[inline]
-    fn deriv(&self, t: f64, x: &[f64], u: f64, dx: &mut [f64]) {
-        let n = self.n;
-        let v = match &self.dead_zone {
+    fn actuator(&self, u: f64) -> f64 {
+        match &self.dead_zone {
             Some(dz) => dz.apply(u),
             None => u,
-        };
-        let b = match &self.gain {
-            GainLaw::Constant(b) => *b,
-            GainLaw::ValveFlow(p) => p.gain(x, v),
-        };
-        let mut top = b * v;
-        for i in 0..n {
-            top -= self.a[i] * x[i];
         }
+    }
+
+    #[inline(always)]
+    fn deriv(&self, t: f64, x: &[f64], v: f64, dx: &mut [f64]) {
+        // The state length is the plant order; written with `x.len()` so that a caller with a
+        // fixed-size state (the RK4 kernel) gets fully unrolled loops.
+        let n = x.len();
+        // The linear part is summed apart from the gain term, so the two dependency chains
+        // (one through a square root) overlap.
+        let mut lin = 0.0;
+        for i in 0..n {
+            lin += self.a[i] * x[i];
+        }
+        let bv = match (&self.valve, &self.gain) {
+            (Some(vf), _) => vf.times(x, v),
+            (None, GainLaw::Constant(b)) => b * v,
+            (None, GainLaw::ValveFlow(p)) => p.gain(x, v) * v,
+        };
+        let mut top = bv - lin;
         if !self.disturbance.is_empty() {
             top += signal::sum(&self.disturbance, t);
         }
-        dx[..n - 1].copy_from_slice(&x[1..n]);
+        for i in 0..n - 1 {
+            dx[i] = x[i + 1];
+        }
         dx[n - 1] = top;
     }
 }

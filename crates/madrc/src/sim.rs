@@ -106,8 +106,8 @@ pub struct Outcome {
 
 /// Runs the closed loop from plant state `x0` and a zero controller state, calling `sink` with
 /// every sample. Allocation-free inside the loop (the sink decides what to keep).
-pub fn simulate<T: Float>(
-    plant: &dyn Plant,
+pub fn simulate<T: Float, P: Plant + ?Sized>(
+    plant: &P,
     controller: &AnyMadrc<T>,
     reference: &Reference,
     settings: &Settings,

@@ -1,0 +1,54 @@
+//! One controller step: the modified ADRC for n = 1..6 in f32 and f64, and the ESO alone.
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use madrc_core::{Discretization, Eso, Limits, MadrcConfig, MadrcState, ObserverGains};
+use num_traits::Float;
+
+fn config<const N: usize, const M: usize>() -> MadrcConfig<N, M> {
+    MadrcConfig {
+        gamma: 5.0 * N as f64,
+        k0: 2.7,
+        b_sign: 1.0,
+        observer: ObserverGains::Bandwidth { w0: 100.0 },
+        limits: Limits::symmetric(10.0),
+        discretization: Discretization::ZeroOrderHold,
+    }
+}
+
+fn bench_order<T: Float + 'static, const N: usize, const M: usize>(c: &mut Criterion, label: &str) {
+    let d = config::<N, M>().try_build::<T>(1e-3).unwrap();
+    let mut s = MadrcState::<T, N, M>::default();
+    let y = T::from(1e-3).unwrap();
+    let r = T::zero();
+    c.bench_function(&format!("madrc_step/{label}/n={N}"), |b| {
+        b.iter(|| black_box(d.step(black_box(&mut s), black_box(y), black_box(r))))
+    });
+}
+
+fn steps(c: &mut Criterion) {
+    bench_order::<f64, 1, 2>(c, "f64");
+    bench_order::<f64, 2, 3>(c, "f64");
+    bench_order::<f64, 3, 4>(c, "f64");
+    bench_order::<f64, 4, 5>(c, "f64");
+    bench_order::<f64, 5, 6>(c, "f64");
+    bench_order::<f64, 6, 7>(c, "f64");
+    bench_order::<f32, 1, 2>(c, "f32");
+    bench_order::<f32, 2, 3>(c, "f32");
+    bench_order::<f32, 3, 4>(c, "f32");
+    bench_order::<f32, 4, 5>(c, "f32");
+    bench_order::<f32, 5, 6>(c, "f32");
+    bench_order::<f32, 6, 7>(c, "f32");
+}
+
+fn eso(c: &mut Criterion) {
+    let alpha = madrc_core::design::filter_alpha::<3>(15.0);
+    let l = [400.0, 6.0e4, 4.0e6, 1.0e8];
+    let e = Eso::<f64, 4>::new(&alpha, &l, 1e-3, Discretization::ZeroOrderHold);
+    let mut z = [0.0; 4];
+    c.bench_function("eso_step/f64/n=3", |b| {
+        b.iter(|| e.step(black_box(&mut z), black_box(1e-3), black_box(0.1)))
+    });
+}
+
+criterion_group!(benches, steps, eso);
+criterion_main!(benches);
