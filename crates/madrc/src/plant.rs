@@ -304,6 +304,9 @@ impl Plant for NthOrderPlant {
         if !self.disturbance.is_empty() {
             top += signal::sum(&self.disturbance, t);
         }
+        // An element loop rather than copy_from_slice: with a run-time length the latter is a
+        // memmove call, three times slower here.
+        #[allow(clippy::manual_memcpy)]
         for i in 0..n - 1 {
             dx[i] = x[i + 1];
         }
