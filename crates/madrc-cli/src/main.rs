@@ -63,6 +63,40 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Monte Carlo over the scenario's `[uncertainty]` section, in parallel.
+    Montecarlo {
+        /// Scenario TOML file; without it, the built-in paper scenario.
+        scenario: Option<PathBuf>,
+        /// Number of runs.
+        #[arg(long)]
+        runs: usize,
+        /// Seed of the sampler (run i uses stream i).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Worker threads (default: all cores). Results do not depend on it.
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Output directory.
+        #[arg(long, default_value = "madrc-out")]
+        out: PathBuf,
+    },
+    /// Sweep one or two parameters on a grid and plot a metric.
+    Sweep {
+        /// Scenario TOML file; without it, the built-in paper scenario.
+        scenario: Option<PathBuf>,
+        /// NAME=LO:HI:N[:log], once or twice (k0, gamma, w0, b, a0.., dead_zone, noise_std).
+        #[arg(long = "param", required = true)]
+        params: Vec<String>,
+        /// Metric to report (rms_error, max_abs_error, rms_error_second_half, max_abs_u, ...).
+        #[arg(long, default_value = "rms_error")]
+        metric: String,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Output directory.
+        #[arg(long, default_value = "madrc-out")]
+        out: PathBuf,
+    },
     /// Work with scenario files.
     Scenario {
         #[command(subcommand)]
@@ -83,6 +117,7 @@ enum ScenarioAction {
 
 mod analyze;
 mod design;
+mod montecarlo;
 
 /// Failures, by exit code.
 pub(crate) enum Failure {
@@ -114,6 +149,20 @@ fn main() -> ExitCode {
             json,
             out.as_deref(),
         ),
+        Command::Montecarlo {
+            scenario,
+            runs,
+            seed,
+            jobs,
+            out,
+        } => montecarlo::run(scenario.as_deref(), runs, seed, jobs, &out),
+        Command::Sweep {
+            scenario,
+            params,
+            metric,
+            jobs,
+            out,
+        } => montecarlo::sweep(scenario.as_deref(), &params, &metric, jobs, &out),
         Command::Scenario {
             action: ScenarioAction::Show { name },
         } => match name.as_str() {

@@ -282,3 +282,101 @@ fn design_writes_a_usable_controller_section() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("bad.toml") && stderr(&o).contains("b_min"));
 }
+
+fn short_uncertain(dir: &Path) -> String {
+    let text = madrc::scenario::Scenario::paper_uncertain()
+        .to_toml()
+        .replace("duration = 60.0", "duration = 2.0");
+    fs::write(dir.join("u.toml"), text).unwrap();
+    "u.toml".into()
+}
+
+/// `madrc montecarlo` writes runs.csv (one row per run), summary.json with percentiles, and the
+/// two plots; the same seed gives the same files with 1 and 2 jobs.
+#[test]
+fn montecarlo_outputs_and_reproducibility() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = short_uncertain(tmp.path());
+    for (jobs, out) in [("1", "a"), ("2", "b")] {
+        let o = madrc(
+            &[
+                "montecarlo",
+                &s,
+                "--runs",
+                "24",
+                "--seed",
+                "9",
+                "--jobs",
+                jobs,
+                "--out",
+                out,
+            ],
+            tmp.path(),
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let a = fs::read_to_string(tmp.path().join("a/runs.csv")).unwrap();
+    assert_eq!(
+        a,
+        fs::read_to_string(tmp.path().join("b/runs.csv")).unwrap()
+    );
+    assert_eq!(a.lines().count(), 25);
+    let v = summary(&tmp.path().join("a"));
+    assert_eq!(v["runs"], 24);
+    assert_eq!(v["diverged"], 0);
+    for k in ["rms_error", "max_abs_error"] {
+        for p in ["p5", "p50", "p95", "max"] {
+            assert!(v[k][p].as_f64().unwrap() > 0.0, "{k}.{p}");
+        }
+        assert!(v[k]["p5"].as_f64() <= v[k]["p95"].as_f64());
+    }
+    for f in ["rms_error_distribution.svg", "error_envelope.png"] {
+        assert!(tmp.path().join("a").join(f).exists(), "{f}");
+    }
+    let o = madrc(&["montecarlo", &s, "--runs", "0"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+}
+
+/// `madrc sweep` over one and two parameters writes the grid as CSV; a bad --param is refused.
+#[test]
+fn sweep_one_and_two_parameters() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = short_uncertain(tmp.path());
+    let o = madrc(
+        &["sweep", &s, "--param", "k0=1:4:4", "--out", "one"],
+        tmp.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = fs::read_to_string(tmp.path().join("one/sweep.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 5);
+    assert!(csv.starts_with("k0,rms_error,failure"));
+    let o = madrc(
+        &[
+            "sweep",
+            &s,
+            "--param",
+            "b=50:400:3:log",
+            "--param",
+            "w0=50:400:3:log",
+            "--metric",
+            "max_abs_error",
+            "--out",
+            "two",
+        ],
+        tmp.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        fs::read_to_string(tmp.path().join("two/sweep.csv"))
+            .unwrap()
+            .lines()
+            .count(),
+        10
+    );
+    assert!(tmp.path().join("two/sweep.png").exists());
+    let o = madrc(&["sweep", &s, "--param", "zeta=1:2:3"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("zeta"));
+    let o = madrc(&["sweep", &s, "--param", "k0=1:2"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+}

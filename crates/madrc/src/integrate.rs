@@ -290,6 +290,61 @@ fn rk4_step<P: Plant + ?Sized>(plant: &P, t: f64, h: f64, x: &mut [f64], u: f64)
     }
 }
 
+/// RK4 over `[t0, t1]` for `L` independent plants of state length `N` at once, each with its own
+/// held input. The lanes share no data: interleaving them lets the processor overlap their
+/// dependency chains (the valve-flow square root), which one plant alone cannot.
+#[inline]
+pub fn rk4_lanes<P: Plant, const N: usize, const L: usize>(
+    plants: [&P; L],
+    t0: f64,
+    t1: f64,
+    substeps: usize,
+    x: &mut [[f64; N]; L],
+    v: [f64; L],
+) {
+    let h = (t1 - t0) / substeps as f64;
+    let mut k1 = [[0.0; N]; L];
+    let mut k2 = [[0.0; N]; L];
+    let mut k3 = [[0.0; N]; L];
+    let mut k4 = [[0.0; N]; L];
+    let mut xs = [[0.0; N]; L];
+    for step in 0..substeps {
+        let t = t0 + step as f64 * h;
+        for l in 0..L {
+            plants[l].deriv(t, &x[l], v[l], &mut k1[l]);
+        }
+        for l in 0..L {
+            for i in 0..N {
+                xs[l][i] = x[l][i] + 0.5 * h * k1[l][i];
+            }
+        }
+        for l in 0..L {
+            plants[l].deriv(t + 0.5 * h, &xs[l], v[l], &mut k2[l]);
+        }
+        for l in 0..L {
+            for i in 0..N {
+                xs[l][i] = x[l][i] + 0.5 * h * k2[l][i];
+            }
+        }
+        for l in 0..L {
+            plants[l].deriv(t + 0.5 * h, &xs[l], v[l], &mut k3[l]);
+        }
+        for l in 0..L {
+            for i in 0..N {
+                xs[l][i] = x[l][i] + h * k3[l][i];
+            }
+        }
+        for l in 0..L {
+            plants[l].deriv(t + h, &xs[l], v[l], &mut k4[l]);
+        }
+        for l in 0..L {
+            for i in 0..N {
+                x[l][i] += h / 6.0 * (k1[l][i] + 2.0 * k2[l][i] + 2.0 * k3[l][i] + k4[l][i]);
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

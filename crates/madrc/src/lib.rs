@@ -15,6 +15,7 @@ pub mod integrate;
 pub mod linear;
 pub mod metrics;
 pub mod models;
+pub mod montecarlo;
 pub mod output;
 pub mod plant;
 pub mod plot;
@@ -22,5 +23,6 @@ pub mod reference;
 pub mod scenario;
 pub mod signal;
 pub mod sim;
+pub mod sweep;
 
 pub use madrc_core as core;

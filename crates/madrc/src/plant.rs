@@ -242,6 +242,37 @@ impl NthOrderPlant {
         self
     }
 
+    /// The same plant with coefficients `a` (same order).
+    pub fn with_a(&self, a: &[f64]) -> Self {
+        let mut p = Self::new(a, self.gain);
+        p.dead_zone = self.dead_zone;
+        p.disturbance = self.disturbance.clone();
+        p
+    }
+
+    /// The same plant with gain `b`: the constant, or for the valve-flow law the valve gain scaled
+    /// so that `b(0, v) = b`.
+    pub fn with_b(&self, b: f64) -> Self {
+        let gain = match self.gain {
+            GainLaw::Constant(_) => GainLaw::Constant(b),
+            GainLaw::ValveFlow(p) => {
+                let mut q = p;
+                q.valve_gain *= b / p.gain_at_rest();
+                GainLaw::ValveFlow(q)
+            }
+        };
+        let mut p = Self::new(self.a(), gain);
+        p.dead_zone = self.dead_zone;
+        p.disturbance = self.disturbance.clone();
+        p
+    }
+
+    /// The same plant with another dead-zone (or none).
+    pub fn with_dead_zone_opt(mut self, dz: Option<DeadZone>) -> Self {
+        self.dead_zone = dz;
+        self
+    }
+
     /// Coefficients `[a0, .., a(n-1)]` (eq. 1 convention).
     pub fn a(&self) -> &[f64] {
         &self.a[..self.n]

@@ -207,6 +207,26 @@ fn format_tick(v: f64) -> String {
     }
 }
 
+/// Values on a grid: `z[j][i]` at `(x[i], y[j])`, both axes log-spaced.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Grid2 {
+    /// X centres.
+    pub x: Vec<f64>,
+    /// Y centres.
+    pub y: Vec<f64>,
+    /// Values.
+    pub z: Vec<Vec<f64>>,
+}
+
+/// How a heatmap colours its cells.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum HeatScale {
+    /// Sampled-data margin max |z|: blue inside the unit circle, red outside, boundary drawn.
+    Stability,
+    /// A positive metric on a log colour scale; NaN cells (diverged) grey.
+    LogValue,
+}
+
 /// Writes a stability map as a heatmap (log axes): stable cells in blue, darker with more margin,
 /// unstable cells in red, and the stability boundary (max |z| = 1) drawn in black.
 pub fn write_heatmap(
@@ -217,14 +237,32 @@ pub fn write_heatmap(
     path: &Path,
     png: bool,
 ) -> Result<(), PlotError> {
+    let g = Grid2 {
+        x: map.x.clone(),
+        y: map.y.clone(),
+        z: map.margin.clone(),
+    };
+    write_grid(&g, HeatScale::Stability, title, x_label, y_label, path, png)
+}
+
+/// Writes any [`Grid2`] as a heatmap with the given colour scale.
+pub fn write_grid(
+    map: &Grid2,
+    scale: HeatScale,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    path: &Path,
+    png: bool,
+) -> Result<(), PlotError> {
     register_font();
     let size = (900, 760);
     let res = if png {
         let root = BitMapBackend::new(path, size).into_drawing_area();
-        draw_heatmap(map, title, x_label, y_label, root)
+        draw_heatmap(map, scale, title, x_label, y_label, root)
     } else {
         let root = SVGBackend::new(path, size).into_drawing_area();
-        draw_heatmap(map, title, x_label, y_label, root)
+        draw_heatmap(map, scale, title, x_label, y_label, root)
     };
     res.map_err(|message| PlotError {
         path: path.display().to_string(),
@@ -248,8 +286,10 @@ fn cell_edges(v: &[f64]) -> Vec<f64> {
     e
 }
 
+#[allow(clippy::too_many_arguments)]
 fn draw_heatmap<DB: DrawingBackend>(
-    map: &crate::analysis::robust::StabilityMap,
+    map: &Grid2,
+    scale: HeatScale,
     title: &str,
     x_label: &str,
     y_label: &str,
@@ -280,7 +320,31 @@ fn draw_heatmap<DB: DrawingBackend>(
         .axis_desc_style(("sans-serif", 16))
         .draw()
         .map_err(err)?;
+    let (vlo, vhi) = map
+        .z
+        .iter()
+        .flatten()
+        .filter(|v| v.is_finite() && **v > 0.0)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
     let color = |m: f64| -> RGBColor {
+        if scale == HeatScale::LogValue {
+            if !(m.is_finite() && m > 0.0) {
+                return RGBColor(160, 160, 160);
+            }
+            let k = if vhi > vlo {
+                (m / vlo).ln() / (vhi / vlo).ln()
+            } else {
+                0.5
+            };
+            // viridis-like: dark blue (small) to yellow (large)
+            return RGBColor(
+                (30.0 + 220.0 * k) as u8,
+                (40.0 + 180.0 * k) as u8,
+                (120.0 * (1.0 - k) + 40.0) as u8,
+            );
+        }
         if !m.is_finite() || m >= 1.0 {
             // unstable: red, brighter the further out
             let k = ((m - 1.0).max(0.0).ln_1p() / 2.0).min(1.0);
@@ -300,7 +364,7 @@ fn draw_heatmap<DB: DrawingBackend>(
             )
         }
     };
-    for (j, row) in map.margin.iter().enumerate() {
+    for (j, row) in map.z.iter().enumerate() {
         for (i, &m) in row.iter().enumerate() {
             chart
                 .draw_series(std::iter::once(Rectangle::new(
@@ -310,8 +374,12 @@ fn draw_heatmap<DB: DrawingBackend>(
                 .map_err(err)?;
         }
     }
+    if scale == HeatScale::LogValue {
+        root.present().map_err(err)?;
+        return Ok(());
+    }
     // Boundary: edges between a stable and an unstable cell.
-    let stable = |i: usize, j: usize| map.margin[j][i] < 1.0;
+    let stable = |i: usize, j: usize| map.z[j][i] < 1.0;
     let mut segs = Vec::new();
     for j in 0..map.y.len() {
         for i in 0..map.x.len() {

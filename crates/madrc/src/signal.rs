@@ -67,6 +67,26 @@ impl Signal {
         }
     }
 
+    /// The term with its level (or amplitude) multiplied by `k`.
+    pub fn scaled(&self, k: f64) -> Signal {
+        match *self {
+            Signal::Constant { value } => Signal::Constant { value: k * value },
+            Signal::Sine {
+                amplitude,
+                frequency,
+                phase,
+            } => Signal::Sine {
+                amplitude: k * amplitude,
+                frequency,
+                phase,
+            },
+            Signal::Step { time, value } => Signal::Step {
+                time,
+                value: k * value,
+            },
+        }
+    }
+
     /// Every number in the term, with its field name, for validation.
     pub fn fields(&self) -> Vec<(&'static str, f64)> {
         match *self {

@@ -199,3 +199,133 @@ pub fn simulate<T: Float, P: Plant + ?Sized>(
 fn cast<T: Float>(x: f64) -> T {
     T::from(x).unwrap_or_else(T::nan)
 }
+
+/// Runs `L` plants under copies of one controller design in lock-step (RK4 only), each with its
+/// own initial state and measurement seed, calling `sink(lane, sample)`. Results are bit-identical
+/// to `L` separate calls of [`simulate`] with the same arguments: the lanes share no arithmetic.
+///
+/// A lane that diverges stops being reported (its error is returned in its slot) and is frozen.
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_lanes<T: Float, P: Plant, const N: usize, const L: usize>(
+    plants: [&P; L],
+    controller: &AnyMadrc<T>,
+    reference: &Reference,
+    settings: &Settings,
+    x0: [[f64; N]; L],
+    seeds: [u64; L],
+    noise_std: [f64; L],
+    mut sink: impl FnMut(usize, &Sample),
+) -> [Result<Outcome, SimError>; L] {
+    let substeps = match settings.method {
+        Method::Rk4 { substeps } => substeps,
+        Method::Dopri5 { .. } => {
+            return std::array::from_fn(|l| {
+                let mut s = *settings;
+                s.measurement.seed = seeds[l];
+                s.measurement.noise_std = noise_std[l];
+                simulate(plants[l], controller, reference, &s, &x0[l], |x| sink(l, x))
+            })
+        }
+    };
+    let mut x = x0;
+    let mut states: [_; L] = std::array::from_fn(|_| controller.new_state());
+    let mut acc: [_; L] =
+        std::array::from_fn(|_| MetricsAccumulator::new(settings.ts, settings.duration, 0.0));
+    let meas = settings.measurement;
+    let mut rngs: [_; L] = std::array::from_fn(|l| ChaCha8Rng::seed_from_u64(seeds[l]));
+    let noises: [_; L] = std::array::from_fn(|l| Normal::new(0.0, noise_std[l].max(0.0)).ok());
+    let mut done: [Option<SimError>; L] = std::array::from_fn(|_| None);
+    let ts = settings.ts;
+    let steps = settings.steps();
+    let mut stats = Stats::default();
+    for k in 0..steps {
+        let t = k as f64 * ts;
+        let y_ref = reference.value(t);
+        let mut v = [0.0; L];
+        for l in 0..L {
+            if done[l].is_some() {
+                continue;
+            }
+            let y = plants[l].output(&x[l]);
+            let mut y_meas = y;
+            if noise_std[l] > 0.0 {
+                if let Some(d) = &noises[l] {
+                    y_meas += d.sample(&mut rngs[l]);
+                }
+            }
+            if meas.quantization > 0.0 {
+                y_meas = meas.quantization * (y_meas / meas.quantization).round();
+            }
+            let r = controller.step(&mut states[l], cast(y_meas), cast(y_ref));
+            let u = r.u.to_f64().unwrap_or(f64::NAN);
+            if !u.is_finite() {
+                done[l] = Some(SimError::Diverged {
+                    time: t,
+                    reason: format!("controller output u = {u}"),
+                    state: x[l].to_vec(),
+                });
+                continue;
+            }
+            let e = y - y_ref;
+            acc[l].push(t, e, u);
+            let mut state = [0.0; MAX_ORDER];
+            state[..N].copy_from_slice(&x[l]);
+            sink(
+                l,
+                &Sample {
+                    t,
+                    y,
+                    y_meas,
+                    y_ref,
+                    e,
+                    u,
+                    u_dot: r.u_dot.to_f64().unwrap_or(f64::NAN),
+                    z: r.z.to_f64().unwrap_or(f64::NAN),
+                    z_hat: r.z_hat.to_f64().unwrap_or(f64::NAN),
+                    omega_hat: r.omega_hat.to_f64().unwrap_or(f64::NAN),
+                    state,
+                },
+            );
+            v[l] = plants[l].actuator(u);
+        }
+        let t1 = (k + 1) as f64 * ts;
+        crate::integrate::rk4_lanes::<P, N, L>(plants, t, t1, substeps, &mut x, v);
+        stats.rhs_evals += 4 * substeps as u64;
+        stats.steps += substeps as u64;
+        for l in 0..L {
+            if done[l].is_some() {
+                x[l] = [0.0; N];
+                continue;
+            }
+            if let Some(i) = x[l].iter().position(|v| !v.is_finite()) {
+                done[l] = Some(SimError::Diverged {
+                    time: t1,
+                    reason: format!("plant state x[{i}] is not finite"),
+                    state: x[l].to_vec(),
+                });
+                x[l] = [0.0; N];
+                continue;
+            }
+            let y1 = plants[l].output(&x[l]);
+            if y1.abs() > settings.divergence_bound {
+                done[l] = Some(SimError::Diverged {
+                    time: t1,
+                    reason: format!(
+                        "|y| = {:.6e} m exceeds divergence_bound = {:.6e} m",
+                        y1.abs(),
+                        settings.divergence_bound
+                    ),
+                    state: x[l].to_vec(),
+                });
+                x[l] = [0.0; N];
+            }
+        }
+    }
+    std::array::from_fn(|l| match done[l].take() {
+        Some(e) => Err(e),
+        None => Ok(Outcome {
+            metrics: acc[l].finish(),
+            integrator: stats,
+        }),
+    })
+}

@@ -665,3 +665,101 @@ mod analysis {
         );
     }
 }
+
+mod montecarlo {
+    use super::*;
+    use madrc::montecarlo::{self, Envelope, Sampler};
+    use std::sync::atomic::AtomicBool;
+
+    fn short_uncertain() -> (Scenario, madrc::scenario::Model) {
+        let mut s = Scenario::paper_uncertain();
+        s.simulation.duration = 2.0;
+        let u = s.uncertainty.as_mut().unwrap();
+        u.dead_zone_left = Some(madrc::analysis::robust::Interval {
+            lo: -0.08,
+            hi: -0.02,
+            distribution: Default::default(),
+        });
+        u.noise_std = Some(madrc::analysis::robust::Interval {
+            lo: 0.0,
+            hi: 1e-6,
+            distribution: madrc::analysis::robust::Distribution::Normal,
+        });
+        let m = s.build().unwrap();
+        (s, m)
+    }
+
+    /// The result for a seed is identical with 1 and 2 threads (runs, metrics and envelope).
+    #[test]
+    fn result_does_not_depend_on_thread_count() {
+        let (s, m) = short_uncertain();
+        let go = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| montecarlo::run(&s, &m, 37, 11, 16, &AtomicBool::new(false), |_| {}))
+        };
+        let (a, b) = (go(1), go(2));
+        assert_eq!(a.runs, b.runs);
+        assert_eq!(a.envelope, b.envelope);
+        assert_eq!(a.runs.len(), 37);
+        assert!(a.runs.windows(2).all(|w| w[0].index + 1 == w[1].index));
+        // and differs with the seed
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let c =
+            pool.install(|| montecarlo::run(&s, &m, 37, 12, 16, &AtomicBool::new(false), |_| {}));
+        assert_ne!(a.runs[0].draw, c.runs[0].draw);
+    }
+
+    /// Lock-step lanes give bit-identical results to one-by-one simulation.
+    #[test]
+    fn lanes_equal_single_runs() {
+        let (s, m) = short_uncertain();
+        let sampler = Sampler::new(&s, &m, 5);
+        let ctrl = AnyMadrc::<f64>::build(&m.controller, m.settings.ts).unwrap();
+        let idx: Vec<usize> = (0..montecarlo::LANES + 3).collect();
+        let mut env = Envelope::new_for_test(vec![0.0, 1.0]);
+        let group = sampler.run_group(&idx[..montecarlo::LANES], &ctrl, &mut env, 1000);
+        for r in &group {
+            let single = sampler.run(r.index, &ctrl, &mut env, 1000);
+            assert_eq!(&single, r);
+        }
+        // A short tail group (padding lanes are dropped).
+        let tail = sampler.run_group(&idx[montecarlo::LANES..], &ctrl, &mut env, 1000);
+        assert_eq!(tail.len(), 3);
+        assert_eq!(
+            tail[2],
+            sampler.run(idx[montecarlo::LANES + 2], &ctrl, &mut env, 1000)
+        );
+    }
+
+    /// Draws stay in their intervals; log-uniform draws are uniform in log; normal draws centre.
+    #[test]
+    fn draws_follow_their_distributions() {
+        let (s, m) = short_uncertain();
+        let sampler = Sampler::new(&s, &m, 3);
+        let draws: Vec<_> = (0..4000).map(|i| sampler.draw(i)).collect();
+        assert!(draws.iter().all(|d| (50.0..=200.0).contains(&d.b)));
+        let below_100 = draws.iter().filter(|d| d.b < 100.0).count() as f64 / 4000.0;
+        assert!(
+            (below_100 - 0.5).abs() < 0.03,
+            "log-uniform median should be 100: {below_100}"
+        );
+        let a1 = m.plant.a()[1];
+        assert!(draws
+            .iter()
+            .all(|d| d.a[1] >= 0.8 * a1 - 1e-9 && d.a[1] <= 1.2 * a1 + 1e-9));
+        let mean_noise = draws.iter().map(|d| d.noise_std).sum::<f64>() / 4000.0;
+        assert!((mean_noise - 0.5e-6).abs() < 0.02e-6, "{mean_noise}");
+        assert!(draws.iter().all(|d| (0.0..=1e-6).contains(&d.noise_std)));
+        let dz = draws
+            .iter()
+            .map(|d| d.dead_zone.unwrap().left)
+            .fold(0.0f64, f64::min);
+        assert!(dz >= -0.08 && dz < -0.07);
+    }
+}

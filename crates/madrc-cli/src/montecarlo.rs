@@ -1,0 +1,381 @@
+//! `madrc montecarlo` and `madrc sweep`.
+
+use crate::{load, print, Failure};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use madrc::montecarlo::{self, Status};
+use madrc::output::Staged;
+use madrc::plot::{self, Figure, Grid2, HeatScale, Panel, Series, PALETTE};
+use madrc::sweep::{self, Param};
+use std::fmt::Write as _;
+use std::io::{IsTerminal, Write as _};
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+fn pool(jobs: Option<usize>) -> Result<rayon::ThreadPool, Failure> {
+    if jobs == Some(0) {
+        return Err(Failure::Input(anyhow::anyhow!(
+            "--jobs = 0: allowed 1 or more"
+        )));
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.unwrap_or(0))
+        .build()
+        .map_err(|e| Failure::Run(e.into()))
+}
+
+pub(crate) fn run(
+    path: Option<&Path>,
+    runs: usize,
+    seed: u64,
+    jobs: Option<usize>,
+    out: &Path,
+) -> Result<(), Failure> {
+    if runs == 0 {
+        return Err(Failure::Input(anyhow::anyhow!(
+            "--runs = 0: allowed 1 or more"
+        )));
+    }
+    let (name, scenario, model) = load(path)?;
+    let pool = pool(jobs)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        // Ctrl-C: finish the chunk in flight, then write what is done.
+        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed));
+    }
+    let bar = if std::io::stderr().is_terminal() {
+        let b = ProgressBar::with_draw_target(Some(runs as u64), ProgressDrawTarget::stderr());
+        b.set_style(
+            ProgressStyle::with_template("{bar:40} {pos}/{len} runs  {per_sec}  eta {eta}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        b
+    } else {
+        ProgressBar::hidden()
+    };
+    let start = Instant::now();
+    // Chunks only pace progress and Ctrl-C; they do not change results.
+    let chunk = (runs / 20)
+        .clamp(64 * montecarlo::LANES, 8192)
+        .next_multiple_of(montecarlo::LANES);
+    let outcome = pool.install(|| {
+        montecarlo::run(&scenario, &model, runs, seed, chunk, &stop, |d| {
+            bar.set_position(d as u64)
+        })
+    });
+    bar.finish_and_clear();
+    let wall = start.elapsed().as_secs_f64();
+    let summary = outcome.summary(runs, seed);
+    let threads = pool.current_num_threads();
+    write_mc(&outcome, &summary, wall, threads, out).map_err(Failure::Run)?;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{name}: {} runs ({} diverged) in {wall:.2} s on {threads} threads: {:.1} runs/s{}",
+        summary.runs,
+        summary.diverged,
+        summary.runs as f64 / wall,
+        if summary.interrupted {
+            " (interrupted)"
+        } else {
+            ""
+        }
+    );
+    let _ = writeln!(
+        s,
+        "{:<24}{:>13}{:>13}{:>13}{:>13}",
+        "metric", "p5", "p50", "p95", "max"
+    );
+    for (label, p) in [
+        ("rms_error [m]", &summary.rms_error),
+        ("max_abs_error [m]", &summary.max_abs_error),
+        ("rms_error_2nd_half [m]", &summary.rms_error_second_half),
+        ("max_abs_u [V]", &summary.max_abs_u),
+    ] {
+        let _ = writeln!(
+            s,
+            "{label:<24}{:>13.4e}{:>13.4e}{:>13.4e}{:>13.4e}",
+            p.p5, p.p50, p.p95, p.max
+        );
+    }
+    let _ = writeln!(s, "outputs in {}", out.display());
+    print(&s).map_err(|e| Failure::Run(e.into()))?;
+    if summary.interrupted {
+        return Err(Failure::Run(anyhow::anyhow!(
+            "interrupted: {} of {} runs written",
+            summary.runs,
+            runs
+        )));
+    }
+    Ok(())
+}
+
+fn write_mc(
+    o: &montecarlo::Outcome,
+    s: &montecarlo::Summary,
+    wall: f64,
+    threads: usize,
+    out: &Path,
+) -> anyhow::Result<()> {
+    let mut st = Staged::new(out)?;
+    let csv = st.path("runs.csv");
+    {
+        let mut w = std::io::BufWriter::new(std::fs::File::create(&csv)?);
+        let n = o.runs.first().map_or(0, |r| r.draw.a.len());
+        let a_cols: Vec<String> = (0..n).map(|i| format!("a{i}")).collect();
+        writeln!(
+            w,
+            "run,{},b,dead_zone_left,dead_zone_right,dead_zone_slope,disturbance_scale,noise_std,y0,rms_error,max_abs_error,rms_error_second_half,max_abs_u,total_variation_u,status,diverged_at,reason",
+            a_cols.join(",")
+        )?;
+        for r in &o.runs {
+            let d = &r.draw;
+            let a: Vec<String> = d.a.iter().map(|x| format!("{x:e}")).collect();
+            let (dl, dr, ds) = d.dead_zone.map_or((f64::NAN, f64::NAN, f64::NAN), |z| {
+                (z.left, z.right, z.slope_right)
+            });
+            let m = r.metrics.unwrap_or_default();
+            let (status, at, why) = match &r.status {
+                Status::Ok => ("ok", String::new(), String::new()),
+                Status::Diverged { time, reason } => (
+                    "diverged",
+                    format!("{time:e}"),
+                    format!("\"{}\"", reason.replace('"', "'")),
+                ),
+            };
+            let mv = |v: f64| {
+                if r.metrics.is_some() {
+                    format!("{v:e}")
+                } else {
+                    String::new()
+                }
+            };
+            writeln!(
+                w,
+                "{},{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{},{},{},{},{status},{at},{why}",
+                r.index,
+                a.join(","),
+                d.b,
+                dl,
+                dr,
+                ds,
+                d.disturbance_scale,
+                d.noise_std,
+                d.y0,
+                mv(m.rms_error),
+                mv(m.max_abs_error),
+                mv(m.rms_error_second_half),
+                mv(m.max_abs_u),
+                mv(m.total_variation_u),
+            )?;
+        }
+        w.flush()?;
+    }
+    let mut js = serde_json::to_value(s)?;
+    js["wall_time_s"] = serde_json::json!(wall);
+    js["threads"] = serde_json::json!(threads);
+    js["runs_per_second"] = serde_json::json!(s.runs as f64 / wall);
+    js["units"] = serde_json::json!({"rms_error": "m", "max_abs_error": "m", "rms_error_second_half": "m", "max_abs_u": "V", "wall_time_s": "s"});
+    st.write(
+        "summary.json",
+        serde_json::to_string_pretty(&js)?.as_bytes(),
+    )?;
+
+    // Distribution of rms_error: counts in 40 log-spaced bins.
+    let vals: Vec<f64> = o
+        .runs
+        .iter()
+        .filter_map(|r| r.metrics.map(|m| m.rms_error))
+        .filter(|v| *v > 0.0)
+        .collect();
+    if !vals.is_empty() {
+        let (lo, hi) = vals
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
+        let (lo, hi) = if hi > lo {
+            (lo, hi * 1.000001)
+        } else {
+            (lo * 0.9, lo * 1.1)
+        };
+        let bins = 40;
+        let mut c = vec![0usize; bins];
+        for v in &vals {
+            let k = (((v / lo).ln() / (hi / lo).ln()) * bins as f64) as usize;
+            c[k.min(bins - 1)] += 1;
+        }
+        let mut pts = Vec::new();
+        for (k, &n) in c.iter().enumerate() {
+            let x0 = (lo * (hi / lo).powf(k as f64 / bins as f64)).log10();
+            let x1 = (lo * (hi / lo).powf((k + 1) as f64 / bins as f64)).log10();
+            pts.extend([(x0, 0.0), (x0, n as f64), (x1, n as f64), (x1, 0.0)]);
+        }
+        let fig = Figure {
+            title: format!("distribution of rms_error over {} runs", vals.len()),
+            x_label: "log10(rms_error [m])".into(),
+            panels: vec![Panel {
+                y_label: "runs per bin".into(),
+                series: vec![Series {
+                    label: "runs".into(),
+                    points: pts,
+                    color: PALETTE[0],
+                }],
+            }],
+        };
+        let p = st.path("rms_error_distribution.svg");
+        plot::write_svg(&fig, &p)?;
+        let p = st.path("rms_error_distribution.png");
+        plot::write_png(&fig, &p)?;
+    }
+    let env = &o.envelope;
+    let t = &env.times;
+    let q = |p: f64| -> Vec<(f64, f64)> {
+        t.iter()
+            .copied()
+            .zip(env.quantile(p))
+            .filter(|(_, v)| v.is_finite())
+            .collect()
+    };
+    let fig = Figure {
+        title: format!(
+            "e(t) over {} runs: median and p5-p95 envelope",
+            o.runs.len()
+        ),
+        x_label: "t [s]".into(),
+        panels: vec![Panel {
+            y_label: "e [m]".into(),
+            series: vec![
+                Series {
+                    label: "p95".into(),
+                    points: q(0.95),
+                    color: PALETTE[3],
+                },
+                Series {
+                    label: "p50".into(),
+                    points: q(0.5),
+                    color: PALETTE[0],
+                },
+                Series {
+                    label: "p5".into(),
+                    points: q(0.05),
+                    color: PALETTE[2],
+                },
+            ],
+        }],
+    };
+    let p = st.path("error_envelope.svg");
+    plot::write_svg(&fig, &p)?;
+    let p = st.path("error_envelope.png");
+    plot::write_png(&fig, &p)?;
+    st.commit()?;
+    Ok(())
+}
+
+pub(crate) fn sweep(
+    path: Option<&Path>,
+    specs: &[String],
+    metric: &str,
+    jobs: Option<usize>,
+    out: &Path,
+) -> Result<(), Failure> {
+    if specs.len() > 2 {
+        return Err(Failure::Input(anyhow::anyhow!(
+            "--param given {} times: allowed once or twice",
+            specs.len()
+        )));
+    }
+    let params: Vec<Param> = specs
+        .iter()
+        .map(|s| Param::parse(s))
+        .collect::<Result<_, _>>()
+        .map_err(|e| Failure::Input(anyhow::anyhow!("{e}")))?;
+    let (name, _, model) = load(path)?;
+    let pool = pool(jobs)?;
+    let start = Instant::now();
+    let points = pool
+        .install(|| sweep::run(&model, &params, metric))
+        .map_err(|e| Failure::Input(anyhow::anyhow!("{e}")))?;
+    let wall = start.elapsed().as_secs_f64();
+    let mut st = Staged::new(out).map_err(|e| Failure::Run(e.into()))?;
+    let mut csv = String::new();
+    let names: Vec<&str> = params.iter().map(|p| p.name.as_str()).collect();
+    let _ = writeln!(csv, "{},{metric},failure", names.join(","));
+    for p in &points {
+        let v: Vec<String> = p.values.iter().map(|x| format!("{x:e}")).collect();
+        let _ = writeln!(
+            csv,
+            "{},{},{}",
+            v.join(","),
+            if p.metric.is_finite() {
+                format!("{:e}", p.metric)
+            } else {
+                String::new()
+            },
+            p.failure
+                .as_deref()
+                .map(|f| format!("\"{}\"", f.replace('"', "'")))
+                .unwrap_or_default()
+        );
+    }
+    st.write("sweep.csv", csv.as_bytes())
+        .map_err(|e| Failure::Run(e.into()))?;
+    let draw = |st: &mut Staged| -> anyhow::Result<()> {
+        if params.len() == 1 {
+            let pts: Vec<(f64, f64)> = points
+                .iter()
+                .filter(|p| p.metric.is_finite())
+                .map(|p| (p.values[0], p.metric))
+                .collect();
+            let fig = Figure {
+                title: format!("{metric} against {} ({name})", params[0].name),
+                x_label: params[0].name.clone(),
+                panels: vec![Panel {
+                    y_label: metric.to_string(),
+                    series: vec![Series {
+                        label: metric.into(),
+                        points: pts,
+                        color: PALETTE[0],
+                    }],
+                }],
+            };
+            let p = st.path("sweep.svg");
+            plot::write_svg(&fig, &p)?;
+            let p = st.path("sweep.png");
+            plot::write_png(&fig, &p)?;
+        } else if params.iter().all(|p| p.values.iter().all(|v| *v > 0.0)) {
+            let (nx, ny) = (params[0].values.len(), params[1].values.len());
+            let z: Vec<Vec<f64>> = (0..ny)
+                .map(|j| (0..nx).map(|i| points[i * ny + j].metric).collect())
+                .collect();
+            let g = Grid2 {
+                x: params[0].values.clone(),
+                y: params[1].values.clone(),
+                z,
+            };
+            let title = format!("{metric} (grey: diverged)");
+            for png in [false, true] {
+                let p = st.path(if png { "sweep.png" } else { "sweep.svg" });
+                plot::write_grid(
+                    &g,
+                    HeatScale::LogValue,
+                    &title,
+                    &params[0].name,
+                    &params[1].name,
+                    &p,
+                    png,
+                )?;
+            }
+        }
+        Ok(())
+    };
+    draw(&mut st).map_err(Failure::Run)?;
+    st.commit().map_err(|e| Failure::Run(e.into()))?;
+    let failed = points.iter().filter(|p| p.failure.is_some()).count();
+    print(&format!(
+        "{name}: {} points ({failed} diverged) in {wall:.2} s; {metric} in {}/sweep.csv\n",
+        points.len(),
+        out.display()
+    ))
+    .map_err(|e| Failure::Run(e.into()))
+}

@@ -1,0 +1,539 @@
+//! Monte Carlo robustness: every uncertain quantity of the scenario's `[uncertainty]` section is
+//! sampled per run, the plant is simulated under the scenario's (fixed) controller, in parallel.
+//!
+//! Reproducibility: run i draws from ChaCha8 seeded with the user's seed on stream i, so its
+//! sample does not depend on which thread runs it; aggregates are sums of integer histograms and
+//! sorted per-run scalars, so the whole result is identical for any number of threads.
+//!
+//! Memory: runs are processed in chunks; a run keeps no trajectory, only its metrics and e(t) at
+//! [`ENVELOPE_POINTS`] instants, folded at once into a per-instant histogram. The envelope
+//! quantiles are read from those histograms (bin ratio 1.1, i.e. within 10 %).
+
+use crate::analysis::robust::{Distribution, Interval};
+use crate::controller::AnyMadrc;
+use crate::metrics::Metrics;
+use crate::plant::{DeadZone, NthOrderPlant};
+use crate::scenario::{Model, Scenario, UncertaintySection};
+use crate::signal::Signal;
+use crate::sim::{self, SimError};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Instants at which e(t) enters the envelope.
+pub const ENVELOPE_POINTS: usize = 600;
+/// Smallest |e| resolved by the envelope histogram [m]; smaller values fall in the centre bin.
+const E_MIN: f64 = 1e-12;
+const RATIO: f64 = 1.1;
+/// Bins per sign: E_MIN * RATIO^k up to about 10 m.
+const HALF_BINS: usize = 300;
+const BINS: usize = 2 * HALF_BINS + 1;
+
+/// The values drawn for one run.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Draw {
+    /// a0 .. a(n-1).
+    pub a: Vec<f64>,
+    /// b (for a valve-flow EHA: b(0, v)) [m/(s^3 V)].
+    pub b: f64,
+    /// Dead-zone breakpoints [V] and slope, if the plant has one.
+    pub dead_zone: Option<DeadZone>,
+    /// Factor on the disturbance terms.
+    pub disturbance_scale: f64,
+    /// Noise standard deviation [m].
+    pub noise_std: f64,
+    /// Initial position [m].
+    pub y0: f64,
+}
+
+/// How a run ended.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub enum Status {
+    /// Completed.
+    Ok,
+    /// Diverged at `time` [s] for `reason`.
+    Diverged {
+        /// Time [s].
+        time: f64,
+        /// What was seen.
+        reason: String,
+    },
+}
+
+/// One run.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Run {
+    /// Run index (0-based).
+    pub index: usize,
+    /// Sampled values.
+    pub draw: Draw,
+    /// Metrics (of the part simulated, for a diverged run).
+    pub metrics: Option<Metrics>,
+    /// Outcome.
+    pub status: Status,
+}
+
+/// Per-instant histograms of e(t) over runs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Envelope {
+    /// Instants [s].
+    pub times: Vec<f64>,
+    counts: Vec<u32>,
+}
+
+impl Envelope {
+    fn new(times: Vec<f64>) -> Self {
+        let n = times.len();
+        Envelope {
+            times,
+            counts: vec![0; n * BINS],
+        }
+    }
+
+    fn bin(e: f64) -> usize {
+        let a = e.abs();
+        if !a.is_finite() {
+            return if e > 0.0 { BINS - 1 } else { 0 };
+        }
+        if a < E_MIN {
+            return HALF_BINS;
+        }
+        let k = ((a / E_MIN).ln() / RATIO.ln()).floor() as usize + 1;
+        let k = k.min(HALF_BINS);
+        if e > 0.0 {
+            HALF_BINS + k
+        } else {
+            HALF_BINS - k
+        }
+    }
+
+    fn value(bin: usize) -> f64 {
+        if bin == HALF_BINS {
+            return 0.0;
+        }
+        let (k, s) = if bin > HALF_BINS {
+            (bin - HALF_BINS, 1.0)
+        } else {
+            (HALF_BINS - bin, -1.0)
+        };
+        // geometric centre of [E_MIN RATIO^(k-1), E_MIN RATIO^k)
+        s * E_MIN * RATIO.powf(k as f64 - 0.5)
+    }
+
+    /// An empty envelope over the given instants (for tests and custom drivers).
+    pub fn new_for_test(times: Vec<f64>) -> Self {
+        Self::new(times)
+    }
+
+    fn add(&mut self, es: &[f64]) {
+        for (i, &e) in es.iter().enumerate() {
+            self.counts[i * BINS + Self::bin(e)] += 1;
+        }
+    }
+
+    fn merge(&mut self, o: &Envelope) {
+        for (a, b) in self.counts.iter_mut().zip(&o.counts) {
+            *a += b;
+        }
+    }
+
+    /// The `q` quantile (0..1) of e at every instant [m].
+    pub fn quantile(&self, q: f64) -> Vec<f64> {
+        (0..self.times.len())
+            .map(|i| {
+                let c = &self.counts[i * BINS..(i + 1) * BINS];
+                let total: u64 = c.iter().map(|&x| x as u64).sum();
+                if total == 0 {
+                    return f64::NAN;
+                }
+                let target = (q * total as f64).ceil().max(1.0) as u64;
+                let mut acc = 0u64;
+                for (b, &x) in c.iter().enumerate() {
+                    acc += x as u64;
+                    if acc >= target {
+                        return Self::value(b);
+                    }
+                }
+                Self::value(BINS - 1)
+            })
+            .collect()
+    }
+}
+
+/// Percentiles of a metric over the completed runs.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Percentiles {
+    /// 5th percentile.
+    pub p5: f64,
+    /// Median.
+    pub p50: f64,
+    /// 95th percentile.
+    pub p95: f64,
+    /// Maximum.
+    pub max: f64,
+}
+
+/// Linear-interpolation percentiles (the usual "type 7") of `v`, NaN when empty.
+pub fn percentiles(v: &[f64]) -> Percentiles {
+    let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    s.sort_by(f64::total_cmp);
+    let q = |p: f64| {
+        if s.is_empty() {
+            return f64::NAN;
+        }
+        let h = p * (s.len() - 1) as f64;
+        let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
+        s[lo] + (h - lo as f64) * (s[hi] - s[lo])
+    };
+    Percentiles {
+        p5: q(0.05),
+        p50: q(0.5),
+        p95: q(0.95),
+        max: s.last().copied().unwrap_or(f64::NAN),
+    }
+}
+
+/// The Monte Carlo result.
+#[derive(Clone, Debug)]
+pub struct Outcome {
+    /// Runs in index order (only those finished when interrupted).
+    pub runs: Vec<Run>,
+    /// e(t) envelope histograms.
+    pub envelope: Envelope,
+    /// Stopped early by the stop flag.
+    pub interrupted: bool,
+}
+
+/// The summary written as `summary.json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct Summary {
+    /// Runs finished.
+    pub runs: usize,
+    /// Runs requested.
+    pub runs_requested: usize,
+    /// Runs that diverged.
+    pub diverged: usize,
+    /// Stopped early (Ctrl-C).
+    pub interrupted: bool,
+    /// Seed.
+    pub seed: u64,
+    /// RMS error over completed runs [m].
+    pub rms_error: Percentiles,
+    /// Max |e| over completed runs [m].
+    pub max_abs_error: Percentiles,
+    /// RMS error over the second half [m].
+    pub rms_error_second_half: Percentiles,
+    /// Max |u| [V].
+    pub max_abs_u: Percentiles,
+}
+
+impl Outcome {
+    /// Aggregates.
+    pub fn summary(&self, runs_requested: usize, seed: u64) -> Summary {
+        let ok: Vec<&Metrics> = self
+            .runs
+            .iter()
+            .filter(|r| r.status == Status::Ok)
+            .filter_map(|r| r.metrics.as_ref())
+            .collect();
+        let col =
+            |f: fn(&Metrics) -> f64| percentiles(&ok.iter().map(|m| f(m)).collect::<Vec<_>>());
+        Summary {
+            runs: self.runs.len(),
+            runs_requested,
+            diverged: self.runs.iter().filter(|r| r.status != Status::Ok).count(),
+            interrupted: self.interrupted,
+            seed,
+            rms_error: col(|m| m.rms_error),
+            max_abs_error: col(|m| m.max_abs_error),
+            rms_error_second_half: col(|m| m.rms_error_second_half),
+            max_abs_u: col(|m| m.max_abs_u),
+        }
+    }
+}
+
+fn draw_interval(rng: &mut ChaCha8Rng, iv: &Interval) -> f64 {
+    let u: f64 = rng.gen();
+    match iv.distribution {
+        Distribution::Uniform | Distribution::LogUniform => iv.at(u),
+        Distribution::Normal => {
+            let (m, sd) = (0.5 * (iv.lo + iv.hi), 0.25 * (iv.hi - iv.lo));
+            // Box-Muller, rejected outside [lo, hi] (accepts 95 % of draws); bounded tries.
+            let mut u1 = u;
+            for _ in 0..64 {
+                let u2: f64 = rng.gen();
+                let z = (-2.0 * (1.0 - u1).ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+                let x = m + sd * z;
+                if (iv.lo..=iv.hi).contains(&x) {
+                    return x;
+                }
+                u1 = rng.gen();
+            }
+            m
+        }
+    }
+}
+
+/// The sampler: the scenario's nominal model and its uncertainty.
+#[derive(Clone, Debug)]
+pub struct Sampler {
+    model: Model,
+    u: UncertaintySection,
+    seed: u64,
+}
+
+impl Sampler {
+    /// For a built scenario; absent `[uncertainty]` means every run is the nominal plant.
+    pub fn new(scenario: &Scenario, model: &Model, seed: u64) -> Self {
+        Sampler {
+            model: model.clone(),
+            u: scenario.uncertainty.clone().unwrap_or_default(),
+            seed,
+        }
+    }
+
+    /// The draw of run `i` (a pure function of the seed and i).
+    pub fn draw(&self, i: usize) -> Draw {
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        rng.set_stream(i as u64);
+        let p = &self.model.plant;
+        let mut pick = |iv: &Option<Interval>, nominal: f64| match iv {
+            Some(iv) => draw_interval(&mut rng, iv),
+            None => nominal,
+        };
+        let a: Vec<f64> = p
+            .a()
+            .iter()
+            .enumerate()
+            .map(|(k, &x)| pick(&self.u.a.as_ref().map(|v| v[k]), x))
+            .collect();
+        let b = pick(&self.u.b, p.b_nominal().abs()) * p.b_nominal().signum();
+        let dead_zone = p.dead_zone().map(|dz| {
+            let slope = pick(&self.u.dead_zone_slope, dz.slope_right);
+            let left = pick(&self.u.dead_zone_left, dz.left);
+            let right = pick(&self.u.dead_zone_right, dz.right).max(left);
+            DeadZone {
+                left,
+                right,
+                slope_left: slope,
+                slope_right: slope,
+            }
+        });
+        let disturbance_scale = pick(&self.u.disturbance_scale, 1.0);
+        let noise_std = pick(&self.u.noise_std, self.model.settings.measurement.noise_std);
+        let y0 = pick(&self.u.initial_position, self.model.x0[0]);
+        Draw {
+            a,
+            b,
+            dead_zone,
+            disturbance_scale,
+            noise_std,
+            y0,
+        }
+    }
+
+    /// The plant of a draw: for a valve-flow EHA the valve gain is scaled so that b(0, v) = b.
+    pub fn plant(&self, d: &Draw) -> NthOrderPlant {
+        let base = &self.model.plant;
+        let scaled: Vec<Signal> = base
+            .disturbance()
+            .iter()
+            .map(|s| s.scaled(d.disturbance_scale))
+            .collect();
+        base.with_a(&d.a)
+            .with_b(d.b)
+            .with_disturbance(scaled)
+            .with_dead_zone_opt(d.dead_zone)
+    }
+
+    /// Simulates run `i` under `ctrl`, adding e(t) at the envelope instants to `env`.
+    pub fn run(&self, i: usize, ctrl: &AnyMadrc<f64>, env: &mut Envelope, stride: usize) -> Run {
+        self.run_group(&[i], ctrl, env, stride)
+            .pop()
+            .expect("one run")
+    }
+
+    /// Simulates runs `idx` (at most [`LANES`]) under `ctrl`; with RK4 they share one lock-step
+    /// lane integration (bit-identical to running them one by one, and faster).
+    pub fn run_group(
+        &self,
+        idx: &[usize],
+        ctrl: &AnyMadrc<f64>,
+        env: &mut Envelope,
+        stride: usize,
+    ) -> Vec<Run> {
+        let draws: Vec<Draw> = idx.iter().map(|&i| self.draw(i)).collect();
+        let plants: Vec<NthOrderPlant> = draws.iter().map(|d| self.plant(d)).collect();
+        let n = plants[0].a().len();
+        let seed_of = |i: usize| {
+            self.model.settings.measurement.seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        };
+        let mut es = vec![[f64::NAN; ENVELOPE_POINTS]; idx.len()];
+        let mut counters = vec![0usize; idx.len()];
+        let mut record = |lane: usize, s: &crate::sim::Sample| {
+            let k = counters[lane];
+            if k % stride == 0 && k / stride < ENVELOPE_POINTS {
+                es[lane][k / stride] = s.e;
+            }
+            counters[lane] = k + 1;
+        };
+        let results: Vec<Result<crate::sim::Outcome, SimError>> = {
+            macro_rules! lanes {
+                ($($n:literal)*) => {
+                    match n {
+                        $($n => {
+                            let l = idx.len();
+                            // Pad to LANES with copies of the last run; extra lanes are dropped.
+                            let pick = |j: usize| j.min(l - 1);
+                            let ps: [&NthOrderPlant; LANES] = std::array::from_fn(|j| &plants[pick(j)]);
+                            let x0: [[f64; $n]; LANES] = std::array::from_fn(|j| {
+                                let mut x = [0.0; $n];
+                                x.copy_from_slice(&self.model.x0[..$n]);
+                                x[0] = draws[pick(j)].y0;
+                                x
+                            });
+                            let seeds: [u64; LANES] = std::array::from_fn(|j| seed_of(idx[pick(j)]));
+                            let noise: [f64; LANES] = std::array::from_fn(|j| draws[pick(j)].noise_std);
+                            let out = sim::simulate_lanes::<f64, NthOrderPlant, $n, LANES>(
+                                ps, ctrl, &self.model.reference, &self.model.settings, x0, seeds, noise,
+                                |lane, s| if lane < l { record(lane, s) },
+                            );
+                            out.into_iter().take(l).collect()
+                        })*
+                        _ => unreachable!("plant order is validated to 1 ..= 8"),
+                    }
+                };
+            }
+            lanes!(1 2 3 4 5 6 7 8)
+        };
+        let used = env.times.len();
+        let mut out = Vec::with_capacity(idx.len());
+        for (((&i, draw), res), es) in idx.iter().zip(draws).zip(results).zip(es.iter_mut()) {
+            let (metrics, status) = match res {
+                Ok(o) => (Some(o.metrics), Status::Ok),
+                Err(SimError::Diverged { time, reason, .. }) => {
+                    (None, Status::Diverged { time, reason })
+                }
+                Err(SimError::StepSizeTooSmall { time, .. }) => (
+                    None,
+                    Status::Diverged {
+                        time,
+                        reason: "integrator step size too small".into(),
+                    },
+                ),
+            };
+            // A diverged run enters the envelope with +inf after it stopped: it counts as outside.
+            for e in es[..used].iter_mut() {
+                if e.is_nan() {
+                    *e = f64::INFINITY;
+                }
+            }
+            env.add(&es[..used]);
+            out.push(Run {
+                index: i,
+                draw,
+                metrics,
+                status,
+            });
+        }
+        out
+    }
+}
+
+/// Runs simulated together in one lane group.
+pub const LANES: usize = 8;
+
+/// Runs `runs` samples in parallel on the current rayon pool, in chunks of `chunk`, calling
+/// `progress(done)` after each chunk and stopping early (keeping finished runs) once `stop` is set.
+pub fn run(
+    scenario: &Scenario,
+    model: &Model,
+    runs: usize,
+    seed: u64,
+    chunk: usize,
+    stop: &AtomicBool,
+    mut progress: impl FnMut(usize),
+) -> Outcome {
+    let sampler = Sampler::new(scenario, model, seed);
+    let ctrl = AnyMadrc::<f64>::build(&model.controller, model.settings.ts)
+        .expect("the controller was validated when the model was built");
+    let steps = model.settings.steps() as usize;
+    let points = ENVELOPE_POINTS.min(steps.max(1));
+    let stride = steps.div_ceil(points).max(1);
+    let points = steps.div_ceil(stride).min(ENVELOPE_POINTS);
+    let times: Vec<f64> = (0..points)
+        .map(|k| (k * stride) as f64 * model.settings.ts)
+        .collect();
+    let mut envelope = Envelope::new(times.clone());
+    let mut all = Vec::with_capacity(runs);
+    let mut interrupted = false;
+    let mut start = 0;
+    while start < runs {
+        if stop.load(Ordering::Relaxed) {
+            interrupted = true;
+            break;
+        }
+        let end = (start + chunk.max(1)).min(runs);
+        let groups: Vec<Vec<usize>> = (start..end)
+            .step_by(LANES)
+            .map(|g| (g..(g + LANES).min(end)).collect())
+            .collect();
+        let (mut rows, env) = groups
+            .into_par_iter()
+            .fold(
+                || (Vec::new(), Envelope::new(times.clone())),
+                |(mut rows, mut env), g| {
+                    rows.extend(sampler.run_group(&g, &ctrl, &mut env, stride));
+                    (rows, env)
+                },
+            )
+            .reduce(
+                || (Vec::new(), Envelope::new(times.clone())),
+                |(mut ra, mut ea), (rb, eb)| {
+                    ra.extend(rb);
+                    ea.merge(&eb);
+                    (ra, ea)
+                },
+            );
+        rows.sort_by_key(|r| r.index);
+        all.extend(rows);
+        envelope.merge(&env);
+        start = end;
+        progress(start);
+    }
+    Outcome {
+        runs: all,
+        envelope,
+        interrupted,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Percentiles by hand on 1..=101.
+    #[test]
+    fn percentiles_by_hand() {
+        let v: Vec<f64> = (1..=101).map(|x| x as f64).collect();
+        let p = percentiles(&v);
+        assert_eq!((p.p5, p.p50, p.p95, p.max), (6.0, 51.0, 96.0, 101.0));
+    }
+
+    /// The histogram envelope reproduces quantiles to within its bin ratio.
+    #[test]
+    fn envelope_quantiles_within_bin_ratio() {
+        let mut env = Envelope::new(vec![0.0]);
+        for i in 1..=1000 {
+            env.add(&[i as f64 * 1e-6 - 2e-4]);
+        }
+        let q95 = env.quantile(0.95)[0];
+        let want = 950.0 * 1e-6 - 2e-4;
+        assert!((q95 / want - 1.0).abs() < 0.1, "{q95} vs {want}");
+        let q5 = env.quantile(0.05)[0];
+        let want = 50.0 * 1e-6 - 2e-4;
+        assert!((q5 / want - 1.0).abs() < 0.1, "{q5} vs {want}");
+    }
+}

@@ -1,0 +1,172 @@
+//! Parameter sweeps: one or two scenario parameters on a grid, a metric per point, in parallel.
+
+use crate::controller::Observer;
+use crate::metrics::Metrics;
+use crate::plant::DeadZone;
+use crate::scenario::Model;
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// One swept parameter: `NAME=LO:HI:N` or `NAME=LO:HI:N:log`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Param {
+    /// Name: `k0`, `gamma`, `w0`, `b`, `a0` .. `a7`, `dead_zone` (half-width, V), `noise_std` (m).
+    pub name: String,
+    /// Grid values.
+    pub values: Vec<f64>,
+}
+
+/// Names accepted by [`Param::parse`].
+pub const NAMES: &str = "k0, gamma, w0, b, a0 .. a(n-1), dead_zone, noise_std";
+
+impl Param {
+    /// Parses `NAME=LO:HI:N[:log]`.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        let (name, range) = s
+            .split_once('=')
+            .ok_or_else(|| format!("`{s}`: expected NAME=LO:HI:N[:log]"))?;
+        let parts: Vec<&str> = range.split(':').collect();
+        if parts.len() < 3 || parts.len() > 4 || (parts.len() == 4 && parts[3] != "log") {
+            return Err(format!("`{s}`: expected NAME=LO:HI:N[:log]"));
+        }
+        let num = |x: &str, what: &str| {
+            x.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| format!("`{s}`: {what} = `{x}` is not a finite number"))
+        };
+        let (lo, hi) = (num(parts[0], "LO")?, num(parts[1], "HI")?);
+        let n: usize = parts[2]
+            .parse()
+            .ok()
+            .filter(|&n| (1..=1000).contains(&n))
+            .ok_or_else(|| format!("`{s}`: N = `{}` must be an integer in 1 ..= 1000", parts[2]))?;
+        let log = parts.len() == 4;
+        if log && (lo <= 0.0 || hi <= 0.0) {
+            return Err(format!("`{s}`: a log grid needs LO, HI > 0"));
+        }
+        let values = (0..n)
+            .map(|i| {
+                let f = if n == 1 {
+                    0.0
+                } else {
+                    i as f64 / (n - 1) as f64
+                };
+                if log {
+                    lo * (hi / lo).powf(f)
+                } else {
+                    lo + f * (hi - lo)
+                }
+            })
+            .collect();
+        Ok(Param {
+            name: name.to_string(),
+            values,
+        })
+    }
+
+    /// Sets the parameter on a model.
+    pub fn apply(&self, m: &mut Model, v: f64) -> Result<(), String> {
+        let n = m.plant.a().len();
+        match self.name.as_str() {
+            "k0" => m.controller.k0 = v,
+            "gamma" => m.controller.gamma = v,
+            "w0" => m.controller.observer = Observer::Bandwidth(v),
+            "b" => m.plant = m.plant.with_b(v),
+            "dead_zone" => {
+                m.plant = m.plant.clone().with_dead_zone_opt(Some(DeadZone {
+                    left: -v,
+                    right: v,
+                    slope_left: 1.0,
+                    slope_right: 1.0,
+                }))
+            }
+            "noise_std" => m.settings.measurement.noise_std = v,
+            a if a.starts_with('a') && a[1..].parse::<usize>().is_ok_and(|i| i < n) => {
+                let i: usize = a[1..].parse().unwrap_or(0);
+                let mut c = m.plant.a().to_vec();
+                c[i] = v;
+                m.plant = m.plant.with_a(&c);
+            }
+            other => return Err(format!("--param `{other}`: allowed {NAMES}")),
+        }
+        Ok(())
+    }
+}
+
+/// A metric of a run, by name.
+pub fn metric(m: &Metrics, name: &str) -> Option<f64> {
+    Some(match name {
+        "rms_error" => m.rms_error,
+        "max_abs_error" => m.max_abs_error,
+        "rms_error_second_half" => m.rms_error_second_half,
+        "max_abs_error_second_half" => m.max_abs_error_second_half,
+        "iae" => m.iae,
+        "itae" => m.itae,
+        "max_abs_u" => m.max_abs_u,
+        "total_variation_u" => m.total_variation_u,
+        _ => return None,
+    })
+}
+
+/// Metric names accepted by [`metric`].
+pub const METRICS: &str = "rms_error, max_abs_error, rms_error_second_half, max_abs_error_second_half, iae, itae, max_abs_u, total_variation_u";
+
+/// One grid point.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Point {
+    /// Parameter values, in the order given.
+    pub values: Vec<f64>,
+    /// The metric (NaN when the run diverged or the design was refused).
+    pub metric: f64,
+    /// Why there is no metric.
+    pub failure: Option<String>,
+}
+
+/// Runs the grid (row-major over the parameters, the last fastest), in parallel.
+pub fn run(model: &Model, params: &[Param], metric_name: &str) -> Result<Vec<Point>, String> {
+    if metric(&Metrics::default(), metric_name).is_none() {
+        return Err(format!("--metric `{metric_name}`: allowed {METRICS}"));
+    }
+    // Validate names once.
+    for p in params {
+        p.apply(&mut model.clone(), p.values[0])?;
+    }
+    let total: usize = params.iter().map(|p| p.values.len()).product();
+    Ok((0..total)
+        .into_par_iter()
+        .map(|idx| {
+            let mut r = idx;
+            let mut vals = vec![0.0; params.len()];
+            for (k, p) in params.iter().enumerate().rev() {
+                vals[k] = p.values[r % p.values.len()];
+                r /= p.values.len();
+            }
+            let mut m = model.clone();
+            for (p, &v) in params.iter().zip(&vals) {
+                // names were validated above
+                let _ = p.apply(&mut m, v);
+            }
+            let ctrl = crate::controller::AnyMadrc::<f64>::build(&m.controller, m.settings.ts);
+            let res = match ctrl {
+                Err(e) => Err(e.to_string()),
+                Ok(c) => {
+                    crate::sim::simulate(&m.plant, &c, &m.reference, &m.settings, &m.x0, |_| {})
+                        .map_err(|e| e.to_string())
+                }
+            };
+            match res {
+                Ok(o) => Point {
+                    values: vals,
+                    metric: metric(&o.metrics, metric_name).unwrap_or(f64::NAN),
+                    failure: None,
+                },
+                Err(e) => Point {
+                    values: vals,
+                    metric: f64::NAN,
+                    failure: Some(e),
+                },
+            }
+        })
+        .collect())
+}
