@@ -760,6 +760,6 @@ mod montecarlo {
             .iter()
             .map(|d| d.dead_zone.unwrap().left)
             .fold(0.0f64, f64::min);
-        assert!(dz >= -0.08 && dz < -0.07);
+        assert!((-0.08..-0.07).contains(&dz));
     }
 }
