@@ -29,6 +29,7 @@
 // Units are written in square brackets, as in `[V]` or `[m/s]`; they are not links.
 #![allow(rustdoc::broken_intra_doc_links)]
 
+pub mod baseline;
 pub mod design;
 pub mod error;
 pub mod linalg;

@@ -185,6 +185,44 @@ pub fn expm(a: &Mat) -> Mat {
     sum
 }
 
+/// Solves `A x = b` by Gaussian elimination with partial pivoting; `None` if `A` is singular to
+/// working precision.
+pub fn solve(a: &Mat, b: &[f64]) -> Option<[f64; DMAX]> {
+    let n = a.n;
+    let mut m = *a;
+    let mut x = [0.0; DMAX];
+    x[..n].copy_from_slice(&b[..n]);
+    let scale = m.norm1().max(f64::MIN_POSITIVE);
+    for c in 0..n {
+        let mut p = c;
+        for r in c + 1..n {
+            if abs(m.a[r][c]) > abs(m.a[p][c]) {
+                p = r;
+            }
+        }
+        if abs(m.a[p][c]) <= 1e-14 * scale {
+            return None;
+        }
+        m.a.swap(c, p);
+        x.swap(c, p);
+        for r in c + 1..n {
+            let f = m.a[r][c] / m.a[c][c];
+            for k in c..n {
+                m.a[r][k] -= f * m.a[c][k];
+            }
+            x[r] -= f * x[c];
+        }
+    }
+    for c in (0..n).rev() {
+        let mut s = x[c];
+        for k in c + 1..n {
+            s -= m.a[c][k] * x[k];
+        }
+        x[c] = s / m.a[c][c];
+    }
+    Some(x)
+}
+
 /// Coefficients of `(s + w)^k` in ascending powers: `out[i]` multiplies `s^i`, `i = 0..=k`.
 pub fn binomial_poly(w: f64, k: usize, out: &mut [f64]) {
     out[..=k].iter_mut().for_each(|c| *c = 0.0);
@@ -208,6 +246,25 @@ mod tests {
         let mut c = [0.0; 4];
         binomial_poly(2.0, 3, &mut c);
         assert_eq!(c, [8.0, 12.0, 6.0, 1.0]);
+    }
+
+    /// A 3 x 3 system with a known solution, needing a row swap.
+    #[test]
+    fn solve_known_system() {
+        let mut a = Mat::zeros(3);
+        a.a[0] = [
+            0.0, 2.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+        ];
+        a.a[1][0] = 1.0;
+        a.a[1][2] = 3.0;
+        a.a[2][0] = 4.0;
+        a.a[2][1] = 1.0;
+        // x = (1, 2, 3): b = (2*2 + 3, 1 + 9, 4 + 2)
+        let x = solve(&a, &[7.0, 10.0, 6.0]).unwrap();
+        for (g, w) in x.iter().zip([1.0, 2.0, 3.0]) {
+            assert!((g - w).abs() < 1e-14);
+        }
+        assert!(solve(&Mat::zeros(2), &[1.0, 1.0]).is_none());
     }
 
     /// exp of a nilpotent Jordan block is the truncated series, exp of a diagonal is exp.

@@ -2,10 +2,108 @@
 //! const-generic designs of `madrc-core` for orders 1 to [`MAX_ORDER`].
 
 use crate::plant::MAX_ORDER;
+use madrc_core::baseline::{
+    BaselineOutput, Ladrc, LadrcConfig, LadrcState, Pid, PidConfig, PidState,
+};
 use madrc_core::{
     DesignError, Discretization, Limits, Madrc, MadrcConfig, MadrcState, ObserverGains,
 };
 use num_traits::Float;
+
+/// A discrete controller the simulator can run: immutable design, separate state.
+pub trait Controller: Sync {
+    /// Mutable state, one per run.
+    type State: Clone + Send;
+    /// A zero state.
+    fn new_state(&self) -> Self::State;
+    /// Highest reference derivative `step` reads (`r[0..=reference_order]`).
+    fn reference_order(&self) -> usize {
+        0
+    }
+    /// One sample: measured y [m] and reference derivatives `r[k] = d^k y*/dt^k`.
+    fn step(&self, state: &mut Self::State, y: f64, r: &[f64]) -> StepReport<f64>;
+}
+
+fn cast<T: Float>(x: f64) -> T {
+    T::from(x).unwrap_or_else(T::nan)
+}
+
+fn back<T: Float>(x: T) -> f64 {
+    x.to_f64().unwrap_or(f64::NAN)
+}
+
+impl<T: Float + Send + Sync> Controller for AnyMadrc<T> {
+    type State = AnyMadrcState<T>;
+    fn new_state(&self) -> Self::State {
+        AnyMadrc::new_state(self)
+    }
+    #[inline]
+    fn step(&self, state: &mut Self::State, y: f64, r: &[f64]) -> StepReport<f64> {
+        let o = AnyMadrc::step(self, state, cast(y), cast(r[0]));
+        StepReport {
+            u: back(o.u),
+            u_dot: back(o.u_dot),
+            u_dot_law: back(o.u_dot_law),
+            e: back(o.e),
+            z: back(o.z),
+            z_hat: back(o.z_hat),
+            omega_hat: back(o.omega_hat),
+            limited: o.limited,
+            measurement_ok: o.measurement_ok,
+        }
+    }
+}
+
+fn baseline_report(
+    o: BaselineOutput<f64>,
+    u_prev: f64,
+    ts: f64,
+    y: f64,
+    r0: f64,
+) -> StepReport<f64> {
+    StepReport {
+        u: o.u,
+        u_dot: (o.u - u_prev) / ts,
+        u_dot_law: f64::NAN,
+        e: y - r0,
+        z: y,
+        z_hat: o.y_hat,
+        omega_hat: o.f_hat,
+        limited: o.limited,
+        measurement_ok: y.is_finite(),
+    }
+}
+
+/// A PID ready to run, with its sample time.
+#[derive(Clone, Copy, Debug)]
+pub struct PidController {
+    pid: Pid<f64>,
+    ts: f64,
+}
+
+impl PidController {
+    /// Discretises `cfg` at `ts` [s].
+    pub fn build(cfg: &PidConfig, ts: f64) -> Result<Self, DesignError> {
+        Ok(PidController {
+            pid: cfg.try_build(ts)?,
+            ts,
+        })
+    }
+}
+
+impl Controller for PidController {
+    type State = (PidState<f64>, f64);
+    fn new_state(&self) -> Self::State {
+        (PidState::default(), 0.0)
+    }
+    #[inline]
+    fn step(&self, s: &mut Self::State, y: f64, r: &[f64]) -> StepReport<f64> {
+        let o = self.pid.step(&mut s.0, y, r[0]);
+        let rep = baseline_report(o, s.1, self.ts, y, r[0]);
+        s.1 = o.u;
+        rep
+    }
+}
 
 /// ESO gains, with the length known only at run time.
 #[derive(Clone, Debug, PartialEq)]
@@ -158,6 +256,76 @@ macro_rules! any_order {
 }
 
 any_order!(O1 1 2, O2 2 3, O3 3 4, O4 4 5, O5 5 6, O6 6 7, O7 7 8, O8 8 9);
+
+macro_rules! any_ladrc {
+    ($($v:ident $n:literal $m:literal),* $(,)?) => {
+        /// A discretised linear ADRC of one of the supported orders (f64).
+        #[derive(Clone, Debug)]
+        pub enum AnyLadrc {
+            $(
+                #[doc = concat!("Order ", $n, ".")]
+                $v(Ladrc<f64, $n, $m>, f64)
+            ),*
+        }
+
+        /// State matching an [`AnyLadrc`].
+        #[derive(Clone, Copy, Debug, PartialEq)]
+        pub enum AnyLadrcState {
+            $(
+                #[doc = concat!("Order ", $n, ".")]
+                $v(LadrcState<f64, $m>)
+            ),*
+        }
+
+        impl AnyLadrc {
+            /// Discretises `cfg` for plant order `order` at `ts` [s].
+            pub fn build(order: usize, cfg: &LadrcConfig, ts: f64) -> Result<Self, SpecError> {
+                match order {
+                    $($n => Ok(AnyLadrc::$v(cfg.try_build::<f64, $n, $m>(ts)?, ts)),)*
+                    n => Err(SpecError::Order(n)),
+                }
+            }
+
+            /// Observer gains (current form).
+            pub fn observer_gains(&self) -> Vec<f64> {
+                match self {
+                    $(AnyLadrc::$v(d, _) => d.gains.to_vec(),)*
+                }
+            }
+
+            fn order(&self) -> usize {
+                match self {
+                    $(AnyLadrc::$v(..) => $n,)*
+                }
+            }
+        }
+
+        impl Controller for AnyLadrc {
+            type State = AnyLadrcState;
+            fn new_state(&self) -> Self::State {
+                match self {
+                    $(AnyLadrc::$v(..) => AnyLadrcState::$v(LadrcState::default()),)*
+                }
+            }
+            fn reference_order(&self) -> usize {
+                self.order()
+            }
+            #[inline]
+            fn step(&self, state: &mut Self::State, y: f64, r: &[f64]) -> StepReport<f64> {
+                match (self, state) {
+                    $((AnyLadrc::$v(d, ts), AnyLadrcState::$v(s)) => {
+                        let u_prev = s.u;
+                        let o = d.step(s, y, r);
+                        baseline_report(o, u_prev, *ts, y, r[0])
+                    })*
+                    _ => panic!("controller state of another order than its design"),
+                }
+            }
+        }
+    };
+}
+
+any_ladrc!(O1 1 2, O2 2 3, O3 3 4, O4 4 5, O5 5 6, O6 6 7, O7 7 8, O8 8 9);
 
 fn config<const N: usize, const M: usize>(
     spec: &ControllerSpec,

@@ -880,7 +880,7 @@ impl Model {
     }
 
     /// Runs with the controller in arithmetic `T`.
-    pub fn run_as<T: num_traits::Float>(
+    pub fn run_as<T: num_traits::Float + Send + Sync>(
         &self,
         sink: impl FnMut(&Sample),
     ) -> Result<Outcome, SimError> {

@@ -1,12 +1,11 @@
 //! Sampled-data simulation: the controller runs every Ts, its command is held (zero-order hold),
 //! and the plant is integrated between samples.
 
-use crate::controller::AnyMadrc;
+use crate::controller::Controller;
 use crate::integrate::{IntegrationError, Integrator, Method, Stats};
 use crate::metrics::{Metrics, MetricsAccumulator};
 use crate::plant::{Plant, MAX_ORDER};
 use crate::reference::Reference;
-use num_traits::Float;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -106,9 +105,9 @@ pub struct Outcome {
 
 /// Runs the closed loop from plant state `x0` and a zero controller state, calling `sink` with
 /// every sample. Allocation-free inside the loop (the sink decides what to keep).
-pub fn simulate<T: Float, P: Plant + ?Sized>(
+pub fn simulate<C: Controller, P: Plant + ?Sized>(
     plant: &P,
-    controller: &AnyMadrc<T>,
+    controller: &C,
     reference: &Reference,
     settings: &Settings,
     x0: &[f64],
@@ -124,6 +123,8 @@ pub fn simulate<T: Float, P: Plant + ?Sized>(
     let mut rng = ChaCha8Rng::seed_from_u64(meas.seed);
     let noise = Normal::new(0.0, meas.noise_std.max(0.0)).ok();
     let ts = settings.ts;
+    let order = controller.reference_order().min(MAX_ORDER);
+    let mut rbuf = [0.0; MAX_ORDER + 1];
     let diverged = |time: f64, reason: String, x: &[f64]| SimError::Diverged {
         time,
         reason,
@@ -142,9 +143,10 @@ pub fn simulate<T: Float, P: Plant + ?Sized>(
         if meas.quantization > 0.0 {
             y_meas = meas.quantization * (y_meas / meas.quantization).round();
         }
-        let y_ref = reference.value(t);
-        let r = controller.step(&mut state, cast(y_meas), cast(y_ref));
-        let u = r.u.to_f64().unwrap_or(f64::NAN);
+        reference.derivatives(t, &mut rbuf[..=order]);
+        let y_ref = rbuf[0];
+        let r = controller.step(&mut state, y_meas, &rbuf[..=order]);
+        let u = r.u;
         if !u.is_finite() {
             return Err(diverged(t, format!("controller output u = {u}"), &x[..n]));
         }
@@ -157,10 +159,10 @@ pub fn simulate<T: Float, P: Plant + ?Sized>(
             y_ref,
             e,
             u,
-            u_dot: r.u_dot.to_f64().unwrap_or(f64::NAN),
-            z: r.z.to_f64().unwrap_or(f64::NAN),
-            z_hat: r.z_hat.to_f64().unwrap_or(f64::NAN),
-            omega_hat: r.omega_hat.to_f64().unwrap_or(f64::NAN),
+            u_dot: r.u_dot,
+            z: r.z,
+            z_hat: r.z_hat,
+            omega_hat: r.omega_hat,
             state: x,
         });
         let t1 = (k + 1) as f64 * ts;
@@ -196,19 +198,15 @@ pub fn simulate<T: Float, P: Plant + ?Sized>(
     })
 }
 
-fn cast<T: Float>(x: f64) -> T {
-    T::from(x).unwrap_or_else(T::nan)
-}
-
 /// Runs `L` plants under copies of one controller design in lock-step (RK4 only), each with its
 /// own initial state and measurement seed, calling `sink(lane, sample)`. Results are bit-identical
 /// to `L` separate calls of [`simulate`] with the same arguments: the lanes share no arithmetic.
 ///
 /// A lane that diverges stops being reported (its error is returned in its slot) and is frozen.
 #[allow(clippy::too_many_arguments)]
-pub fn simulate_lanes<T: Float, P: Plant, const N: usize, const L: usize>(
+pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
     plants: [&P; L],
-    controller: &AnyMadrc<T>,
+    controller: &C,
     reference: &Reference,
     settings: &Settings,
     x0: [[f64; N]; L],
@@ -238,9 +236,12 @@ pub fn simulate_lanes<T: Float, P: Plant, const N: usize, const L: usize>(
     let ts = settings.ts;
     let steps = settings.steps();
     let mut stats = Stats::default();
+    let order = controller.reference_order().min(MAX_ORDER);
+    let mut rbuf = [0.0; MAX_ORDER + 1];
     for k in 0..steps {
         let t = k as f64 * ts;
-        let y_ref = reference.value(t);
+        reference.derivatives(t, &mut rbuf[..=order]);
+        let y_ref = rbuf[0];
         let mut v = [0.0; L];
         for l in 0..L {
             if done[l].is_some() {
@@ -256,8 +257,8 @@ pub fn simulate_lanes<T: Float, P: Plant, const N: usize, const L: usize>(
             if meas.quantization > 0.0 {
                 y_meas = meas.quantization * (y_meas / meas.quantization).round();
             }
-            let r = controller.step(&mut states[l], cast(y_meas), cast(y_ref));
-            let u = r.u.to_f64().unwrap_or(f64::NAN);
+            let r = controller.step(&mut states[l], y_meas, &rbuf[..=order]);
+            let u = r.u;
             if !u.is_finite() {
                 done[l] = Some(SimError::Diverged {
                     time: t,
@@ -279,10 +280,10 @@ pub fn simulate_lanes<T: Float, P: Plant, const N: usize, const L: usize>(
                     y_ref,
                     e,
                     u,
-                    u_dot: r.u_dot.to_f64().unwrap_or(f64::NAN),
-                    z: r.z.to_f64().unwrap_or(f64::NAN),
-                    z_hat: r.z_hat.to_f64().unwrap_or(f64::NAN),
-                    omega_hat: r.omega_hat.to_f64().unwrap_or(f64::NAN),
+                    u_dot: r.u_dot,
+                    z: r.z,
+                    z_hat: r.z_hat,
+                    omega_hat: r.omega_hat,
                     state,
                 },
             );

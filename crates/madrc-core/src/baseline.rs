@@ -1,0 +1,404 @@
+//! Baselines beside the modified ADRC, with the same design/state split and limits:
+//!
+//! - [`Ladrc`]: standard linear ADRC of any order (Gao's bandwidth parameterisation, observer at
+//!   `w_o`, controller at `w_c`, nominal gain `b0`), discretised by exact ZOH in the current-observer
+//!   form of Herbst / Miklosovic, optional feed-forward of `y*^(n)`;
+//! - [`Pid`]: PID with derivative on the measurement through a first-order filter, back-calculation
+//!   anti-windup and output limits.
+
+use crate::error::{positive, DesignError};
+use crate::linalg::{binomial_poly, solve, Mat, DMAX};
+use crate::madrc::Limits;
+use num_traits::Float;
+
+fn cast<T: Float>(x: f64) -> T {
+    T::from(x).unwrap_or_else(T::nan)
+}
+
+/// Linear ADRC design parameters.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LadrcConfig {
+    /// Nominal control gain b0 (non-zero) [units of y^(n) per V].
+    pub b0: f64,
+    /// Closed-loop (controller) bandwidth w_c [rad/s]: gains from `(s + w_c)^n`.
+    pub w_c: f64,
+    /// Observer bandwidth w_o [rad/s]: discrete observer poles at `exp(-w_o Ts)`.
+    pub w_o: f64,
+    /// Use the reference derivatives `y*'.. y*^(n)` (feed-forward); without it only y* enters.
+    pub feedforward: bool,
+    /// Magnitude and rate limits; the rate limit bounds `|u(k) - u(k-1)| <= rate_max Ts`.
+    pub limits: Limits,
+}
+
+/// A discretised linear ADRC of order `N` with `M = N + 1` observer states.
+#[derive(Clone, Copy, Debug)]
+pub struct Ladrc<T, const N: usize, const M: usize> {
+    oa: [[T; M]; M],
+    ob: [T; M],
+    l: [T; M],
+    k: [T; N],
+    inv_b0: T,
+    du_max: T,
+    u_min: T,
+    u_max: T,
+    feedforward: bool,
+    /// Observer gains L (current form), f64.
+    pub gains: [f64; M],
+}
+
+/// State of a [`Ladrc`]: the observer estimate and the previous command.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LadrcState<T, const M: usize> {
+    /// `[y, y', .., y^(n-1), f]` estimates.
+    pub xhat: [T; M],
+    /// u(k-1) [V].
+    pub u: T,
+}
+
+impl<T: Float, const M: usize> Default for LadrcState<T, M> {
+    fn default() -> Self {
+        LadrcState {
+            xhat: [T::zero(); M],
+            u: T::zero(),
+        }
+    }
+}
+
+/// What a baseline step computed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BaselineOutput<T> {
+    /// Command held until the next sample [V].
+    pub u: T,
+    /// Estimate of y (LADRC) or the filtered derivative term (PID).
+    pub y_hat: T,
+    /// Estimated total disturbance f (LADRC), the integral term (PID).
+    pub f_hat: T,
+    /// A limit changed the command.
+    pub limited: bool,
+}
+
+impl LadrcConfig {
+    /// Discretises at `ts` [s].
+    pub fn try_build<T: Float, const N: usize, const M: usize>(
+        &self,
+        ts: f64,
+    ) -> Result<Ladrc<T, N, M>, DesignError> {
+        #[allow(clippy::let_unit_value)]
+        let () = Ladrc::<T, N, M>::DIMS_OK;
+        positive("ts", ts)?;
+        positive("w_c", self.w_c)?;
+        positive("w_o", self.w_o)?;
+        if !(self.b0.is_finite() && self.b0 != 0.0) {
+            return Err(DesignError::OutOfRange {
+                param: "b0",
+                value: self.b0,
+                allowed: "finite and non-zero",
+            });
+        }
+        self.limits.validate()?;
+        // Exact ZOH of the integrator chain x' = [x2, .., x_M, 0] + b0 u e_N:
+        // Ad[i][j] = ts^(j-i)/(j-i)!, Bd[i] = b0 ts^(N-i)/(N-i)!.
+        let mut ad = Mat::zeros(M);
+        let mut bd = [0.0; DMAX];
+        let fact = |k: usize| (1..=k).fold(1.0, |a, i| a * i as f64);
+        for i in 0..M {
+            for j in i..M {
+                ad.a[i][j] = libm_powi(ts, j - i) / fact(j - i);
+            }
+            if i < N {
+                bd[i] = self.b0 * libm_powi(ts, N - i) / fact(N - i);
+            }
+        }
+        // Current observer: error dynamics (I - L C) Ad with all poles at z0 = exp(-w_o ts).
+        // Ackermann on the pair (Ad, C Ad): L = phi(Ad) O^-1 e_M, O rows C Ad^(i+1).
+        let z0 = exp(-self.w_o * ts);
+        let mut c = [0.0; DMAX];
+        binomial_poly(-z0, M, &mut c);
+        let mut o = Mat::zeros(M);
+        let mut p = ad;
+        for i in 0..M {
+            o.a[i][..M].copy_from_slice(&p.a[0][..M]);
+            p = p.mul(&ad);
+        }
+        let mut e = [0.0; DMAX];
+        e[M - 1] = 1.0;
+        let v = solve(&o, &e).ok_or(DesignError::OutOfRange {
+            param: "ts",
+            value: ts,
+            allowed: "a sample time with an observable discrete model",
+        })?;
+        // phi(Ad) v by Horner.
+        let mut w = [0.0; DMAX];
+        w[..M].copy_from_slice(&v[..M]);
+        for k in (0..M).rev() {
+            let mut nw = [0.0; DMAX];
+            for i in 0..M {
+                let mut s = 0.0;
+                for j in 0..M {
+                    s += ad.a[i][j] * w[j];
+                }
+                nw[i] = s + c[k] * v[i];
+            }
+            w = nw;
+        }
+        let mut gains = [0.0; M];
+        gains.copy_from_slice(&w[..M]);
+        let mut kc = [0.0; DMAX];
+        binomial_poly(self.w_c, N, &mut kc);
+        let mut d = Ladrc {
+            oa: [[T::zero(); M]; M],
+            ob: [T::zero(); M],
+            l: [T::zero(); M],
+            k: [T::zero(); N],
+            inv_b0: cast(1.0 / self.b0),
+            du_max: cast(self.limits.rate_max * ts),
+            u_min: cast(self.limits.u_min),
+            u_max: cast(self.limits.u_max),
+            feedforward: self.feedforward,
+            gains,
+        };
+        // oA = Ad - L C Ad, oB = Bd - L C Bd (C selects the first state).
+        for i in 0..M {
+            for j in 0..M {
+                d.oa[i][j] = cast(ad.a[i][j] - gains[i] * ad.a[0][j]);
+            }
+            d.ob[i] = cast(bd[i] - gains[i] * bd[0]);
+            d.l[i] = cast(gains[i]);
+        }
+        for i in 0..N {
+            d.k[i] = cast(kc[i]);
+        }
+        Ok(d)
+    }
+}
+
+fn libm_powi(x: f64, k: usize) -> f64 {
+    (0..k).fold(1.0, |a, _| a * x)
+}
+
+fn exp(x: f64) -> f64 {
+    num_traits::Float::exp(x)
+}
+
+impl<T: Float, const N: usize, const M: usize> Ladrc<T, N, M> {
+    /// Compile-time check of the dimensions.
+    const DIMS_OK: () = assert!(
+        N >= 1 && M == N + 1 && M <= DMAX,
+        "Ladrc<T, N, M> needs M = N + 1"
+    );
+
+    /// One sample with measurement `y` and reference derivatives `r = [y*, y*', .., y*^(n)]`
+    /// (only `r[0]` is used without feed-forward).
+    ///
+    /// Order as in the current-observer form: the observer first takes y(k) and u(k-1), then
+    /// `u = (k0 (y* - x1) + .. + k(n-1) (y*^(n-1) - xn) [+ y*^(n)] - f) / b0`, then the rate and
+    /// magnitude limits, and the applied u is kept for the next observer update.
+    #[inline]
+    pub fn step(&self, s: &mut LadrcState<T, M>, y: T, r: &[T]) -> BaselineOutput<T> {
+        let old = s.xhat;
+        for i in 0..M {
+            let mut acc = self.ob[i] * s.u + self.l[i] * y;
+            for j in 0..M {
+                acc = acc + self.oa[i][j] * old[j];
+            }
+            s.xhat[i] = acc;
+        }
+        let mut v = self.k[0] * (r[0] - s.xhat[0]);
+        for i in 1..N {
+            let ri = if self.feedforward {
+                r.get(i).copied().unwrap_or(T::zero())
+            } else {
+                T::zero()
+            };
+            v = v + self.k[i] * (ri - s.xhat[i]);
+        }
+        if self.feedforward {
+            v = v + r.get(N).copied().unwrap_or(T::zero());
+        }
+        let u_law = (v - s.xhat[N]) * self.inv_b0;
+        let du = (u_law - s.u).max(-self.du_max).min(self.du_max);
+        let u = (s.u + du).max(self.u_min).min(self.u_max);
+        let limited = u != u_law;
+        s.u = u;
+        BaselineOutput {
+            u,
+            y_hat: s.xhat[0],
+            f_hat: s.xhat[N],
+            limited,
+        }
+    }
+}
+
+/// PID design parameters (parallel form).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PidConfig {
+    /// Proportional gain [V/m].
+    pub kp: f64,
+    /// Integral gain [V/(m s)].
+    pub ki: f64,
+    /// Derivative gain [V s/m].
+    pub kd: f64,
+    /// Derivative filter time constant [s] (> 0).
+    pub tf: f64,
+    /// Back-calculation gain [1/s] (anti-windup tracking, 0 disables).
+    pub kb: f64,
+    /// Output limits [V].
+    pub limits: Limits,
+}
+
+/// A discretised PID.
+#[derive(Clone, Copy, Debug)]
+pub struct Pid<T> {
+    kp: T,
+    ki_ts: T,
+    kb_ts: T,
+    d_a: T,
+    d_b: T,
+    u_min: T,
+    u_max: T,
+}
+
+/// PID state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PidState<T> {
+    /// Integral term [V].
+    pub i: T,
+    /// Filtered derivative term [V].
+    pub d: T,
+    /// Previous measurement [m] (NaN before the first sample: no derivative kick).
+    pub y_prev: T,
+}
+
+impl<T: Float> Default for PidState<T> {
+    fn default() -> Self {
+        PidState {
+            i: T::zero(),
+            d: T::zero(),
+            y_prev: T::nan(),
+        }
+    }
+}
+
+impl PidConfig {
+    /// Discretises at `ts` [s]: integral by forward Euler, derivative filter by backward Euler
+    /// (`D(k) = tf/(tf + ts) D(k-1) - kd/(tf + ts) (y(k) - y(k-1))`, on the measurement so a
+    /// reference step gives no derivative kick).
+    pub fn try_build<T: Float>(&self, ts: f64) -> Result<Pid<T>, DesignError> {
+        positive("ts", ts)?;
+        positive("tf", self.tf)?;
+        for (p, v) in [
+            ("kp", self.kp),
+            ("ki", self.ki),
+            ("kd", self.kd),
+            ("kb", self.kb),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(DesignError::OutOfRange {
+                    param: p,
+                    value: v,
+                    allowed: "finite and >= 0",
+                });
+            }
+        }
+        self.limits.validate()?;
+        Ok(Pid {
+            kp: cast(self.kp),
+            ki_ts: cast(self.ki * ts),
+            kb_ts: cast(self.kb * ts),
+            d_a: cast(self.tf / (self.tf + ts)),
+            d_b: cast(self.kd / (self.tf + ts)),
+            u_min: cast(self.limits.u_min),
+            u_max: cast(self.limits.u_max),
+        })
+    }
+}
+
+impl<T: Float> Pid<T> {
+    /// One sample with measurement `y` and reference `y_ref`.
+    #[inline]
+    pub fn step(&self, s: &mut PidState<T>, y: T, y_ref: T) -> BaselineOutput<T> {
+        let e = y_ref - y;
+        let dy = if s.y_prev.is_nan() {
+            T::zero()
+        } else {
+            y - s.y_prev
+        };
+        s.y_prev = y;
+        s.d = self.d_a * s.d - self.d_b * dy;
+        let v = self.kp * e + s.i + s.d;
+        let u = v.max(self.u_min).min(self.u_max);
+        // Integrate the error, and bleed the integrator by the saturation excess
+        // (back-calculation: mitigates integral windup).
+        s.i = s.i + self.ki_ts * e + self.kb_ts * (u - v);
+        BaselineOutput {
+            u,
+            y_hat: s.d,
+            f_hat: s.i,
+            limited: u != v,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// For n = 1 and n = 2 the current-observer gains equal Herbst's closed forms
+    /// (L = [1 - z^2, (1 - z)^2 / ts] and [1 - z^3, 3/(2 ts) (1 - z)^2 (1 + z), (1 - z)^3 / ts^2]).
+    #[test]
+    fn gains_match_closed_forms() {
+        let ts = 1e-3;
+        let cfg = LadrcConfig {
+            b0: 2.0,
+            w_c: 10.0,
+            w_o: 50.0,
+            feedforward: false,
+            limits: Limits::default(),
+        };
+        let z = (-50.0f64 * ts).exp();
+        let d1 = cfg.try_build::<f64, 1, 2>(ts).unwrap();
+        let want1 = [1.0 - z * z, (1.0 - z) * (1.0 - z) / ts];
+        for (g, w) in d1.gains.iter().zip(want1) {
+            assert!((g - w).abs() <= 1e-9 * w.abs(), "{g} vs {w}");
+        }
+        let d2 = cfg.try_build::<f64, 2, 3>(ts).unwrap();
+        let want2 = [
+            1.0 - z * z * z,
+            1.5 / ts * (1.0 - z) * (1.0 - z) * (1.0 + z),
+            (1.0 - z).powi(3) / (ts * ts),
+        ];
+        for (g, w) in d2.gains.iter().zip(want2) {
+            assert!((g - w).abs() <= 1e-8 * w.abs(), "{g} vs {w}");
+        }
+    }
+
+    /// PID: a constant error integrates linearly; saturation bleeds the integrator.
+    #[test]
+    fn pid_integrates_and_unwinds() {
+        let cfg = PidConfig {
+            kp: 1.0,
+            ki: 2.0,
+            kd: 0.0,
+            tf: 0.01,
+            kb: 0.0,
+            limits: Limits::default(),
+        };
+        let p = cfg.try_build::<f64>(0.1).unwrap();
+        let mut s = PidState::default();
+        for _ in 0..10 {
+            p.step(&mut s, 0.0, 1.0);
+        }
+        assert!((s.i - 2.0).abs() < 1e-12);
+        let mut cfg2 = cfg;
+        cfg2.kb = 5.0;
+        cfg2.limits = Limits::symmetric(1.5);
+        let p2 = cfg2.try_build::<f64>(0.1).unwrap();
+        let mut s2 = PidState::default();
+        for _ in 0..200 {
+            let o = p2.step(&mut s2, 0.0, 1.0);
+            assert!(o.u <= 1.5);
+        }
+        // Equilibrium of back-calculation: ki e = kb (v - u_max), v = kp e + i: i = 0.5 + 0.4.
+        assert!((s2.i - 0.9).abs() < 1e-6, "{}", s2.i);
+    }
+}
