@@ -63,6 +63,18 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// The modified ADRC beside LADRC (b0 = b and b0 off by 0.25, 0.5, 2, 4) and PID, and a sweep
+    /// of the true b from 10 to 1000.
+    Compare {
+        /// Scenario TOML file; without it, the built-in paper scenario.
+        scenario: Option<PathBuf>,
+        /// Print the table as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Output directory.
+        #[arg(long, default_value = "madrc-out")]
+        out: PathBuf,
+    },
     /// Monte Carlo over the scenario's `[uncertainty]` section, in parallel.
     Montecarlo {
         /// Scenario TOML file; without it, the built-in paper scenario.
@@ -116,6 +128,7 @@ enum ScenarioAction {
 }
 
 mod analyze;
+mod compare;
 mod design;
 mod montecarlo;
 
@@ -149,6 +162,11 @@ fn main() -> ExitCode {
             json,
             out.as_deref(),
         ),
+        Command::Compare {
+            scenario,
+            json,
+            out,
+        } => compare::run(scenario.as_deref(), json, &out),
         Command::Montecarlo {
             scenario,
             runs,

@@ -380,3 +380,34 @@ fn sweep_one_and_two_parameters() {
     let o = madrc(&["sweep", &s, "--param", "k0=1:2"], tmp.path());
     assert_eq!(o.status.code(), Some(2));
 }
+
+/// `madrc compare` runs the seven controllers and writes the table, the b sweep and the plots.
+#[test]
+fn compare_writes_table_and_sweep() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = madrc::scenario::Scenario::paper()
+        .to_toml()
+        .replace("duration = 60.0", "duration = 3.0");
+    fs::write(tmp.path().join("p.toml"), text).unwrap();
+    let o = madrc(&["compare", "p.toml", "--json", "--out", "out"], tmp.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 7);
+    assert_eq!(rows[0]["controller"], "modified ADRC");
+    assert!(rows
+        .iter()
+        .all(|r| r["metrics"]["rms_error"].as_f64().is_some()));
+    assert_eq!(v["b_sweep"]["b"].as_array().unwrap().len(), 21);
+    for f in [
+        "compare.csv",
+        "compare.json",
+        "b_sweep.csv",
+        "errors.svg",
+        "b_sweep.png",
+    ] {
+        assert!(tmp.path().join("out").join(f).exists(), "{f}");
+    }
+    let csv = fs::read_to_string(tmp.path().join("out/compare.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 8);
+}

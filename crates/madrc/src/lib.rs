@@ -10,6 +10,7 @@
 #![allow(rustdoc::broken_intra_doc_links)]
 
 pub mod analysis;
+pub mod compare;
 pub mod controller;
 pub mod integrate;
 pub mod linear;

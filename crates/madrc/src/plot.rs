@@ -46,13 +46,16 @@ pub struct PlotError {
     pub message: String,
 }
 
-/// Blue, orange, green, red, purple.
-pub const PALETTE: [(u8, u8, u8); 5] = [
+/// Blue, orange, green, red, purple, brown, pink, grey.
+pub const PALETTE: [(u8, u8, u8); 8] = [
     (31, 119, 180),
     (255, 127, 14),
     (44, 160, 44),
     (214, 39, 40),
     (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
 ];
 
 /// Keeps at most about `2 * buckets` points while preserving each bucket's extremes, so that a
@@ -168,16 +171,22 @@ fn draw<DB: DrawingBackend>(fig: &Figure, root: DrawingArea<DB, Shift>) -> Resul
             .map_err(err)?;
         for s in &panel.series {
             let color = RGBColor(s.color.0, s.color.1, s.color.2);
-            chart
-                .draw_series(LineSeries::new(
-                    s.points.iter().copied(),
-                    color.stroke_width(2),
-                ))
-                .map_err(err)?
-                .label(s.label.as_str())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
+            // A non-finite y (a diverged point) breaks the line into segments.
+            let segments: Vec<&[(f64, f64)]> = s
+                .points
+                .split(|p| !p.1.is_finite())
+                .filter(|seg| !seg.is_empty())
+                .collect();
+            for (k, seg) in segments.iter().enumerate() {
+                let drawn = chart
+                    .draw_series(LineSeries::new(seg.iter().copied(), color.stroke_width(2)))
+                    .map_err(err)?;
+                if k == 0 {
+                    drawn.label(s.label.as_str()).legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                    });
+                }
+            }
         }
         if !panel.series.is_empty() {
             chart
