@@ -18,10 +18,16 @@ fn config<const N: usize, const M: usize>() -> MadrcConfig<N, M> {
 fn bench_order<T: Float + 'static, const N: usize, const M: usize>(c: &mut Criterion, label: &str) {
     let d = config::<N, M>().try_build::<T>(1e-3).unwrap();
     let mut s = MadrcState::<T, N, M>::default();
-    let y = T::from(1e-3).unwrap();
+    // A measurement that keeps moving, as in a loop (a constant one drives the controller to its
+    // limit, where the states decay).
+    let ys: [T; 8] = core::array::from_fn(|k| T::from(1e-4 * k as f64).unwrap());
     let r = T::zero();
+    let mut k = 0usize;
     c.bench_function(&format!("madrc_step/{label}/n={N}"), |b| {
-        b.iter(|| black_box(d.step(black_box(&mut s), black_box(y), black_box(r))))
+        b.iter(|| {
+            k = (k + 1) & 7;
+            black_box(d.step(black_box(&mut s), black_box(ys[k]), black_box(r)))
+        })
     });
 }
 
@@ -50,5 +56,26 @@ fn eso(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, steps, eso);
+fn ladrc(c: &mut Criterion) {
+    use madrc_core::baseline::{LadrcConfig, LadrcState};
+    let d = LadrcConfig {
+        b0: 10.0,
+        w_c: 20.0,
+        w_o: 100.0,
+        feedforward: false,
+        limits: Limits::default(),
+    }
+    .try_build::<f64, 2, 3>(1e-3)
+    .unwrap();
+    let mut s = LadrcState::<f64, 3>::default();
+    let mut k = 0usize;
+    c.bench_function("ladrc_step/f64/n=2", |b| {
+        b.iter(|| {
+            k = (k + 1) & 7;
+            black_box(d.step(black_box(&mut s), black_box(1e-4 * k as f64), &[1.0]))
+        })
+    });
+}
+
+criterion_group!(benches, steps, eso, ladrc);
 criterion_main!(benches);

@@ -180,6 +180,18 @@ impl<const N: usize, const M: usize> MadrcConfig<N, M> {
     }
 }
 
+/// Mitigate the subnormal slowdown: a state decaying towards zero (a filter at rest, an observer
+/// while the valve is saturated) would otherwise reach subnormal numbers, which many processors
+/// handle tens of times slower. Values below the smallest normal number are set to zero.
+#[inline(always)]
+fn flush_subnormal<T: Float>(x: T) -> T {
+    if x.abs() < T::min_positive_value() {
+        T::zero()
+    } else {
+        x
+    }
+}
+
 fn cast<T: Float>(x: f64) -> T {
     // Infallible for f32 and f64 (overflow gives +-inf); NaN for exotic types that refuse.
     T::from(x).unwrap_or_else(T::nan)
@@ -224,11 +236,12 @@ impl<T: Float, const N: usize> FilterQ0<T, N> {
     pub fn step(&self, sigma: &mut [T; N], u_dot: T) {
         let old = *sigma;
         for i in 0..N {
-            let mut acc = self.gam[i] * u_dot;
-            for j in 0..N {
+            // The state part first: only the last add waits for u_dot (shorter dependency chain).
+            let mut acc = self.phi[i][0] * old[0];
+            for j in 1..N {
                 acc = acc + self.phi[i][j] * old[j];
             }
-            sigma[i] = acc;
+            sigma[i] = flush_subnormal(acc + self.gam[i] * u_dot);
         }
     }
 }
@@ -277,11 +290,12 @@ impl<T: Float, const M: usize> Eso<T, M> {
     pub fn step(&self, zeta_hat: &mut [T; M], z: T, u_dot: T) {
         let old = *zeta_hat;
         for i in 0..M {
-            let mut acc = self.gam_u[i] * u_dot + self.gam_z[i] * z;
+            // The state and z parts first: only the last add waits for u_dot.
+            let mut acc = self.gam_z[i] * z;
             for j in 0..M {
                 acc = acc + self.phi[i][j] * old[j];
             }
-            zeta_hat[i] = acc;
+            zeta_hat[i] = flush_subnormal(acc + self.gam_u[i] * u_dot);
         }
     }
 }
@@ -401,7 +415,11 @@ impl<T: Float, const N: usize, const M: usize> Madrc<T, N, M> {
 
         // Law (21), then the rate and magnitude limits.
         let u_dot_law = -omega_hat;
-        let u_dot_rated = u_dot_law.max(-self.rate_max).min(self.rate_max);
+        let u_dot_rated = if self.rate_max.is_finite() {
+            u_dot_law.max(-self.rate_max).min(self.rate_max)
+        } else {
+            u_dot_law
+        };
         let u_free = s.u + self.ts * u_dot_rated;
         let u = u_free.max(self.u_min).min(self.u_max);
         // The rate actually applied: exact when unclamped, else what the clamp let through.

@@ -27,5 +27,36 @@ fn paper_scenario(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, plant_step, paper_scenario);
+fn montecarlo(c: &mut Criterion) {
+    use std::sync::atomic::AtomicBool;
+    let s = Scenario::paper_uncertain();
+    let model = s.build().unwrap();
+    let mut g = c.benchmark_group("montecarlo_paper_uncertain");
+    g.sample_size(10);
+    for threads in [1, 2] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        g.bench_function(format!("32_runs/{threads}_threads"), |b| {
+            b.iter(|| {
+                pool.install(|| {
+                    let o = madrc::montecarlo::run(
+                        &s,
+                        &model,
+                        32,
+                        1,
+                        32,
+                        &AtomicBool::new(false),
+                        |_| {},
+                    );
+                    black_box(o.runs.len())
+                })
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, plant_step, paper_scenario, montecarlo);
 criterion_main!(benches);

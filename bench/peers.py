@@ -1,0 +1,280 @@
+#!/usr/bin/env python3
+"""Side-by-side: the paper scenario (MODEL.md, 60 s at 1 ms) as a user of each peer would write it,
+next to madrc, with a check that every peer's trajectory agrees with madrc's.
+
+Installs pinned peers into bench/.venv-peers, builds madrc (cargo build --release), then runs:
+  1. madrc simulate (the simulation's own wall time from summary.json, best of 3)
+  2. a pure-Python loop (ZOH controller, RK4 with 10 substeps: madrc's exact algorithm)
+  3. a NumPy loop (the same algorithm with numpy arrays and scipy's expm for the ZOH matrices)
+  4. python-control 0.10.2: the loop as one continuous nlsys + input_output_response (a
+     continuous plant with a discrete controller is rejected as "incompatible timebases", so the
+     user writes the controller in continuous time)
+  5. pyadrc 0.6.1: the cost of one call of its order-2 StateSpace controller
+and prints one table of times, ratios and agreement. Usage: python3 bench/peers.py [--quick]
+(--quick skips python-control, the slowest peer).
+"""
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.normpath(os.path.join(HERE, ".."))
+VENV = os.path.join(HERE, ".venv-peers")
+PINS = ["control==0.10.2", "scipy==1.17.1", "numpy==2.4.6", "pyadrc==0.6.1"]
+
+# MODEL.md section 1 and 3.
+BE, VT, CTL, M, K, C, A, PS, KV = 7.0e8, 4.0e-4, 2.0e-12, 250.0, 500.0, 19932.5, 7.4928e-4, 7.0e6, 1.8e-9
+G4 = 4.0 * BE / VT
+A0 = G4 * CTL * K / M
+A1 = K / M + G4 * (A * A + CTL * C) / M
+A2 = C / M + G4 * CTL
+KVALVE = 4.0 * BE * A * KV / (VT * M)
+PL = (K / A, C / A, M / A)
+DL, DR = -0.05, 0.05
+GAMMA, K0 = 15.0, 2.7
+ALPHA = (GAMMA ** 3, 3 * GAMMA ** 2, 3 * GAMMA)
+L = (400.0, 6.0e4, 4.0e6, 1.0e8)
+TS, SUB, DURATION = 1e-3, 10, 60.0
+UMAX = 10.0
+STEPS = int(round(DURATION / TS))
+
+
+def ensure_venv():
+    py = os.path.join(VENV, "bin", "python")
+    if not os.path.exists(py):
+        subprocess.check_call([sys.executable, "-m", "venv", VENV])
+        subprocess.check_call([py, "-m", "pip", "install", "--quiet", *PINS])
+    return py
+
+
+def yref(t):
+    return 0.005 * math.sin(0.2 * t) * math.cos(0.5 * t)
+
+
+def dz(u):
+    if u >= DR:
+        return u - DR
+    if u <= DL:
+        return u - DL
+    return 0.0
+
+
+def plant_rhs(x, v):
+    """EHA of eq. (1) with the valve-flow gain; v is the dead-zone output."""
+    if v == 0.0:
+        bv = 0.0
+    else:
+        pl = PL[0] * x[0] + (PL[1] * x[1] + PL[2] * x[2])
+        dp = PS - pl if v > 0.0 else PS + pl
+        bv = (KVALVE * v) * math.sqrt(max(dp, 0.0))
+    lin = A0 * x[0] + A1 * x[1] + A2 * x[2]
+    return (x[1], x[2], bv - lin)
+
+
+def zoh_matrices():
+    """Filter Q0 and ESO (eq. 9, 18) discretised by exact ZOH with scipy's expm."""
+    import numpy as np
+    from scipy.linalg import expm
+
+    def zoh(a, b):
+        n, m = a.shape[0], b.shape[1]
+        aug = np.zeros((n + m, n + m))
+        aug[:n, :n] = a * TS
+        aug[:n, n:] = b * TS
+        e = expm(aug)
+        return e[:n, :n], e[:n, n:]
+
+    af = np.array([[0, 1, 0], [0, 0, 1], [-ALPHA[0], -ALPHA[1], -ALPHA[2]]], float)
+    bf = np.array([[0.0], [0.0], [1.0]])
+    ao = np.zeros((4, 4))
+    ao[0, 1] = ao[1, 2] = ao[2, 3] = 1.0
+    ao[2, :3] -= ALPHA
+    for i in range(4):
+        ao[i, 0] -= L[i]
+    bo = np.zeros((4, 2))
+    bo[2, 0] = 1.0
+    bo[:, 1] = L
+    return zoh(af, bf), zoh(ao, bo)
+
+
+def pure_python(filt, eso):
+    (pf, gf), (po, go) = filt, eso
+    pf, gf = pf.tolist(), [r[0] for r in gf.tolist()]
+    po, gu, gz = po.tolist(), [r[0] for r in go.tolist()], [r[1] for r in go.tolist()]
+    x = [0.0, 0.0, 0.0]
+    sig = [0.0, 0.0, 0.0]
+    zet = [0.0, 0.0, 0.0, 0.0]
+    u = 0.0
+    ys = []
+    h = TS / SUB
+    for k in range(STEPS):
+        t = k * TS
+        y = x[0]
+        ys.append(y)
+        z = K0 * (y - yref(t)) + sig[0]
+        udot = -zet[3]
+        un = min(max(u + TS * udot, -UMAX), UMAX)
+        if un != u + TS * udot:
+            udot = (un - u) / TS
+        sig = [gf[i] * udot + sum(pf[i][j] * sig[j] for j in range(3)) for i in range(3)]
+        zet = [gu[i] * udot + gz[i] * z + sum(po[i][j] * zet[j] for j in range(4)) for i in range(4)]
+        u = un
+        v = dz(u)
+        for _ in range(SUB):
+            k1 = plant_rhs(x, v)
+            k2 = plant_rhs([x[i] + 0.5 * h * k1[i] for i in range(3)], v)
+            k3 = plant_rhs([x[i] + 0.5 * h * k2[i] for i in range(3)], v)
+            k4 = plant_rhs([x[i] + h * k3[i] for i in range(3)], v)
+            x = [x[i] + h / 6.0 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]) for i in range(3)]
+    return ys
+
+
+def numpy_loop(filt, eso):
+    import numpy as np
+
+    (pf, gf), (po, go) = filt, eso
+    gf = gf[:, 0]
+    gu, gz = go[:, 0], go[:, 1]
+    ab = np.array([A0, A1, A2])
+    plv = np.array(PL)
+    x = np.zeros(3)
+    sig = np.zeros(3)
+    zet = np.zeros(4)
+    u = 0.0
+    ys = np.empty(STEPS)
+    h = TS / SUB
+
+    def rhs(x, v):
+        bv = 0.0
+        if v != 0.0:
+            pl = plv @ x
+            dp = PS - pl if v > 0 else PS + pl
+            bv = KVALVE * v * np.sqrt(max(dp, 0.0))
+        return np.array([x[1], x[2], bv - ab @ x])
+
+    for k in range(STEPS):
+        t = k * TS
+        ys[k] = x[0]
+        z = K0 * (x[0] - yref(t)) + sig[0]
+        udot = -zet[3]
+        un = min(max(u + TS * udot, -UMAX), UMAX)
+        if un != u + TS * udot:
+            udot = (un - u) / TS
+        sig = pf @ sig + gf * udot
+        zet = po @ zet + gu * udot + gz * z
+        u = un
+        v = dz(u)
+        for _ in range(SUB):
+            k1 = rhs(x, v)
+            k2 = rhs(x + 0.5 * h * k1, v)
+            k3 = rhs(x + 0.5 * h * k2, v)
+            k4 = rhs(x + h * k3, v)
+            x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ys.tolist()
+
+
+def python_control():
+    """The loop in continuous time as one nlsys: plant, filter, ESO and u' = -zeta4."""
+    import control as ct
+    import numpy as np
+
+    def upd(t, s, _u, _p):
+        x, sig, zet, u = s[0:3], s[3:6], s[6:10], s[10]
+        u = min(max(u, -UMAX), UMAX)
+        v = dz(u)
+        dx = plant_rhs(x, v)
+        udot = -zet[3]
+        z = K0 * (x[0] - yref(t)) + sig[0]
+        dsig = [sig[1], sig[2], -ALPHA[0] * sig[0] - ALPHA[1] * sig[1] - ALPHA[2] * sig[2] + udot]
+        ez = z - zet[0]
+        dzet = [
+            zet[1] + L[0] * ez,
+            zet[2] + L[1] * ez,
+            -ALPHA[0] * zet[0] - ALPHA[1] * zet[1] - ALPHA[2] * zet[2] + zet[3] + udot + L[2] * ez,
+            L[3] * ez,
+        ]
+        return np.array([*dx, *dsig, *dzet, udot])
+
+    sys_ = ct.nlsys(upd, lambda t, s, u, p: s[0:1], states=11, inputs=1, outputs=1)
+    T = np.arange(STEPS) * TS
+    r = ct.input_output_response(sys_, T, np.zeros_like(T), np.zeros(11))
+    return np.asarray(r.outputs).reshape(-1).tolist()
+
+
+def pyadrc_per_step(n=20000):
+    import pyadrc
+
+    c = pyadrc.StateSpace(2, TS, 10.0, 20.0, 5.0)
+    u = 0.0
+    t0 = time.perf_counter()
+    for k in range(n):
+        u = c(1e-3 * (k & 7), u, 1.0)
+    return (time.perf_counter() - t0) / n
+
+
+def madrc_run():
+    subprocess.check_call(["cargo", "build", "--release", "-q"], cwd=ROOT)
+    exe = os.path.join(ROOT, "target", "release", "madrc")
+    best = None
+    ys = None
+    for _ in range(3):
+        with tempfile.TemporaryDirectory() as d:
+            subprocess.check_call([exe, "simulate", "--out", d], stdout=subprocess.DEVNULL)
+            with open(os.path.join(d, "summary.json")) as f:
+                w = json.load(f)["wall_time_s"]
+            if ys is None:
+                with open(os.path.join(d, "trajectory.csv")) as f:
+                    next(f)
+                    ys = [float(line.split(",")[1]) for line in f]
+        best = w if best is None else min(best, w)
+    return best, ys
+
+
+def main():
+    quick = "--quick" in sys.argv
+    t_m, y_m = madrc_run()
+    filt, eso = zoh_matrices()
+    rows = [("madrc (Rust, sampled-data, RK4 x10)", t_m, 0.0, "reference")]
+
+    def timed(f, *a):
+        t0 = time.perf_counter()
+        y = f(*a)
+        return time.perf_counter() - t0, y
+
+    def agree(y):
+        return max(abs(a - b) for a, b in zip(y, y_m))
+
+    t, y = timed(pure_python, filt, eso)
+    rows.append(("pure-Python loop (same algorithm)", t, agree(y), "<= 1e-9 m"))
+    t, y = timed(numpy_loop, filt, eso)
+    rows.append(("NumPy/SciPy loop (same algorithm)", t, agree(y), "<= 1e-9 m"))
+    if not quick:
+        t, y = timed(python_control)
+        rows.append(("python-control nlsys (continuous)", t, agree(y), "<= 1e-4 m (continuous vs 1 ms)"))
+    per = pyadrc_per_step()
+
+    print(f"paper scenario: {STEPS} samples at Ts = {TS} s, {SUB} RK4 substeps; machine: {os.cpu_count()} cores")
+    print(f"{'implementation':<40}{'time [s]':>12}{'ratio':>10}{'max |y - y_madrc| [m]':>24}  tolerance")
+    ok = True
+    for name, t, d, tol in rows:
+        ratio = t / t_m
+        print(f"{name:<40}{t:>12.4f}{ratio:>10.0f}{d:>24.3e}  {tol}")
+        if tol.startswith("<= 1e-9"):
+            ok &= d <= 1e-9
+        elif tol.startswith("<= 1e-4"):
+            ok &= d <= 1e-4
+    print(f"pyadrc 0.6.1 StateSpace order 2: {per * 1e6:.2f} us per controller call")
+    print("all peers agree within tolerance" if ok else "DISAGREEMENT beyond tolerance")
+    sys.exit(0 if ok else 1)
+
+
+if __name__ == "__main__":
+    if os.environ.get("MADRC_IN_VENV") != "1":
+        py = ensure_venv()
+        env = dict(os.environ, MADRC_IN_VENV="1")
+        sys.exit(subprocess.call([py, os.path.abspath(__file__), *sys.argv[1:]], env=env))
+    main()

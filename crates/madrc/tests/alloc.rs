@@ -1,0 +1,54 @@
+//! No allocation inside the simulation loop: a counting global allocator sees zero allocations
+//! while the paper scenario runs (the design, plant and buffers are built before).
+
+use madrc::controller::AnyMadrc;
+use madrc::scenario::Scenario;
+use madrc::sim::simulate;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: delegates every call to the system allocator unchanged; only counts.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        // SAFETY: `p` came from `System.alloc` with layout `l`.
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// 60 000 samples, 600 000 RK4 steps, zero allocations; the metrics are real (non-zero).
+#[test]
+fn simulation_loop_does_not_allocate() {
+    let model = Scenario::paper().build().unwrap();
+    let ctrl = AnyMadrc::<f64>::build(&model.controller, model.settings.ts).unwrap();
+    let mut sum = 0.0;
+    let before = ALLOCS.load(Ordering::Relaxed);
+    let out = simulate(
+        &model.plant,
+        &ctrl,
+        &model.reference,
+        &model.settings,
+        &model.x0,
+        |s| sum += s.e.abs(),
+    )
+    .unwrap();
+    let after = ALLOCS.load(Ordering::Relaxed);
+    assert_eq!(after - before, 0, "allocations inside the simulation");
+    assert_eq!(out.metrics.steps, 60_000);
+    assert!(sum > 0.0 && out.metrics.rms_error > 0.0);
+}
