@@ -398,3 +398,36 @@ mod tests {
         assert!((b_pos - k * (p.supply_pressure - pl).sqrt()).abs() < 1e-12);
     }
 }
+
+/// A plant whose parameters jump at `time` [s]: `before` until then, `after` from then on (a step
+/// in b or in any a_i). Both must have the same state dimension.
+#[derive(Clone, Debug)]
+pub struct SwitchedPlant<'a, P> {
+    /// Plant before the jump.
+    pub before: &'a P,
+    /// Plant after the jump.
+    pub after: &'a P,
+    /// Switching instant [s].
+    pub time: f64,
+}
+
+impl<P: Plant> Plant for SwitchedPlant<'_, P> {
+    fn dim(&self) -> usize {
+        self.before.dim()
+    }
+    fn output(&self, x: &[f64]) -> f64 {
+        self.before.output(x)
+    }
+    fn actuator(&self, u: f64) -> f64 {
+        // The dead-zone is the valve's and does not jump.
+        self.before.actuator(u)
+    }
+    #[inline]
+    fn deriv(&self, t: f64, x: &[f64], v: f64, dx: &mut [f64]) {
+        if t < self.time {
+            self.before.deriv(t, x, v, dx)
+        } else {
+            self.after.deriv(t, x, v, dx)
+        }
+    }
+}

@@ -7,10 +7,10 @@
 use crate::analysis::robust::{Distribution, Interval, ParameterBox};
 use crate::controller::{AnyMadrc, ControllerSpec, Observer, SpecError};
 use crate::integrate::Method;
-use crate::plant::{DeadZone, EhaPhysical, GainLaw, NthOrderPlant, MAX_ORDER};
+use crate::plant::{DeadZone, EhaPhysical, GainLaw, NthOrderPlant, SwitchedPlant, MAX_ORDER};
 use crate::reference::Reference;
 use crate::signal::Signal;
-use crate::sim::{self, Measurement, Outcome, Sample, Settings, SimError};
+use crate::sim::{self, Faults, Measurement, Outcome, Sample, Settings, SimError};
 use madrc_core::{Discretization, Limits};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -33,6 +33,69 @@ pub struct Scenario {
     /// Uncertain quantities: intervals for robust analysis, distributions for Monte Carlo.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub uncertainty: Option<UncertaintySection>,
+    /// Faults injected into the loop.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub faults: Option<FaultsSection>,
+}
+
+/// `[faults]`: sensor and valve faults and plant parameter jumps. All optional.
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultsSection {
+    /// Measurement delay [samples] (0 ..= 1000).
+    #[serde(default)]
+    pub delay_samples: usize,
+    /// Probability that a sample is lost (the last value held), in [0, 1).
+    #[serde(default)]
+    pub drop_probability: f64,
+    /// Every sample in `[start, end)` [s] is lost.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drop_interval: Option<[f64; 2]>,
+    /// Sensor bias [m].
+    #[serde(default)]
+    pub sensor_bias: f64,
+    /// Time the bias appears [s].
+    #[serde(default)]
+    pub sensor_bias_time: f64,
+    /// The valve holds its command over `[start, end)` [s].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub valve_stuck: Option<[f64; 2]>,
+    /// The valve is forced to `value` [V] over `[start, end)` [s].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub valve_forced: Option<ValveForced>,
+    /// A jump of the plant parameters at `time`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub parameter_step: Option<ParameterStep>,
+}
+
+/// A forced (saturated) valve episode.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ValveForced {
+    /// Start [s].
+    pub start: f64,
+    /// End [s].
+    pub end: f64,
+    /// Valve command during the episode [V].
+    pub value: f64,
+}
+
+/// A step in b and/or the a_i at `time`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParameterStep {
+    /// Time of the jump [s].
+    pub time: f64,
+    /// b is multiplied by this (> 0) [-].
+    #[serde(default = "one")]
+    pub b_factor: f64,
+    /// Each a_i is multiplied by its factor (n entries) [-].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub a_factor: Option<Vec<f64>>,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 /// `[uncertainty]`: each entry an interval `{ lo, hi, distribution }` (distribution `"uniform"`,
@@ -296,6 +359,8 @@ pub struct Model {
     pub x0: Vec<f64>,
     /// Controller arithmetic.
     pub precision: Precision,
+    /// The plant after a parameter jump, and the jump time [s].
+    pub plant_after: Option<(NthOrderPlant, f64)>,
 }
 
 impl Scenario {
@@ -338,6 +403,7 @@ impl Scenario {
             },
             measurement: MeasurementSection::default(),
             uncertainty: None,
+            faults: None,
         }
     }
 
@@ -674,6 +740,10 @@ impl Scenario {
                 "finite and >= 0 [m]",
             ));
         }
+        let (faults, plant_after) = match &self.faults {
+            None => (Faults::default(), None),
+            Some(f) => build_faults(f, &plant)?,
+        };
         let settings = Settings {
             ts: s.ts,
             duration: s.duration,
@@ -684,6 +754,7 @@ impl Scenario {
                 quantization: m.quantization,
                 seed: m.seed,
             },
+            faults,
         };
         if let Some(u) = &self.uncertainty {
             validate_uncertainty(u, n)?;
@@ -700,8 +771,129 @@ impl Scenario {
             settings,
             x0,
             precision: s.precision,
+            plant_after,
         })
     }
+}
+
+fn time_window(field: &str, w: [f64; 2]) -> Result<(f64, f64), FieldError> {
+    if !(w[0].is_finite() && w[1].is_finite() && w[0] >= 0.0 && w[0] <= w[1]) {
+        return Err(invalid(
+            field,
+            format!("{w:?}"),
+            "[start, end] [s] with 0 <= start <= end, finite",
+        ));
+    }
+    Ok((w[0], w[1]))
+}
+
+fn build_faults(
+    f: &FaultsSection,
+    plant: &NthOrderPlant,
+) -> Result<(Faults, Option<(NthOrderPlant, f64)>), FieldError> {
+    if f.delay_samples > crate::sim::MAX_DELAY {
+        return Err(invalid(
+            "faults.delay_samples",
+            f.delay_samples,
+            format!("0 ..= {}", crate::sim::MAX_DELAY),
+        ));
+    }
+    if !(0.0..1.0).contains(&f.drop_probability) {
+        return Err(invalid(
+            "faults.drop_probability",
+            f.drop_probability,
+            "in [0, 1)",
+        ));
+    }
+    if !f.sensor_bias.is_finite() {
+        return Err(invalid(
+            "faults.sensor_bias",
+            f.sensor_bias,
+            "a finite number [m]",
+        ));
+    }
+    if !(f.sensor_bias_time.is_finite() && f.sensor_bias_time >= 0.0) {
+        return Err(invalid(
+            "faults.sensor_bias_time",
+            f.sensor_bias_time,
+            "finite and >= 0 [s]",
+        ));
+    }
+    let drop_interval = f
+        .drop_interval
+        .map(|w| time_window("faults.drop_interval", w))
+        .transpose()?;
+    let valve_stuck = f
+        .valve_stuck
+        .map(|w| time_window("faults.valve_stuck", w))
+        .transpose()?;
+    let valve_forced = match f.valve_forced {
+        None => None,
+        Some(v) => {
+            let (a, b) = time_window("faults.valve_forced.start", [v.start, v.end])?;
+            if !v.value.is_finite() {
+                return Err(invalid(
+                    "faults.valve_forced.value",
+                    v.value,
+                    "a finite number [V]",
+                ));
+            }
+            Some((a, b, v.value))
+        }
+    };
+    let after = match &f.parameter_step {
+        None => None,
+        Some(p) => {
+            if !(p.time.is_finite() && p.time >= 0.0) {
+                return Err(invalid(
+                    "faults.parameter_step.time",
+                    p.time,
+                    "finite and >= 0 [s]",
+                ));
+            }
+            if !(p.b_factor.is_finite() && p.b_factor > 0.0) {
+                return Err(invalid(
+                    "faults.parameter_step.b_factor",
+                    p.b_factor,
+                    "finite and > 0",
+                ));
+            }
+            let mut a = plant.a().to_vec();
+            if let Some(fa) = &p.a_factor {
+                if fa.len() != a.len() {
+                    return Err(invalid(
+                        "faults.parameter_step.a_factor",
+                        format!("{fa:?}"),
+                        format!("exactly plant.order = {} numbers", a.len()),
+                    ));
+                }
+                for (i, (ai, fi)) in a.iter_mut().zip(fa).enumerate() {
+                    if !fi.is_finite() {
+                        return Err(invalid(
+                            format!("faults.parameter_step.a_factor[{i}]"),
+                            fi,
+                            "a finite number",
+                        ));
+                    }
+                    *ai *= fi;
+                }
+            }
+            let b = plant.b_nominal() * p.b_factor;
+            Some((plant.with_a(&a).with_b(b), p.time))
+        }
+    };
+    Ok((
+        Faults {
+            delay_samples: f.delay_samples,
+            drop_probability: f.drop_probability,
+            drop_interval,
+            sensor_bias: f.sensor_bias,
+            sensor_bias_time: f.sensor_bias_time,
+            valve_stuck,
+            valve_forced,
+        },
+        after,
+    ))
 }
 
 fn validate_interval(field: &str, i: &Interval) -> Result<(), FieldError> {
@@ -886,6 +1078,14 @@ impl Model {
     ) -> Result<Outcome, SimError> {
         let ctrl = AnyMadrc::<T>::build(&self.controller, self.settings.ts)
             .expect("the controller was validated when the model was built");
+        if let Some((after, time)) = &self.plant_after {
+            let sw = SwitchedPlant {
+                before: &self.plant,
+                after,
+                time: *time,
+            };
+            return sim::simulate(&sw, &ctrl, &self.reference, &self.settings, &self.x0, sink);
+        }
         sim::simulate(
             &self.plant,
             &ctrl,

@@ -6,7 +6,7 @@ use crate::integrate::{IntegrationError, Integrator, Method, Stats};
 use crate::metrics::{Metrics, MetricsAccumulator};
 use crate::plant::{Plant, MAX_ORDER};
 use crate::reference::Reference;
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::Serialize;
@@ -35,6 +35,41 @@ pub struct Settings {
     pub divergence_bound: f64,
     /// Sensor model.
     pub measurement: Measurement,
+    /// Faults injected into the loop.
+    pub faults: Faults,
+}
+
+/// Longest measurement delay [samples].
+pub const MAX_DELAY: usize = 1000;
+
+/// Faults of the sensor and the valve (plant parameter jumps are a [`crate::plant::SwitchedPlant`]).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Faults {
+    /// The controller sees y from this many samples earlier (0 ..= MAX_DELAY).
+    pub delay_samples: usize,
+    /// Each sample is lost with this probability (seeded); the last received value is held.
+    pub drop_probability: f64,
+    /// Every sample in `[start, end)` [s] is lost (the last received value is held).
+    pub drop_interval: Option<(f64, f64)>,
+    /// Constant sensor bias [m] added from `sensor_bias_time` [s] on.
+    pub sensor_bias: f64,
+    /// Start of the bias [s].
+    pub sensor_bias_time: f64,
+    /// In `[start, end)` [s] the valve holds the command it had at `start`.
+    pub valve_stuck: Option<(f64, f64)>,
+    /// In `[start, end)` [s] the valve is driven at `value` [V] whatever the command.
+    pub valve_forced: Option<(f64, f64, f64)>,
+}
+
+impl Faults {
+    /// True when no fault is configured.
+    pub fn is_none(&self) -> bool {
+        *self == Faults::default()
+    }
+}
+
+fn within(i: Option<(f64, f64)>, t: f64) -> bool {
+    i.is_some_and(|(a, b)| t >= a && t < b)
 }
 
 impl Settings {
@@ -131,6 +166,13 @@ pub fn simulate<C: Controller, P: Plant + ?Sized>(
         state: x.to_vec(),
     };
 
+    let f = settings.faults;
+    let mut drop_rng = ChaCha8Rng::seed_from_u64(meas.seed);
+    drop_rng.set_stream(1);
+    let mut delay = [0.0; MAX_DELAY + 1];
+    let d = f.delay_samples.min(MAX_DELAY);
+    let mut held = plant.output(&x[..n]);
+    let mut stuck_u: Option<f64> = None;
     for k in 0..settings.steps() {
         let t = k as f64 * ts;
         let y = plant.output(&x[..n]);
@@ -142,6 +184,23 @@ pub fn simulate<C: Controller, P: Plant + ?Sized>(
         }
         if meas.quantization > 0.0 {
             y_meas = meas.quantization * (y_meas / meas.quantization).round();
+        }
+        if !f.is_none() {
+            if t >= f.sensor_bias_time {
+                y_meas += f.sensor_bias;
+            }
+            if d > 0 {
+                // Ring buffer of the last d + 1 measurements; until d samples exist, the first.
+                let kk = k as usize;
+                delay[kk % (d + 1)] = y_meas;
+                y_meas = delay[kk.saturating_sub(d) % (d + 1)];
+            }
+            let lost = within(f.drop_interval, t)
+                || (f.drop_probability > 0.0 && drop_rng.gen::<f64>() < f.drop_probability);
+            if lost {
+                y_meas = held;
+            }
+            held = y_meas;
         }
         reference.derivatives(t, &mut rbuf[..=order]);
         let y_ref = rbuf[0];
@@ -166,12 +225,27 @@ pub fn simulate<C: Controller, P: Plant + ?Sized>(
             state: x,
         });
         let t1 = (k + 1) as f64 * ts;
-        integrator.advance(plant, t, t1, &mut x[..n], u).map_err(
-            |IntegrationError::StepSizeTooSmall { time }| SimError::StepSizeTooSmall {
-                time,
-                state: x[..n].to_vec(),
-            },
-        )?;
+        let mut u_valve = u;
+        if !f.is_none() {
+            if within(f.valve_stuck, t) {
+                u_valve = *stuck_u.get_or_insert(u);
+            } else {
+                stuck_u = None;
+            }
+            if let Some((a, b, v)) = f.valve_forced {
+                if t >= a && t < b {
+                    u_valve = v;
+                }
+            }
+        }
+        integrator
+            .advance(plant, t, t1, &mut x[..n], u_valve)
+            .map_err(
+                |IntegrationError::StepSizeTooSmall { time }| SimError::StepSizeTooSmall {
+                    time,
+                    state: x[..n].to_vec(),
+                },
+            )?;
         if let Some(i) = x[..n].iter().position(|v| !v.is_finite()) {
             return Err(diverged(
                 t1,
@@ -215,8 +289,8 @@ pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
     mut sink: impl FnMut(usize, &Sample),
 ) -> [Result<Outcome, SimError>; L] {
     let substeps = match settings.method {
-        Method::Rk4 { substeps } => substeps,
-        Method::Dopri5 { .. } => {
+        Method::Rk4 { substeps } if settings.faults.is_none() => substeps,
+        _ => {
             return std::array::from_fn(|l| {
                 let mut s = *settings;
                 s.measurement.seed = seeds[l];

@@ -5,15 +5,23 @@ use madrc::controller::AnyMadrc;
 use madrc::scenario::Scenario;
 use madrc::sim::simulate;
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+thread_local! {
+    // Per thread: the test harness allocates on its own threads meanwhile.
+    static ALLOCS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count() {
+    ALLOCS.with(|c| c.set(c.get() + 1));
+}
 
 // SAFETY: delegates every call to the system allocator unchanged; only counts.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: same contract as the caller's.
         unsafe { System.alloc(l) }
     }
@@ -22,7 +30,7 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.dealloc(p, l) }
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: same contract as the caller's.
         unsafe { System.realloc(p, l, n) }
     }
@@ -37,7 +45,7 @@ fn simulation_loop_does_not_allocate() {
     let model = Scenario::paper().build().unwrap();
     let ctrl = AnyMadrc::<f64>::build(&model.controller, model.settings.ts).unwrap();
     let mut sum = 0.0;
-    let before = ALLOCS.load(Ordering::Relaxed);
+    let before = ALLOCS.with(Cell::get);
     let out = simulate(
         &model.plant,
         &ctrl,
@@ -47,8 +55,11 @@ fn simulation_loop_does_not_allocate() {
         |s| sum += s.e.abs(),
     )
     .unwrap();
-    let after = ALLOCS.load(Ordering::Relaxed);
+    let after = ALLOCS.with(Cell::get);
     assert_eq!(after - before, 0, "allocations inside the simulation");
     assert_eq!(out.metrics.steps, 60_000);
     assert!(sum > 0.0 && out.metrics.rms_error > 0.0);
+    // The counter works: a growing vector on this thread is seen.
+    let v: Vec<u64> = (0..1000).collect();
+    assert!(ALLOCS.with(Cell::get) > after && v.len() == 1000);
 }

@@ -19,6 +19,7 @@ fn settings(ts: f64, duration: f64, substeps: usize) -> Settings {
         method: Method::Rk4 { substeps },
         divergence_bound: 1.0,
         measurement: Measurement::default(),
+        faults: Default::default(),
     }
 }
 
@@ -868,5 +869,220 @@ mod pyadrc_cross_check {
                 );
             }
         }
+    }
+}
+
+mod faults {
+    use super::*;
+    use madrc::scenario::{FaultsSection, ParameterStep, ValveForced};
+
+    /// The paper scenario for 20 s with `f`; returns (max |e| over [t0, t1), max |e| over the last
+    /// 5 s) [m], or the divergence.
+    fn run_with(
+        f: FaultsSection,
+        t0: f64,
+        t1: f64,
+        linear: bool,
+    ) -> Result<(f64, f64), madrc::sim::SimError> {
+        let mut s = Scenario::paper();
+        s.simulation.duration = 20.0;
+        if linear {
+            s.controller.u_max = None;
+            s.controller.u_min = None;
+            s.plant.b_law = Some(madrc::scenario::GainLawName::Constant);
+            s.plant.dead_zone = None;
+        }
+        s.faults = Some(f);
+        let m = s.build().unwrap();
+        let (mut during, mut late) = (0.0f64, 0.0f64);
+        m.run(|x| {
+            if x.t >= t0 && x.t < t1 {
+                during = during.max(x.e.abs());
+            }
+            if x.t >= 15.0 {
+                late = late.max(x.e.abs());
+            }
+        })?;
+        Ok((during, late))
+    }
+
+    fn run(f: FaultsSection, t0: f64, t1: f64) -> (f64, f64) {
+        run_with(f, t0, t1, false).unwrap()
+    }
+
+    /// max |e| over the last 5 s without faults: 6.39e-5 m.
+    fn nominal_late() -> f64 {
+        run(FaultsSection::default(), 0.0, 0.0).1
+    }
+
+    /// Delay of k samples. Measured: 5 samples 9.2e-5 m, 40 samples 1.0e-4 m (max |e| over the run).
+    #[test]
+    fn measurement_delay() {
+        let late = nominal_late();
+        for (k, bound) in [(5, 1.4e-4), (40, 1.5e-4)] {
+            let v = run(
+                FaultsSection {
+                    delay_samples: k,
+                    ..Default::default()
+                },
+                0.0,
+                20.0,
+            );
+            assert!(v.0 < bound, "delay {k}: {v:?}");
+            assert!(v.1 < 1.5 * late, "delay {k}: {v:?}");
+        }
+    }
+
+    /// Dropped samples, the last value held. Measured: 30 % lost at random 9.4e-5 m over the run;
+    /// every sample lost for 0.2 s 4.4e-4 m during and just after, back to nominal by 15 s.
+    #[test]
+    fn dropped_samples() {
+        let late = nominal_late();
+        let v = run(
+            FaultsSection {
+                drop_probability: 0.3,
+                ..Default::default()
+            },
+            0.0,
+            20.0,
+        );
+        assert!(v.0 < 1.4e-4 && v.1 < 1.5 * late, "{v:?}");
+        let v = run(
+            FaultsSection {
+                drop_interval: Some([5.0, 5.2]),
+                ..Default::default()
+            },
+            5.0,
+            6.0,
+        );
+        assert!(v.0 < 7e-4 && v.0 > 2.0 * late, "{v:?}");
+        assert!(v.1 < 1.5 * late, "{v:?}");
+    }
+
+    /// A valve stuck for 0.5 s (measured 1.15e-4 m) and forced to +1 V for 0.2 s (measured
+    /// 1.42e-3 m), then recovery to the nominal error.
+    #[test]
+    fn valve_faults() {
+        let late = nominal_late();
+        let v = run(
+            FaultsSection {
+                valve_stuck: Some([5.0, 5.5]),
+                ..Default::default()
+            },
+            5.0,
+            7.0,
+        );
+        assert!(v.0 < 1.8e-4 && v.1 < 1.5 * late, "{v:?}");
+        let v = run(
+            FaultsSection {
+                valve_forced: Some(ValveForced {
+                    start: 5.0,
+                    end: 5.2,
+                    value: 1.0,
+                }),
+                ..Default::default()
+            },
+            5.0,
+            7.0,
+        );
+        assert!(v.0 < 2.2e-3 && v.0 > 5e-4 && v.1 < 1.5 * late, "{v:?}");
+    }
+
+    /// Steps at 5 s: b doubled (measured 8.4e-5 m), halved (8.5e-5 m), a_i by (1.2, 0.8, 0.8)
+    /// (6.3e-5 m). Quadrupled, b = 400 is past the stable range (about 280): on the EHA the
+    /// valve-flow law and the dead-zone bound the oscillation (a 0.74 mm limit cycle); on the
+    /// linearised plant (constant b, no dead-zone, no valve limit) the run is reported as diverged,
+    /// after the step, with the plant state.
+    #[test]
+    fn parameter_steps() {
+        for (b, a, bound) in [
+            (2.0, None, 1.3e-4),
+            (0.5, None, 1.3e-4),
+            (1.0, Some(vec![1.2, 0.8, 0.8]), 1.0e-4),
+        ] {
+            let v = run(
+                FaultsSection {
+                    parameter_step: Some(ParameterStep {
+                        time: 5.0,
+                        b_factor: b,
+                        a_factor: a.clone(),
+                    }),
+                    ..Default::default()
+                },
+                5.0,
+                20.0,
+            );
+            assert!(v.0 < bound, "b x {b}, a x {a:?}: {v:?}");
+        }
+        let cycle = run(
+            FaultsSection {
+                parameter_step: Some(ParameterStep {
+                    time: 5.0,
+                    b_factor: 4.0,
+                    a_factor: None,
+                }),
+                ..Default::default()
+            },
+            10.0,
+            20.0,
+        );
+        assert!(cycle.0 > 3e-4 && cycle.0 < 2e-3, "{cycle:?}");
+        let r = run_with(
+            FaultsSection {
+                parameter_step: Some(ParameterStep {
+                    time: 5.0,
+                    b_factor: 4.0,
+                    a_factor: None,
+                }),
+                ..Default::default()
+            },
+            0.0,
+            20.0,
+            true,
+        );
+        match r {
+            Err(madrc::sim::SimError::Diverged { time, state, .. }) => {
+                assert!(time > 5.0 && time < 20.0, "diverged at {time}");
+                assert_eq!(state.len(), 3);
+            }
+            other => panic!("expected a divergence, got {other:?}"),
+        }
+    }
+
+    /// A 1 mm sensor bias from 5 s: the loop tracks the biased measurement, so the true error
+    /// settles at the bias (measured 1.06e-3 m over the last 5 s) and never runs away.
+    #[test]
+    fn sensor_bias() {
+        let v = run(
+            FaultsSection {
+                sensor_bias: 1e-3,
+                sensor_bias_time: 5.0,
+                ..Default::default()
+            },
+            5.0,
+            20.0,
+        );
+        assert!((v.1 - 1e-3).abs() < 1.5e-4 && v.0 < 1.5e-3, "{v:?}");
+    }
+
+    /// Faults in a scenario file are validated with the field named.
+    #[test]
+    fn invalid_faults_are_named() {
+        let mut s = Scenario::paper();
+        s.faults = Some(FaultsSection {
+            drop_probability: 1.5,
+            ..Default::default()
+        });
+        assert_eq!(s.build().unwrap_err().field, "faults.drop_probability");
+        s.faults = Some(FaultsSection {
+            delay_samples: 5000,
+            ..Default::default()
+        });
+        assert_eq!(s.build().unwrap_err().field, "faults.delay_samples");
+        s.faults = Some(FaultsSection {
+            valve_stuck: Some([3.0, 1.0]),
+            ..Default::default()
+        });
+        assert_eq!(s.build().unwrap_err().field, "faults.valve_stuck");
     }
 }
