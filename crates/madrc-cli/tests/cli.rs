@@ -411,3 +411,40 @@ fn compare_writes_table_and_sweep() {
     let csv = fs::read_to_string(tmp.path().join("out/compare.csv")).unwrap();
     assert_eq!(csv.lines().count(), 8);
 }
+
+/// A closed stdout pipe (`madrc scenario show | head -0`) is not an error: exit 0, nothing on stderr.
+#[test]
+fn closed_stdout_is_not_an_error() {
+    use std::process::Stdio;
+    for args in [
+        &["scenario", "show"][..],
+        &["design", "--bounds", "b.toml", "--json"][..],
+    ] {
+        let tmp = tempfile::tempdir().unwrap();
+        fs::write(
+            tmp.path().join("b.toml"),
+            "order = 3\na_max = 17000.0\nb_min = 50.0\nb_sign = 1.0\n",
+        )
+        .unwrap();
+        let mut child = Command::new(env!("CARGO_BIN_EXE_madrc"))
+            .args(args)
+            .current_dir(tmp.path())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(child.stdout.take());
+        let out = child.wait_with_output().unwrap();
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(
+            out.stderr.is_empty(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+}

@@ -733,6 +733,13 @@ impl Scenario {
                 "finite and >= 0 [m]",
             ));
         }
+        if m.seed > i64::MAX as u64 {
+            return Err(invalid(
+                "measurement.seed",
+                m.seed,
+                "0 ..= 9223372036854775807 (a TOML integer)",
+            ));
+        }
         if !(m.quantization.is_finite() && m.quantization >= 0.0) {
             return Err(invalid(
                 "measurement.quantization",
