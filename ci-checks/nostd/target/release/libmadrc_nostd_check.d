@@ -1,1 +1,0 @@
-/work/main/ci-checks/nostd/target/release/libmadrc_nostd_check.a: /work/main/ci-checks/nostd/src/lib.rs /work/main/crates/madrc-core/src/design.rs /work/main/crates/madrc-core/src/error.rs /work/main/crates/madrc-core/src/lib.rs /work/main/crates/madrc-core/src/linalg.rs /work/main/crates/madrc-core/src/madrc.rs
