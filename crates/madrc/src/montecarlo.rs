@@ -423,6 +423,7 @@ impl Sampler {
                         reason: "integrator step size too small".into(),
                     },
                 ),
+                Err(SimError::Design(reason)) => (None, Status::Diverged { time: 0.0, reason }),
             };
             // A diverged run enters the envelope with +inf after it stopped: it counts as outside.
             for e in es[..used].iter_mut() {

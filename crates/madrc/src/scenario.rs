@@ -766,11 +766,20 @@ impl Scenario {
         if let Some(u) = &self.uncertainty {
             validate_uncertainty(u, n)?;
         }
-        // Any remaining design failure (e.g. a discretisation overflowing) names its parameter.
-        AnyMadrc::<f64>::build(&spec, s.ts).map_err(|e| match e {
+        // Any remaining design failure (e.g. a discretisation overflowing, or coefficients beyond
+        // the range of f32 when that is the precision) names its parameter.
+        let refused = |e: SpecError| match e {
             SpecError::Design(d) => invalid("controller", d, "a buildable design"),
             other => invalid("controller", other, "a buildable design"),
-        })?;
+        };
+        AnyMadrc::<f64>::build(&spec, s.ts).map_err(refused)?;
+        if s.precision == Precision::F32 {
+            AnyMadrc::<f32>::build(&spec, s.ts).map_err(|e| {
+                let mut f = refused(e);
+                f.allowed = "a design whose discrete coefficients fit in f32 (simulation.precision = \"f32\")".into();
+                f
+            })?;
+        }
         Ok(Model {
             plant,
             controller: spec,
@@ -1084,7 +1093,7 @@ impl Model {
         sink: impl FnMut(&Sample),
     ) -> Result<Outcome, SimError> {
         let ctrl = AnyMadrc::<T>::build(&self.controller, self.settings.ts)
-            .expect("the controller was validated when the model was built");
+            .map_err(|e| SimError::Design(e.to_string()))?;
         if let Some((after, time)) = &self.plant_after {
             let sw = SwitchedPlant {
                 before: &self.plant,

@@ -119,6 +119,9 @@ pub enum SimError {
         /// Plant state at that time.
         state: Vec<f64>,
     },
+    /// The controller cannot be built in the requested arithmetic.
+    #[error("the controller cannot be built: {0}")]
+    Design(String),
     /// The adaptive integrator could not proceed.
     #[error("integration failed at t = {time} s: step size below 1e-14 s; plant state {state:?}")]
     StepSizeTooSmall {

@@ -1203,3 +1203,22 @@ mod properties {
         }
     }
 }
+
+mod regressions {
+    use madrc::scenario::Scenario;
+
+    /// Found by the fuzzer: an observer gain beyond f32's range with `precision = "f32"` passed
+    /// validation (checked in f64 only) and then panicked when run. It is now refused, naming the
+    /// controller.
+    #[test]
+    fn f32_design_out_of_range_is_refused() {
+        let mut s = Scenario::paper();
+        s.simulation.precision = madrc::scenario::Precision::F32;
+        s.controller.observer_gains = Some(vec![400.0, 6.0e40, 4.0e6, 1.0e8]);
+        let e = s.build().unwrap_err();
+        assert_eq!(e.field, "controller");
+        assert!(e.allowed.contains("f32"), "{e}");
+        s.simulation.precision = madrc::scenario::Precision::F64;
+        assert!(s.build().is_ok());
+    }
+}
