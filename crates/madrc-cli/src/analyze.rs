@@ -149,10 +149,7 @@ pub(crate) fn run(path: Option<&Path>, json: bool, out: &Path) -> Result<(), Fai
 fn write(js: &str, f: &report::Figures, out: &Path) -> anyhow::Result<()> {
     let mut st = Staged::new(out)?;
     st.write("analysis.json", js.as_bytes())?;
-    let p = st.path("bode.svg");
-    plot::write_svg(&f.bode, &p)?;
-    let p = st.path("bode.png");
-    plot::write_png(&f.bode, &p)?;
+    st.figure("bode", &f.bode)?;
     for (name, map, ylab) in [
         ("stability_b_k0", &f.map_b_k0, "K0 [V/m]"),
         ("stability_b_w0", &f.map_b_w0, "w0 [rad/s]"),
@@ -167,10 +164,7 @@ fn write(js: &str, f: &report::Figures, out: &Path) -> anyhow::Result<()> {
         }
     }
     if let Some(fig) = &f.eq56 {
-        let p = st.path("eq56.svg");
-        plot::write_svg(fig, &p)?;
-        let p = st.path("eq56.png");
-        plot::write_png(fig, &p)?;
+        st.figure("eq56", fig)?;
     }
     st.commit()?;
     Ok(())

@@ -3,7 +3,7 @@
 use crate::{load, print, Failure};
 use madrc::compare::{self, Row};
 use madrc::output::Staged;
-use madrc::plot::{self, Figure, Panel, Series, PALETTE};
+use madrc::plot::{Figure, Panel, Series, PALETTE};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -119,10 +119,7 @@ fn write(rows: &[Row], sweep: &compare::BSweep, out: &Path) -> anyhow::Result<()
             })
             .collect(),
     };
-    let p = st.path("errors.svg");
-    plot::write_svg(&fig, &p)?;
-    let p = st.path("errors.png");
-    plot::write_png(&fig, &p)?;
+    st.figure("errors", &fig)?;
     let fig = Figure {
         title: "RMS error against the true b, designs fixed (jumps: loss of stability, clipped by the valve limit)".into(),
         x_label: "log10(b [m/(s^3 V)])".into(),
@@ -146,10 +143,7 @@ fn write(rows: &[Row], sweep: &compare::BSweep, out: &Path) -> anyhow::Result<()
                 .collect(),
         }],
     };
-    let p = st.path("b_sweep.svg");
-    plot::write_svg(&fig, &p)?;
-    let p = st.path("b_sweep.png");
-    plot::write_png(&fig, &p)?;
+    st.figure("b_sweep", &fig)?;
     st.commit()?;
     Ok(())
 }

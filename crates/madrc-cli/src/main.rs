@@ -318,10 +318,7 @@ fn write_outputs(
         serde_json::to_string_pretty(&summary)?.as_bytes(),
     )?;
     let fig = output::tracking_figure(samples, &format!("madrc: tracking, {name}"));
-    let svg = staged.path("tracking.svg");
-    madrc::plot::write_svg(&fig, &svg)?;
-    let png = staged.path("tracking.png");
-    madrc::plot::write_png(&fig, &png)?;
+    staged.figure("tracking", &fig)?;
     staged.commit()?;
     Ok(())
 }

@@ -223,10 +223,7 @@ fn write_mc(
                 }],
             }],
         };
-        let p = st.path("rms_error_distribution.svg");
-        plot::write_svg(&fig, &p)?;
-        let p = st.path("rms_error_distribution.png");
-        plot::write_png(&fig, &p)?;
+        st.figure("rms_error_distribution", &fig)?;
     }
     let env = &o.envelope;
     let t = &env.times;
@@ -264,10 +261,7 @@ fn write_mc(
             ],
         }],
     };
-    let p = st.path("error_envelope.svg");
-    plot::write_svg(&fig, &p)?;
-    let p = st.path("error_envelope.png");
-    plot::write_png(&fig, &p)?;
+    st.figure("error_envelope", &fig)?;
     st.commit()?;
     Ok(())
 }
@@ -339,10 +333,7 @@ pub(crate) fn sweep(
                     }],
                 }],
             };
-            let p = st.path("sweep.svg");
-            plot::write_svg(&fig, &p)?;
-            let p = st.path("sweep.png");
-            plot::write_png(&fig, &p)?;
+            st.figure("sweep", &fig)?;
         } else if params.iter().all(|p| p.values.iter().all(|v| *v > 0.0)) {
             let (nx, ny) = (params[0].values.len(), params[1].values.len());
             let z: Vec<Vec<f64>> = (0..ny)

@@ -63,6 +63,15 @@ impl Staged {
         fs::write(&p, contents).map_err(io_err(&p))
     }
 
+    /// Stages `stem.svg` and `stem.png` of a figure.
+    pub fn figure(&mut self, stem: &str, fig: &Figure) -> Result<(), OutputError> {
+        let p = self.path(&format!("{stem}.svg"));
+        plot::write_svg(fig, &p)?;
+        let p = self.path(&format!("{stem}.png"));
+        plot::write_png(fig, &p)?;
+        Ok(())
+    }
+
     /// Renames every staged file into place; returns the final paths.
     pub fn commit(mut self) -> Result<Vec<PathBuf>, OutputError> {
         let files = std::mem::take(&mut self.files);

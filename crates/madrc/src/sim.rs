@@ -68,6 +68,27 @@ impl Faults {
     }
 }
 
+/// The divergence test after each sample interval: a non-finite state, or |y| beyond the bound.
+fn check_state<P: Plant + ?Sized>(plant: &P, x: &[f64], t1: f64, bound: f64) -> Option<SimError> {
+    let reason = if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+        format!("plant state x[{i}] is not finite")
+    } else {
+        let y = plant.output(x);
+        if y.abs() <= bound {
+            return None;
+        }
+        format!(
+            "|y| = {:.6e} m exceeds divergence_bound = {bound:.6e} m",
+            y.abs()
+        )
+    };
+    Some(SimError::Diverged {
+        time: t1,
+        reason,
+        state: x.to_vec(),
+    })
+}
+
 fn within(i: Option<(f64, f64)>, t: f64) -> bool {
     i.is_some_and(|(a, b)| t >= a && t < b)
 }
@@ -249,24 +270,8 @@ pub fn simulate<C: Controller, P: Plant + ?Sized>(
                     state: x[..n].to_vec(),
                 },
             )?;
-        if let Some(i) = x[..n].iter().position(|v| !v.is_finite()) {
-            return Err(diverged(
-                t1,
-                format!("plant state x[{i}] is not finite"),
-                &x[..n],
-            ));
-        }
-        let y1 = plant.output(&x[..n]);
-        if y1.abs() > settings.divergence_bound {
-            return Err(diverged(
-                t1,
-                format!(
-                    "|y| = {:.6e} m exceeds divergence_bound = {:.6e} m",
-                    y1.abs(),
-                    settings.divergence_bound
-                ),
-                &x[..n],
-            ));
+        if let Some(e) = check_state(plant, &x[..n], t1, settings.divergence_bound) {
+            return Err(e);
         }
     }
     Ok(Outcome {
@@ -375,26 +380,8 @@ pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
                 x[l] = [0.0; N];
                 continue;
             }
-            if let Some(i) = x[l].iter().position(|v| !v.is_finite()) {
-                done[l] = Some(SimError::Diverged {
-                    time: t1,
-                    reason: format!("plant state x[{i}] is not finite"),
-                    state: x[l].to_vec(),
-                });
-                x[l] = [0.0; N];
-                continue;
-            }
-            let y1 = plants[l].output(&x[l]);
-            if y1.abs() > settings.divergence_bound {
-                done[l] = Some(SimError::Diverged {
-                    time: t1,
-                    reason: format!(
-                        "|y| = {:.6e} m exceeds divergence_bound = {:.6e} m",
-                        y1.abs(),
-                        settings.divergence_bound
-                    ),
-                    state: x[l].to_vec(),
-                });
+            if let Some(e) = check_state(plants[l], &x[l], t1, settings.divergence_bound) {
+                done[l] = Some(e);
                 x[l] = [0.0; N];
             }
         }

@@ -157,6 +157,11 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
         .reference
         .derivative_bounds(n, model.settings.duration);
     let bound = paper::theorem1_bound(spec.gamma, n, h_plus_d, &ref_bounds);
+    let u_eq56 = if sim.is_ok() {
+        eq56_rescaled(model, &a, b, c0 * spec.k0 * b, us.len())
+    } else {
+        Vec::new()
+    };
     let (theorem1, eq56) = match &sim {
         Ok(_) => {
             let half = states.len() / 2;
@@ -176,23 +181,12 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
                 }
             }
             let holds = simulated.iter().zip(&bound).map(|(s, b)| s <= b).collect();
-            // Eq. (56): u ~ -p/(s + p) v as printed, or (1/b) p/(s + p) v, p = c0 K0 |b|,
-            // v = g + (s^n + a(n-1) s^(n-1) + .. + a0) y*.
-            let pole = c0 * spec.k0 * b;
-            let f = (-pole * ts).exp();
-            let mut x = 0.0;
             let (mut s_u, mut s_w, mut s_r) = (0.0, 0.0, 0.0);
-            for (k, &u) in us.iter().enumerate() {
-                let t = k as f64 * ts;
-                model.reference.derivatives(t, &mut d);
-                let mut v = d[n] + crate::signal::sum(model.plant.disturbance(), t);
-                for i in 0..n {
-                    v += a[i] * d[i];
-                }
+            for (&u, &ua) in us.iter().zip(&u_eq56) {
                 s_u += u * u;
-                s_w += (u + x) * (u + x);
-                s_r += (u - x / b) * (u - x / b);
-                x = f * x + (1.0 - f) * v;
+                // as printed: -p/(s + p) v = -b (the rescaled form)
+                s_w += (u + b * ua) * (u + b * ua);
+                s_r += (u - ua) * (u - ua);
             }
             let m = us.len().max(1) as f64;
             (
@@ -312,38 +306,22 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
         ],
     };
     let eq56_fig = eq56.as_ref().map(|_| {
-        let pole = c0 * spec.k0 * b;
-        let f = (-pole * ts).exp();
-        let mut x = 0.0;
-        let mut d = vec![0.0; n + 1];
-        let mut approx = Vec::with_capacity(us.len());
-        for k in 0..us.len() {
-            let t = k as f64 * ts;
-            approx.push((t, x / b));
-            model.reference.derivatives(t, &mut d);
-            let mut v = d[n] + crate::signal::sum(model.plant.disturbance(), t);
-            for i in 0..n {
-                v += a[i] * d[i];
-            }
-            x = f * x + (1.0 - f) * v;
-        }
-        let sim: Vec<(f64, f64)> = us
-            .iter()
-            .enumerate()
-            .map(|(k, &u)| (k as f64 * ts, u))
-            .collect();
+        let pts = |v: &[f64]| -> Vec<(f64, f64)> {
+            let p: Vec<(f64, f64)> = v
+                .iter()
+                .enumerate()
+                .map(|(k, &u)| (k as f64 * ts, u))
+                .collect();
+            crate::plot::decimate(&p, 1500)
+        };
         crate::plot::Figure {
             title: "u: simulation against eq. (56) rescaled by 1/b".into(),
             x_label: "t [s]".into(),
             panels: vec![crate::plot::Panel {
                 y_label: "u [V]".into(),
                 series: vec![
-                    series("simulated u", crate::plot::decimate(&sim, 1500), 2),
-                    series(
-                        "(1/b) p/(s + p) v, p = c0 K0 b",
-                        crate::plot::decimate(&approx, 1500),
-                        1,
-                    ),
+                    series("simulated u", pts(&us), 2),
+                    series("(1/b) p/(s + p) v, p = c0 K0 b", pts(&u_eq56), 1),
                 ],
             }],
         }
@@ -383,6 +361,28 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
             eq56: eq56_fig,
         },
     )
+}
+
+/// Eq. (56) made dimensionally consistent, `u ~ (1/b) p/(s + p) v` with `p = c0 K0 |b|` and
+/// `v = g + (s^n + a(n-1) s^(n-1) + .. + a0) y*`, filtered exactly (ZOH) at the samples.
+fn eq56_rescaled(model: &Model, a: &[f64], b: f64, pole: f64, samples: usize) -> Vec<f64> {
+    let n = a.len();
+    let ts = model.settings.ts;
+    let f = (-pole * ts).exp();
+    let mut d = vec![0.0; n + 1];
+    let mut x = 0.0;
+    let mut out = Vec::with_capacity(samples);
+    for k in 0..samples {
+        let t = k as f64 * ts;
+        out.push(x / b);
+        model.reference.derivatives(t, &mut d);
+        let mut v = d[n] + crate::signal::sum(model.plant.disturbance(), t);
+        for i in 0..n {
+            v += a[i] * d[i];
+        }
+        x = f * x + (1.0 - f) * v;
+    }
+    out
 }
 
 fn sim_error(e: &SimError) -> String {
