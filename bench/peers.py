@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Side-by-side: the paper scenario (MODEL.md, 60 s at 1 ms) as a user of each peer would write it,
+"""Side-by-side: the paper scenario (60 s at 1 ms) as a user of each peer would write it,
 next to madrc, with a check that every peer's trajectory agrees with madrc's.
 
 Installs pinned peers into bench/.venv-peers, builds madrc (cargo build --release), then runs:
@@ -26,7 +26,7 @@ ROOT = os.path.normpath(os.path.join(HERE, ".."))
 VENV = os.path.join(HERE, ".venv-peers")
 PINS = ["control==0.10.2", "scipy==1.17.1", "numpy==2.4.6", "pyadrc==0.6.1"]
 
-# MODEL.md section 1 and 3.
+# The project's EHA model and paper scenario.
 BE, VT, CTL, M, K, C, A, PS, KV = 7.0e8, 4.0e-4, 2.0e-12, 250.0, 500.0, 19932.5, 7.4928e-4, 7.0e6, 1.8e-9
 G4 = 4.0 * BE / VT
 A0 = G4 * CTL * K / M

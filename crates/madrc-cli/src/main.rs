@@ -120,7 +120,7 @@ enum Command {
 enum ScenarioAction {
     /// Print a built-in scenario as TOML that `madrc simulate` accepts unchanged.
     Show {
-        /// `paper` (MODEL.md's scenario) or `paper-uncertain` (the same with a_i +-20 % and
+        /// `paper` (the built-in paper scenario) or `paper-uncertain` (the same with a_i +-20 % and
         /// b in [50, 200] as an `[uncertainty]` section).
         #[arg(default_value = "paper")]
         name: String,

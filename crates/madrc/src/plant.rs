@@ -28,7 +28,7 @@ pub trait Plant: Sync {
     fn deriv(&self, t: f64, x: &[f64], v: f64, dx: &mut [f64]);
 }
 
-/// Spool-overlap dead-zone (MODEL.md section 1): `DZ(u) = mr (u - dr)` for `u >= dr`, `0` between
+/// Spool-overlap dead-zone (the project's EHA model): `DZ(u) = mr (u - dr)` for `u >= dr`, `0` between
 /// the breakpoints, `ml (u - dl)` for `u <= dl`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -50,7 +50,7 @@ fn one() -> f64 {
 }
 
 impl DeadZone {
-    /// The symmetric +-0.05 V dead-zone of MODEL.md.
+    /// The symmetric +-0.05 V dead-zone of the paper scenario.
     pub fn paper() -> Self {
         DeadZone {
             left: -0.05,
@@ -73,7 +73,7 @@ impl DeadZone {
     }
 }
 
-/// Physical parameters of the EHA (MODEL.md section 1), SI units.
+/// Physical parameters of the EHA (the project's EHA model), SI units.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EhaPhysical {
@@ -98,7 +98,7 @@ pub struct EhaPhysical {
 }
 
 impl Default for EhaPhysical {
-    /// MODEL.md's default set, which reproduces the paper's a = [28, 16838, 93.73].
+    /// The project's default set, which reproduces the paper's a = [28, 16838, 93.73].
     fn default() -> Self {
         EhaPhysical {
             bulk_modulus: 7.0e8,
@@ -349,7 +349,7 @@ impl Plant for NthOrderPlant {
 mod tests {
     use super::*;
 
-    /// MODEL.md: the default physical set gives a = [28, 16838, 93.73] to four significant figures,
+    /// The default physical set gives a = [28, 16838, 93.73] to four significant figures,
     /// and b(0, v) of about 99.9.
     #[test]
     fn default_physical_set_gives_paper_coefficients() {

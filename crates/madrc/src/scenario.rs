@@ -1,5 +1,5 @@
 //! Scenario files: one TOML document describing plant, controller, reference, limits, noise and
-//! simulation settings. Unknown fields are rejected. [`Scenario::paper`] is MODEL.md's paper
+//! simulation settings. Unknown fields are rejected. [`Scenario::paper`] is the project's paper
 //! scenario, exactly.
 //!
 //! Two stages, as the user wrote it ([`Scenario`], serde) and validated and built ([`Model`]).
@@ -131,7 +131,7 @@ pub struct UncertaintySection {
 }
 
 /// `[plant]`: either `a` and `b` given directly, or an `[plant.eha]` table of physical parameters
-/// from which a = [a0, a1, a2] and b(Y, v) follow (MODEL.md section 1).
+/// from which a = [a0, a1, a2] and b(Y, v) follow (the project's EHA model).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlantSection {
@@ -364,7 +364,7 @@ pub struct Model {
 }
 
 impl Scenario {
-    /// MODEL.md section 3: the EHA with the default physical set and the +-0.05 V dead-zone, the
+    /// The paper scenario: the EHA with the default physical set and the +-0.05 V dead-zone, the
     /// paper's gains (gamma = 15, K0 = 2.7, published L), Ts = 1 ms with ZOH, RK4 with 10 substeps,
     /// eq. (57) for 60 s from rest. The +-10 V valve limit is set; it is never reached.
     pub fn paper() -> Self {

@@ -95,7 +95,7 @@ mod observer_design {
         check_order!(6, 7);
     }
 
-    /// The paper's published L applied to A_m as written is not (s + 100)^4 (MODEL.md): its
+    /// The paper's published L applied to A_m as written is not (s + 100)^4: its
     /// poles differ from -100, though they are stable.
     #[test]
     fn published_gains_are_not_placed_for_the_alpha_row() {
@@ -392,7 +392,7 @@ mod saturation {
 mod paper_scenario {
     use super::*;
 
-    /// MODEL.md's scenario (EHA, valve-flow b, dead-zone, eq. 57 for 60 s).
+    /// The paper scenario (EHA, valve-flow b, dead-zone, eq. 57 for 60 s).
     ///
     /// Bound: by eq. (36) the loop behaves as y = p/(s + p) y* with p = c0 K0 b; then
     /// |e| <= ||y*'||_inf / p. With c0 = 0.5 (Remark 3), K0 = 2.7, b = b(0) = 99.9 and
@@ -654,7 +654,7 @@ mod analysis {
         let (r, _) = madrc::analysis::report::analyze(&s, &m);
         assert!(r.stable_continuous && r.stable_sampled);
         assert_eq!(r.observer_poles.len(), 4);
-        // The published L do not put the observer poles at -100 (MODEL.md).
+        // The published L do not put the observer poles at -100.
         assert!(r.observer_poles.iter().any(|p| (p[0] + 100.0).abs() > 1.0));
         // Eq. (56) as printed misses u by orders of magnitude; rescaled by 1/b it is close.
         let e = r.eq56.unwrap();
