@@ -448,3 +448,38 @@ fn closed_stdout_is_not_an_error() {
         );
     }
 }
+
+/// Ctrl-C (SIGINT) stops a Monte Carlo cleanly: exit 1, and what finished is written, consistently.
+#[test]
+fn interrupt_keeps_finished_runs() {
+    use std::process::Stdio;
+    let tmp = tempfile::tempdir().unwrap();
+    let s = short_uncertain(tmp.path());
+    let child = Command::new(env!("CARGO_BIN_EXE_madrc"))
+        .args(["montecarlo", &s, "--runs", "20000", "--out", "out"])
+        .current_dir(tmp.path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let killed = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("interrupted"));
+    let v = summary(&tmp.path().join("out"));
+    assert_eq!(v["interrupted"], true);
+    let runs = v["runs"].as_u64().unwrap() as usize;
+    assert!(runs > 0 && runs < 20000, "{runs}");
+    let csv = fs::read_to_string(tmp.path().join("out/runs.csv")).unwrap();
+    assert_eq!(csv.lines().count(), runs + 1);
+}
