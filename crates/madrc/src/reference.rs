@@ -61,6 +61,46 @@ impl Reference {
         }
     }
 
+    /// Every number of the reference with its field name, for validation.
+    pub fn fields(&self) -> Vec<(String, f64)> {
+        match self {
+            Reference::Paper { amplitude, w1, w2 } => {
+                vec![
+                    ("amplitude".into(), *amplitude),
+                    ("w1".into(), *w1),
+                    ("w2".into(), *w2),
+                ]
+            }
+            Reference::Sine {
+                amplitude,
+                frequency,
+                phase,
+                offset,
+            } => vec![
+                ("amplitude".into(), *amplitude),
+                ("frequency".into(), *frequency),
+                ("phase".into(), *phase),
+                ("offset".into(), *offset),
+            ],
+            Reference::SmoothStep {
+                start,
+                duration,
+                height,
+                offset,
+            } => vec![
+                ("start".into(), *start),
+                ("duration".into(), *duration),
+                ("height".into(), *height),
+                ("offset".into(), *offset),
+            ],
+            Reference::Polynomial { coefficients } => coefficients
+                .iter()
+                .enumerate()
+                .map(|(i, c)| (format!("coefficients[{i}]"), *c))
+                .collect(),
+        }
+    }
+
     /// y*(t) [m].
     pub fn value(&self, t: f64) -> f64 {
         let mut d = [0.0];

@@ -1013,55 +1013,24 @@ fn eha_fields(p: &EhaPhysical) -> [(&'static str, f64); 9] {
 }
 
 fn validate_reference(r: &Reference) -> Result<(), FieldError> {
-    let fin = |name: &str, v: f64| {
-        if v.is_finite() {
-            Ok(())
-        } else {
-            Err(invalid(format!("reference.{name}"), v, "a finite number"))
-        }
-    };
-    match r {
-        Reference::Paper { amplitude, w1, w2 } => {
-            fin("amplitude", *amplitude)?;
-            fin("w1", *w1)?;
-            fin("w2", *w2)
-        }
-        Reference::Sine {
-            amplitude,
-            frequency,
-            phase,
-            offset,
-        } => {
-            fin("amplitude", *amplitude)?;
-            fin("frequency", *frequency)?;
-            fin("phase", *phase)?;
-            fin("offset", *offset)
-        }
-        Reference::SmoothStep {
-            start,
-            duration,
-            height,
-            offset,
-        } => {
-            fin("start", *start)?;
-            positive("reference.duration", *duration)?;
-            fin("height", *height)?;
-            fin("offset", *offset)
-        }
-        Reference::Polynomial { coefficients } => {
-            if coefficients.is_empty() {
-                return Err(invalid(
-                    "reference.coefficients",
-                    "[]",
-                    "at least one number",
-                ));
-            }
-            for (i, c) in coefficients.iter().enumerate() {
-                fin(&format!("coefficients[{i}]"), *c)?;
-            }
-            Ok(())
+    if let Reference::Polynomial { coefficients } = r {
+        if coefficients.is_empty() {
+            return Err(invalid(
+                "reference.coefficients",
+                "[]",
+                "at least one number",
+            ));
         }
     }
+    if let Reference::SmoothStep { duration, .. } = r {
+        positive("reference.duration", *duration)?;
+    }
+    for (name, v) in r.fields() {
+        if !v.is_finite() {
+            return Err(invalid(format!("reference.{name}"), v, "a finite number"));
+        }
+    }
+    Ok(())
 }
 
 impl Model {
