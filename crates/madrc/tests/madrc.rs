@@ -1222,3 +1222,49 @@ mod regressions {
         assert!(s.build().is_ok());
     }
 }
+
+mod reference_validation {
+    use madrc::reference::Reference;
+    use madrc::scenario::Scenario;
+
+    /// A bad reference is refused naming its field.
+    #[test]
+    fn bad_references_name_their_field() {
+        let cases = [
+            (
+                Reference::Paper {
+                    amplitude: f64::NAN,
+                    w1: 0.2,
+                    w2: 0.5,
+                },
+                "reference.amplitude",
+            ),
+            (
+                Reference::SmoothStep {
+                    start: 0.0,
+                    duration: 0.0,
+                    height: 1.0,
+                    offset: 0.0,
+                },
+                "reference.duration",
+            ),
+            (
+                Reference::Polynomial {
+                    coefficients: vec![],
+                },
+                "reference.coefficients",
+            ),
+            (
+                Reference::Polynomial {
+                    coefficients: vec![1.0, f64::INFINITY],
+                },
+                "reference.coefficients[1]",
+            ),
+        ];
+        for (r, field) in cases {
+            let mut s = Scenario::paper();
+            s.reference = r;
+            assert_eq!(s.build().unwrap_err().field, field);
+        }
+    }
+}
