@@ -44,9 +44,7 @@ fn table(name: &str, rows: &[Row]) -> String {
 pub(crate) fn run(path: Option<&Path>, json: bool, out: &Path) -> Result<(), Failure> {
     let (name, _, model) = load(path)?;
     let rows = compare::compare(&model);
-    let b0 = model.plant.b_nominal().abs();
     let bs = madrc::analysis::paper::logspace(10.0, 1000.0, 21);
-    let _ = b0;
     let sweep = compare::b_sweep(&model, &bs);
     write(&rows, &sweep, out).map_err(Failure::Run)?;
     let text = if json {

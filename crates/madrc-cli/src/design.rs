@@ -6,7 +6,6 @@ use madrc::analysis::robust::{
     self, Interval, ParameterBox, PlantPoint, Practical, PracticalOptions,
 };
 use madrc::controller::{ControllerSpec, Observer};
-use madrc::linear;
 use madrc::scenario::{ControllerSection, Model};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -52,14 +51,10 @@ fn evaluate(
     let nominal_ok = robust::sampled_margin(&nominal.a, nominal.b, spec, ts) < 1.0;
     let rms = nominal_ok.then(|| {
         let steps = (horizon / ts).round() as usize;
-        let sys = linear::sampled_loop(&nominal.a, nominal.b, spec, ts);
-        let y = linear::discrete_response(&sys, |k| model.reference.value(k as f64 * ts), steps);
-        let e2: f64 = y
-            .iter()
-            .enumerate()
-            .map(|(k, y)| (y - model.reference.value(k as f64 * ts)).powi(2))
-            .sum();
-        (e2 / steps as f64).sqrt()
+        let r: Vec<f64> = (0..steps)
+            .map(|k| model.reference.value(k as f64 * ts))
+            .collect();
+        robust::nominal_rms(nominal, spec, ts, &r)
     });
     Evaluation {
         worst_abs_z_sampled: rb.worst_sampled,

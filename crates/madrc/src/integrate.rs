@@ -86,12 +86,8 @@ impl Integrator {
                     ($($n:literal)*) => {
                         match x.len() {
                             $($n => rk4_fixed::<P, $n>(plant, t0, t1, substeps, x, u),)*
-                            _ => {
-                                let h = (t1 - t0) / substeps as f64;
-                                for i in 0..substeps {
-                                    rk4_step(plant, t0 + i as f64 * h, h, x, u);
-                                }
-                            }
+                            // Every caller integrates a state held in a MAX_ORDER buffer.
+                            n => unreachable!("plant state of length {n}: 1 ..= MAX_ORDER"),
                         }
                     };
                 }
@@ -225,8 +221,8 @@ impl Integrator {
     }
 }
 
-/// `substeps` RK4 steps over `[t0, t1]` for a state of compile-time length `N`: the same arithmetic
-/// as [`rk4_step`], with the state in registers and the loops unrolled.
+/// `substeps` RK4 steps over `[t0, t1]` for a state of compile-time length `N`: the lane kernel
+/// below with one lane (state in registers, loops unrolled).
 #[inline]
 fn rk4_fixed<P: Plant + ?Sized, const N: usize>(
     plant: &P,
@@ -236,65 +232,17 @@ fn rk4_fixed<P: Plant + ?Sized, const N: usize>(
     x: &mut [f64],
     u: f64,
 ) {
-    let h = (t1 - t0) / substeps as f64;
-    let mut s = [0.0; N];
-    s.copy_from_slice(&x[..N]);
-    let (mut k1, mut k2, mut k3, mut k4, mut xs) =
-        ([0.0; N], [0.0; N], [0.0; N], [0.0; N], [0.0; N]);
-    for step in 0..substeps {
-        let t = t0 + step as f64 * h;
-        plant.deriv(t, &s, u, &mut k1);
-        for i in 0..N {
-            xs[i] = s[i] + 0.5 * h * k1[i];
-        }
-        plant.deriv(t + 0.5 * h, &xs, u, &mut k2);
-        for i in 0..N {
-            xs[i] = s[i] + 0.5 * h * k2[i];
-        }
-        plant.deriv(t + 0.5 * h, &xs, u, &mut k3);
-        for i in 0..N {
-            xs[i] = s[i] + h * k3[i];
-        }
-        plant.deriv(t + h, &xs, u, &mut k4);
-        for i in 0..N {
-            s[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-        }
-    }
-    x[..N].copy_from_slice(&s);
-}
-
-/// One classic RK4 step of size `h` from `t` with input `u`.
-#[inline]
-fn rk4_step<P: Plant + ?Sized>(plant: &P, t: f64, h: f64, x: &mut [f64], u: f64) {
-    let n = plant.dim();
-    let mut k1 = [0.0; MAX_ORDER];
-    let mut k2 = [0.0; MAX_ORDER];
-    let mut k3 = [0.0; MAX_ORDER];
-    let mut k4 = [0.0; MAX_ORDER];
-    let mut xs = [0.0; MAX_ORDER];
-    plant.deriv(t, &x[..n], u, &mut k1);
-    for i in 0..n {
-        xs[i] = x[i] + 0.5 * h * k1[i];
-    }
-    plant.deriv(t + 0.5 * h, &xs[..n], u, &mut k2);
-    for i in 0..n {
-        xs[i] = x[i] + 0.5 * h * k2[i];
-    }
-    plant.deriv(t + 0.5 * h, &xs[..n], u, &mut k3);
-    for i in 0..n {
-        xs[i] = x[i] + h * k3[i];
-    }
-    plant.deriv(t + h, &xs[..n], u, &mut k4);
-    for i in 0..n {
-        x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-    }
+    let mut s = [[0.0; N]; 1];
+    s[0].copy_from_slice(&x[..N]);
+    rk4_lanes::<P, N, 1>([plant], t0, t1, substeps, &mut s, [u]);
+    x[..N].copy_from_slice(&s[0]);
 }
 
 /// RK4 over `[t0, t1]` for `L` independent plants of state length `N` at once, each with its own
 /// held input. The lanes share no data: interleaving them lets the processor overlap their
 /// dependency chains (the valve-flow square root), which one plant alone cannot.
 #[inline]
-pub fn rk4_lanes<P: Plant, const N: usize, const L: usize>(
+pub fn rk4_lanes<P: Plant + ?Sized, const N: usize, const L: usize>(
     plants: [&P; L],
     t0: f64,
     t1: f64,

@@ -349,10 +349,30 @@ impl Sampler {
     }
 
     /// Simulates run `i` under `ctrl`, adding e(t) at the envelope instants to `env`.
+    ///
+    /// One run through the scalar simulator ([`sim::simulate`]), independent of the lane kernel.
     pub fn run(&self, i: usize, ctrl: &AnyMadrc<f64>, env: &mut Envelope, stride: usize) -> Run {
-        self.run_group(&[i], ctrl, env, stride)
-            .pop()
-            .expect("one run")
+        let draw = self.draw(i);
+        let plant = self.plant(&draw);
+        let mut settings = self.model.settings;
+        settings.measurement.seed = self.noise_seed(i);
+        settings.measurement.noise_std = draw.noise_std;
+        let mut x0 = self.model.x0.clone();
+        x0[0] = draw.y0;
+        let mut es = [f64::NAN; ENVELOPE_POINTS];
+        let mut k = 0usize;
+        let res = sim::simulate(&plant, ctrl, &self.model.reference, &settings, &x0, |s| {
+            if k % stride == 0 && k / stride < ENVELOPE_POINTS {
+                es[k / stride] = s.e;
+            }
+            k += 1;
+        });
+        finish(i, draw, res, &mut es, env)
+    }
+
+    /// Measurement-noise seed of run `i`.
+    fn noise_seed(&self, i: usize) -> u64 {
+        self.model.settings.measurement.seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
     }
 
     /// Simulates runs `idx` (at most [`LANES`]) under `ctrl`; with RK4 they share one lock-step
@@ -367,9 +387,7 @@ impl Sampler {
         let draws: Vec<Draw> = idx.iter().map(|&i| self.draw(i)).collect();
         let plants: Vec<NthOrderPlant> = draws.iter().map(|d| self.plant(d)).collect();
         let n = plants[0].a().len();
-        let seed_of = |i: usize| {
-            self.model.settings.measurement.seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
-        };
+        let seed_of = |i: usize| self.noise_seed(i);
         let mut es = vec![[f64::NAN; ENVELOPE_POINTS]; idx.len()];
         let mut counters = vec![0usize; idx.len()];
         let mut record = |lane: usize, s: &crate::sim::Sample| {
@@ -408,38 +426,48 @@ impl Sampler {
             }
             lanes!(1 2 3 4 5 6 7 8)
         };
-        let used = env.times.len();
-        let mut out = Vec::with_capacity(idx.len());
-        for (((&i, draw), res), es) in idx.iter().zip(draws).zip(results).zip(es.iter_mut()) {
-            let (metrics, status) = match res {
-                Ok(o) => (Some(o.metrics), Status::Ok),
-                Err(SimError::Diverged { time, reason, .. }) => {
-                    (None, Status::Diverged { time, reason })
-                }
-                Err(SimError::StepSizeTooSmall { time, .. }) => (
-                    None,
-                    Status::Diverged {
-                        time,
-                        reason: "integrator step size too small".into(),
-                    },
-                ),
-                Err(SimError::Design(reason)) => (None, Status::Diverged { time: 0.0, reason }),
-            };
-            // A diverged run enters the envelope with +inf after it stopped: it counts as outside.
-            for e in es[..used].iter_mut() {
-                if e.is_nan() {
-                    *e = f64::INFINITY;
-                }
-            }
-            env.add(&es[..used]);
-            out.push(Run {
-                index: i,
-                draw,
-                metrics,
-                status,
-            });
+        idx.iter()
+            .zip(draws)
+            .zip(results)
+            .zip(es.iter_mut())
+            .map(|(((&i, draw), res), es)| finish(i, draw, res, es, env))
+            .collect()
+    }
+}
+
+/// Folds one finished simulation into its [`Run`] and the envelope. A diverged run enters the
+/// envelope with +inf after it stopped: it counts as outside every band.
+fn finish(
+    index: usize,
+    draw: Draw,
+    res: Result<crate::sim::Outcome, SimError>,
+    es: &mut [f64; ENVELOPE_POINTS],
+    env: &mut Envelope,
+) -> Run {
+    let (metrics, status) = match res {
+        Ok(o) => (Some(o.metrics), Status::Ok),
+        Err(SimError::Diverged { time, reason, .. }) => (None, Status::Diverged { time, reason }),
+        Err(SimError::StepSizeTooSmall { time, .. }) => (
+            None,
+            Status::Diverged {
+                time,
+                reason: "integrator step size too small".into(),
+            },
+        ),
+        Err(SimError::Design(reason)) => (None, Status::Diverged { time: 0.0, reason }),
+    };
+    let used = env.times.len();
+    for e in es[..used].iter_mut() {
+        if e.is_nan() {
+            *e = f64::INFINITY;
         }
-        out
+    }
+    env.add(&es[..used]);
+    Run {
+        index,
+        draw,
+        metrics,
+        status,
     }
 }
 
@@ -461,9 +489,8 @@ pub fn run(
     let ctrl = AnyMadrc::<f64>::build(&model.controller, model.settings.ts)
         .expect("the controller was validated when the model was built");
     let steps = model.settings.steps() as usize;
-    let points = ENVELOPE_POINTS.min(steps.max(1));
-    let stride = steps.div_ceil(points).max(1);
-    let points = steps.div_ceil(stride).min(ENVELOPE_POINTS);
+    let stride = steps.div_ceil(ENVELOPE_POINTS).max(1);
+    let points = steps.div_ceil(stride);
     let times: Vec<f64> = (0..points)
         .map(|k| (k * stride) as f64 * model.settings.ts)
         .collect();

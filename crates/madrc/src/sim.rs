@@ -1,7 +1,7 @@
 //! Sampled-data simulation: the controller runs every Ts, its command is held (zero-order hold),
 //! and the plant is integrated between samples.
 
-use crate::controller::Controller;
+use crate::controller::{Controller, StepReport};
 use crate::integrate::{IntegrationError, Integrator, Method, Stats};
 use crate::metrics::{Metrics, MetricsAccumulator};
 use crate::plant::{Plant, MAX_ORDER};
@@ -37,6 +37,62 @@ pub struct Settings {
     pub measurement: Measurement,
     /// Faults injected into the loop.
     pub faults: Faults,
+}
+
+/// Noise and quantisation of y: one seeded generator per run.
+struct Sensor {
+    rng: ChaCha8Rng,
+    noise: Option<Normal<f64>>,
+    quantization: f64,
+}
+
+impl Sensor {
+    fn new(seed: u64, noise_std: f64, quantization: f64) -> Self {
+        Sensor {
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            noise: (noise_std > 0.0)
+                .then(|| Normal::new(0.0, noise_std).ok())
+                .flatten(),
+            quantization,
+        }
+    }
+
+    #[inline]
+    fn measure(&mut self, y: f64) -> f64 {
+        let mut m = y;
+        if let Some(d) = &self.noise {
+            m += d.sample(&mut self.rng);
+        }
+        if self.quantization > 0.0 {
+            m = self.quantization * (m / self.quantization).round();
+        }
+        m
+    }
+}
+
+impl Sample {
+    fn new(
+        t: f64,
+        y: f64,
+        y_meas: f64,
+        y_ref: f64,
+        r: &StepReport<f64>,
+        state: [f64; MAX_ORDER],
+    ) -> Self {
+        Sample {
+            t,
+            y,
+            y_meas,
+            y_ref,
+            e: y - y_ref,
+            u: r.u,
+            u_dot: r.u_dot,
+            z: r.z,
+            z_hat: r.z_hat,
+            omega_hat: r.omega_hat,
+            state,
+        }
+    }
 }
 
 /// Longest measurement delay [samples].
@@ -179,8 +235,7 @@ pub fn simulate<C: Controller, P: Plant + ?Sized>(
     let mut integrator = Integrator::new(settings.method);
     let mut acc = MetricsAccumulator::new(settings.ts, settings.duration, 0.0);
     let meas = settings.measurement;
-    let mut rng = ChaCha8Rng::seed_from_u64(meas.seed);
-    let noise = Normal::new(0.0, meas.noise_std.max(0.0)).ok();
+    let mut sensor = Sensor::new(meas.seed, meas.noise_std, meas.quantization);
     let ts = settings.ts;
     let order = controller.reference_order().min(MAX_ORDER);
     let mut rbuf = [0.0; MAX_ORDER + 1];
@@ -191,6 +246,7 @@ pub fn simulate<C: Controller, P: Plant + ?Sized>(
     };
 
     let f = settings.faults;
+    let faulty = !f.is_none();
     let mut drop_rng = ChaCha8Rng::seed_from_u64(meas.seed);
     drop_rng.set_stream(1);
     let mut delay = [0.0; MAX_DELAY + 1];
@@ -200,16 +256,8 @@ pub fn simulate<C: Controller, P: Plant + ?Sized>(
     for k in 0..settings.steps() {
         let t = k as f64 * ts;
         let y = plant.output(&x[..n]);
-        let mut y_meas = y;
-        if meas.noise_std > 0.0 {
-            if let Some(d) = &noise {
-                y_meas += d.sample(&mut rng);
-            }
-        }
-        if meas.quantization > 0.0 {
-            y_meas = meas.quantization * (y_meas / meas.quantization).round();
-        }
-        if !f.is_none() {
+        let mut y_meas = sensor.measure(y);
+        if faulty {
             if t >= f.sensor_bias_time {
                 y_meas += f.sensor_bias;
             }
@@ -233,24 +281,11 @@ pub fn simulate<C: Controller, P: Plant + ?Sized>(
         if !u.is_finite() {
             return Err(diverged(t, format!("controller output u = {u}"), &x[..n]));
         }
-        let e = y - y_ref;
-        acc.push(t, e, u);
-        sink(&Sample {
-            t,
-            y,
-            y_meas,
-            y_ref,
-            e,
-            u,
-            u_dot: r.u_dot,
-            z: r.z,
-            z_hat: r.z_hat,
-            omega_hat: r.omega_hat,
-            state: x,
-        });
+        acc.push(t, y - y_ref, u);
+        sink(&Sample::new(t, y, y_meas, y_ref, &r, x));
         let t1 = (k + 1) as f64 * ts;
         let mut u_valve = u;
-        if !f.is_none() {
+        if faulty {
             if within(f.valve_stuck, t) {
                 u_valve = *stuck_u.get_or_insert(u);
             } else {
@@ -311,9 +346,9 @@ pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
     let mut states: [_; L] = std::array::from_fn(|_| controller.new_state());
     let mut acc: [_; L] =
         std::array::from_fn(|_| MetricsAccumulator::new(settings.ts, settings.duration, 0.0));
-    let meas = settings.measurement;
-    let mut rngs: [_; L] = std::array::from_fn(|l| ChaCha8Rng::seed_from_u64(seeds[l]));
-    let noises: [_; L] = std::array::from_fn(|l| Normal::new(0.0, noise_std[l].max(0.0)).ok());
+    let quantization = settings.measurement.quantization;
+    let mut sensors: [_; L] =
+        std::array::from_fn(|l| Sensor::new(seeds[l], noise_std[l], quantization));
     let mut done: [Option<SimError>; L] = std::array::from_fn(|_| None);
     let ts = settings.ts;
     let steps = settings.steps();
@@ -330,15 +365,7 @@ pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
                 continue;
             }
             let y = plants[l].output(&x[l]);
-            let mut y_meas = y;
-            if noise_std[l] > 0.0 {
-                if let Some(d) = &noises[l] {
-                    y_meas += d.sample(&mut rngs[l]);
-                }
-            }
-            if meas.quantization > 0.0 {
-                y_meas = meas.quantization * (y_meas / meas.quantization).round();
-            }
+            let y_meas = sensors[l].measure(y);
             let r = controller.step(&mut states[l], y_meas, &rbuf[..=order]);
             let u = r.u;
             if !u.is_finite() {
@@ -349,26 +376,10 @@ pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
                 });
                 continue;
             }
-            let e = y - y_ref;
-            acc[l].push(t, e, u);
+            acc[l].push(t, y - y_ref, u);
             let mut state = [0.0; MAX_ORDER];
             state[..N].copy_from_slice(&x[l]);
-            sink(
-                l,
-                &Sample {
-                    t,
-                    y,
-                    y_meas,
-                    y_ref,
-                    e,
-                    u,
-                    u_dot: r.u_dot,
-                    z: r.z,
-                    z_hat: r.z_hat,
-                    omega_hat: r.omega_hat,
-                    state,
-                },
-            );
+            sink(l, &Sample::new(t, y, y_meas, y_ref, &r, state));
             v[l] = plants[l].actuator(u);
         }
         let t1 = (k + 1) as f64 * ts;

@@ -417,6 +417,15 @@ pub fn stability_map(
     StabilityMap { x, y, margin }
 }
 
+/// RMS tracking error [m] of the sampled-data linearised loop of `plant` under `spec` for the
+/// reference samples `r` (one per sample of `ts`), from rest.
+pub fn nominal_rms(plant: &PlantPoint, spec: &ControllerSpec, ts: f64, r: &[f64]) -> f64 {
+    let sys = linear::sampled_loop(&plant.a, plant.b, spec, ts);
+    let y = linear::discrete_response(&sys, |i| r[i], r.len());
+    let e2: f64 = y.iter().zip(r).map(|(y, r)| (y - r) * (y - r)).sum();
+    (e2 / r.len().max(1) as f64).sqrt()
+}
+
 /// Options of the practical robust design search.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PracticalOptions {
@@ -480,10 +489,7 @@ pub fn practical_design(
         if rb.worst_sampled > zmax {
             return None;
         }
-        let sys = linear::sampled_loop(&nominal.a, nominal.b, &s, ts);
-        let y = linear::discrete_response(&sys, |i| r[i], steps);
-        let e2: f64 = y.iter().zip(&r).map(|(y, r)| (y - r) * (y - r)).sum();
-        Some((e2 / steps as f64).sqrt())
+        Some(nominal_rms(nominal, &s, ts, &r))
     };
     let mut best: Option<(f64, f64, f64, f64)> = None;
     let gammas = super::paper::logspace(n as f64 + 0.5, (0.3 / ts).max(2.0 * n as f64 + 1.0), 8);
@@ -529,15 +535,7 @@ pub fn practical_design(
     while rb.worst_sampled > zmax && s.k0 > 1e-6 {
         s.k0 *= 0.9;
         rb = robust_check(bx, &s, ts, opt.grid);
-        let sys = linear::sampled_loop(&nominal.a, nominal.b, &s, ts);
-        let y = linear::discrete_response(&sys, |i| r[i], steps);
-        j = (y
-            .iter()
-            .zip(&r)
-            .map(|(y, r)| (y - r) * (y - r))
-            .sum::<f64>()
-            / steps as f64)
-            .sqrt();
+        j = nominal_rms(nominal, &s, ts, &r);
     }
     Some(Practical {
         gamma: s.gamma,
