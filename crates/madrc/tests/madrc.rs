@@ -1268,3 +1268,34 @@ mod reference_validation {
         }
     }
 }
+
+mod comparison {
+    use madrc::compare;
+    use madrc::scenario::Scenario;
+
+    /// The comparison runs the scenario's own controller (its row equals a plain run), and the
+    /// Ziegler-Nichols gains follow from the exact ultimate point of the EHA:
+    /// Ku = (a1 a2 - a0) / b, wu = sqrt(a1), Kp = 0.6 Ku, Ti = pi / wu, Td = pi / (4 wu).
+    #[test]
+    fn rows_and_tuning_are_consistent() {
+        let mut s = Scenario::paper();
+        s.simulation.duration = 2.0;
+        let m = s.build().unwrap();
+        let rows = compare::compare(&m);
+        assert_eq!(rows.len(), 7);
+        let own = m.run(|_| {}).unwrap().metrics;
+        assert_eq!(rows[0].metrics.unwrap(), own);
+        let a = m.plant.a();
+        let b = m.plant.b_nominal();
+        let ku = (a[1] * a[2] - a[0]) / b;
+        let wu = a[1].sqrt();
+        let pid = compare::pid_config(&m).unwrap();
+        assert!((pid.kp - 0.6 * ku).abs() < 1e-6 * ku);
+        let ti = std::f64::consts::PI / wu;
+        let td = std::f64::consts::PI / (4.0 * wu);
+        assert!((pid.ki - pid.kp / ti).abs() < 1e-6 * pid.ki);
+        assert!((pid.kd - pid.kp * td).abs() < 1e-6 * pid.kd);
+        let l = compare::ladrc_config(&m, 2.0);
+        assert_eq!((l.b0, l.w_c, l.w_o), (2.0 * b, 15.0, 150.0));
+    }
+}
