@@ -5,7 +5,7 @@
 //! must stop exactly at the sample instant; the ODE crates on crates.io allocate per solve and
 //! would restart their step-size control at every sample.
 
-use crate::plant::{Plant, MAX_ORDER};
+use crate::plant::{Plant, ValveFlowRhs, MAX_ORDER};
 use serde::Serialize;
 
 /// Integration method between samples.
@@ -240,7 +240,8 @@ fn rk4_fixed<P: Plant + ?Sized, const N: usize>(
 
 /// RK4 over `[t0, t1]` for `L` independent plants of state length `N` at once, each with its own
 /// held input. The lanes share no data: interleaving them lets the processor overlap their
-/// dependency chains (the valve-flow square root), which one plant alone cannot.
+/// dependency chains (the valve-flow square root), which one plant alone cannot. Plants that are
+/// the valve-flow EHA ([`Plant::valve_flow_rhs`]) go through [`rk4_valve_flow`].
 #[inline]
 pub fn rk4_lanes<P: Plant + ?Sized, const N: usize, const L: usize>(
     plants: [&P; L],
@@ -251,6 +252,24 @@ pub fn rk4_lanes<P: Plant + ?Sized, const N: usize, const L: usize>(
     v: [f64; L],
 ) {
     let h = (t1 - t0) / substeps as f64;
+    if N == 3 {
+        let mut rhs = [None; L];
+        for l in 0..L {
+            rhs[l] = plants[l].valve_flow_rhs();
+        }
+        if rhs.iter().all(Option::is_some) {
+            let rhs = rhs.map(|r| r.expect("checked just above"));
+            let mut y = [[0.0; 3]; L];
+            for l in 0..L {
+                y[l].copy_from_slice(&x[l][..3]);
+            }
+            rk4_valve_flow(&rhs, h, substeps, &mut y, v);
+            for l in 0..L {
+                x[l][..3].copy_from_slice(&y[l]);
+            }
+            return;
+        }
+    }
     let mut k1 = [[0.0; N]; L];
     let mut k2 = [[0.0; N]; L];
     let mut k3 = [[0.0; N]; L];
@@ -293,10 +312,144 @@ pub fn rk4_lanes<P: Plant + ?Sized, const N: usize, const L: usize>(
     }
 }
 
+/// `sqrt(max(q, 0))`, with the comparison beside the root rather than in front of it.
+#[inline(always)]
+fn root(q: f64) -> f64 {
+    let r = q.sqrt();
+    if q > 0.0 {
+        r
+    } else {
+        0.0
+    }
+}
+
+/// `substeps` classic RK4 steps of length `h` [s] for the valve-flow EHA of eq. (1),
+/// `Y' = (y', y'', kv r(Y) - a . Y)` with `r = sqrt(max(Ps - pp . Y, 0))`, `kv = k v` and
+/// `pp = sgn(v) pl`, for `L` plants side by side (each variable below holds one value per lane, so
+/// that the lanes' arithmetic can share vector instructions).
+///
+/// The same method as the generic kernel, arranged for a short critical path. Written naively,
+/// each stage waits for the previous stage's root, forms `Y2 + c h (kv r - lin)`, then `a . Y` and
+/// `pp . Y` and only then the next root: eight dependent operations besides the root. Here the
+/// two quantities that carry the dependency, the root `r` and `lin = a . Y`, are updated from the
+/// previous stage's by one multiply-add each, every other term being ready earlier:
+///
+/// ```text
+/// lin_j = (a0 y0_j + a1 y1_j + a2 Y2) - a2 c lin_(j-1) + a2 c kv r_(j-1)
+/// q_j   = (Ps - pp0 y0_j - pp1 y1_j - pp2 Y2) + pp2 c lin_(j-1) - pp2 c kv r_(j-1)
+/// ```
+///
+/// (`y0_j`, `y1_j` depend on the stage before last only). The results agree with the generic
+/// kernel to rounding (tested).
+#[inline]
+fn rk4_valve_flow<const L: usize>(
+    rhs: &[ValveFlowRhs; L],
+    h: f64,
+    substeps: usize,
+    x: &mut [[f64; 3]; L],
+    v: [f64; L],
+) {
+    // One value per lane.
+    macro_rules! each {
+        (|$l:ident| $e:expr) => {
+            std::array::from_fn::<f64, L, _>(|$l| $e)
+        };
+    }
+    let (h2, h6) = (0.5 * h, h / 6.0);
+    // For v = 0, kv = 0 and the sign is moot.
+    let sign: [f64; L] = each!(|l| if v[l] > 0.0 { 1.0 } else { -1.0 });
+    let kv = each!(|l| rhs[l].k * v[l]);
+    let [p0, p1, p2] = [0, 1, 2].map(|i| each!(|l| sign[l] * rhs[l].pl[i]));
+    let [a0, a1, a2] = [0, 1, 2].map(|i| each!(|l| rhs[l].a[i]));
+    let ps = each!(|l| rhs[l].ps);
+    // How `lin` and the root of one stage enter the next stage's `lin` and pressure drop, for the
+    // step fractions c = 1/2, 1 and (into the next step's first stage) 1/6.
+    let scaled = |c: f64| {
+        (
+            each!(|l| a2[l] * c),
+            each!(|l| p2[l] * c),
+            each!(|l| a2[l] * c * kv[l]),
+            each!(|l| p2[l] * c * kv[l]),
+        )
+    };
+    let (ac2, pc2, ack2, pck2) = scaled(h2);
+    let (ac1, pc1, ack1, pck1) = scaled(h);
+    let (_, _, ack6, pck6) = scaled(h6);
+    let hk = each!(|l| h6 * kv[l]);
+    // In the dead-zone (kv = 0) the root is multiplied by zero wherever it enters, so any finite
+    // value gives the same result; 0 spares the square root and its latency.
+    let root = |l: usize, q: f64| if kv[l] != 0.0 { root(q) } else { 0.0 };
+    let mut y0 = each!(|l| x[l][0]);
+    let mut y1 = each!(|l| x[l][1]);
+    let mut y2 = each!(|l| x[l][2]);
+    let mut q = each!(|l| ps[l] - (p0[l] * y0[l] + (p1[l] * y1[l] + p2[l] * y2[l])));
+    let mut lin = each!(|l| a0[l] * y0[l] + (a1[l] * y1[l] + a2[l] * y2[l]));
+    for _ in 0..substeps {
+        let r1 = each!(|l| root(l, q[l]));
+        let l1 = lin;
+        // Stage 2 at Y + h/2 k1, k1 = (y1, y2, kv r1 - l1).
+        let z0 = each!(|l| y0[l] + h2 * y1[l]);
+        let z1 = each!(|l| y1[l] + h2 * y2[l]);
+        let q2 = each!(
+            |l| ((ps[l] - (p0[l] * z0[l] + (p1[l] * z1[l] + p2[l] * y2[l]))) + pc2[l] * l1[l])
+                - pck2[l] * r1[l]
+        );
+        let l2 = each!(
+            |l| ((a0[l] * z0[l] + (a1[l] * z1[l] + a2[l] * y2[l])) - ac2[l] * l1[l])
+                + ack2[l] * r1[l]
+        );
+        let z2 = each!(|l| y2[l] + h2 * (kv[l] * r1[l] - l1[l]));
+        let r2 = each!(|l| root(l, q2[l]));
+        // Stage 3 at Y + h/2 k2.
+        let w0 = each!(|l| y0[l] + h2 * z1[l]);
+        let w1 = each!(|l| y1[l] + h2 * z2[l]);
+        let q3 = each!(
+            |l| ((ps[l] - (p0[l] * w0[l] + (p1[l] * w1[l] + p2[l] * y2[l]))) + pc2[l] * l2[l])
+                - pck2[l] * r2[l]
+        );
+        let l3 = each!(
+            |l| ((a0[l] * w0[l] + (a1[l] * w1[l] + a2[l] * y2[l])) - ac2[l] * l2[l])
+                + ack2[l] * r2[l]
+        );
+        let w2 = each!(|l| y2[l] + h2 * (kv[l] * r2[l] - l2[l]));
+        let r3 = each!(|l| root(l, q3[l]));
+        // Stage 4 at Y + h k3.
+        let s0 = each!(|l| y0[l] + h * w1[l]);
+        let s1 = each!(|l| y1[l] + h * w2[l]);
+        let q4 = each!(
+            |l| ((ps[l] - (p0[l] * s0[l] + (p1[l] * s1[l] + p2[l] * y2[l]))) + pc1[l] * l3[l])
+                - pck1[l] * r3[l]
+        );
+        let l4 = each!(
+            |l| ((a0[l] * s0[l] + (a1[l] * s1[l] + a2[l] * y2[l])) - ac1[l] * l3[l])
+                + ack1[l] * r3[l]
+        );
+        let s2 = each!(|l| y2[l] + h * (kv[l] * r3[l] - l3[l]));
+        let r4 = each!(|l| root(l, q4[l]));
+        // Y + h/6 (k1 + 2 k2 + 2 k3 + k4); the last root enters Y2, lin and q last.
+        let n0 = each!(|l| y0[l] + h6 * (y1[l] + 2.0 * z1[l] + 2.0 * w1[l] + s1[l]));
+        let n1 = each!(|l| y1[l] + h6 * (y2[l] + 2.0 * z2[l] + 2.0 * w2[l] + s2[l]));
+        let e2 = each!(|l| y2[l]
+            + h6 * ((kv[l] * r1[l] - l1[l])
+                + 2.0 * (kv[l] * r2[l] - l2[l])
+                + 2.0 * (kv[l] * r3[l] - l3[l])
+                - l4[l]));
+        q = each!(
+            |l| (ps[l] - (p0[l] * n0[l] + (p1[l] * n1[l] + p2[l] * e2[l]))) - pck6[l] * r4[l]
+        );
+        lin = each!(|l| (a0[l] * n0[l] + (a1[l] * n1[l] + a2[l] * e2[l])) + ack6[l] * r4[l]);
+        (y0, y1) = (n0, n1);
+        y2 = each!(|l| e2[l] + hk[l] * r4[l]);
+    }
+    for l in 0..L {
+        x[l] = [y0[l], y1[l], y2[l]];
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plant::{GainLaw, NthOrderPlant};
+    use crate::plant::{EhaPhysical, GainLaw, NthOrderPlant};
 
     /// x' = -2 x + 3 u has x(t) = 1.5 u + (x0 - 1.5 u) e^(-2t); both methods recover it, RK4 at
     /// fourth order (halving h divides the error by about 16).
@@ -341,5 +494,93 @@ mod tests {
         }
         assert!((x[0] - (w * 2.0f64).cos()).abs() < 1e-6, "{}", x[0]);
         assert!(it.stats.steps >= 2000);
+    }
+
+    /// The valve-flow EHA with its form hidden, so that the generic kernel integrates it.
+    struct Generic<'a>(&'a NthOrderPlant);
+
+    impl Plant for Generic<'_> {
+        fn dim(&self) -> usize {
+            self.0.dim()
+        }
+        fn deriv(&self, t: f64, x: &[f64], v: f64, dx: &mut [f64]) {
+            self.0.deriv(t, x, v, dx)
+        }
+    }
+
+    /// Plants, states and held inputs for the kernel comparisons: both signs of the valve input,
+    /// zero (the dead-zone), and a load pressure above the supply pressure (the drop clamped at 0).
+    fn valve_flow_cases() -> (Vec<NthOrderPlant>, Vec<[f64; 3]>, Vec<f64>) {
+        let nominal = NthOrderPlant::eha(EhaPhysical::default());
+        let plants = vec![
+            nominal.clone(),
+            nominal.with_b(180.0).with_a(&[20.0, 14000.0, 110.0]),
+            nominal.with_b(55.0).with_a(&[33.0, 19000.0, 80.0]),
+        ];
+        // y'' = 40 m/s^2 gives P_L = m y''/A = 1.3e7 Pa > Ps.
+        let states = vec![
+            [0.0, 0.0, 0.0],
+            [0.01, -0.02, 0.5],
+            [-0.003, 0.01, -2.0],
+            [0.0, 0.0, 40.0],
+        ];
+        let inputs = vec![0.4, -0.7, 0.0, 3.0, -1e-3];
+        (plants, states, inputs)
+    }
+
+    /// The valve-flow kernel is the same RK4 as the generic one: over 50 intervals of 1 ms with
+    /// 10 substeps, every case agrees to 1e-12 of the state's scale (a wrong coefficient anywhere
+    /// in the rearranged stages shows at 1e-6 or more).
+    #[test]
+    fn valve_flow_kernel_matches_generic_rk4() {
+        let (plants, states, inputs) = valve_flow_cases();
+        for p in &plants {
+            assert!(p.valve_flow_rhs().is_some());
+            for x0 in &states {
+                for &v in &inputs {
+                    let (mut fast, mut slow) = ([*x0], [*x0]);
+                    let mut scale = [1e-12f64; 3];
+                    for k in 0..50 {
+                        let (t0, t1) = (k as f64 * 1e-3, (k + 1) as f64 * 1e-3);
+                        rk4_lanes::<_, 3, 1>([p], t0, t1, 10, &mut fast, [v]);
+                        rk4_lanes::<_, 3, 1>([&Generic(p)], t0, t1, 10, &mut slow, [v]);
+                        for i in 0..3 {
+                            scale[i] = scale[i].max(slow[0][i].abs());
+                        }
+                    }
+                    for i in 0..3 {
+                        let d = (fast[0][i] - slow[0][i]).abs();
+                        assert!(
+                            d <= 1e-12 * scale[i],
+                            "x0 {x0:?}, v {v}: component {i} differs by {d:e} \
+                             (scale {:e})",
+                            scale[i]
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// Lanes are independent: eight different plants, states and inputs side by side give, lane
+    /// for lane, the single-plant results bit for bit.
+    #[test]
+    fn valve_flow_lanes_equal_single_runs() {
+        let (plants, states, inputs) = valve_flow_cases();
+        let ps: [&NthOrderPlant; 8] = std::array::from_fn(|l| &plants[l % plants.len()]);
+        let x0: [[f64; 3]; 8] = std::array::from_fn(|l| states[l % states.len()]);
+        let v: [f64; 8] = std::array::from_fn(|l| inputs[l % inputs.len()]);
+        let mut lanes = x0;
+        let mut single: [[[f64; 3]; 1]; 8] = std::array::from_fn(|l| [x0[l]]);
+        for k in 0..20 {
+            let (t0, t1) = (k as f64 * 1e-3, (k + 1) as f64 * 1e-3);
+            rk4_lanes::<_, 3, 8>(ps, t0, t1, 10, &mut lanes, v);
+            for l in 0..8 {
+                rk4_lanes::<_, 3, 1>([ps[l]], t0, t1, 10, &mut single[l], [v[l]]);
+            }
+        }
+        for l in 0..8 {
+            assert_eq!(lanes[l], single[l][0], "lane {l}");
+        }
     }
 }

@@ -26,6 +26,27 @@ pub trait Plant: Sync {
     }
     /// `dx = f(t, x, v)` with `v = actuator(u)`.
     fn deriv(&self, t: f64, x: &[f64], v: f64, dx: &mut [f64]);
+    /// The right-hand side's constants when it is exactly the valve-flow EHA of eq. (1) (order 3,
+    /// valve-flow gain law, no disturbance), so that an integrator may use a kernel written for
+    /// that form. `None` by default.
+    fn valve_flow_rhs(&self) -> Option<ValveFlowRhs> {
+        None
+    }
+}
+
+/// Eq. (1) with the valve-flow gain, constants folded:
+/// `y''' = -(a0 y + a1 y' + a2 y'') + k v sqrt(max(Ps - sgn(v) pl . Y, 0))`, where
+/// `pl . Y = (k_s y + c y' + m y'')/A = P_L` and `k = 4 be A Kv/(Vt m)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ValveFlowRhs {
+    /// `[a0, a1, a2]` of eq. (1) [1/s^3, 1/s^2, 1/s].
+    pub a: [f64; 3],
+    /// `[k_s, c, m]/A`, so that `P_L = pl . Y` [Pa].
+    pub pl: [f64; 3],
+    /// Supply pressure Ps [Pa].
+    pub ps: f64,
+    /// `4 be A Kv/(Vt m)` [m/(s^3 V sqrt(Pa))].
+    pub k: f64,
 }
 
 /// Spool-overlap dead-zone (the project's EHA model): `DZ(u) = mr (u - dr)` for `u >= dr`, `0` between
@@ -342,6 +363,18 @@ impl Plant for NthOrderPlant {
             dx[i] = x[i + 1];
         }
         dx[n - 1] = top;
+    }
+
+    fn valve_flow_rhs(&self) -> Option<ValveFlowRhs> {
+        match (&self.valve, self.disturbance.is_empty()) {
+            (Some(vf), true) => Some(ValveFlowRhs {
+                a: [self.a[0], self.a[1], self.a[2]],
+                pl: vf.pl,
+                ps: vf.ps,
+                k: vf.k,
+            }),
+            _ => None,
+        }
     }
 }
 
