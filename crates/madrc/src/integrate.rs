@@ -377,15 +377,17 @@ fn rk4_valve_flow<const L: usize>(
     let (_, _, ack6, pck6) = scaled(h6);
     let hk = each!(|l| h6 * kv[l]);
     // In the dead-zone (kv = 0) the root is multiplied by zero wherever it enters, so any finite
-    // value gives the same result; 0 spares the square root and its latency.
-    let root = |l: usize, q: f64| if kv[l] != 0.0 { root(q) } else { 0.0 };
+    // value gives the same result; for a lone plant 0 spares the square root and its latency
+    // (side by side, the lanes' roots share vector instructions and are always taken).
+    let skip = L == 1 && kv[0] == 0.0;
+    let root = |q: f64| if skip { 0.0 } else { root(q) };
     let mut y0 = each!(|l| x[l][0]);
     let mut y1 = each!(|l| x[l][1]);
     let mut y2 = each!(|l| x[l][2]);
     let mut q = each!(|l| ps[l] - (p0[l] * y0[l] + (p1[l] * y1[l] + p2[l] * y2[l])));
     let mut lin = each!(|l| a0[l] * y0[l] + (a1[l] * y1[l] + a2[l] * y2[l]));
     for _ in 0..substeps {
-        let r1 = each!(|l| root(l, q[l]));
+        let r1 = each!(|l| root(q[l]));
         let l1 = lin;
         // Stage 2 at Y + h/2 k1, k1 = (y1, y2, kv r1 - l1).
         let z0 = each!(|l| y0[l] + h2 * y1[l]);
@@ -399,7 +401,7 @@ fn rk4_valve_flow<const L: usize>(
                 + ack2[l] * r1[l]
         );
         let z2 = each!(|l| y2[l] + h2 * (kv[l] * r1[l] - l1[l]));
-        let r2 = each!(|l| root(l, q2[l]));
+        let r2 = each!(|l| root(q2[l]));
         // Stage 3 at Y + h/2 k2.
         let w0 = each!(|l| y0[l] + h2 * z1[l]);
         let w1 = each!(|l| y1[l] + h2 * z2[l]);
@@ -412,7 +414,7 @@ fn rk4_valve_flow<const L: usize>(
                 + ack2[l] * r2[l]
         );
         let w2 = each!(|l| y2[l] + h2 * (kv[l] * r2[l] - l2[l]));
-        let r3 = each!(|l| root(l, q3[l]));
+        let r3 = each!(|l| root(q3[l]));
         // Stage 4 at Y + h k3.
         let s0 = each!(|l| y0[l] + h * w1[l]);
         let s1 = each!(|l| y1[l] + h * w2[l]);
@@ -425,7 +427,7 @@ fn rk4_valve_flow<const L: usize>(
                 + ack1[l] * r3[l]
         );
         let s2 = each!(|l| y2[l] + h * (kv[l] * r3[l] - l3[l]));
-        let r4 = each!(|l| root(l, q4[l]));
+        let r4 = each!(|l| root(q4[l]));
         // Y + h/6 (k1 + 2 k2 + 2 k3 + k4); the last root enters Y2, lin and q last.
         let n0 = each!(|l| y0[l] + h6 * (y1[l] + 2.0 * z1[l] + 2.0 * w1[l] + s1[l]));
         let n1 = each!(|l| y1[l] + h6 * (y2[l] + 2.0 * z2[l] + 2.0 * w2[l] + s2[l]));
