@@ -105,7 +105,9 @@ pub(crate) fn run(
             b: model.plant.b_nominal().abs(),
         };
         let bx = match &sc.uncertainty {
-            Some(u) if u.a.is_some() || u.b.is_some() => model.parameter_box(Some(u)),
+            Some(u) if u.a.is_some() || u.b.is_some() || u.eha.is_some() => {
+                model.parameter_box(Some(u))
+            }
             _ => ParameterBox {
                 a: nominal
                     .a

@@ -123,53 +123,9 @@ fn write_mc(
     let csv = st.path("runs.csv");
     {
         let mut w = std::io::BufWriter::new(std::fs::File::create(&csv)?);
-        let n = o.runs.first().map_or(0, |r| r.draw.a.len());
-        let a_cols: Vec<String> = (0..n).map(|i| format!("a{i}")).collect();
-        writeln!(
-            w,
-            "run,{},b,dead_zone_left,dead_zone_right,dead_zone_slope,disturbance_scale,noise_std,y0,rms_error,max_abs_error,rms_error_second_half,max_abs_u,total_variation_u,status,diverged_at,reason",
-            a_cols.join(",")
-        )?;
+        writeln!(w, "{}", run_columns(o).join(","))?;
         for r in &o.runs {
-            let d = &r.draw;
-            let a: Vec<String> = d.a.iter().map(|x| format!("{x:e}")).collect();
-            let (dl, dr, ds) = d.dead_zone.map_or((f64::NAN, f64::NAN, f64::NAN), |z| {
-                (z.left, z.right, z.slope_right)
-            });
-            let m = r.metrics.unwrap_or_default();
-            let (status, at, why) = match &r.status {
-                Status::Ok => ("ok", String::new(), String::new()),
-                Status::Diverged { time, reason } => (
-                    "diverged",
-                    format!("{time:e}"),
-                    format!("\"{}\"", reason.replace('"', "'")),
-                ),
-            };
-            let mv = |v: f64| {
-                if r.metrics.is_some() {
-                    format!("{v:e}")
-                } else {
-                    String::new()
-                }
-            };
-            writeln!(
-                w,
-                "{},{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{},{},{},{},{status},{at},{why}",
-                r.index,
-                a.join(","),
-                d.b,
-                dl,
-                dr,
-                ds,
-                d.disturbance_scale,
-                d.noise_std,
-                d.y0,
-                mv(m.rms_error),
-                mv(m.max_abs_error),
-                mv(m.rms_error_second_half),
-                mv(m.max_abs_u),
-                mv(m.total_variation_u),
-            )?;
+            writeln!(w, "{}", run_row(r).join(","))?;
         }
         w.flush()?;
     }
@@ -369,4 +325,128 @@ pub(crate) fn sweep(
         out.display()
     ))
     .map_err(|e| Failure::Run(e.into()))
+}
+
+/// Unit of y^(i) [m/s^i].
+fn state_unit(i: usize) -> String {
+    match i {
+        0 => "m".into(),
+        1 => "m/s".into(),
+        k => format!("m/s^{k}"),
+    }
+}
+
+/// The header of `runs.csv`: every column with its unit.
+fn run_columns(o: &montecarlo::Outcome) -> Vec<String> {
+    let first = o.runs.first();
+    let n = first.map_or(0, |r| r.draw.a.len());
+    let mut cols = vec!["run [-]".to_string()];
+    if first.is_some_and(|r| r.draw.eha.is_some()) {
+        for (name, unit) in EHA_COLUMNS {
+            cols.push(format!("{name} [{unit}]"));
+        }
+    }
+    for i in 0..n {
+        cols.push(match n - i {
+            1 => format!("a{i} [1/s]"),
+            k => format!("a{i} [1/s^{k}]"),
+        });
+    }
+    cols.push(format!("b [m/(s^{n} V)]"));
+    for c in [
+        "dead_zone_left [V]",
+        "dead_zone_right [V]",
+        "dead_zone_slope_left [-]",
+        "dead_zone_slope_right [-]",
+        "disturbance_scale [-]",
+        "noise_std [m]",
+    ] {
+        cols.push(c.into());
+    }
+    for i in 0..first.map_or(0, |r| r.draw.x0.len()) {
+        cols.push(format!("x0_{i} [{}]", state_unit(i)));
+    }
+    for c in [
+        "rms_error [m]",
+        "max_abs_error [m]",
+        "rms_error_second_half [m]",
+        "max_abs_u [V]",
+        "total_variation_u [V]",
+        "status",
+        "diverged_at [s]",
+        "reason",
+    ] {
+        cols.push(c.into());
+    }
+    cols
+}
+
+/// Physical parameters in `runs.csv`, in the order of `EhaPhysical`'s fields.
+const EHA_COLUMNS: [(&str, &str); 9] = [
+    ("bulk_modulus", "Pa"),
+    ("volume", "m^3"),
+    ("leakage", "m^3/(s Pa)"),
+    ("mass", "kg"),
+    ("spring", "N/m"),
+    ("damper", "N s/m"),
+    ("area", "m^2"),
+    ("supply_pressure", "Pa"),
+    ("valve_gain", "m^3/(s V sqrt(Pa))"),
+];
+
+/// One row of `runs.csv`, in the order of [`run_columns`].
+fn run_row(r: &montecarlo::Run) -> Vec<String> {
+    let d = &r.draw;
+    let num = |v: f64| format!("{v:e}");
+    let mut row = vec![r.index.to_string()];
+    if let Some(p) = &d.eha {
+        for v in [
+            p.bulk_modulus,
+            p.volume,
+            p.leakage,
+            p.mass,
+            p.spring,
+            p.damper,
+            p.area,
+            p.supply_pressure,
+            p.valve_gain,
+        ] {
+            row.push(num(v));
+        }
+    }
+    row.extend(d.a.iter().map(|&x| num(x)));
+    row.push(num(d.b));
+    let dz = d.dead_zone.map_or([f64::NAN; 4], |z| {
+        [z.left, z.right, z.slope_left, z.slope_right]
+    });
+    row.extend(dz.map(num));
+    row.push(num(d.disturbance_scale));
+    row.push(num(d.noise_std));
+    row.extend(d.x0.iter().map(|&x| num(x)));
+    let metric = |v: f64| {
+        if r.metrics.is_some() {
+            num(v)
+        } else {
+            String::new()
+        }
+    };
+    let m = r.metrics.unwrap_or_default();
+    for v in [
+        m.rms_error,
+        m.max_abs_error,
+        m.rms_error_second_half,
+        m.max_abs_u,
+        m.total_variation_u,
+    ] {
+        row.push(metric(v));
+    }
+    match &r.status {
+        Status::Ok => row.extend(["ok".into(), String::new(), String::new()]),
+        Status::Diverged { time, reason } => row.extend([
+            "diverged".into(),
+            num(*time),
+            format!("\"{}\"", reason.replace('"', "'")),
+        ]),
+    }
+    row
 }

@@ -12,7 +12,7 @@
 use crate::analysis::robust::{Distribution, Interval};
 use crate::controller::AnyMadrc;
 use crate::metrics::Metrics;
-use crate::plant::{DeadZone, NthOrderPlant};
+use crate::plant::{DeadZone, EhaPhysical, NthOrderPlant};
 use crate::scenario::{Model, Scenario, UncertaintySection};
 use crate::signal::Signal;
 use crate::sim::{self, SimError};
@@ -34,18 +34,20 @@ const BINS: usize = 2 * HALF_BINS + 1;
 /// The values drawn for one run.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Draw {
-    /// a0 .. a(n-1).
+    /// The physical EHA parameters, when `[uncertainty.eha]` samples them (a and b follow).
+    pub eha: Option<EhaPhysical>,
+    /// a0 .. a(n-1) [1/s^(n-i)].
     pub a: Vec<f64>,
     /// b (for a valve-flow EHA: b(0, v)) [m/(s^3 V)].
     pub b: f64,
-    /// Dead-zone breakpoints [V] and slope, if the plant has one.
+    /// Dead-zone breakpoints [V] and slopes [-], if the plant has one.
     pub dead_zone: Option<DeadZone>,
-    /// Factor on the disturbance terms.
+    /// Factor on the disturbance terms [-].
     pub disturbance_scale: f64,
     /// Noise standard deviation [m].
     pub noise_std: f64,
-    /// Initial position [m].
-    pub y0: f64,
+    /// Initial state `[y, y', ..]` [m, m/s, ..].
+    pub x0: Vec<f64>,
 }
 
 /// How a run ended.
@@ -299,38 +301,60 @@ impl Sampler {
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
         rng.set_stream(i as u64);
         let p = &self.model.plant;
+        // Each quantity draws only when it is uncertain, in a fixed order.
+        let eha = match (&self.u.eha, &self.model.physical) {
+            (Some(e), Some(nominal)) => Some(e.apply(nominal, |_, iv| draw_interval(&mut rng, iv))),
+            _ => None,
+        };
         let mut pick = |iv: &Option<Interval>, nominal: f64| match iv {
             Some(iv) => draw_interval(&mut rng, iv),
             None => nominal,
         };
-        let a: Vec<f64> = p
-            .a()
-            .iter()
-            .enumerate()
-            .map(|(k, &x)| pick(&self.u.a.as_ref().map(|v| v[k]), x))
-            .collect();
-        let b = pick(&self.u.b, p.b_nominal().abs()) * p.b_nominal().signum();
+        let (a, b) = match &eha {
+            Some(e) => (e.coefficients().to_vec(), e.gain_at_rest()),
+            None => (
+                p.a()
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &x)| pick(&self.u.a.as_ref().map(|v| v[k]), x))
+                    .collect(),
+                pick(&self.u.b, p.b_nominal().abs()) * p.b_nominal().signum(),
+            ),
+        };
         let dead_zone = p.dead_zone().map(|dz| {
-            let slope = pick(&self.u.dead_zone_slope, dz.slope_right);
+            let (slope_left, slope_right) = match &self.u.dead_zone_slope {
+                Some(_) => {
+                    let m = pick(&self.u.dead_zone_slope, f64::NAN);
+                    (m, m)
+                }
+                None => (dz.slope_left, dz.slope_right),
+            };
             let left = pick(&self.u.dead_zone_left, dz.left);
             let right = pick(&self.u.dead_zone_right, dz.right).max(left);
             DeadZone {
                 left,
                 right,
-                slope_left: slope,
-                slope_right: slope,
+                slope_left: pick(&self.u.dead_zone_slope_left, slope_left),
+                slope_right: pick(&self.u.dead_zone_slope_right, slope_right),
             }
         });
         let disturbance_scale = pick(&self.u.disturbance_scale, 1.0);
         let noise_std = pick(&self.u.noise_std, self.model.settings.measurement.noise_std);
-        let y0 = pick(&self.u.initial_position, self.model.x0[0]);
+        let mut x0 = self.model.x0.clone();
+        x0[0] = pick(&self.u.initial_position, x0[0]);
+        if let Some(ivs) = &self.u.initial_state {
+            for (x, iv) in x0.iter_mut().zip(ivs) {
+                *x = pick(&Some(*iv), *x);
+            }
+        }
         Draw {
+            eha,
             a,
             b,
             dead_zone,
             disturbance_scale,
             noise_std,
-            y0,
+            x0,
         }
     }
 
@@ -342,8 +366,11 @@ impl Sampler {
             .iter()
             .map(|s| s.scaled(d.disturbance_scale))
             .collect();
-        base.with_a(&d.a)
-            .with_b(d.b)
+        let plant = match &d.eha {
+            Some(p) => base.with_physical(*p),
+            None => base.with_a(&d.a).with_b(d.b),
+        };
+        plant
             .with_disturbance(scaled)
             .with_dead_zone_opt(d.dead_zone)
     }
@@ -357,8 +384,7 @@ impl Sampler {
         let mut settings = self.model.settings;
         settings.measurement.seed = self.noise_seed(i);
         settings.measurement.noise_std = draw.noise_std;
-        let mut x0 = self.model.x0.clone();
-        x0[0] = draw.y0;
+        let x0 = draw.x0.clone();
         let mut es = [f64::NAN; ENVELOPE_POINTS];
         let mut k = 0usize;
         let res = sim::simulate(&plant, ctrl, &self.model.reference, &settings, &x0, |s| {
@@ -408,8 +434,7 @@ impl Sampler {
                             let ps: [&NthOrderPlant; LANES] = std::array::from_fn(|j| &plants[pick(j)]);
                             let x0: [[f64; $n]; LANES] = std::array::from_fn(|j| {
                                 let mut x = [0.0; $n];
-                                x.copy_from_slice(&self.model.x0[..$n]);
-                                x[0] = draws[pick(j)].y0;
+                                x.copy_from_slice(&draws[pick(j)].x0[..$n]);
                                 x
                             });
                             let seeds: [u64; LANES] = std::array::from_fn(|j| seed_of(idx[pick(j)]));

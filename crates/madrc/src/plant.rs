@@ -288,6 +288,21 @@ impl NthOrderPlant {
         p
     }
 
+    /// The same kind of plant (gain law, dead-zone, disturbance) derived from the physical set
+    /// `p`: order 3, a = `p.coefficients()`, and b(Y, v) from `p` (valve-flow law) or the constant
+    /// b(0, v) of `p`.
+    pub fn with_physical(&self, p: EhaPhysical) -> Self {
+        let mut q = match self.gain {
+            GainLaw::ValveFlow(_) => Self::eha(p),
+            GainLaw::Constant(_) => {
+                Self::new(&p.coefficients(), GainLaw::Constant(p.gain_at_rest()))
+            }
+        };
+        q.dead_zone = self.dead_zone;
+        q.disturbance = self.disturbance.clone();
+        q
+    }
+
     /// The same plant with another dead-zone (or none).
     pub fn with_dead_zone_opt(mut self, dz: Option<DeadZone>) -> Self {
         self.dead_zone = dz;

@@ -116,9 +116,15 @@ pub struct UncertaintySection {
     /// Dead-zone right breakpoint [V].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dead_zone_right: Option<Interval>,
-    /// Dead-zone slopes (both) [-].
+    /// Dead-zone slopes, both with one draw [-].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dead_zone_slope: Option<Interval>,
+    /// Dead-zone left slope ml alone [-] (not with `dead_zone_slope`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dead_zone_slope_left: Option<Interval>,
+    /// Dead-zone right slope mr alone [-] (not with `dead_zone_slope`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dead_zone_slope_right: Option<Interval>,
     /// Factor on every disturbance term [-].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub disturbance_scale: Option<Interval>,
@@ -128,6 +134,98 @@ pub struct UncertaintySection {
     /// Initial position y(0) [m].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial_position: Option<Interval>,
+    /// The whole initial state `[y, y', .., y^(n-1)]` [m, m/s, ..], one interval per component
+    /// (not with `initial_position`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_state: Option<Vec<Interval>>,
+    /// `[uncertainty.eha]`: the physical EHA parameters, from which a and b(Y, v) follow per run
+    /// (needs `[plant.eha]`; not with `a` or `b`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eha: Option<EhaUncertainty>,
+}
+
+/// `[uncertainty.eha]`: intervals of the physical parameters (SI, as in `[plant.eha]`); absent
+/// ones stay nominal.
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EhaUncertainty {
+    /// Effective bulk modulus be [Pa].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bulk_modulus: Option<Interval>,
+    /// Total actuator volume Vt [m^3].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub volume: Option<Interval>,
+    /// Total leakage coefficient Ctl [m^3/(s Pa)].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub leakage: Option<Interval>,
+    /// Load mass m [kg].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mass: Option<Interval>,
+    /// Load spring k [N/m].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spring: Option<Interval>,
+    /// Load damper c [N s/m].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub damper: Option<Interval>,
+    /// Piston area A [m^2].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub area: Option<Interval>,
+    /// Supply pressure Ps [Pa].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub supply_pressure: Option<Interval>,
+    /// Valve flow gain Kv [m^3/(s V sqrt(Pa))].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub valve_gain: Option<Interval>,
+}
+
+impl EhaUncertainty {
+    /// `(name, interval)` in the order of [`EhaPhysical`]'s fields.
+    pub fn fields(&self) -> [(&'static str, Option<&Interval>); 9] {
+        [
+            ("bulk_modulus", self.bulk_modulus.as_ref()),
+            ("volume", self.volume.as_ref()),
+            ("leakage", self.leakage.as_ref()),
+            ("mass", self.mass.as_ref()),
+            ("spring", self.spring.as_ref()),
+            ("damper", self.damper.as_ref()),
+            ("area", self.area.as_ref()),
+            ("supply_pressure", self.supply_pressure.as_ref()),
+            ("valve_gain", self.valve_gain.as_ref()),
+        ]
+    }
+
+    /// A physical set from `nominal` with the parameter of each given interval replaced by
+    /// `pick(name, interval)`.
+    pub fn apply(
+        &self,
+        nominal: &EhaPhysical,
+        mut pick: impl FnMut(&'static str, &Interval) -> f64,
+    ) -> EhaPhysical {
+        let mut p = *nominal;
+        for (name, iv) in self.fields() {
+            if let Some(iv) = iv {
+                let x = pick(name, iv);
+                *eha_field_mut(&mut p, name) = x;
+            }
+        }
+        p
+    }
+}
+
+/// The field of `p` named `name` (one of [`EhaUncertainty::fields`]' names).
+fn eha_field_mut<'a>(p: &'a mut EhaPhysical, name: &str) -> &'a mut f64 {
+    match name {
+        "bulk_modulus" => &mut p.bulk_modulus,
+        "volume" => &mut p.volume,
+        "leakage" => &mut p.leakage,
+        "mass" => &mut p.mass,
+        "spring" => &mut p.spring,
+        "damper" => &mut p.damper,
+        "area" => &mut p.area,
+        "supply_pressure" => &mut p.supply_pressure,
+        "valve_gain" => &mut p.valve_gain,
+        other => unreachable!("not an EHA parameter: {other}"),
+    }
 }
 
 /// `[plant]`: either `a` and `b` given directly, or an `[plant.eha]` table of physical parameters
@@ -361,6 +459,8 @@ pub struct Model {
     pub precision: Precision,
     /// The plant after a parameter jump, and the jump time [s].
     pub plant_after: Option<(NthOrderPlant, f64)>,
+    /// The physical parameters the plant was derived from, when `[plant.eha]` gave them.
+    pub physical: Option<EhaPhysical>,
 }
 
 impl Scenario {
@@ -764,7 +864,7 @@ impl Scenario {
             faults,
         };
         if let Some(u) = &self.uncertainty {
-            validate_uncertainty(u, n)?;
+            validate_uncertainty(u, n, self.plant.eha.is_some())?;
         }
         // Any remaining design failure (e.g. a discretisation overflowing, or coefficients beyond
         // the range of f32 when that is the precision) names its parameter.
@@ -788,6 +888,7 @@ impl Scenario {
             x0,
             precision: s.precision,
             plant_after,
+            physical: self.plant.eha,
         })
     }
 }
@@ -937,7 +1038,70 @@ fn validate_interval(field: &str, i: &Interval) -> Result<(), FieldError> {
     Ok(())
 }
 
-fn validate_uncertainty(u: &UncertaintySection, n: usize) -> Result<(), FieldError> {
+fn validate_uncertainty(
+    u: &UncertaintySection,
+    n: usize,
+    physical: bool,
+) -> Result<(), FieldError> {
+    let one_of = |a: (&str, bool), b: (&str, bool)| {
+        if a.1 && b.1 {
+            Err(invalid(
+                a.0,
+                format!("given with {}", b.0),
+                format!("one of {} and {}", a.0, b.0),
+            ))
+        } else {
+            Ok(())
+        }
+    };
+    one_of(
+        ("uncertainty.dead_zone_slope", u.dead_zone_slope.is_some()),
+        (
+            "uncertainty.dead_zone_slope_left/right",
+            u.dead_zone_slope_left.is_some() || u.dead_zone_slope_right.is_some(),
+        ),
+    )?;
+    one_of(
+        ("uncertainty.initial_position", u.initial_position.is_some()),
+        ("uncertainty.initial_state", u.initial_state.is_some()),
+    )?;
+    if let Some(x0) = &u.initial_state {
+        if x0.len() != n {
+            return Err(invalid(
+                "uncertainty.initial_state",
+                format!("{} intervals", x0.len()),
+                format!("exactly plant.order = {n}"),
+            ));
+        }
+        for (i, iv) in x0.iter().enumerate() {
+            validate_interval(&format!("uncertainty.initial_state[{i}]"), iv)?;
+        }
+    }
+    if let Some(e) = &u.eha {
+        if !physical {
+            return Err(invalid(
+                "uncertainty.eha",
+                "given",
+                "only with a [plant.eha] table of physical parameters",
+            ));
+        }
+        one_of(
+            ("uncertainty.eha", true),
+            (
+                "uncertainty.a or uncertainty.b",
+                u.a.is_some() || u.b.is_some(),
+            ),
+        )?;
+        for (name, iv) in e.fields() {
+            let Some(iv) = iv else { continue };
+            let field = format!("uncertainty.eha.{name}");
+            validate_interval(&field, iv)?;
+            // As for [plant.eha]: every parameter is positive.
+            if iv.lo <= 0.0 {
+                return Err(invalid(format!("{field}.lo"), iv.lo, "> 0"));
+            }
+        }
+    }
     if let Some(a) = &u.a {
         if a.len() != n {
             return Err(invalid(
@@ -955,6 +1119,11 @@ fn validate_uncertainty(u: &UncertaintySection, n: usize) -> Result<(), FieldErr
         ("uncertainty.dead_zone_left", &u.dead_zone_left),
         ("uncertainty.dead_zone_right", &u.dead_zone_right),
         ("uncertainty.dead_zone_slope", &u.dead_zone_slope),
+        ("uncertainty.dead_zone_slope_left", &u.dead_zone_slope_left),
+        (
+            "uncertainty.dead_zone_slope_right",
+            &u.dead_zone_slope_right,
+        ),
         ("uncertainty.disturbance_scale", &u.disturbance_scale),
         ("uncertainty.noise_std", &u.noise_std),
         ("uncertainty.initial_position", &u.initial_position),
@@ -975,14 +1144,20 @@ fn validate_uncertainty(u: &UncertaintySection, n: usize) -> Result<(), FieldErr
     }
     for (f, iv) in [
         ("uncertainty.dead_zone_slope", &u.dead_zone_slope),
+        ("uncertainty.dead_zone_slope_left", &u.dead_zone_slope_left),
+        (
+            "uncertainty.dead_zone_slope_right",
+            &u.dead_zone_slope_right,
+        ),
         ("uncertainty.noise_std", &u.noise_std),
     ] {
         if let Some(iv) = iv {
-            if iv.lo < 0.0 || (f.ends_with("slope") && iv.lo == 0.0) {
+            let slope = f.contains("slope");
+            if iv.lo < 0.0 || (slope && iv.lo == 0.0) {
                 return Err(invalid(
                     format!("{f}.lo"),
                     iv.lo,
-                    if f.ends_with("slope") { "> 0" } else { ">= 0" },
+                    if slope { "> 0" } else { ">= 0" },
                 ));
             }
         }
@@ -1035,8 +1210,43 @@ fn validate_reference(r: &Reference) -> Result<(), FieldError> {
 
 impl Model {
     /// The linearised plant's parameter box: the scenario's intervals for a and b, or points at
-    /// the nominal values.
+    /// the nominal values. With `[uncertainty.eha]`, the smallest box holding a and b(0, v) of
+    /// every physical set in the given intervals: each a_i and b is monotone in every (positive)
+    /// parameter, so its extremes lie at corners of the physical box, all of which are evaluated.
+    /// The box is then a superset of the reachable (correlated) set: stability over it suffices.
     pub fn parameter_box(&self, uncertainty: Option<&UncertaintySection>) -> ParameterBox {
+        if let (Some(e), Some(nominal)) = (uncertainty.and_then(|u| u.eha.as_ref()), self.physical)
+        {
+            let given: Vec<(&str, &Interval)> = e
+                .fields()
+                .into_iter()
+                .filter_map(|(name, iv)| iv.map(|iv| (name, iv)))
+                .collect();
+            let mut lo = [f64::INFINITY; 4];
+            let mut hi = [f64::NEG_INFINITY; 4];
+            for corner in 0..1usize << given.len() {
+                let mut k = 0;
+                let p = e.apply(&nominal, |_, iv| {
+                    let end = if corner >> k & 1 == 1 { iv.hi } else { iv.lo };
+                    k += 1;
+                    end
+                });
+                let [a0, a1, a2] = p.coefficients();
+                for (i, v) in [a0, a1, a2, p.gain_at_rest()].into_iter().enumerate() {
+                    lo[i] = lo[i].min(v);
+                    hi[i] = hi[i].max(v);
+                }
+            }
+            let iv = |i: usize| Interval {
+                lo: lo[i],
+                hi: hi[i],
+                distribution: crate::analysis::robust::Distribution::Uniform,
+            };
+            return ParameterBox {
+                a: (0..3).map(iv).collect(),
+                b: iv(3),
+            };
+        }
         let a_nom = self.plant.a();
         let a = match uncertainty.and_then(|u| u.a.clone()) {
             Some(a) => a,
@@ -1046,6 +1256,41 @@ impl Model {
             .and_then(|u| u.b)
             .unwrap_or_else(|| Interval::point(self.plant.b_nominal().abs()));
         ParameterBox { a, b }
+    }
+
+    /// With `[uncertainty.eha]`, the physical parameter sets at the corners of its intervals and
+    /// on a grid of `g` values per uncertain parameter (g the largest with g^k <= `max_points`,
+    /// k parameters, at least 2), each mapped to its a and b(0, v); `None` without it.
+    pub fn physical_points(
+        &self,
+        uncertainty: Option<&UncertaintySection>,
+        max_points: usize,
+    ) -> Option<Vec<crate::analysis::robust::PlantPoint>> {
+        let e = uncertainty?.eha.as_ref()?;
+        let nominal = self.physical?;
+        let k = e.fields().iter().filter(|(_, iv)| iv.is_some()).count() as u32;
+        let mut g = 2usize;
+        while (g + 1).checked_pow(k).is_some_and(|t| t <= max_points) {
+            g += 1;
+        }
+        let total = g.pow(k);
+        let sign = self.plant.b_nominal().signum();
+        Some(
+            (0..total)
+                .map(|idx| {
+                    let mut r = idx;
+                    let p = e.apply(&nominal, |_, iv| {
+                        let i = r % g;
+                        r /= g;
+                        iv.at(i as f64 / (g - 1) as f64)
+                    });
+                    crate::analysis::robust::PlantPoint {
+                        a: p.coefficients().to_vec(),
+                        b: sign * p.gain_at_rest(),
+                    }
+                })
+                .collect(),
+        )
     }
 
     /// Runs the scenario in its precision, calling `sink` with every sample.

@@ -218,12 +218,23 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
 
     let robust = scenario.uncertainty.as_ref().map(|u| {
         let bx = model.parameter_box(Some(u));
-        let full = robust::robust_check(&bx, spec, ts, 7);
+        // Physical uncertainty is checked at physical sets (a and b are correlated through
+        // them); the box of a and b, their hull, serves Kharitonov only.
+        let (full, over) = match model.physical_points(Some(u), 20_000) {
+            Some(points) => (
+                robust::robust_check_points(&points, spec, ts),
+                "physical parameter sets (corners and grid of [uncertainty.eha]) mapped to a and b",
+            ),
+            None => (
+                robust::robust_check(&bx, spec, ts, 7),
+                "the box of a and b (vertices and a 7-point grid per axis)",
+            ),
+        };
         let (lo, hi) = robust::paper_interval_polynomial(&bx, spec.k0, spec.gamma, (0.25, 1.0));
         let kh = robust::kharitonov(&lo, &hi);
         let say = |ok: bool| if ok { "stable" } else { "not proven stable" };
         let verdict = format!(
-            "the paper's interval polynomial P(s) (Kharitonov, c0 in [0.25, 1)) says {}; the full continuous loop says {} (worst max Re = {:.4e} rad/s); the sampled-data loop at Ts = {ts} s says {} (worst max |z| = {:.6})",
+            "over {over}: the paper's interval polynomial P(s) (Kharitonov, c0 in [0.25, 1)) says {}; the full continuous loop says {} (worst max Re = {:.4e} rad/s); the sampled-data loop at Ts = {ts} s says {} (worst max |z| = {:.6})",
             say(kh.robustly_stable),
             if full.stable_continuous { "stable" } else { "UNSTABLE somewhere in the box" },
             full.worst_continuous,

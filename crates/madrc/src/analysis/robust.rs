@@ -272,7 +272,7 @@ pub struct Robust {
     pub worst_sampled: f64,
     /// Plant where the sampled margin is worst.
     pub worst_sampled_point: PlantPoint,
-    /// Points checked: the 2^(n+1) vertices and a grid of `grid^(n+1)`.
+    /// Points checked (for a box: the 2^(n+1) vertices and a grid of `grid^(n+1)`).
     pub points_checked: usize,
 }
 
@@ -303,6 +303,19 @@ pub fn robust_check(bx: &ParameterBox, spec: &ControllerSpec, ts: f64, grid: usi
             );
         }
     }
+    let points: Vec<PlantPoint> = points
+        .into_iter()
+        .map(|p| PlantPoint {
+            b: p[dims - 1],
+            a: p[..dims - 1].to_vec(),
+        })
+        .collect();
+    robust_check_points(&points, spec, ts)
+}
+
+/// Checks the continuous and sampled-data loops at each of `points` (for instance physical
+/// parameter sets mapped to a and b).
+pub fn robust_check_points(points: &[PlantPoint], spec: &ControllerSpec, ts: f64) -> Robust {
     let mut out = Robust {
         stable_continuous: true,
         stable_sampled: true,
@@ -312,8 +325,8 @@ pub fn robust_check(bx: &ParameterBox, spec: &ControllerSpec, ts: f64, grid: usi
         worst_sampled_point: PlantPoint { a: vec![], b: 0.0 },
         points_checked: points.len(),
     };
-    for p in &points {
-        let (a, b) = (&p[..dims - 1], p[dims - 1]);
+    for p in points {
+        let (a, b) = (&p.a[..], p.b);
         let c = continuous_margin(a, b, spec);
         let s = sampled_margin(a, b, spec, ts);
         if c > out.worst_continuous {
