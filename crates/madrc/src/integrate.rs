@@ -241,7 +241,8 @@ fn rk4_fixed<P: Plant + ?Sized, const N: usize>(
 /// RK4 over `[t0, t1]` for `L` independent plants of state length `N` at once, each with its own
 /// held input. The lanes share no data: interleaving them lets the processor overlap their
 /// dependency chains (the valve-flow square root), which one plant alone cannot. Plants that are
-/// the valve-flow EHA ([`Plant::valve_flow_rhs`]) go through a kernel written for that form (see `rk4_valve_flow` in the source).
+/// the valve-flow EHA ([`Plant::valve_flow_rhs`]) go through a kernel written for that form
+/// (`rk4_valve_flow` in the source).
 #[inline]
 pub fn rk4_lanes<P: Plant + ?Sized, const N: usize, const L: usize>(
     plants: [&P; L],
