@@ -64,8 +64,9 @@ fn write(rows: &[Row], sweep: &compare::BSweep, out: &Path) -> anyhow::Result<()
         serde_json::to_string_pretty(&serde_json::json!({ "rows": rows, "b_sweep": sweep }))?
             .as_bytes(),
     )?;
-    let mut csv =
-        String::from("controller,rms_error,max_abs_error,max_abs_u,total_variation_u,outcome\n");
+    let mut csv = String::from(
+        "controller,rms_error [m],max_abs_error [m],max_abs_u [V],total_variation_u [V],outcome\n",
+    );
     for r in rows {
         let m = r.metrics;
         let f = |v: Option<f64>| v.map(|x| format!("{x:e}")).unwrap_or_default();
@@ -81,9 +82,10 @@ fn write(rows: &[Row], sweep: &compare::BSweep, out: &Path) -> anyhow::Result<()
         );
     }
     st.write("compare.csv", csv.as_bytes())?;
-    let mut sc = String::from("b");
+    // b in the units of y^(n) per V; every other column is that controller's rms_error [m].
+    let mut sc = String::from("b [m/(s^n V)]");
     for c in &sweep.controllers {
-        let _ = write!(sc, ",{c}");
+        let _ = write!(sc, ",{c} rms_error [m]");
     }
     sc.push('\n');
     for (i, b) in sweep.b.iter().enumerate() {

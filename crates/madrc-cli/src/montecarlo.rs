@@ -249,8 +249,17 @@ pub(crate) fn sweep(
     let wall = start.elapsed().as_secs_f64();
     let mut st = Staged::new(out).map_err(|e| Failure::Run(e.into()))?;
     let mut csv = String::new();
-    let names: Vec<&str> = params.iter().map(|p| p.name.as_str()).collect();
-    let _ = writeln!(csv, "{},{metric},failure", names.join(","));
+    let n = model.plant.a().len();
+    let names: Vec<String> = params
+        .iter()
+        .map(|p| format!("{} [{}]", p.name, p.unit(n)))
+        .collect();
+    let _ = writeln!(
+        csv,
+        "{},{metric} [{}],failure",
+        names.join(","),
+        sweep::metric_unit(metric)
+    );
     for p in &points {
         let v: Vec<String> = p.values.iter().map(|x| format!("{x:e}")).collect();
         let _ = writeln!(

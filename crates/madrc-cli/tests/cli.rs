@@ -30,7 +30,18 @@ fn simulate_default_writes_all_outputs() {
     let csv = fs::read_to_string(out.join("trajectory.csv")).unwrap();
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    for col in ["t", "y", "y_ref", "e", "u", "z", "z_hat", "omega_hat"] {
+    for col in [
+        "t [s]",
+        "y [m]",
+        "y_ref [m]",
+        "e [m]",
+        "u [V]",
+        "u_dot [V/s]",
+        "z [V]",
+        "z_hat [V]",
+        "omega_hat [V/s^n]",
+        "y_meas [m]",
+    ] {
         assert!(header.contains(&col), "missing column {col}");
     }
     assert_eq!(lines.count(), 60_000);
@@ -349,7 +360,7 @@ fn sweep_one_and_two_parameters() {
     assert!(o.status.success(), "{}", stderr(&o));
     let csv = fs::read_to_string(tmp.path().join("one/sweep.csv")).unwrap();
     assert_eq!(csv.lines().count(), 5);
-    assert!(csv.starts_with("k0,rms_error,failure"));
+    assert!(csv.starts_with("k0 [V/m],rms_error [m],failure"), "{csv}");
     let o = madrc(
         &[
             "sweep",
@@ -374,6 +385,31 @@ fn sweep_one_and_two_parameters() {
         10
     );
     assert!(tmp.path().join("two/sweep.png").exists());
+    assert!(fs::read_to_string(tmp.path().join("two/sweep.csv"))
+        .unwrap()
+        .starts_with("b [m/(s^3 V)],w0 [rad/s],max_abs_error [m],failure"));
+    // A physical parameter of the [plant.eha] table.
+    let o = madrc(
+        &[
+            "sweep",
+            &s,
+            "--param",
+            "eha.mass=200:300:2",
+            "--out",
+            "mass",
+        ],
+        tmp.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = fs::read_to_string(tmp.path().join("mass/sweep.csv")).unwrap();
+    assert!(
+        csv.starts_with("eha.mass [kg],rms_error [m],failure"),
+        "{csv}"
+    );
+    assert_eq!(csv.lines().count(), 3);
+    let o = madrc(&["sweep", &s, "--param", "eha.mass=-1:300:2"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("eha.mass"), "{}", stderr(&o));
     let o = madrc(&["sweep", &s, "--param", "zeta=1:2:3"], tmp.path());
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("zeta"));

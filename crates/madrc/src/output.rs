@@ -107,11 +107,15 @@ pub const TRAJECTORY_COLUMNS: [(&str, &str); 10] = [
     ("y_meas", "m"),
 ];
 
-/// Writes the samples as CSV: a header row of [`TRAJECTORY_COLUMNS`], then one row per sample.
+/// Writes the samples as CSV: a header row of [`TRAJECTORY_COLUMNS`] as `name [unit]`, then one
+/// row per sample.
 pub fn write_trajectory_csv(samples: &[Sample], path: &Path) -> Result<(), OutputError> {
     let f = fs::File::create(path).map_err(io_err(path))?;
     let mut w = BufWriter::new(f);
-    let header: Vec<&str> = TRAJECTORY_COLUMNS.iter().map(|c| c.0).collect();
+    let header: Vec<String> = TRAJECTORY_COLUMNS
+        .iter()
+        .map(|(name, unit)| format!("{name} [{unit}]"))
+        .collect();
     let write = |w: &mut BufWriter<fs::File>| -> io::Result<()> {
         writeln!(w, "{}", header.join(","))?;
         for s in samples {

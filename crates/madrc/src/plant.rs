@@ -148,6 +148,35 @@ impl EhaPhysical {
         ]
     }
 
+    /// Field names, in declaration order (as in `[plant.eha]`).
+    pub const FIELDS: [&'static str; 9] = [
+        "bulk_modulus",
+        "volume",
+        "leakage",
+        "mass",
+        "spring",
+        "damper",
+        "area",
+        "supply_pressure",
+        "valve_gain",
+    ];
+
+    /// The parameter named `name` (one of [`Self::FIELDS`]).
+    pub fn field_mut(&mut self, name: &str) -> Option<&mut f64> {
+        Some(match name {
+            "bulk_modulus" => &mut self.bulk_modulus,
+            "volume" => &mut self.volume,
+            "leakage" => &mut self.leakage,
+            "mass" => &mut self.mass,
+            "spring" => &mut self.spring,
+            "damper" => &mut self.damper,
+            "area" => &mut self.area,
+            "supply_pressure" => &mut self.supply_pressure,
+            "valve_gain" => &mut self.valve_gain,
+            _ => return None,
+        })
+    }
+
     /// Load pressure `P_L = (m y'' + c y' + k y) / A` [Pa] for `Y = [y, y', y'']`.
     pub fn load_pressure(&self, y: &[f64]) -> f64 {
         (self.mass * y[2] + self.damper * y[1] + self.spring * y[0]) / self.area

@@ -205,26 +205,12 @@ impl EhaUncertainty {
         for (name, iv) in self.fields() {
             if let Some(iv) = iv {
                 let x = pick(name, iv);
-                *eha_field_mut(&mut p, name) = x;
+                if let Some(slot) = p.field_mut(name) {
+                    *slot = x;
+                }
             }
         }
         p
-    }
-}
-
-/// The field of `p` named `name` (one of [`EhaUncertainty::fields`]' names).
-fn eha_field_mut<'a>(p: &'a mut EhaPhysical, name: &str) -> &'a mut f64 {
-    match name {
-        "bulk_modulus" => &mut p.bulk_modulus,
-        "volume" => &mut p.volume,
-        "leakage" => &mut p.leakage,
-        "mass" => &mut p.mass,
-        "spring" => &mut p.spring,
-        "damper" => &mut p.damper,
-        "area" => &mut p.area,
-        "supply_pressure" => &mut p.supply_pressure,
-        "valve_gain" => &mut p.valve_gain,
-        other => unreachable!("not an EHA parameter: {other}"),
     }
 }
 

@@ -10,14 +10,16 @@ use serde::Serialize;
 /// One swept parameter: `NAME=LO:HI:N` or `NAME=LO:HI:N:log`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Param {
-    /// Name: `k0`, `gamma`, `w0`, `b`, `a0` .. `a7`, `dead_zone` (half-width, V), `noise_std` (m).
+    /// Name: `k0`, `gamma`, `w0`, `b`, `a0` .. `a7`, `dead_zone` (half-width, V), `noise_std` (m),
+    /// or `eha.FIELD`, a physical parameter (SI) of a scenario given by `[plant.eha]`.
     pub name: String,
     /// Grid values.
     pub values: Vec<f64>,
 }
 
 /// Names accepted by [`Param::parse`].
-pub const NAMES: &str = "k0, gamma, w0, b, a0 .. a(n-1), dead_zone, noise_std";
+pub const NAMES: &str = "k0, gamma, w0, b, a0 .. a(n-1), dead_zone, noise_std, eha.FIELD \
+     (bulk_modulus, volume, leakage, mass, spring, damper, area, supply_pressure, valve_gain)";
 
 impl Param {
     /// Parses `NAME=LO:HI:N[:log]`.
@@ -65,6 +67,33 @@ impl Param {
         })
     }
 
+    /// The parameter's unit (SI) for a plant of order `n`.
+    pub fn unit(&self, n: usize) -> String {
+        let eha = |name: &str| match name {
+            "bulk_modulus" | "supply_pressure" => "Pa",
+            "volume" => "m^3",
+            "leakage" => "m^3/(s Pa)",
+            "mass" => "kg",
+            "spring" => "N/m",
+            "damper" => "N s/m",
+            "area" => "m^2",
+            _ => "m^3/(s V sqrt(Pa))",
+        };
+        match self.name.as_str() {
+            "k0" => "V/m".into(),
+            "gamma" | "w0" => "rad/s".into(),
+            "b" => format!("m/(s^{n} V)"),
+            "dead_zone" => "V".into(),
+            "noise_std" => "m".into(),
+            f if f.starts_with("eha.") => eha(&f[4..]).into(),
+            a => match a[1..].parse::<usize>().map(|i| n.saturating_sub(i)) {
+                Ok(1) => "1/s".into(),
+                Ok(k) => format!("1/s^{k}"),
+                Err(_) => "-".into(),
+            },
+        }
+    }
+
     /// Sets the parameter on a model.
     pub fn apply(&self, m: &mut Model, v: f64) -> Result<(), String> {
         let n = m.plant.a().len();
@@ -74,12 +103,33 @@ impl Param {
             "w0" => m.controller.observer = Observer::Bandwidth(v),
             "b" => m.plant = m.plant.with_b(v),
             "dead_zone" => {
+                let (slope_left, slope_right) = m
+                    .plant
+                    .dead_zone()
+                    .map_or((1.0, 1.0), |d| (d.slope_left, d.slope_right));
                 m.plant = m.plant.clone().with_dead_zone_opt(Some(DeadZone {
                     left: -v,
                     right: v,
-                    slope_left: 1.0,
-                    slope_right: 1.0,
+                    slope_left,
+                    slope_right,
                 }))
+            }
+            field if field.starts_with("eha.") => {
+                let name = &field[4..];
+                let mut p = m.physical.ok_or_else(|| {
+                    format!("--param `{field}`: the scenario has no [plant.eha] table")
+                })?;
+                let slot = p
+                    .field_mut(name)
+                    .ok_or_else(|| format!("--param `{field}`: allowed {NAMES}"))?;
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(format!(
+                        "--param `{field}`: value {v} must be finite and > 0"
+                    ));
+                }
+                *slot = v;
+                m.physical = Some(p);
+                m.plant = m.plant.with_physical(p);
             }
             "noise_std" => m.settings.measurement.noise_std = v,
             a if a.starts_with('a') && a[1..].parse::<usize>().is_ok_and(|i| i < n) => {
@@ -109,6 +159,16 @@ pub fn metric(m: &Metrics, name: &str) -> Option<f64> {
     })
 }
 
+/// The unit of a metric accepted by [`metric`] (SI).
+pub fn metric_unit(name: &str) -> &'static str {
+    match name {
+        "iae" => "m s",
+        "itae" => "m s^2",
+        "max_abs_u" | "total_variation_u" => "V",
+        _ => "m",
+    }
+}
+
 /// Metric names accepted by [`metric`].
 pub const METRICS: &str = "rms_error, max_abs_error, rms_error_second_half, max_abs_error_second_half, iae, itae, max_abs_u, total_variation_u";
 
@@ -128,9 +188,11 @@ pub fn run(model: &Model, params: &[Param], metric_name: &str) -> Result<Vec<Poi
     if metric(&Metrics::default(), metric_name).is_none() {
         return Err(format!("--metric `{metric_name}`: allowed {METRICS}"));
     }
-    // Validate names once.
+    // Validate every name and value before running anything.
     for p in params {
-        p.apply(&mut model.clone(), p.values[0])?;
+        for &v in &p.values {
+            p.apply(&mut model.clone(), v)?;
+        }
     }
     let total: usize = params.iter().map(|p| p.values.len()).product();
     Ok((0..total)
@@ -144,7 +206,7 @@ pub fn run(model: &Model, params: &[Param], metric_name: &str) -> Result<Vec<Poi
             }
             let mut m = model.clone();
             for (p, &v) in params.iter().zip(&vals) {
-                // names were validated above
+                // names and values were validated above
                 let _ = p.apply(&mut m, v);
             }
             let ctrl = crate::controller::AnyMadrc::<f64>::build(&m.controller, m.settings.ts);
