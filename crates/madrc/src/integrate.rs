@@ -325,23 +325,27 @@ fn root(q: f64) -> f64 {
 }
 
 /// `substeps` classic RK4 steps of length `h` [s] for the valve-flow EHA of eq. (1),
-/// `Y' = (y', y'', kv r(Y) - a . Y)` with `r = sqrt(max(Ps - pp . Y, 0))`, `kv = k v` and
+/// `Y' = (y', y'', g(Y))`, `g = kv r - a . Y`, `r = sqrt(max(Ps - pp . Y, 0))`, `kv = k v` and
 /// `pp = sgn(v) pl`, for `L` plants side by side (each variable below holds one value per lane, so
 /// that the lanes' arithmetic can share vector instructions).
 ///
-/// The same method as the generic kernel, arranged for a short critical path. Written naively,
-/// each stage waits for the previous stage's root, forms `Y2 + c h (kv r - lin)`, then `a . Y` and
-/// `pp . Y` and only then the next root: eight dependent operations besides the root. Here the
-/// two quantities that carry the dependency, the root `r` and `lin = a . Y`, are updated from the
-/// previous stage's by one multiply-add each, every other term being ready earlier:
+/// The same method as the generic kernel, arranged for a short critical path. For this chain of
+/// integrators the RK4 stage states are linear in the step's start `Y` and the earlier stages'
+/// `g_i` (`h2 = h/2`):
 ///
 /// ```text
-/// lin_j = (a0 y0_j + a1 y1_j + a2 Y2) - a2 c lin_(j-1) + a2 c kv r_(j-1)
-/// q_j   = (Ps - pp0 y0_j - pp1 y1_j - pp2 Y2) + pp2 c lin_(j-1) - pp2 c kv r_(j-1)
+/// stage 2: (Y0 + h2 Y1,            Y1 + h2 Y2,          Y2 + h2 g1)
+/// stage 3: (Y0 + h2 Y1 + h2^2 Y2,  Y1 + h2 Y2 + h2^2 g1, Y2 + h2 g2)
+/// stage 4: (Y0 + h Y1 + h h2 Y2 + h h2^2 g1,  Y1 + h Y2 + h h2 g2,  Y2 + h g3)
+/// Y' = (Y0 + h Y1 + h^2/2 Y2 + h^3/12 (g1 + g2),  Y1 + h Y2 + h^2/6 (g1 + g2 + g3),
+///       Y2 + h/6 (g1 + 2 g2 + 2 g3 + g4))
 /// ```
 ///
-/// (`y0_j`, `y1_j` depend on the stage before last only). The results agree with the generic
-/// kernel to rounding (tested).
+/// so each stage's pressure drop `q_j` and `lin_j = a . Y_j` are dot products with `Y`, formed at
+/// once, plus earlier stages' terms; only the previous stage's root enters last, through one
+/// multiply and one add (written naively, eight dependent operations lie between two roots). The
+/// time per step is then that of four roots in a chain (`latency_floor` in the benches). The
+/// results agree with the generic kernel to rounding (tested).
 #[inline]
 fn rk4_valve_flow<const L: usize>(
     rhs: &[ValveFlowRhs; L],
@@ -357,26 +361,50 @@ fn rk4_valve_flow<const L: usize>(
         };
     }
     let (h2, h6) = (0.5 * h, h / 6.0);
+    let (hh2, hh22) = (h * h2, h * h2 * h2);
     // For v = 0, kv = 0 and the sign is moot.
     let sign: [f64; L] = each!(|l| if v[l] > 0.0 { 1.0 } else { -1.0 });
     let kv = each!(|l| rhs[l].k * v[l]);
+    let ps = each!(|l| rhs[l].ps);
     let [p0, p1, p2] = [0, 1, 2].map(|i| each!(|l| sign[l] * rhs[l].pl[i]));
     let [a0, a1, a2] = [0, 1, 2].map(|i| each!(|l| rhs[l].a[i]));
-    let ps = each!(|l| rhs[l].ps);
-    // How `lin` and the root of one stage enter the next stage's `lin` and pressure drop, for the
-    // step fractions c = 1/2, 1 and (into the next step's first stage) 1/6.
-    let scaled = |c: f64| {
-        (
-            each!(|l| a2[l] * c),
-            each!(|l| p2[l] * c),
-            each!(|l| a2[l] * c * kv[l]),
-            each!(|l| p2[l] * c * kv[l]),
-        )
+    // Weights of Y in the stage states' dot products with c = pp and c = a: stage 2
+    // (c0, c0 h2 + c1, c1 h2 + c2), stage 3 (c0, c0 h2 + c1, c0 h2^2 + c1 h2 + c2), stage 4
+    // (c0, c0 h + c1, c0 h h2 + c1 h + c2); each as [component][lane].
+    let weights = |c: [[f64; L]; 3]| -> [[[f64; L]; 3]; 4] {
+        let w1 = each!(|l| c[0][l] * h2 + c[1][l]);
+        [
+            c,
+            [c[0], w1, each!(|l| c[1][l] * h2 + c[2][l])],
+            [c[0], w1, each!(|l| w1[l] * h2 + c[2][l])],
+            [
+                c[0],
+                each!(|l| c[0][l] * h + c[1][l]),
+                each!(|l| c[0][l] * hh2 + c[1][l] * h + c[2][l]),
+            ],
+        ]
     };
-    let (ac2, pc2, ack2, pck2) = scaled(h2);
-    let (ac1, pc1, ack1, pck1) = scaled(h);
-    let (_, _, ack6, pck6) = scaled(h6);
+    let [wp1, wp2, wp3, wp4] = weights([p0, p1, p2]);
+    let [wa1, wa2, wa3, wa4] = weights([a0, a1, a2]);
+    // How the previous stage's lin (c2 s) and root (c2 s kv) enter, for the step fractions
+    // s = h/2, h and h/6; and earlier stages' g (c1 h2^2 g1 into stage 3, c0 h h2^2 g1 and
+    // c1 h h2 g2 into stage 4).
+    let (pl2, pl1) = (each!(|l| p2[l] * h2), each!(|l| p2[l] * h));
+    let (al2, al1) = (each!(|l| a2[l] * h2), each!(|l| a2[l] * h));
+    let [pk2, pk1, pk6] = [h2, h, h6].map(|s| each!(|l| p2[l] * s * kv[l]));
+    let [ak2, ak1, ak6] = [h2, h, h6].map(|s| each!(|l| a2[l] * s * kv[l]));
+    let (pg13, pg14, pg24) = (
+        each!(|l| p1[l] * h2 * h2),
+        each!(|l| p0[l] * hh22),
+        each!(|l| p1[l] * hh2),
+    );
+    let (ag13, ag14, ag24) = (
+        each!(|l| a1[l] * h2 * h2),
+        each!(|l| a0[l] * hh22),
+        each!(|l| a1[l] * hh2),
+    );
     let hk = each!(|l| h6 * kv[l]);
+    let (m0g, m1g) = (h * hh2 / 6.0, h * h / 6.0);
     // In the dead-zone (kv = 0) the root is multiplied by zero wherever it enters, so any finite
     // value gives the same result; for a lone plant 0 spares the square root and its latency
     // (side by side, the lanes' roots share vector instructions and are always taken).
@@ -385,63 +413,45 @@ fn rk4_valve_flow<const L: usize>(
     let mut y0 = each!(|l| x[l][0]);
     let mut y1 = each!(|l| x[l][1]);
     let mut y2 = each!(|l| x[l][2]);
-    let mut q = each!(|l| ps[l] - (p0[l] * y0[l] + (p1[l] * y1[l] + p2[l] * y2[l])));
-    let mut lin = each!(|l| a0[l] * y0[l] + (a1[l] * y1[l] + a2[l] * y2[l]));
+    // w . Y in lane l.
+    macro_rules! dot {
+        ($w:expr, $l:ident) => {
+            $w[0][$l] * y0[$l] + ($w[1][$l] * y1[$l] + $w[2][$l] * y2[$l])
+        };
+    }
+    let mut q = each!(|l| ps[l] - dot!(wp1, l));
+    let mut lin = each!(|l| dot!(wa1, l));
     for _ in 0..substeps {
         let r1 = each!(|l| root(q[l]));
-        let l1 = lin;
-        // Stage 2 at Y + h/2 k1, k1 = (y1, y2, kv r1 - l1).
-        let z0 = each!(|l| y0[l] + h2 * y1[l]);
-        let z1 = each!(|l| y1[l] + h2 * y2[l]);
-        let q2 = each!(
-            |l| ((ps[l] - (p0[l] * z0[l] + (p1[l] * z1[l] + p2[l] * y2[l]))) + pc2[l] * l1[l])
-                - pck2[l] * r1[l]
-        );
-        let l2 = each!(
-            |l| ((a0[l] * z0[l] + (a1[l] * z1[l] + a2[l] * y2[l])) - ac2[l] * l1[l])
-                + ack2[l] * r1[l]
-        );
-        let z2 = each!(|l| y2[l] + h2 * (kv[l] * r1[l] - l1[l]));
+        let g1 = each!(|l| kv[l] * r1[l] - lin[l]);
+        // Stage 2.
+        let q2 = each!(|l| ((ps[l] - dot!(wp2, l)) + pl2[l] * lin[l]) - pk2[l] * r1[l]);
+        let l2 = each!(|l| (dot!(wa2, l) - al2[l] * lin[l]) + ak2[l] * r1[l]);
         let r2 = each!(|l| root(q2[l]));
-        // Stage 3 at Y + h/2 k2.
-        let w0 = each!(|l| y0[l] + h2 * z1[l]);
-        let w1 = each!(|l| y1[l] + h2 * z2[l]);
-        let q3 = each!(
-            |l| ((ps[l] - (p0[l] * w0[l] + (p1[l] * w1[l] + p2[l] * y2[l]))) + pc2[l] * l2[l])
-                - pck2[l] * r2[l]
-        );
-        let l3 = each!(
-            |l| ((a0[l] * w0[l] + (a1[l] * w1[l] + a2[l] * y2[l])) - ac2[l] * l2[l])
-                + ack2[l] * r2[l]
-        );
-        let w2 = each!(|l| y2[l] + h2 * (kv[l] * r2[l] - l2[l]));
+        let g2 = each!(|l| kv[l] * r2[l] - l2[l]);
+        // Stage 3.
+        let q3 =
+            each!(|l| ((ps[l] - dot!(wp3, l) - pg13[l] * g1[l]) + pl2[l] * l2[l]) - pk2[l] * r2[l]);
+        let l3 = each!(|l| ((dot!(wa3, l) + ag13[l] * g1[l]) - al2[l] * l2[l]) + ak2[l] * r2[l]);
         let r3 = each!(|l| root(q3[l]));
-        // Stage 4 at Y + h k3.
-        let s0 = each!(|l| y0[l] + h * w1[l]);
-        let s1 = each!(|l| y1[l] + h * w2[l]);
+        let g3 = each!(|l| kv[l] * r3[l] - l3[l]);
+        // Stage 4.
         let q4 = each!(
-            |l| ((ps[l] - (p0[l] * s0[l] + (p1[l] * s1[l] + p2[l] * y2[l]))) + pc1[l] * l3[l])
-                - pck1[l] * r3[l]
+            |l| ((ps[l] - dot!(wp4, l) - (pg14[l] * g1[l] + pg24[l] * g2[l])) + pl1[l] * l3[l])
+                - pk1[l] * r3[l]
         );
         let l4 = each!(
-            |l| ((a0[l] * s0[l] + (a1[l] * s1[l] + a2[l] * y2[l])) - ac1[l] * l3[l])
-                + ack1[l] * r3[l]
+            |l| ((dot!(wa4, l) + (ag14[l] * g1[l] + ag24[l] * g2[l])) - al1[l] * l3[l])
+                + ak1[l] * r3[l]
         );
-        let s2 = each!(|l| y2[l] + h * (kv[l] * r3[l] - l3[l]));
         let r4 = each!(|l| root(q4[l]));
-        // Y + h/6 (k1 + 2 k2 + 2 k3 + k4); the last root enters Y2, lin and q last.
-        let n0 = each!(|l| y0[l] + h6 * (y1[l] + 2.0 * z1[l] + 2.0 * w1[l] + s1[l]));
-        let n1 = each!(|l| y1[l] + h6 * (y2[l] + 2.0 * z2[l] + 2.0 * w2[l] + s2[l]));
-        let e2 = each!(|l| y2[l]
-            + h6 * ((kv[l] * r1[l] - l1[l])
-                + 2.0 * (kv[l] * r2[l] - l2[l])
-                + 2.0 * (kv[l] * r3[l] - l3[l])
-                - l4[l]));
-        q = each!(
-            |l| (ps[l] - (p0[l] * n0[l] + (p1[l] * n1[l] + p2[l] * e2[l]))) - pck6[l] * r4[l]
-        );
-        lin = each!(|l| (a0[l] * n0[l] + (a1[l] * n1[l] + a2[l] * e2[l])) + ack6[l] * r4[l]);
-        (y0, y1) = (n0, n1);
+        // Y'; the last root enters Y2', and the next step's q and lin, last.
+        let n0 = each!(|l| y0[l] + h * y1[l] + hh2 * y2[l] + m0g * (g1[l] + g2[l]));
+        let n1 = each!(|l| y1[l] + h * y2[l] + m1g * (g1[l] + g2[l] + g3[l]));
+        let e2 = each!(|l| y2[l] + h6 * (g1[l] + 2.0 * g2[l] + 2.0 * g3[l] - l4[l]));
+        (y0, y1, y2) = (n0, n1, e2);
+        q = each!(|l| (ps[l] - dot!(wp1, l)) - pk6[l] * r4[l]);
+        lin = each!(|l| dot!(wa1, l) + ak6[l] * r4[l]);
         y2 = each!(|l| e2[l] + hk[l] * r4[l]);
     }
     for l in 0..L {
