@@ -1051,18 +1051,23 @@ fn validate_uncertainty(
         ("uncertainty.initial_position", u.initial_position.is_some()),
         ("uncertainty.initial_state", u.initial_state.is_some()),
     )?;
-    if let Some(x0) = &u.initial_state {
-        if x0.len() != n {
+    // One interval per plant coefficient or state component.
+    let per_component = |field: &str, ivs: &Option<Vec<Interval>>| {
+        let Some(ivs) = ivs else { return Ok(()) };
+        if ivs.len() != n {
             return Err(invalid(
-                "uncertainty.initial_state",
-                format!("{} intervals", x0.len()),
+                field,
+                format!("{} intervals", ivs.len()),
                 format!("exactly plant.order = {n}"),
             ));
         }
-        for (i, iv) in x0.iter().enumerate() {
-            validate_interval(&format!("uncertainty.initial_state[{i}]"), iv)?;
+        for (i, iv) in ivs.iter().enumerate() {
+            validate_interval(&format!("{field}[{i}]"), iv)?;
         }
-    }
+        Ok(())
+    };
+    per_component("uncertainty.initial_state", &u.initial_state)?;
+    per_component("uncertainty.a", &u.a)?;
     if let Some(e) = &u.eha {
         if !physical {
             return Err(invalid(
@@ -1086,18 +1091,6 @@ fn validate_uncertainty(
             if iv.lo <= 0.0 {
                 return Err(invalid(format!("{field}.lo"), iv.lo, "> 0"));
             }
-        }
-    }
-    if let Some(a) = &u.a {
-        if a.len() != n {
-            return Err(invalid(
-                "uncertainty.a",
-                format!("{} intervals", a.len()),
-                format!("exactly plant.order = {n}"),
-            ));
-        }
-        for (i, iv) in a.iter().enumerate() {
-            validate_interval(&format!("uncertainty.a[{i}]"), iv)?;
         }
     }
     let named = [
