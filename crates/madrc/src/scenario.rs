@@ -1249,7 +1249,8 @@ impl Model {
         let nominal = self.physical?;
         let k = e.fields().iter().filter(|(_, iv)| iv.is_some()).count() as u32;
         let mut g = 2usize;
-        while (g + 1).checked_pow(k).is_some_and(|t| t <= max_points) {
+        // With no parameter given (k = 0) the one point is the nominal set.
+        while k > 0 && (g + 1).checked_pow(k).is_some_and(|t| t <= max_points) {
             g += 1;
         }
         let total = g.pow(k);

@@ -890,6 +890,13 @@ mod montecarlo {
         assert_eq!(pts[0].a, lo.coefficients().to_vec());
         assert_eq!(pts[0].b, lo.gain_at_rest());
         assert_eq!(pts.last().unwrap().a, hi.coefficients().to_vec());
+        // An empty [uncertainty.eha] is the nominal set alone.
+        let mut empty = s.clone();
+        empty.uncertainty.as_mut().unwrap().eha = Some(Default::default());
+        let em = empty.build().unwrap();
+        let one = em.physical_points(empty.uncertainty.as_ref(), 20_000).unwrap();
+        assert_eq!(one.len(), 1);
+        assert_eq!(one[0].a, nominal.coefficients().to_vec());
         // Without [uncertainty.eha] there are none.
         let plain = Scenario::paper_uncertain();
         let pm = plain.build().unwrap();
