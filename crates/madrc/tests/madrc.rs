@@ -894,7 +894,9 @@ mod montecarlo {
         let mut empty = s.clone();
         empty.uncertainty.as_mut().unwrap().eha = Some(Default::default());
         let em = empty.build().unwrap();
-        let one = em.physical_points(empty.uncertainty.as_ref(), 20_000).unwrap();
+        let one = em
+            .physical_points(empty.uncertainty.as_ref(), 20_000)
+            .unwrap();
         assert_eq!(one.len(), 1);
         assert_eq!(one[0].a, nominal.coefficients().to_vec());
         // Without [uncertainty.eha] there are none.
