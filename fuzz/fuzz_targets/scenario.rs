@@ -13,8 +13,12 @@ fuzz_target!(|data: &[u8]| {
         return;
     };
     if let Ok(model) = s.build() {
-        let again = Scenario::from_toml(&s.to_toml(), "round trip").expect("a valid scenario round-trips");
-        assert!(again.build().is_ok(), "a valid scenario stays valid after a round trip");
+        let again =
+            Scenario::from_toml(&s.to_toml(), "round trip").expect("a valid scenario round-trips");
+        assert!(
+            again.build().is_ok(),
+            "a valid scenario stays valid after a round trip"
+        );
         // Keep each execution short: at most 200 samples and 20 substeps.
         s.simulation.duration = s.simulation.duration.min(200.0 * s.simulation.ts);
         s.simulation.substeps = s.simulation.substeps.min(20);
