@@ -279,6 +279,8 @@ pub(crate) fn sweep(
     }
     st.write("sweep.csv", csv.as_bytes())
         .map_err(|e| Failure::Run(e.into()))?;
+    let unit = sweep::metric_unit(metric);
+    let axis = |p: &Param| format!("{} [{}]", p.name, p.unit(n));
     let draw = |st: &mut Staged| -> anyhow::Result<()> {
         if params.len() == 1 {
             let pts: Vec<(f64, f64)> = points
@@ -288,9 +290,9 @@ pub(crate) fn sweep(
                 .collect();
             let fig = Figure {
                 title: format!("{metric} against {} ({name})", params[0].name),
-                x_label: params[0].name.clone(),
+                x_label: axis(&params[0]),
                 panels: vec![Panel {
-                    y_label: metric.to_string(),
+                    y_label: format!("{metric} [{unit}]"),
                     series: vec![Series {
                         label: metric.into(),
                         points: pts,
@@ -299,7 +301,8 @@ pub(crate) fn sweep(
                 }],
             };
             st.figure("sweep", &fig)?;
-        } else if params.iter().all(|p| p.values.iter().all(|v| *v > 0.0)) {
+        } else {
+            // Log axes when every grid value is positive, linear ones otherwise.
             let (nx, ny) = (params[0].values.len(), params[1].values.len());
             let z: Vec<Vec<f64>> = (0..ny)
                 .map(|j| (0..nx).map(|i| points[i * ny + j].metric).collect())
@@ -309,15 +312,24 @@ pub(crate) fn sweep(
                 y: params[1].values.clone(),
                 z,
             };
-            let title = format!("{metric} (grey: diverged)");
+            let (lo, hi) = points
+                .iter()
+                .map(|p| p.metric)
+                .filter(|m| m.is_finite() && *m > 0.0)
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), m| {
+                    (a.min(m), b.max(m))
+                });
+            let title = format!(
+                "{metric} [{unit}], log colour scale: {lo:.3e} (blue) to {hi:.3e} (yellow); grey: diverged"
+            );
             for png in [false, true] {
                 let p = st.path(if png { "sweep.png" } else { "sweep.svg" });
                 plot::write_grid(
                     &g,
                     HeatScale::LogValue,
                     &title,
-                    &params[0].name,
-                    &params[1].name,
+                    &axis(&params[0]),
+                    &axis(&params[1]),
                     &p,
                     png,
                 )?;

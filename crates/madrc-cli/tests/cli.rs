@@ -407,6 +407,23 @@ fn sweep_one_and_two_parameters() {
         "{csv}"
     );
     assert_eq!(csv.lines().count(), 3);
+    // A grid through zero gets a heatmap on linear axes.
+    let o = madrc(
+        &[
+            "sweep",
+            &s,
+            "--param",
+            "dead_zone=0:0.1:2",
+            "--param",
+            "k0=1:3:2",
+            "--out",
+            "zero",
+        ],
+        tmp.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(tmp.path().join("zero/sweep.png").exists());
+    assert!(tmp.path().join("zero/sweep.svg").exists());
     let o = madrc(&["sweep", &s, "--param", "eha.mass=-1:300:2"], tmp.path());
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("eha.mass"), "{}", stderr(&o));

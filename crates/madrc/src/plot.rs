@@ -1,5 +1,6 @@
 //! Stacked line-plot figures sharing one time axis, written as SVG and PNG.
 
+use plotters::coord::ranged1d::ValueFormatter;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -279,19 +280,33 @@ pub fn write_grid(
     })
 }
 
-fn cell_edges(v: &[f64]) -> Vec<f64> {
-    // geometric midpoints between log-spaced centres
+/// Cell edges around the centres `v`: geometric midpoints on log axes, arithmetic ones otherwise;
+/// the outer cells as wide as their neighbours.
+fn cell_edges(v: &[f64], log: bool) -> Vec<f64> {
+    let mid = |a: f64, b: f64| if log { (a * b).sqrt() } else { 0.5 * (a + b) };
     let mut e = Vec::with_capacity(v.len() + 1);
-    let r = if v.len() > 1 {
-        (v[1] / v[0]).sqrt()
+    let (first, last) = (v[0], v[v.len() - 1]);
+    if v.len() > 1 {
+        let (m0, m1) = (mid(v[0], v[1]), mid(v[v.len() - 2], last));
+        e.push(if log {
+            first * first / m0
+        } else {
+            2.0 * first - m0
+        });
+        for w in v.windows(2) {
+            e.push(mid(w[0], w[1]));
+        }
+        e.push(if log {
+            last * last / m1
+        } else {
+            2.0 * last - m1
+        });
+    } else if log {
+        e.extend([first / 2.0, first * 2.0]);
     } else {
-        2.0
-    };
-    e.push(v[0] / r);
-    for w in v.windows(2) {
-        e.push((w[0] * w[1]).sqrt());
+        let half = if first == 0.0 { 0.5 } else { 0.5 * first.abs() };
+        e.extend([first - half, first + half]);
     }
-    e.push(v[v.len() - 1] * r);
     e
 }
 
@@ -306,123 +321,191 @@ fn draw_heatmap<DB: DrawingBackend>(
 ) -> Result<(), String> {
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(err)?;
-    let xe = cell_edges(&map.x);
-    let ye = cell_edges(&map.y);
-    let mut chart = ChartBuilder::on(&root)
+    // Log axes when every centre is positive, linear ones otherwise.
+    let log = map.x.iter().chain(&map.y).all(|v| *v > 0.0);
+    let xe = cell_edges(&map.x, log);
+    let ye = cell_edges(&map.y, log);
+    let (xr, yr) = (xe[0]..xe[xe.len() - 1], ye[0]..ye[ye.len() - 1]);
+    let mut builder = ChartBuilder::on(&root);
+    builder
         .caption(title, ("sans-serif", 20))
         .margin(15)
         .x_label_area_size(45)
-        .y_label_area_size(80)
-        .build_cartesian_2d(
-            (xe[0]..xe[xe.len() - 1]).log_scale(),
-            (ye[0]..ye[ye.len() - 1]).log_scale(),
-        )
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .x_desc(x_label)
-        .y_desc(y_label)
-        .x_label_formatter(&|v| format_tick(*v))
-        .y_label_formatter(&|v| format_tick(*v))
-        .label_style(("sans-serif", 14))
-        .axis_desc_style(("sans-serif", 16))
-        .draw()
-        .map_err(err)?;
-    let (vlo, vhi) = map
-        .z
-        .iter()
-        .flatten()
-        .filter(|v| v.is_finite() && **v > 0.0)
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
-            (a.min(v), b.max(v))
-        });
-    let color = |m: f64| -> RGBColor {
-        if scale == HeatScale::LogValue {
-            if !(m.is_finite() && m > 0.0) {
-                return RGBColor(160, 160, 160);
-            }
-            let k = if vhi > vlo {
-                (m / vlo).ln() / (vhi / vlo).ln()
-            } else {
-                0.5
-            };
-            // viridis-like: dark blue (small) to yellow (large)
-            return RGBColor(
-                (30.0 + 220.0 * k) as u8,
-                (40.0 + 180.0 * k) as u8,
-                (120.0 * (1.0 - k) + 40.0) as u8,
-            );
-        }
-        if !m.is_finite() || m >= 1.0 {
-            // unstable: red, brighter the further out
-            let k = ((m - 1.0).max(0.0).ln_1p() / 2.0).min(1.0);
-            RGBColor(
-                200 + (55.0 * k) as u8,
-                (120.0 * (1.0 - k)) as u8,
-                (120.0 * (1.0 - k)) as u8,
-            )
-        } else {
-            // stable: decay per sample -ln|z|, mapped on a log scale
-            let d = (-m.ln()).max(1e-6);
-            let k = ((d.log10() + 4.0) / 4.0).clamp(0.0, 1.0);
-            RGBColor(
-                (220.0 * (1.0 - k)) as u8 + 20,
-                (230.0 * (1.0 - k)) as u8 + 20,
-                255 - (90.0 * k) as u8,
-            )
-        }
+        .y_label_area_size(80);
+    let cells = Cells {
+        map,
+        scale,
+        x_label,
+        y_label,
+        xe: &xe,
+        ye: &ye,
     };
-    for (j, row) in map.z.iter().enumerate() {
-        for (i, &m) in row.iter().enumerate() {
-            chart
-                .draw_series(std::iter::once(Rectangle::new(
-                    [(xe[i], ye[j]), (xe[i + 1], ye[j + 1])],
-                    color(m).filled(),
-                )))
-                .map_err(err)?;
-        }
+    if log {
+        let chart = builder
+            .build_cartesian_2d(xr.log_scale(), yr.log_scale())
+            .map_err(err)?;
+        cells.paint(chart)?;
+    } else {
+        let chart = builder.build_cartesian_2d(xr, yr).map_err(err)?;
+        cells.paint(chart)?;
     }
-    if scale == HeatScale::LogValue {
-        root.present().map_err(err)?;
-        return Ok(());
-    }
-    // Boundary: edges between a stable and an unstable cell.
-    let stable = |i: usize, j: usize| map.z[j][i] < 1.0;
-    let mut segs = Vec::new();
-    for j in 0..map.y.len() {
-        for i in 0..map.x.len() {
-            if i + 1 < map.x.len() && stable(i, j) != stable(i + 1, j) {
-                segs.push(vec![(xe[i + 1], ye[j]), (xe[i + 1], ye[j + 1])]);
-            }
-            if j + 1 < map.y.len() && stable(i, j) != stable(i, j + 1) {
-                segs.push(vec![(xe[i], ye[j + 1]), (xe[i + 1], ye[j + 1])]);
-            }
-        }
-    }
-    chart
-        .draw_series(
-            segs.into_iter()
-                .map(|s| PathElement::new(s, BLACK.stroke_width(3))),
-        )
-        .map_err(err)?
-        .label("stability boundary, max |z| = 1 (red: unstable)")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(3)));
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .position(SeriesLabelPosition::LowerRight)
-        .draw()
-        .map_err(err)?;
     root.present().map_err(err)?;
     Ok(())
+}
+
+/// What a heatmap draws on its chart, whichever the axes.
+struct Cells<'a> {
+    map: &'a Grid2,
+    scale: HeatScale,
+    x_label: &'a str,
+    y_label: &'a str,
+    xe: &'a [f64],
+    ye: &'a [f64],
+}
+
+impl Cells<'_> {
+    fn paint<'c, DB: DrawingBackend + 'c, X, Y>(
+        &self,
+        mut chart: ChartContext<'c, DB, Cartesian2d<X, Y>>,
+    ) -> Result<(), String>
+    where
+        X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+        Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    {
+        let (map, scale, xe, ye) = (self.map, self.scale, self.xe, self.ye);
+        let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc(self.x_label)
+            .y_desc(self.y_label)
+            .x_label_formatter(&|v| format_tick(*v))
+            .y_label_formatter(&|v| format_tick(*v))
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 16))
+            .draw()
+            .map_err(err)?;
+        let (vlo, vhi) = map
+            .z
+            .iter()
+            .flatten()
+            .filter(|v| v.is_finite() && **v > 0.0)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            });
+        let color = |m: f64| -> RGBColor {
+            if scale == HeatScale::LogValue {
+                if !(m.is_finite() && m > 0.0) {
+                    return RGBColor(160, 160, 160);
+                }
+                let k = if vhi > vlo {
+                    (m / vlo).ln() / (vhi / vlo).ln()
+                } else {
+                    0.5
+                };
+                // viridis-like: dark blue (small) to yellow (large)
+                return RGBColor(
+                    (30.0 + 220.0 * k) as u8,
+                    (40.0 + 180.0 * k) as u8,
+                    (120.0 * (1.0 - k) + 40.0) as u8,
+                );
+            }
+            if !m.is_finite() || m >= 1.0 {
+                // unstable: red, brighter the further out
+                let k = ((m - 1.0).max(0.0).ln_1p() / 2.0).min(1.0);
+                RGBColor(
+                    200 + (55.0 * k) as u8,
+                    (120.0 * (1.0 - k)) as u8,
+                    (120.0 * (1.0 - k)) as u8,
+                )
+            } else {
+                // stable: decay per sample -ln|z|, mapped on a log scale
+                let d = (-m.ln()).max(1e-6);
+                let k = ((d.log10() + 4.0) / 4.0).clamp(0.0, 1.0);
+                RGBColor(
+                    (220.0 * (1.0 - k)) as u8 + 20,
+                    (230.0 * (1.0 - k)) as u8 + 20,
+                    255 - (90.0 * k) as u8,
+                )
+            }
+        };
+        for (j, row) in map.z.iter().enumerate() {
+            for (i, &m) in row.iter().enumerate() {
+                chart
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [(xe[i], ye[j]), (xe[i + 1], ye[j + 1])],
+                        color(m).filled(),
+                    )))
+                    .map_err(err)?;
+            }
+        }
+        if scale == HeatScale::LogValue {
+            return Ok(());
+        }
+        // Boundary: edges between a stable and an unstable cell.
+        let stable = |i: usize, j: usize| map.z[j][i] < 1.0;
+        let mut segs = Vec::new();
+        for j in 0..map.y.len() {
+            for i in 0..map.x.len() {
+                if i + 1 < map.x.len() && stable(i, j) != stable(i + 1, j) {
+                    segs.push(vec![(xe[i + 1], ye[j]), (xe[i + 1], ye[j + 1])]);
+                }
+                if j + 1 < map.y.len() && stable(i, j) != stable(i, j + 1) {
+                    segs.push(vec![(xe[i], ye[j + 1]), (xe[i + 1], ye[j + 1])]);
+                }
+            }
+        }
+        chart
+            .draw_series(
+                segs.into_iter()
+                    .map(|s| PathElement::new(s, BLACK.stroke_width(3))),
+            )
+            .map_err(err)?
+            .label("stability boundary, max |z| = 1 (red: unstable)")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(3)));
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .position(SeriesLabelPosition::LowerRight)
+            .draw()
+            .map_err(err)?;
+        Ok(())
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Each centre lies inside its cell, cells tile the axis without gaps, and on a uniform grid
+    /// every cell has the same width (linear) or the same ratio (log).
+    #[test]
+    fn cell_edges_tile_the_axis() {
+        for (v, log) in [
+            (vec![0.0, 0.5, 1.0, 1.5], false),
+            (vec![-2.0, 0.0, 2.0], false),
+            (vec![1.0, 10.0, 100.0], true),
+            (vec![3.0], false),
+            (vec![0.0], false),
+            (vec![3.0], true),
+        ] {
+            let e = cell_edges(&v, log);
+            assert_eq!(e.len(), v.len() + 1);
+            for (i, c) in v.iter().enumerate() {
+                assert!(e[i] < *c && *c < e[i + 1], "{v:?} {e:?}");
+            }
+            let widths: Vec<f64> = e
+                .windows(2)
+                .map(|w| if log { w[1] / w[0] } else { w[1] - w[0] })
+                .collect();
+            assert!(
+                widths.iter().all(|w| (w - widths[0]).abs() < 1e-12),
+                "{widths:?}"
+            );
+        }
+    }
 
     /// Decimation keeps every bucket's minimum and maximum, so peaks survive.
     #[test]
