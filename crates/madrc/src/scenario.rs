@@ -1254,7 +1254,6 @@ impl Model {
             g += 1;
         }
         let total = g.pow(k);
-        let sign = self.plant.b_nominal().signum();
         Some(
             (0..total)
                 .map(|idx| {
@@ -1264,9 +1263,10 @@ impl Model {
                         r /= g;
                         iv.at(i as f64 / (g - 1) as f64)
                     });
+                    // |b|, as in the boxes of a and b.
                     crate::analysis::robust::PlantPoint {
                         a: p.coefficients().to_vec(),
-                        b: sign * p.gain_at_rest(),
+                        b: p.gain_at_rest(),
                     }
                 })
                 .collect(),
