@@ -4,6 +4,7 @@ use crate::{load, print, Failure};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use madrc::montecarlo::{self, Status};
 use madrc::output::Staged;
+use madrc::plant::{a_unit, b_unit, state_unit, EhaPhysical};
 use madrc::plot::{self, Figure, Grid2, HeatScale, Panel, Series, PALETTE};
 use madrc::sweep::{self, Param};
 use std::fmt::Write as _;
@@ -348,32 +349,20 @@ pub(crate) fn sweep(
     .map_err(|e| Failure::Run(e.into()))
 }
 
-/// Unit of y^(i) [m/s^i].
-fn state_unit(i: usize) -> String {
-    match i {
-        0 => "m".into(),
-        1 => "m/s".into(),
-        k => format!("m/s^{k}"),
-    }
-}
-
 /// The header of `runs.csv`: every column with its unit.
 fn run_columns(o: &montecarlo::Outcome) -> Vec<String> {
     let first = o.runs.first();
     let n = first.map_or(0, |r| r.draw.a.len());
     let mut cols = vec!["run [-]".to_string()];
     if first.is_some_and(|r| r.draw.eha.is_some()) {
-        for (name, unit) in EHA_COLUMNS {
+        for (name, unit) in EhaPhysical::FIELDS {
             cols.push(format!("{name} [{unit}]"));
         }
     }
     for i in 0..n {
-        cols.push(match n - i {
-            1 => format!("a{i} [1/s]"),
-            k => format!("a{i} [1/s^{k}]"),
-        });
+        cols.push(format!("a{i} [{}]", a_unit(n, i)));
     }
-    cols.push(format!("b [m/(s^{n} V)]"));
+    cols.push(format!("b [{}]", b_unit(n)));
     for c in [
         "dead_zone_left [V]",
         "dead_zone_right [V]",
@@ -402,38 +391,13 @@ fn run_columns(o: &montecarlo::Outcome) -> Vec<String> {
     cols
 }
 
-/// Physical parameters in `runs.csv`, in the order of `EhaPhysical`'s fields.
-const EHA_COLUMNS: [(&str, &str); 9] = [
-    ("bulk_modulus", "Pa"),
-    ("volume", "m^3"),
-    ("leakage", "m^3/(s Pa)"),
-    ("mass", "kg"),
-    ("spring", "N/m"),
-    ("damper", "N s/m"),
-    ("area", "m^2"),
-    ("supply_pressure", "Pa"),
-    ("valve_gain", "m^3/(s V sqrt(Pa))"),
-];
-
 /// One row of `runs.csv`, in the order of [`run_columns`].
 fn run_row(r: &montecarlo::Run) -> Vec<String> {
     let d = &r.draw;
     let num = |v: f64| format!("{v:e}");
     let mut row = vec![r.index.to_string()];
     if let Some(p) = &d.eha {
-        for v in [
-            p.bulk_modulus,
-            p.volume,
-            p.leakage,
-            p.mass,
-            p.spring,
-            p.damper,
-            p.area,
-            p.supply_pressure,
-            p.valve_gain,
-        ] {
-            row.push(num(v));
-        }
+        row.extend(p.values().map(num));
     }
     row.extend(d.a.iter().map(|&x| num(x)));
     row.push(num(d.b));

@@ -332,6 +332,16 @@ fn montecarlo_outputs_and_reproducibility() {
         fs::read_to_string(tmp.path().join("b/runs.csv")).unwrap()
     );
     assert_eq!(a.lines().count(), 25);
+    assert!(
+        a.starts_with("run [-],a0 [1/s^3],a1 [1/s^2],a2 [1/s],b [m/(s^3 V)],dead_zone_left [V]"),
+        "{}",
+        a.lines().next().unwrap()
+    );
+    assert!(a
+        .lines()
+        .next()
+        .unwrap()
+        .contains(",x0_1 [m/s],x0_2 [m/s^2],rms_error [m],"));
     let v = summary(&tmp.path().join("a"));
     assert_eq!(v["runs"], 24);
     assert_eq!(v["diverged"], 0);

@@ -148,18 +148,38 @@ impl EhaPhysical {
         ]
     }
 
-    /// Field names, in declaration order (as in `[plant.eha]`).
-    pub const FIELDS: [&'static str; 9] = [
-        "bulk_modulus",
-        "volume",
-        "leakage",
-        "mass",
-        "spring",
-        "damper",
-        "area",
-        "supply_pressure",
-        "valve_gain",
+    /// Field names (as in `[plant.eha]`) and their SI units, in declaration order.
+    pub const FIELDS: [(&'static str, &'static str); 9] = [
+        ("bulk_modulus", "Pa"),
+        ("volume", "m^3"),
+        ("leakage", "m^3/(s Pa)"),
+        ("mass", "kg"),
+        ("spring", "N/m"),
+        ("damper", "N s/m"),
+        ("area", "m^2"),
+        ("supply_pressure", "Pa"),
+        ("valve_gain", "m^3/(s V sqrt(Pa))"),
     ];
+
+    /// The parameters in the order of [`Self::FIELDS`].
+    pub fn values(&self) -> [f64; 9] {
+        [
+            self.bulk_modulus,
+            self.volume,
+            self.leakage,
+            self.mass,
+            self.spring,
+            self.damper,
+            self.area,
+            self.supply_pressure,
+            self.valve_gain,
+        ]
+    }
+
+    /// The unit of the parameter named `name`, if it is one of [`Self::FIELDS`].
+    pub fn unit(name: &str) -> Option<&'static str> {
+        Self::FIELDS.iter().find(|f| f.0 == name).map(|f| f.1)
+    }
 
     /// The parameter named `name` (one of [`Self::FIELDS`]).
     pub fn field_mut(&mut self, name: &str) -> Option<&mut f64> {
@@ -202,6 +222,28 @@ impl EhaPhysical {
     /// `b(0, v)`, the gain at rest [m/(s^3 V)] (about 99.9 for the default set).
     pub fn gain_at_rest(&self) -> f64 {
         self.gain_constant() * self.supply_pressure.sqrt()
+    }
+}
+
+/// Unit of `a_i` in a plant of order `n` (eq. 1): 1/s^(n-i).
+pub fn a_unit(n: usize, i: usize) -> String {
+    match n.saturating_sub(i) {
+        1 => "1/s".into(),
+        k => format!("1/s^{k}"),
+    }
+}
+
+/// Unit of b in a plant of order `n`: y^(n) per V, m/(s^n V).
+pub fn b_unit(n: usize) -> String {
+    format!("m/(s^{n} V)")
+}
+
+/// Unit of the state component y^(i): m/s^i.
+pub fn state_unit(i: usize) -> String {
+    match i {
+        0 => "m".into(),
+        1 => "m/s".into(),
+        k => format!("m/s^{k}"),
     }
 }
 

@@ -181,17 +181,18 @@ pub struct EhaUncertainty {
 impl EhaUncertainty {
     /// `(name, interval)` in the order of [`EhaPhysical`]'s fields.
     pub fn fields(&self) -> [(&'static str, Option<&Interval>); 9] {
-        [
-            ("bulk_modulus", self.bulk_modulus.as_ref()),
-            ("volume", self.volume.as_ref()),
-            ("leakage", self.leakage.as_ref()),
-            ("mass", self.mass.as_ref()),
-            ("spring", self.spring.as_ref()),
-            ("damper", self.damper.as_ref()),
-            ("area", self.area.as_ref()),
-            ("supply_pressure", self.supply_pressure.as_ref()),
-            ("valve_gain", self.valve_gain.as_ref()),
-        ]
+        let ivs = [
+            &self.bulk_modulus,
+            &self.volume,
+            &self.leakage,
+            &self.mass,
+            &self.spring,
+            &self.damper,
+            &self.area,
+            &self.supply_pressure,
+            &self.valve_gain,
+        ];
+        std::array::from_fn(|k| (EhaPhysical::FIELDS[k].0, ivs[k].as_ref()))
     }
 
     /// A physical set from `nominal` with the parameter of each given interval replaced by
@@ -574,7 +575,7 @@ impl Scenario {
                     "absent when [plant.eha] is given (b follows from it)",
                 ));
             }
-            for (name, v) in eha_fields(eha) {
+            for ((name, _), v) in EhaPhysical::FIELDS.iter().zip(eha.values()) {
                 if !(v.is_finite() && v > 0.0) {
                     return Err(invalid(format!("plant.eha.{name}"), v, "finite and > 0"));
                 }
@@ -1150,20 +1151,6 @@ fn positive(field: &str, v: f64) -> Result<(), FieldError> {
     } else {
         Err(invalid(field, v, "finite and > 0"))
     }
-}
-
-fn eha_fields(p: &EhaPhysical) -> [(&'static str, f64); 9] {
-    [
-        ("bulk_modulus", p.bulk_modulus),
-        ("volume", p.volume),
-        ("leakage", p.leakage),
-        ("mass", p.mass),
-        ("spring", p.spring),
-        ("damper", p.damper),
-        ("area", p.area),
-        ("supply_pressure", p.supply_pressure),
-        ("valve_gain", p.valve_gain),
-    ]
 }
 
 fn validate_reference(r: &Reference) -> Result<(), FieldError> {

@@ -2,7 +2,7 @@
 
 use crate::controller::Observer;
 use crate::metrics::Metrics;
-use crate::plant::DeadZone;
+use crate::plant::{a_unit, b_unit, DeadZone, EhaPhysical};
 use crate::scenario::Model;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -69,28 +69,14 @@ impl Param {
 
     /// The parameter's unit (SI) for a plant of order `n`.
     pub fn unit(&self, n: usize) -> String {
-        let eha = |name: &str| match name {
-            "bulk_modulus" | "supply_pressure" => "Pa",
-            "volume" => "m^3",
-            "leakage" => "m^3/(s Pa)",
-            "mass" => "kg",
-            "spring" => "N/m",
-            "damper" => "N s/m",
-            "area" => "m^2",
-            _ => "m^3/(s V sqrt(Pa))",
-        };
         match self.name.as_str() {
             "k0" => "V/m".into(),
             "gamma" | "w0" => "rad/s".into(),
-            "b" => format!("m/(s^{n} V)"),
+            "b" => b_unit(n),
             "dead_zone" => "V".into(),
             "noise_std" => "m".into(),
-            f if f.starts_with("eha.") => eha(&f[4..]).into(),
-            a => match a[1..].parse::<usize>().map(|i| n.saturating_sub(i)) {
-                Ok(1) => "1/s".into(),
-                Ok(k) => format!("1/s^{k}"),
-                Err(_) => "-".into(),
-            },
+            f if f.starts_with("eha.") => EhaPhysical::unit(&f[4..]).unwrap_or("-").into(),
+            a => a[1..].parse().map_or_else(|_| "-".into(), |i| a_unit(n, i)),
         }
     }
 
