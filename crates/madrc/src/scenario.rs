@@ -1178,39 +1178,28 @@ impl Model {
     /// The linearised plant's parameter box: the scenario's intervals for a and b, or points at
     /// the nominal values. With `[uncertainty.eha]`, the smallest box holding a and b(0, v) of
     /// every physical set in the given intervals: each a_i and b is monotone in every (positive)
-    /// parameter, so its extremes lie at corners of the physical box, all of which are evaluated.
+    /// parameter, so its extremes lie at corners of the physical box, which
+    /// [`Model::physical_points`] with two values per parameter enumerates.
     /// The box is then a superset of the reachable (correlated) set: stability over it suffices.
     pub fn parameter_box(&self, uncertainty: Option<&UncertaintySection>) -> ParameterBox {
-        if let (Some(e), Some(nominal)) = (uncertainty.and_then(|u| u.eha.as_ref()), self.physical)
-        {
-            let given: Vec<(&str, &Interval)> = e
-                .fields()
-                .into_iter()
-                .filter_map(|(name, iv)| iv.map(|iv| (name, iv)))
-                .collect();
-            let mut lo = [f64::INFINITY; 4];
-            let mut hi = [f64::NEG_INFINITY; 4];
-            for corner in 0..1usize << given.len() {
-                let mut k = 0;
-                let p = e.apply(&nominal, |_, iv| {
-                    let end = if corner >> k & 1 == 1 { iv.hi } else { iv.lo };
-                    k += 1;
-                    end
-                });
-                let [a0, a1, a2] = p.coefficients();
-                for (i, v) in [a0, a1, a2, p.gain_at_rest()].into_iter().enumerate() {
-                    lo[i] = lo[i].min(v);
-                    hi[i] = hi[i].max(v);
+        // g = 2: the corners alone.
+        if let Some(corners) = self.physical_points(uncertainty, 2) {
+            let hull = |f: &dyn Fn(&crate::analysis::robust::PlantPoint) -> f64| {
+                let (lo, hi) = corners
+                    .iter()
+                    .map(f)
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                        (lo.min(v), hi.max(v))
+                    });
+                Interval {
+                    lo,
+                    hi,
+                    distribution: crate::analysis::robust::Distribution::Uniform,
                 }
-            }
-            let iv = |i: usize| Interval {
-                lo: lo[i],
-                hi: hi[i],
-                distribution: crate::analysis::robust::Distribution::Uniform,
             };
             return ParameterBox {
-                a: (0..3).map(iv).collect(),
-                b: iv(3),
+                a: (0..3).map(|i| hull(&|p| p.a[i])).collect(),
+                b: hull(&|p| p.b),
             };
         }
         let a_nom = self.plant.a();
@@ -1248,7 +1237,12 @@ impl Model {
                     let p = e.apply(&nominal, |_, iv| {
                         let i = r % g;
                         r /= g;
-                        iv.at(i as f64 / (g - 1) as f64)
+                        // The ends exactly, whatever the distribution's spacing.
+                        match i {
+                            0 => iv.lo,
+                            i if i == g - 1 => iv.hi,
+                            i => iv.at(i as f64 / (g - 1) as f64),
+                        }
                     });
                     // |b|, as in the boxes of a and b.
                     crate::analysis::robust::PlantPoint {
