@@ -313,16 +313,7 @@ pub(crate) fn sweep(
                 y: params[1].values.clone(),
                 z,
             };
-            let (lo, hi) = points
-                .iter()
-                .map(|p| p.metric)
-                .filter(|m| m.is_finite() && *m > 0.0)
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), m| {
-                    (a.min(m), b.max(m))
-                });
-            let title = format!(
-                "{metric} [{unit}], log colour scale: {lo:.3e} (blue) to {hi:.3e} (yellow); grey: diverged"
-            );
+            let title = format!("{metric} [{unit}], grey: diverged");
             for png in [false, true] {
                 let p = st.path(if png { "sweep.png" } else { "sweep.svg" });
                 plot::write_grid(

@@ -2,6 +2,15 @@
 
 use serde::Serialize;
 
+/// Smallest and largest of `values`; `(inf, -inf)` when there are none.
+pub fn extent(values: impl IntoIterator<Item = f64>) -> (f64, f64) {
+    values
+        .into_iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        })
+}
+
 /// Metrics of one run; every field in SI units (errors in m, u in V, times in s).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct Metrics {
@@ -86,6 +95,13 @@ impl MetricsAccumulator {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The smallest and the largest, and (inf, -inf) for nothing, so that any value extends it.
+    #[test]
+    fn extent_of_values() {
+        assert_eq!(extent([3.0, -1.0, 2.0, 0.5]), (-1.0, 3.0));
+        assert_eq!(extent([]), (f64::INFINITY, f64::NEG_INFINITY));
+    }
 
     /// e = 1 for t < 1 and e = -2 after, u ramps: every metric by hand.
     #[test]

@@ -1,5 +1,6 @@
 //! Stacked line-plot figures sharing one time axis, written as SVG and PNG.
 
+use crate::metrics::extent;
 use plotters::coord::ranged1d::ValueFormatter;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -126,27 +127,24 @@ fn draw<DB: DrawingBackend>(fig: &Figure, root: DrawingArea<DB, Shift>) -> Resul
         .titled(&fig.title, ("sans-serif", 24))
         .map_err(err)?;
     let areas = body.split_evenly((fig.panels.len().max(1), 1));
-    let (x0, x1) = fig
-        .panels
-        .iter()
-        .flat_map(|p| p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0)))
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-            (a.min(x), b.max(x))
-        });
+    let (x0, x1) = extent(
+        fig.panels
+            .iter()
+            .flat_map(|p| p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0))),
+    );
     let (x0, x1) = if x0.is_finite() && x1 > x0 {
         (x0, x1)
     } else {
         (0.0, 1.0)
     };
     for (panel, area) in fig.panels.iter().zip(areas.iter()) {
-        let (mut y0, mut y1) = panel
-            .series
-            .iter()
-            .flat_map(|s| s.points.iter().map(|q| q.1))
-            .filter(|y| y.is_finite())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| {
-                (a.min(y), b.max(y))
-            });
+        let (mut y0, mut y1) = extent(
+            panel
+                .series
+                .iter()
+                .flat_map(|s| s.points.iter().map(|q| q.1))
+                .filter(|y| y.is_finite()),
+        );
         if !(y0.is_finite() && y1.is_finite()) {
             (y0, y1) = (-1.0, 1.0);
         }
@@ -190,14 +188,7 @@ fn draw<DB: DrawingBackend>(fig: &Figure, root: DrawingArea<DB, Shift>) -> Resul
             }
         }
         if !panel.series.is_empty() {
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .label_font(("sans-serif", 14))
-                .position(SeriesLabelPosition::UpperRight)
-                .draw()
-                .map_err(err)?;
+            legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         }
     }
     root.present().map_err(err)?;
@@ -255,7 +246,8 @@ pub fn write_heatmap(
     write_grid(&g, HeatScale::Stability, title, x_label, y_label, path, png)
 }
 
-/// Writes any [`Grid2`] as a heatmap with the given colour scale.
+/// Writes any [`Grid2`] as a heatmap with the given colour scale: log axes when every centre is
+/// positive, linear ones otherwise; a log colour scale states its range in the caption.
 pub fn write_grid(
     map: &Grid2,
     scale: HeatScale,
@@ -326,15 +318,31 @@ fn draw_heatmap<DB: DrawingBackend>(
     let xe = cell_edges(&map.x, log);
     let ye = cell_edges(&map.y, log);
     let (xr, yr) = (xe[0]..xe[xe.len() - 1], ye[0]..ye[ye.len() - 1]);
+    // The positive finite values span the log colour scale.
+    let value_range = extent(
+        map.z
+            .iter()
+            .flatten()
+            .copied()
+            .filter(|v| v.is_finite() && *v > 0.0),
+    );
+    let caption = match scale {
+        HeatScale::LogValue => format!(
+            "{title}; log colour scale {:.3e} (blue) to {:.3e} (yellow)",
+            value_range.0, value_range.1
+        ),
+        HeatScale::Stability => title.to_string(),
+    };
     let mut builder = ChartBuilder::on(&root);
     builder
-        .caption(title, ("sans-serif", 20))
+        .caption(caption, ("sans-serif", 20))
         .margin(15)
         .x_label_area_size(45)
         .y_label_area_size(80);
     let cells = Cells {
         map,
         scale,
+        value_range,
         x_label,
         y_label,
         xe: &xe,
@@ -357,6 +365,8 @@ fn draw_heatmap<DB: DrawingBackend>(
 struct Cells<'a> {
     map: &'a Grid2,
     scale: HeatScale,
+    /// Smallest and largest positive finite value.
+    value_range: (f64, f64),
     x_label: &'a str,
     y_label: &'a str,
     xe: &'a [f64],
@@ -385,14 +395,7 @@ impl Cells<'_> {
             .axis_desc_style(("sans-serif", 16))
             .draw()
             .map_err(err)?;
-        let (vlo, vhi) = map
-            .z
-            .iter()
-            .flatten()
-            .filter(|v| v.is_finite() && **v > 0.0)
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
-                (a.min(v), b.max(v))
-            });
+        let (vlo, vhi) = self.value_range;
         let color = |m: f64| -> RGBColor {
             if scale == HeatScale::LogValue {
                 if !(m.is_finite() && m > 0.0) {
@@ -463,16 +466,23 @@ impl Cells<'_> {
             .map_err(err)?
             .label("stability boundary, max |z| = 1 (red: unstable)")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(3)));
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 14))
-            .position(SeriesLabelPosition::LowerRight)
-            .draw()
-            .map_err(err)?;
-        Ok(())
+        legend(&mut chart, SeriesLabelPosition::LowerRight)
     }
+}
+
+/// The series legend, boxed on a translucent white ground.
+fn legend<'c, DB: DrawingBackend + 'c, CT: CoordTranslate>(
+    chart: &mut ChartContext<'c, DB, CT>,
+    position: SeriesLabelPosition,
+) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .position(position)
+        .draw()
+        .map_err(|e| e.to_string())
 }
 
 #[cfg(test)]

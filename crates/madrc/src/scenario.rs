@@ -1185,12 +1185,7 @@ impl Model {
         // g = 2: the corners alone.
         if let Some(corners) = self.physical_points(uncertainty, 2) {
             let hull = |f: &dyn Fn(&crate::analysis::robust::PlantPoint) -> f64| {
-                let (lo, hi) = corners
-                    .iter()
-                    .map(f)
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-                        (lo.min(v), hi.max(v))
-                    });
+                let (lo, hi) = crate::metrics::extent(corners.iter().map(f));
                 Interval {
                     lo,
                     hi,
