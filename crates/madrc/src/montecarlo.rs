@@ -306,7 +306,7 @@ impl Sampler {
             (Some(e), Some(nominal)) => Some(e.apply(nominal, |_, iv| draw_interval(&mut rng, iv))),
             _ => None,
         };
-        let mut pick = |iv: &Option<Interval>, nominal: f64| match iv {
+        let mut pick = |iv: Option<&Interval>, nominal: f64| match iv {
             Some(iv) => draw_interval(&mut rng, iv),
             None => nominal,
         };
@@ -316,35 +316,43 @@ impl Sampler {
                 p.a()
                     .iter()
                     .enumerate()
-                    .map(|(k, &x)| pick(&self.u.a.as_ref().map(|v| v[k]), x))
+                    .map(|(k, &x)| pick(self.u.a.as_ref().map(|v| &v[k]), x))
                     .collect(),
-                pick(&self.u.b, p.b_nominal().abs()) * p.b_nominal().signum(),
+                pick(self.u.b.as_ref(), p.b_nominal().abs()) * p.b_nominal().signum(),
             ),
         };
         let dead_zone = p.dead_zone().map(|dz| {
-            let (slope_left, slope_right) = match &self.u.dead_zone_slope {
-                Some(_) => {
-                    let m = pick(&self.u.dead_zone_slope, f64::NAN);
-                    (m, m)
-                }
-                None => (dz.slope_left, dz.slope_right),
-            };
-            let left = pick(&self.u.dead_zone_left, dz.left);
-            let right = pick(&self.u.dead_zone_right, dz.right).max(left);
+            // One draw for both slopes, or one per side, or the nominal ones.
+            let both = self
+                .u
+                .dead_zone_slope
+                .as_ref()
+                .map(|iv| pick(Some(iv), 0.0));
+            let left = pick(self.u.dead_zone_left.as_ref(), dz.left);
+            let right = pick(self.u.dead_zone_right.as_ref(), dz.right).max(left);
             DeadZone {
                 left,
                 right,
-                slope_left: pick(&self.u.dead_zone_slope_left, slope_left),
-                slope_right: pick(&self.u.dead_zone_slope_right, slope_right),
+                slope_left: pick(
+                    self.u.dead_zone_slope_left.as_ref(),
+                    both.unwrap_or(dz.slope_left),
+                ),
+                slope_right: pick(
+                    self.u.dead_zone_slope_right.as_ref(),
+                    both.unwrap_or(dz.slope_right),
+                ),
             }
         });
-        let disturbance_scale = pick(&self.u.disturbance_scale, 1.0);
-        let noise_std = pick(&self.u.noise_std, self.model.settings.measurement.noise_std);
+        let disturbance_scale = pick(self.u.disturbance_scale.as_ref(), 1.0);
+        let noise_std = pick(
+            self.u.noise_std.as_ref(),
+            self.model.settings.measurement.noise_std,
+        );
         let mut x0 = self.model.x0.clone();
-        x0[0] = pick(&self.u.initial_position, x0[0]);
+        x0[0] = pick(self.u.initial_position.as_ref(), x0[0]);
         if let Some(ivs) = &self.u.initial_state {
             for (x, iv) in x0.iter_mut().zip(ivs) {
-                *x = pick(&Some(*iv), *x);
+                *x = pick(Some(iv), *x);
             }
         }
         Draw {
