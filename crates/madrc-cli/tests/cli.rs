@@ -434,6 +434,19 @@ fn sweep_one_and_two_parameters() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(tmp.path().join("zero/sweep.png").exists());
     assert!(tmp.path().join("zero/sweep.svg").exists());
+    let o = madrc(
+        &[
+            "sweep",
+            &s,
+            "--param",
+            "eha.mass=200:300:2",
+            "--param",
+            "b=50:100:2",
+        ],
+        tmp.path(),
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("not both"), "{}", stderr(&o));
     let o = madrc(&["sweep", &s, "--param", "eha.mass=-1:300:2"], tmp.path());
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("eha.mass"), "{}", stderr(&o));

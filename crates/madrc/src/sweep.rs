@@ -174,6 +174,17 @@ pub fn run(model: &Model, params: &[Param], metric_name: &str) -> Result<Vec<Poi
     if metric(&Metrics::default(), metric_name).is_none() {
         return Err(format!("--metric `{metric_name}`: allowed {METRICS}"));
     }
+    // a and b follow from the physical parameters: sweeping both would let the later override.
+    let physical = params.iter().find(|p| p.name.starts_with("eha."));
+    let derived = params.iter().find(|p| {
+        p.name == "b" || (p.name.starts_with('a') && p.name[1..].parse::<usize>().is_ok())
+    });
+    if let (Some(e), Some(d)) = (physical, derived) {
+        return Err(format!(
+            "--param `{}` with `{}`: sweep either physical parameters or a and b, not both",
+            e.name, d.name
+        ));
+    }
     // Validate every name and value before running anything.
     for p in params {
         for &v in &p.values {
