@@ -23,6 +23,7 @@ pub mod plot;
 pub mod reference;
 pub mod scenario;
 pub mod signal;
+pub mod spectrum;
 pub mod sim;
 pub mod sweep;
 

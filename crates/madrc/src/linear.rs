@@ -158,7 +158,7 @@ fn zoh(a: &DMatrix<f64>, b: &DMatrix<f64>, ts: f64) -> (DMatrix<f64>, DMatrix<f6
     let mut aug = DMatrix::zeros(n + m, n + m);
     aug.view_mut((0, 0), (n, n)).copy_from(&(a * ts));
     aug.view_mut((0, n), (n, m)).copy_from(&(b * ts));
-    let e = aug.exp();
+    let e = crate::spectrum::expm(&aug);
     (
         e.view((0, 0), (n, n)).into_owned(),
         e.view((0, n), (n, m)).into_owned(),

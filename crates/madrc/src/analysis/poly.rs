@@ -56,9 +56,8 @@ pub fn roots(c: &[f64]) -> Vec<Complex<f64>> {
             0.0
         }
     });
-    let mut r: Vec<Complex<f64>> = m.complex_eigenvalues().iter().copied().collect();
-    r.sort_by(|a, b| b.re.total_cmp(&a.re).then(b.im.total_cmp(&a.im)));
-    r
+    // Balanced, as MATLAB's roots; a non-finite coefficient gives NaN roots.
+    crate::spectrum::eigenvalues(&m).unwrap_or_else(|| vec![Complex::new(f64::NAN, f64::NAN); n])
 }
 
 /// Routh-Hurwitz: true when every root has a strictly negative real part. A zero in the first

@@ -79,59 +79,88 @@ pub struct PlantPoint {
 pub struct LoopPoles {
     /// Continuous-time closed-loop poles [rad/s], as [re, im].
     pub continuous: Vec<[f64; 2]>,
+    /// Estimated absolute error of each continuous pole [rad/s] ([`crate::spectrum::Spectrum`]).
+    pub continuous_uncertainty: Vec<f64>,
     /// Sampled-data closed-loop poles (z-plane), as [re, im].
     pub sampled: Vec<[f64; 2]>,
+    /// Estimated absolute error of each sampled pole (z-plane).
+    pub sampled_uncertainty: Vec<f64>,
     /// Largest real part of the continuous poles [rad/s] (< 0: stable).
     pub max_real_continuous: f64,
     /// Largest |z| of the sampled poles (< 1: stable).
     pub max_abs_sampled: f64,
+    /// The continuous verdict cannot flip within the poles' estimated errors.
+    pub continuous_verdict_trusted: bool,
+    /// The sampled verdict cannot flip within the poles' estimated errors.
+    pub sampled_verdict_trusted: bool,
 }
 
 fn pairs(v: &[Complex<f64>]) -> Vec<[f64; 2]> {
     v.iter().map(|z| [z.re, z.im]).collect()
 }
 
-fn sorted_eigs(sys: &LinearSystem) -> Vec<Complex<f64>> {
-    let mut e: Vec<Complex<f64>> = sys.a.complex_eigenvalues().iter().copied().collect();
-    e.sort_by(|a, b| b.norm().total_cmp(&a.norm()).then(b.im.total_cmp(&a.im)));
-    e
+/// Eigenvalues of a loop matrix (balanced); `None` when the matrix is not finite.
+fn eigs(sys: &LinearSystem) -> Option<Vec<Complex<f64>>> {
+    crate::spectrum::eigenvalues(&sys.a)
 }
 
-/// Largest real part of the continuous loop's poles.
+/// Largest real part of the continuous loop's poles (+infinity when they cannot be computed, so
+/// that such a loop is never called stable).
 pub fn continuous_margin(a: &[f64], b: f64, spec: &ControllerSpec) -> f64 {
-    linear::continuous_loop(a, b, spec)
-        .a
-        .complex_eigenvalues()
-        .iter()
-        .map(|z| z.re)
-        .fold(f64::NEG_INFINITY, f64::max)
+    eigs(&linear::continuous_loop(a, b, spec)).map_or(f64::INFINITY, |e| {
+        e.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max)
+    })
 }
 
-/// Largest |z| of the sampled loop's poles at `ts`.
+/// Largest |z| of the sampled loop's poles at `ts` (+infinity when they cannot be computed).
 pub fn sampled_margin(a: &[f64], b: f64, spec: &ControllerSpec, ts: f64) -> f64 {
-    linear::sampled_loop(a, b, spec, ts)
-        .a
-        .complex_eigenvalues()
-        .iter()
-        .map(|z| z.norm())
-        .fold(0.0, f64::max)
+    eigs(&linear::sampled_loop(a, b, spec, ts))
+        .map_or(f64::INFINITY, |e| e.iter().map(|z| z.norm()).fold(0.0, f64::max))
 }
 
-/// Both loops' poles for one plant.
+/// Both loops' poles for one plant, with error estimates. Continuous poles are sorted by
+/// decreasing real part, sampled ones by decreasing |z|.
 pub fn loop_poles(a: &[f64], b: f64, spec: &ControllerSpec, ts: f64) -> LoopPoles {
-    let mut c = linear::continuous_loop(a, b, spec)
-        .a
-        .complex_eigenvalues()
+    let nan = |dim: usize| crate::spectrum::Spectrum {
+        values: vec![Complex::new(f64::NAN, f64::NAN); dim],
+        uncertainty: vec![f64::INFINITY; dim],
+    };
+    let cs = linear::continuous_loop(a, b, spec);
+    let c = crate::spectrum::spectrum(&cs.a).unwrap_or_else(|| nan(cs.a.nrows()));
+    let ss = linear::sampled_loop(a, b, spec, ts);
+    let mut s = crate::spectrum::spectrum(&ss.a).unwrap_or_else(|| nan(ss.a.nrows()));
+    let mut order: Vec<usize> = (0..s.values.len()).collect();
+    order.sort_by(|&i, &j| {
+        let (x, y) = (s.values[i], s.values[j]);
+        y.norm().total_cmp(&x.norm()).then(y.im.total_cmp(&x.im))
+    });
+    s = crate::spectrum::Spectrum {
+        values: order.iter().map(|&i| s.values[i]).collect(),
+        uncertainty: order.iter().map(|&i| s.uncertainty[i]).collect(),
+    };
+    let nan_to_inf = |x: f64| if x.is_nan() { f64::INFINITY } else { x };
+    let max_real = nan_to_inf(c.values.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max));
+    let max_abs = nan_to_inf(s.values.iter().map(|z| z.norm()).fold(0.0, f64::max));
+    // A verdict is trusted when no pole's error disc reaches across the boundary.
+    let c_trusted = c
+        .values
         .iter()
-        .copied()
-        .collect::<Vec<_>>();
-    c.sort_by(|x, y| y.re.total_cmp(&x.re).then(y.im.total_cmp(&x.im)));
-    let s = sorted_eigs(&linear::sampled_loop(a, b, spec, ts));
+        .zip(&c.uncertainty)
+        .all(|(z, u)| z.re.abs() > *u);
+    let s_trusted = s
+        .values
+        .iter()
+        .zip(&s.uncertainty)
+        .all(|(z, u)| (z.norm() - 1.0).abs() > *u);
     LoopPoles {
-        max_real_continuous: c.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max),
-        max_abs_sampled: s.iter().map(|z| z.norm()).fold(0.0, f64::max),
-        continuous: pairs(&c),
-        sampled: pairs(&s),
+        max_real_continuous: max_real,
+        max_abs_sampled: max_abs,
+        continuous: pairs(&c.values),
+        continuous_uncertainty: c.uncertainty,
+        sampled: pairs(&s.values),
+        sampled_uncertainty: s.uncertainty,
+        continuous_verdict_trusted: c_trusted,
+        sampled_verdict_trusted: s_trusted,
     }
 }
 
@@ -149,8 +178,8 @@ pub fn observer_poles(spec: &ControllerSpec) -> Vec<[f64; 2]> {
         }
         v
     });
-    let mut e: Vec<Complex<f64>> = m.complex_eigenvalues().iter().copied().collect();
-    e.sort_by(|x, y| y.re.total_cmp(&x.re).then(y.im.total_cmp(&x.im)));
+    let e = crate::spectrum::eigenvalues(&m)
+        .unwrap_or_else(|| vec![Complex::new(f64::NAN, f64::NAN); n + 1]);
     pairs(&e)
 }
 
