@@ -102,7 +102,7 @@ pub(crate) fn run(
         }
         let nominal = PlantPoint {
             a: model.plant.a().to_vec(),
-            b: model.plant.b_nominal().abs(),
+            b: model.plant.b_nominal(),
         };
         let bx = match &sc.uncertainty {
             Some(u) if u.a.is_some() || u.b.is_some() || u.eha.is_some() => {
@@ -118,10 +118,19 @@ pub(crate) fn run(
                         distribution: Default::default(),
                     })
                     .collect(),
-                b: Interval {
-                    lo: bounds.b_min,
-                    hi: bounds.b_max.unwrap_or(4.0 * bounds.b_min),
-                    distribution: Default::default(),
+                // |b| in [b_min, b_max], with the known sign.
+                b: {
+                    let (lo, hi) = (bounds.b_min, bounds.b_max.unwrap_or(4.0 * bounds.b_min));
+                    let (lo, hi) = if bounds.b_sign < 0.0 {
+                        (-hi, -lo)
+                    } else {
+                        (lo, hi)
+                    };
+                    Interval {
+                        lo,
+                        hi,
+                        distribution: Default::default(),
+                    }
                 },
             },
         };

@@ -12,6 +12,7 @@
 pub mod analysis;
 pub mod compare;
 pub mod controller;
+pub mod human;
 pub mod integrate;
 pub mod linear;
 pub mod metrics;
@@ -23,8 +24,8 @@ pub mod plot;
 pub mod reference;
 pub mod scenario;
 pub mod signal;
-pub mod spectrum;
 pub mod sim;
+pub mod spectrum;
 pub mod sweep;
 
 pub use madrc_core as core;

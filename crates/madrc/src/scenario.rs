@@ -1202,9 +1202,17 @@ impl Model {
             Some(a) => a,
             None => a_nom.iter().map(|&x| Interval::point(x)).collect(),
         };
-        let b = uncertainty
-            .and_then(|u| u.b)
-            .unwrap_or_else(|| Interval::point(self.plant.b_nominal().abs()));
+        // `[uncertainty] b` is an interval of |b| (the sign is known); the box holds signed b.
+        let b_nom = self.plant.b_nominal();
+        let b = match uncertainty.and_then(|u| u.b) {
+            Some(iv) if b_nom < 0.0 => Interval {
+                lo: -iv.hi,
+                hi: -iv.lo,
+                distribution: iv.distribution,
+            },
+            Some(iv) => iv,
+            None => Interval::point(b_nom),
+        };
         ParameterBox { a, b }
     }
 

@@ -73,7 +73,11 @@ fn placed_gains_match_extended_precision() {
         let spec = spec_of(&case);
         let (_, l) = madrc::linear::coefficients(&spec);
         for (x, r) in l.iter().zip(floats(&case["observer_gains"])) {
-            assert!((x - r).abs() <= 1e-12 * r.abs(), "{}: {x} vs {r}", case["name"]);
+            assert!(
+                (x - r).abs() <= 1e-12 * r.abs(),
+                "{}: {x} vs {r}",
+                case["name"]
+            );
         }
     }
 }
@@ -97,7 +101,10 @@ fn spectra_match_extended_precision() {
         ] {
             assert_eq!(mine.len(), theirs.len());
             let simple_poles = simple(&theirs, 1e-3);
-            assert!(simple_poles.len() >= 4, "{name} {kind}: too few simple poles");
+            assert!(
+                simple_poles.len() >= 4,
+                "{name} {kind}: too few simple poles"
+            );
             for p in simple_poles {
                 let m = p[0].hypot(p[1]);
                 let d = nearest(mine, p);
@@ -111,7 +118,10 @@ fn spectra_match_extended_precision() {
             };
             for (z, u) in mine.iter().zip(unc) {
                 let d = nearest(&theirs, *z);
-                assert!(d <= *u, "{name} {kind} pole {z:?}: off by {d:e}, estimate {u:e}");
+                assert!(
+                    d <= *u,
+                    "{name} {kind} pole {z:?}: off by {d:e}, estimate {u:e}"
+                );
             }
         }
         let rho = case["spectral_radius"].as_f64().unwrap();

@@ -313,6 +313,51 @@ pub fn g_response(w0: f64, n: usize, ws: &[f64]) -> Vec<FreqPoint> {
         .collect()
 }
 
+/// `G(jw)` of the real observer, eq. (23) evaluated from the state space: the transfer from the
+/// total disturbance Omega to its estimation error, `G(s) = s C_Omega (sI - (A_m - L C))^-1 e_(n+1)`
+/// (Omega enters the extended state's derivative; C_Omega = e_(n+1)^T), for the filter
+/// coefficients `alpha` (A_m of eq. 17) and gains `l`. Eq. (24)'s formula is this G only when the
+/// ESO poles are all at -w0 *and* A_m has no alpha row; with the published gains it is neither.
+pub fn observer_g_response(alpha: &[f64], l: &[f64], ws: &[f64]) -> Vec<FreqPoint> {
+    ws.iter()
+        .map(|&w| point(w, observer_g(alpha, l, w)))
+        .collect()
+}
+
+/// `M(jw) = 1 - G(jw)` of the real observer ([`observer_g_response`]): the transfer from Omega
+/// to its estimate zeta_hat(n+1) (eq. 25 for the real gains).
+pub fn observer_m_response(alpha: &[f64], l: &[f64], ws: &[f64]) -> Vec<FreqPoint> {
+    ws.iter()
+        .map(|&w| point(w, Complex::new(1.0, 0.0) - observer_g(alpha, l, w)))
+        .collect()
+}
+
+fn observer_g(alpha: &[f64], l: &[f64], w: f64) -> Complex<f64> {
+    let n = alpha.len();
+    let s = Complex::new(0.0, w);
+    let zero = Complex::new(0.0, 0.0);
+    // sI - (A_m - L C), A_m of eq. (17).
+    let m = nalgebra::DMatrix::from_fn(n + 1, n + 1, |i, j| {
+        let mut v = if j == i + 1 { 1.0 } else { 0.0 };
+        if i + 1 == n && j < n {
+            v -= alpha[j];
+        }
+        if j == 0 {
+            v -= l[i];
+        }
+        if i == j {
+            s - v
+        } else {
+            zero - v
+        }
+    });
+    let mut rhs = nalgebra::DVector::from_element(n + 1, zero);
+    rhs[n] = Complex::new(1.0, 0.0);
+    m.lu()
+        .solve(&rhs)
+        .map_or(Complex::new(f64::NAN, f64::NAN), |x| s * x[n])
+}
+
 /// `count` log-spaced frequencies from `lo` to `hi` [rad/s].
 pub fn logspace(lo: f64, hi: f64, count: usize) -> Vec<f64> {
     (0..count)

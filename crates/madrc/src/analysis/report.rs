@@ -25,8 +25,18 @@ pub struct Report {
     pub observer_poles: Vec<[f64; 2]>,
     /// Continuous-time closed-loop poles [rad/s].
     pub closed_loop_poles_continuous: Vec<[f64; 2]>,
-    /// Sampled-data closed-loop poles (z-plane).
+    /// Estimated absolute error of each continuous pole [rad/s]: the largest change under random
+    /// perturbations of the balanced loop matrix of the size of the eigensolver's backward error,
+    /// times ten (large for multiple and clustered poles, such as the filter's n-fold -gamma).
+    pub closed_loop_poles_continuous_uncertainty: Vec<f64>,
+    /// Sampled-data closed-loop poles (z-plane), by decreasing |z|.
     pub closed_loop_poles_sampled: Vec<[f64; 2]>,
+    /// Estimated absolute error of each sampled pole.
+    pub closed_loop_poles_sampled_uncertainty: Vec<f64>,
+    /// The continuous stability verdict cannot flip within the poles' estimated errors.
+    pub continuous_verdict_trusted: bool,
+    /// The sampled stability verdict cannot flip within the poles' estimated errors.
+    pub sampled_verdict_trusted: bool,
     /// All continuous poles in the open left half-plane.
     pub stable_continuous: bool,
     /// All sampled poles inside the unit circle.
@@ -55,6 +65,25 @@ pub struct Report {
     pub eq56: Option<Eq56>,
     /// Robust stability over the scenario's `[uncertainty]` box.
     pub robust: Option<RobustReport>,
+    /// The real observer's G(s) and M(s) (from A_m - L C) beside the formula of eq. (24)-(25).
+    pub observer_response: ObserverResponse,
+}
+
+/// The real observer's transfer functions beside eq. (24)-(25)'s formula.
+#[derive(Clone, Debug, Serialize)]
+pub struct ObserverResponse {
+    /// w0 of the formula `M = (w0/(s + w0))^(n+1)` [rad/s]: the scenario's w0, or L1/(n+1) for
+    /// explicit gains (what the formula would need for the first gain).
+    pub w0_formula: f64,
+    /// Largest |G_real(jw) - G_formula(jw)| (= |M_real - M_formula|) over 400 log-spaced
+    /// frequencies from w0/1000 to 100 w0.
+    pub max_abs_difference: f64,
+    /// Where it occurs [rad/s].
+    pub frequency_of_max_difference: f64,
+    /// Largest ||G_real(jw)| - |G_formula(jw)|| over the same frequencies.
+    pub max_magnitude_difference_g: f64,
+    /// The formula describes the real observer (largest difference below 1e-6).
+    pub formula_holds: bool,
 }
 
 /// Theorem 1's bound beside the simulated errors.
@@ -77,9 +106,10 @@ pub struct Theorem1 {
 pub struct Eq56 {
     /// RMS of the simulated u [V].
     pub rms_u: f64,
-    /// RMS of u minus eq. (56) as printed, `-c0 beta b/(s + c0 beta b) v` [V].
+    /// RMS of u minus eq. (56) as printed, `-p/(s + p) v`, `p = c0 beta b`, `v = g + A(s) y*` [V].
     pub rms_diff_as_written: f64,
-    /// RMS of u minus the dimensionally consistent form `(1/b) c0 beta b/(s + c0 beta b) v` [V].
+    /// RMS of u minus the corrected form `-(1/b) p/(s + p) (g - A(s) y*)` (scale -1/b, and g
+    /// entering with the sign the loop's steady state needs) [V].
     pub rms_diff_rescaled: f64,
 }
 
@@ -106,10 +136,43 @@ pub struct Figures {
     pub eq56: Option<crate::plot::Figure>,
 }
 
-/// Frequency responses of M(s) (eq. 25) and G(s) (eq. 24) for `w0`, order `n`.
-pub fn bode(w0: f64, n: usize) -> (Vec<FreqPoint>, Vec<FreqPoint>) {
+/// Frequency responses of M(s) (eq. 25) and G(s) (eq. 24) as the formula with `w0`, order `n`,
+/// and of the real observer with filter coefficients `alpha` and gains `l`:
+/// `(formula M, formula G, real M, real G)`.
+pub fn bode(w0: f64, alpha: &[f64], l: &[f64]) -> [Vec<FreqPoint>; 4] {
+    let n = alpha.len();
     let ws = paper::logspace(w0 * 1e-3, w0 * 1e2, 400);
-    (paper::m_response(w0, n, &ws), paper::g_response(w0, n, &ws))
+    [
+        paper::m_response(w0, n, &ws),
+        paper::g_response(w0, n, &ws),
+        paper::observer_m_response(alpha, l, &ws),
+        paper::observer_g_response(alpha, l, &ws),
+    ]
+}
+
+/// Compares the real observer's G with the formula of eq. (24).
+pub fn observer_response(w0: f64, alpha: &[f64], l: &[f64]) -> ObserverResponse {
+    let n = alpha.len();
+    let ws = paper::logspace(w0 * 1e-3, w0 * 1e2, 400);
+    let (mut worst, mut at, mut worst_mag) = (0.0f64, ws[0], 0.0f64);
+    for &w in &ws {
+        let formula = nalgebra::Complex::new(1.0, 0.0)
+            - (nalgebra::Complex::new(w0, 0.0) / nalgebra::Complex::new(w0, w)).powi(n as i32 + 1);
+        let real = paper::observer_g_response(alpha, l, &[w])[0];
+        let real = nalgebra::Complex::from_polar(real.magnitude, real.phase_deg.to_radians());
+        let d = (formula - real).norm();
+        worst_mag = worst_mag.max((formula.norm() - real.norm()).abs());
+        if d > worst || d.is_nan() {
+            (worst, at) = (d, w);
+        }
+    }
+    ObserverResponse {
+        w0_formula: w0,
+        max_abs_difference: worst,
+        frequency_of_max_difference: at,
+        max_magnitude_difference_g: worst_mag,
+        formula_holds: worst < 1e-6,
+    }
 }
 
 /// Analyses a scenario; runs its simulation once for Theorem 1 and eq. (56).
@@ -117,27 +180,28 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
     let spec = &model.controller;
     let ts = model.settings.ts;
     let a = model.plant.a().to_vec();
-    let b = model.plant.b_nominal().abs();
+    // b keeps its sign: with b_sign = sign(b), beta b = K0 |b| and every quantity below is the
+    // mirror of the b > 0 case.
+    let b = model.plant.b_nominal();
     let n = a.len();
     let (alpha, l) = crate::linear::coefficients(spec);
     let beta = spec.k0 * spec.b_sign;
     let poles: LoopPoles = robust::loop_poles(&a, b, spec, ts);
     let range = |sampled: bool| {
-        robust::stable_range(b, 1e-6, |bb| {
+        robust::stable_range_signed(b, 1e-6, |bb| {
             if sampled {
                 robust::sampled_margin(&a, bb, spec, ts) < 1.0
             } else {
                 robust::continuous_margin(&a, bb, spec) < 0.0
             }
         })
-        .map(|(lo, hi)| [lo, hi])
     };
     let c0 = 0.5;
-    let p = paper::paper_polynomial(&a, b, spec.k0, spec.gamma, c0);
+    let p = paper::paper_polynomial(&a, b, beta, spec.gamma, c0);
     let proots = super::poly::roots(&p);
-    let mut approx = vec![[-c0 * spec.k0 * b, 0.0]];
+    let mut approx = vec![[-c0 * beta * b, 0.0]];
     approx.extend(std::iter::repeat_n([-spec.gamma, 0.0], n));
-    let lemma1 = paper::lemma1(spec.gamma, n, c0 * spec.k0 * b);
+    let lemma1 = paper::lemma1(spec.gamma, n, c0 * beta * b);
 
     // One simulation for Theorem 1 and eq. (56).
     let mut states: Vec<[f64; crate::plant::MAX_ORDER]> = Vec::new();
@@ -149,7 +213,7 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
     let dz = model
         .plant
         .dead_zone()
-        .map(|d| b * d.left.abs().max(d.right.abs()))
+        .map(|d| b.abs() * d.left.abs().max(d.right.abs()))
         .unwrap_or(0.0);
     let g_sup: f64 = model.plant.disturbance().iter().map(|s| s.bounds().0).sum();
     let h_plus_d = g_sup + dz;
@@ -158,7 +222,7 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
         .derivative_bounds(n, model.settings.duration);
     let bound = paper::theorem1_bound(spec.gamma, n, h_plus_d, &ref_bounds);
     let u_eq56 = if sim.is_ok() {
-        eq56_rescaled(model, &a, b, c0 * spec.k0 * b, us.len())
+        eq56_rescaled(model, &a, b, c0 * beta * b, us.len())
     } else {
         Vec::new()
     };
@@ -184,9 +248,10 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
             let (mut s_u, mut s_w, mut s_r) = (0.0, 0.0, 0.0);
             for (&u, &ua) in us.iter().zip(&u_eq56) {
                 s_u += u * u;
-                // as printed: -p/(s + p) v = -b (the rescaled form)
-                s_w += (u + b * ua) * (u + b * ua);
-                s_r += (u - ua) * (u - ua);
+                // as printed: -p/(s + p) v, v = g + A(s) y*
+                let up = ua.1;
+                s_w += (u - up) * (u - up);
+                s_r += (u - ua.0) * (u - ua.0);
             }
             let m = us.len().max(1) as f64;
             (
@@ -258,7 +323,7 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
         spec,
         ts,
         robust::MapParam::B,
-        (b / 100.0, b * 100.0),
+        (b.abs() / 100.0, b.abs() * 100.0),
         robust::MapParam::K0,
         (spec.k0 / 100.0, spec.k0 * 100.0),
         40,
@@ -269,52 +334,40 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
         spec,
         ts,
         robust::MapParam::B,
-        (b / 100.0, b * 100.0),
+        (b.abs() / 100.0, b.abs() * 100.0),
         robust::MapParam::W0,
         (w0_axis / 20.0, (w0_axis * 20.0).min(3.0 / ts)),
         40,
     );
-    let (m, g) = bode(w0_axis, n);
+    let [m, g, m_real, g_real] = bode(w0_axis, &alpha, &l);
+    let obs_response = observer_response(w0_axis, &alpha, &l);
     let series = |label: &str, pts: Vec<(f64, f64)>, k: usize| crate::plot::Series {
         label: label.into(),
         points: pts,
         color: crate::plot::PALETTE[k],
     };
-    let bode_fig = crate::plot::Figure {
-        title: format!("M(s) (eq. 25) and G(s) = 1 - M(s) (eq. 24), w0 = {w0_axis} rad/s, n = {n}"),
-        x_label: "log10(w) [w in rad/s]".into(),
-        panels: vec![
-            crate::plot::Panel {
-                y_label: "magnitude [dB]".into(),
-                series: vec![
-                    series(
-                        "|M(jw)|",
-                        m.iter().map(|p| (p.w.log10(), p.magnitude_db)).collect(),
-                        0,
-                    ),
-                    series(
-                        "|G(jw)|",
-                        g.iter().map(|p| (p.w.log10(), p.magnitude_db)).collect(),
-                        1,
-                    ),
-                ],
-            },
-            crate::plot::Panel {
-                y_label: "phase [deg]".into(),
-                series: vec![
-                    series(
-                        "arg M(jw)",
-                        m.iter().map(|p| (p.w.log10(), p.phase_deg)).collect(),
-                        0,
-                    ),
-                    series(
-                        "arg G(jw)",
-                        g.iter().map(|p| (p.w.log10(), p.phase_deg)).collect(),
-                        1,
-                    ),
-                ],
-            },
+    let curve = |pts: &[FreqPoint], db: bool| -> Vec<(f64, f64)> {
+        pts.iter()
+            .map(|p| (p.w.log10(), if db { p.magnitude_db } else { p.phase_deg }))
+            .collect()
+    };
+    let panel = |db: bool| crate::plot::Panel {
+        y_label: if db { "magnitude [dB]" } else { "phase [deg]" }.into(),
+        series: vec![
+            series("M, formula (eq. 25)", curve(&m, db), 0),
+            series("M, real ESO (A_m - L C)", curve(&m_real, db), 2),
+            series("G, formula (eq. 24)", curve(&g, db), 1),
+            series("G, real ESO (A_m - L C)", curve(&g_real, db), 3),
         ],
+    };
+    let bode_fig = crate::plot::Figure {
+        title: format!(
+            "M(s), G(s): formula with w0 = {} rad/s beside the real observer (max |diff| {:.3})",
+            crate::human::num(w0_axis),
+            obs_response.max_abs_difference
+        ),
+        x_label: "log10(w) [w in rad/s]".into(),
+        panels: vec![panel(true), panel(false)],
     };
     let eq56_fig = eq56.as_ref().map(|_| {
         let pts = |v: &[f64]| -> Vec<(f64, f64)> {
@@ -326,13 +379,17 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
             crate::plot::decimate(&p, 1500)
         };
         crate::plot::Figure {
-            title: "u: simulation against eq. (56) rescaled by 1/b".into(),
+            title: "u: simulation against eq. (56), corrected (scale -1/b, sign of g)".into(),
             x_label: "t [s]".into(),
             panels: vec![crate::plot::Panel {
                 y_label: "u [V]".into(),
                 series: vec![
                     series("simulated u", pts(&us), 2),
-                    series("(1/b) p/(s + p) v, p = c0 K0 b", pts(&u_eq56), 1),
+                    series(
+                        "-(1/b) p/(s + p) (g - A(s) y*), p = c0 beta b",
+                        pts(&u_eq56.iter().map(|x| x.0).collect::<Vec<_>>()),
+                        1,
+                    ),
                 ],
             }],
         }
@@ -351,7 +408,11 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
         max_real_continuous: poles.max_real_continuous,
         max_abs_sampled: poles.max_abs_sampled,
         closed_loop_poles_continuous: poles.continuous,
+        closed_loop_poles_continuous_uncertainty: poles.continuous_uncertainty,
         closed_loop_poles_sampled: poles.sampled,
+        closed_loop_poles_sampled_uncertainty: poles.sampled_uncertainty,
+        continuous_verdict_trusted: poles.continuous_verdict_trusted,
+        sampled_verdict_trusted: poles.sampled_verdict_trusted,
         stable_b_range_continuous: range(false),
         stable_b_range_sampled: range(true),
         c0,
@@ -362,6 +423,7 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
         theorem1,
         eq56,
         robust,
+        observer_response: obs_response,
     };
     (
         report,
@@ -374,24 +436,30 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
     )
 }
 
-/// Eq. (56) made dimensionally consistent, `u ~ (1/b) p/(s + p) v` with `p = c0 K0 |b|` and
-/// `v = g + (s^n + a(n-1) s^(n-1) + .. + a0) y*`, filtered exactly (ZOH) at the samples.
-fn eq56_rescaled(model: &Model, a: &[f64], b: f64, pole: f64, samples: usize) -> Vec<f64> {
+/// Eq. (56) at the samples, two ways, filtered exactly (ZOH) with `p = c0 beta b` (> 0 when
+/// b_sign = sign(b)):
+/// - `.0`, the form the loop's steady state needs (at DC the loop gives `u = (A(0) y* - g) / b`):
+///   `u ~ -(1/b) p/(s + p) (g - A(s) y*)`, with `A(s) y* = y*^(n) + a(n-1) y*^(n-1) + .. + a0 y*`;
+/// - `.1`, eq. (56) as printed: `u ~ -p/(s + p) v`, `v = g + A(s) y*` (eq. 55), off by a factor
+///   -b in scale and in the sign of g.
+fn eq56_rescaled(model: &Model, a: &[f64], b: f64, pole: f64, samples: usize) -> Vec<(f64, f64)> {
     let n = a.len();
     let ts = model.settings.ts;
     let f = (-pole * ts).exp();
     let mut d = vec![0.0; n + 1];
-    let mut x = 0.0;
+    let (mut x, mut xp) = (0.0, 0.0);
     let mut out = Vec::with_capacity(samples);
     for k in 0..samples {
         let t = k as f64 * ts;
-        out.push(x / b);
+        out.push((-x / b, -xp));
         model.reference.derivatives(t, &mut d);
-        let mut v = d[n] + crate::signal::sum(model.plant.disturbance(), t);
+        let g = crate::signal::sum(model.plant.disturbance(), t);
+        let mut ay = d[n];
         for i in 0..n {
-            v += a[i] * d[i];
+            ay += a[i] * d[i];
         }
-        x = f * x + (1.0 - f) * v;
+        x = f * x + (1.0 - f) * (g - ay);
+        xp = f * xp + (1.0 - f) * (g + ay);
     }
     out
 }

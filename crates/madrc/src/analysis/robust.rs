@@ -50,7 +50,9 @@ impl Interval {
     /// `lo + f (hi - lo)`, geometric for log-uniform intervals.
     pub fn at(&self, f: f64) -> f64 {
         match self.distribution {
-            Distribution::LogUniform if self.lo > 0.0 => self.lo * (self.hi / self.lo).powf(f),
+            Distribution::LogUniform if self.lo * self.hi > 0.0 => {
+                self.lo * (self.hi / self.lo).powf(f)
+            }
             _ => self.lo + f * (self.hi - self.lo),
         }
     }
@@ -61,7 +63,8 @@ impl Interval {
 pub struct ParameterBox {
     /// Intervals of a0 .. a(n-1) (eq. 1 convention).
     pub a: Vec<Interval>,
-    /// Interval of b.
+    /// Interval of b, signed (for b < 0 the mirror of the scenario's `[uncertainty] b`, an
+    /// interval of |b|).
     pub b: Interval,
 }
 
@@ -114,8 +117,9 @@ pub fn continuous_margin(a: &[f64], b: f64, spec: &ControllerSpec) -> f64 {
 
 /// Largest |z| of the sampled loop's poles at `ts` (+infinity when they cannot be computed).
 pub fn sampled_margin(a: &[f64], b: f64, spec: &ControllerSpec, ts: f64) -> f64 {
-    eigs(&linear::sampled_loop(a, b, spec, ts))
-        .map_or(f64::INFINITY, |e| e.iter().map(|z| z.norm()).fold(0.0, f64::max))
+    eigs(&linear::sampled_loop(a, b, spec, ts)).map_or(f64::INFINITY, |e| {
+        e.iter().map(|z| z.norm()).fold(0.0, f64::max)
+    })
 }
 
 /// Both loops' poles for one plant, with error estimates. Continuous poles are sorted by
@@ -139,7 +143,12 @@ pub fn loop_poles(a: &[f64], b: f64, spec: &ControllerSpec, ts: f64) -> LoopPole
         uncertainty: order.iter().map(|&i| s.uncertainty[i]).collect(),
     };
     let nan_to_inf = |x: f64| if x.is_nan() { f64::INFINITY } else { x };
-    let max_real = nan_to_inf(c.values.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max));
+    let max_real = nan_to_inf(
+        c.values
+            .iter()
+            .map(|z| z.re)
+            .fold(f64::NEG_INFINITY, f64::max),
+    );
     let max_abs = nan_to_inf(s.values.iter().map(|z| z.norm()).fold(0.0, f64::max));
     // A verdict is trusted when no pole's error disc reaches across the boundary.
     let c_trusted = c
@@ -216,6 +225,24 @@ pub fn stable_range(
         good
     };
     Some((edge(false), edge(true)))
+}
+
+/// [`stable_range`] for a nominal value of either sign: the range is searched in |x| with the
+/// sign of `nominal` kept, and returned as `[lo, hi]` with `lo < hi` (for a negative nominal,
+/// `[-|hi|, -|lo|]`: the mirror of the positive case).
+pub fn stable_range_signed(
+    nominal: f64,
+    rel_tol: f64,
+    stable: impl Fn(f64) -> bool,
+) -> Option<[f64; 2]> {
+    let sign = if nominal < 0.0 { -1.0 } else { 1.0 };
+    let (lo, hi) = stable_range(nominal.abs(), rel_tol, |m| stable(sign * m))?;
+    Some(if sign > 0.0 {
+        [lo, hi]
+    } else {
+        // 0 - lo: an end at 0 stays +0, never -0.
+        [-hi, 0.0 - lo]
+    })
 }
 
 /// Kharitonov's theorem for `sum [lo_i, hi_i] s^i` (ascending; the leading interval must not
@@ -400,7 +427,7 @@ impl MapParam {
     /// Axis label with unit.
     pub fn label(&self) -> &'static str {
         match self {
-            MapParam::B => "b [m/(s^3 V)]",
+            MapParam::B => "|b| [m/(s^3 V)]",
             MapParam::K0 => "K0 [V/m]",
             MapParam::W0 => "w0 [rad/s]",
             MapParam::Gamma => "gamma [rad/s]",
@@ -409,7 +436,8 @@ impl MapParam {
 
     fn apply(&self, v: f64, b: &mut f64, spec: &mut ControllerSpec) {
         match self {
-            MapParam::B => *b = v,
+            // The map's axis is |b|; b keeps the sign of the scenario's b.
+            MapParam::B => *b = v.copysign(*b),
             MapParam::K0 => spec.k0 = v,
             MapParam::W0 => spec.observer = Observer::Bandwidth(v),
             MapParam::Gamma => spec.gamma = v,
