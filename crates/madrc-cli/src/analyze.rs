@@ -2,18 +2,27 @@
 
 use crate::{load, print, Failure};
 use madrc::analysis::report::{self, Report};
+use madrc::human::{num, sig};
 use madrc::output::Staged;
 use madrc::plot;
 use std::fmt::Write as _;
 use std::path::Path;
 
-fn pole_list(p: &[[f64; 2]]) -> String {
+/// Poles to six significant digits; one whose estimated error exceeds 1e-6 of its size is marked
+/// `~` (a multiple or clustered pole: only its first digits are known).
+fn pole_list(p: &[[f64; 2]], unc: Option<&[f64]>) -> String {
     p.iter()
-        .map(|[re, im]| {
+        .enumerate()
+        .map(|(k, [re, im])| {
+            let rough = unc
+                .and_then(|u| u.get(k))
+                .is_some_and(|u| *u > 1e-6 * re.hypot(*im));
+            let mark = if rough { "~" } else { "" };
             if *im == 0.0 {
-                format!("{re:.4}")
+                format!("{mark}{}", sig(*re, 6))
             } else {
-                format!("{re:.4}{:+.4}j", im)
+                let sign = if *im < 0.0 { "-" } else { "+" };
+                format!("{mark}{}{sign}{}j", sig(*re, 6), sig(im.abs(), 6))
             }
         })
         .collect::<Vec<_>>()
@@ -22,8 +31,16 @@ fn pole_list(p: &[[f64; 2]]) -> String {
 
 fn range(r: &Option<[f64; 2]>) -> String {
     match r {
-        Some([lo, hi]) => format!("[{lo:.6e}, {hi:.6e}]"),
+        Some([lo, hi]) => format!("[{}, {}]", sig(*lo, 7), sig(*hi, 7)),
         None => "none (the nominal loop is unstable)".into(),
+    }
+}
+
+fn trusted(t: bool) -> &'static str {
+    if t {
+        ""
+    } else {
+        " (NOT TRUSTED: a pole's estimated error reaches across the stability boundary)"
     }
 }
 
@@ -31,33 +48,45 @@ fn text(name: &str, r: &Report) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{name}: linearised loop (b constant = {:.4} m/(s^3 V), no dead-zone), Ts = {} s",
-        r.plant_b, r.ts
+        "{name}: linearised loop (b constant = {} m/(s^3 V), beta = {} V/m, no dead-zone), Ts = {} s",
+        sig(r.plant_b, 6),
+        sig(r.beta, 6),
+        sig(r.ts, 6)
     );
     let _ = writeln!(
         s,
         "observer poles (A_m - L C, eq. 20) [rad/s]: {}",
-        pole_list(&r.observer_poles)
+        pole_list(&r.observer_poles, None)
     );
     let _ = writeln!(
         s,
         "closed loop, continuous [rad/s]: {}",
-        pole_list(&r.closed_loop_poles_continuous)
+        pole_list(
+            &r.closed_loop_poles_continuous,
+            Some(&r.closed_loop_poles_continuous_uncertainty)
+        )
     );
     let _ = writeln!(
         s,
-        "  stable: {} (max Re = {:.6e} rad/s)",
-        r.stable_continuous, r.max_real_continuous
+        "  stable: {} (max Re = {} rad/s){}",
+        r.stable_continuous,
+        sig(r.max_real_continuous, 6),
+        trusted(r.continuous_verdict_trusted)
     );
     let _ = writeln!(
         s,
         "closed loop, sampled data (z): {}",
-        pole_list(&r.closed_loop_poles_sampled)
+        pole_list(
+            &r.closed_loop_poles_sampled,
+            Some(&r.closed_loop_poles_sampled_uncertainty)
+        )
     );
     let _ = writeln!(
         s,
-        "  stable: {} (max |z| = {:.9})",
-        r.stable_sampled, r.max_abs_sampled
+        "  stable: {} (max |z| = {}){}",
+        r.stable_sampled,
+        sig(r.max_abs_sampled, 9),
+        trusted(r.sampled_verdict_trusted)
     );
     let _ = writeln!(
         s,
@@ -73,18 +102,18 @@ fn text(name: &str, r: &Report) -> String {
         s,
         "paper's P(s) (eq. 29, c0 = {}) roots [rad/s]: {}",
         r.c0,
-        pole_list(&r.paper_polynomial_roots)
+        pole_list(&r.paper_polynomial_roots, None)
     );
     let _ = writeln!(
         s,
         "  approximation (36) roots [rad/s]: {}",
-        pole_list(&r.paper_approximation_roots)
+        pole_list(&r.paper_approximation_roots, None)
     );
     let l = &r.lemma1;
     let _ = writeln!(
         s,
-        "Lemma 1 (d0 = gamma, B0 = c0 K0 b): d0 > 2 {}, d0 > n {}, B0 > 10 d0/n {}; largest relative root distance {:.4}",
-        l.d0_gt_2, l.d0_gt_n, l.b0_condition, l.max_relative_root_distance
+        "Lemma 1 (d0 = gamma, B0 = c0 beta b): d0 > 2 {}, d0 > n {}, B0 > 10 d0/n {}; largest relative root distance {}",
+        l.d0_gt_2, l.d0_gt_n, l.b0_condition, num(l.max_relative_root_distance)
     );
     if let Some(t) = &r.theorem1 {
         match &t.simulation_error {
@@ -92,14 +121,14 @@ fn text(name: &str, r: &Report) -> String {
                 let _ = writeln!(s, "Theorem 1: simulation failed: {e}");
             }
             None => {
-                let _ = writeln!(s, "Theorem 1 (eq. 54), H + D = {:.4e}: k, bound on lim sup |e^(k)|, simulated max over the second half", t.h_plus_d);
+                let _ = writeln!(s, "Theorem 1 (eq. 54), H + D = {}: k, bound on lim sup |e^(k)|, simulated max over the second half", num(t.h_plus_d));
                 for k in 0..t.bound.len() {
                     let _ = writeln!(
                         s,
-                        "  k = {}: {:.4e} vs {:.4e} m/s^{}  {}",
+                        "  k = {}: {:>10} vs {:>10} m/s^{}  {}",
                         k + 1,
-                        t.bound[k],
-                        t.simulated[k],
+                        num(t.bound[k]),
+                        num(t.simulated[k]),
                         k + 1,
                         if t.holds[k] { "holds" } else { "EXCEEDED" }
                     );
@@ -110,10 +139,24 @@ fn text(name: &str, r: &Report) -> String {
     if let Some(e) = &r.eq56 {
         let _ = writeln!(
             s,
-            "eq. (56): rms u = {:.4e} V; rms(u - eq. 56 as printed) = {:.4e} V; rms(u - eq. 56 rescaled by 1/b) = {:.4e} V",
-            e.rms_u, e.rms_diff_as_written, e.rms_diff_rescaled
+            "eq. (56): rms u = {} V; rms(u - eq. 56 as printed, -p/(s+p) (g + A(s) y*)) = {} V; rms(u - corrected, -(1/b) p/(s+p) (g - A(s) y*)) = {} V (p = c0 beta b)",
+            num(e.rms_u), num(e.rms_diff_as_written), num(e.rms_diff_rescaled)
         );
     }
+    let o = &r.observer_response;
+    let _ = writeln!(
+        s,
+        "observer M(s), G(s): {} (largest |G_real - G_formula| = {} at {} rad/s, | |G_real| - |G_formula| | up to {}; formula with w0 = {} rad/s)",
+        if o.formula_holds {
+            "the real ESO (A_m - L C) is eq. (24)-(25)'s formula"
+        } else {
+            "the real ESO (A_m - L C) DIFFERS from eq. (24)-(25)'s formula"
+        },
+        num(o.max_abs_difference),
+        num(o.frequency_of_max_difference),
+        num(o.max_magnitude_difference_g),
+        num(o.w0_formula)
+    );
     if let Some(rb) = &r.robust {
         let w = &rb.full_loop.worst_sampled_point;
         let _ = writeln!(
@@ -121,7 +164,13 @@ fn text(name: &str, r: &Report) -> String {
             "robust ({} points): {}",
             rb.full_loop.points_checked, rb.verdict
         );
-        let _ = writeln!(s, "  worst sampled point: a = {:?}, b = {:.4}", w.a, w.b);
+        let a: Vec<String> = w.a.iter().map(|x| sig(*x, 6)).collect();
+        let _ = writeln!(
+            s,
+            "  worst sampled point: a = [{}], b = {}",
+            a.join(", "),
+            sig(w.b, 6)
+        );
     }
     s
 }
@@ -160,7 +209,7 @@ fn write(js: &str, f: &report::Figures, out: &Path) -> anyhow::Result<()> {
         );
         for png in [false, true] {
             let p = st.path(&format!("{name}.{}", if png { "png" } else { "svg" }));
-            plot::write_heatmap(map, &title, "b [m/(s^3 V)]", ylab, &p, png)?;
+            plot::write_heatmap(map, &title, "|b| [m/(s^3 V)]", ylab, &p, png)?;
         }
     }
     if let Some(fig) = &f.eq56 {

@@ -34,6 +34,17 @@ enum Command {
     },
     /// Poles, stable ranges, the paper's polynomial, Lemma 1, Theorem 1, robust stability and
     /// stability maps of a scenario (default: the paper scenario).
+    ///
+    /// The analysis is of the linearised loop: b constant at its nominal value (the valve-flow b
+    /// at rest), no dead-zone, no limits. b keeps its sign: b < 0 with b_sign = -1 is reported as
+    /// the mirror of b > 0. Eigenvalues come from balanced loop matrices (as MATLAB's `eig`),
+    /// each with an error estimate (the change under perturbations of the size of the solver's
+    /// backward error): a pole printed with `~` is multiple or clustered (estimated error above
+    /// 1e-6 of its size), and a verdict whose poles' errors reach across the stability boundary is
+    /// marked NOT TRUSTED. Eq. (56) is shown as printed and corrected,
+    /// u ~ -(1/b) p/(s + p) (g - A(s) y*) with p = c0 beta b. M(s) and G(s) are plotted for the
+    /// real observer (A_m - L C) beside eq. (24)-(25)'s formula, and the report says when they
+    /// differ. Exit 1 when the sampled-data loop is unstable.
     Analyze {
         /// Scenario TOML file; without it, the built-in paper scenario.
         scenario: Option<PathBuf>,

@@ -346,9 +346,22 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
         points: pts,
         color: crate::plot::PALETTE[k],
     };
+    // Phases unwrapped (continuous across +-180 deg) for the plot.
     let curve = |pts: &[FreqPoint], db: bool| -> Vec<(f64, f64)> {
+        let (mut offset, mut last) = (0.0, None::<f64>);
         pts.iter()
-            .map(|p| (p.w.log10(), if db { p.magnitude_db } else { p.phase_deg }))
+            .map(|p| {
+                if db {
+                    return (p.w.log10(), p.magnitude_db);
+                }
+                if let Some(l) = last {
+                    let d = p.phase_deg + offset - l;
+                    offset -= 360.0 * (d / 360.0).round();
+                }
+                let ph = p.phase_deg + offset;
+                last = Some(ph);
+                (p.w.log10(), ph)
+            })
             .collect()
     };
     let panel = |db: bool| crate::plot::Panel {
