@@ -200,3 +200,85 @@ fn eq56_follows_u_with_disturbances_of_both_signs() {
         );
     }
 }
+
+/// What `design --practical` and the stability maps evaluate is mirrored too: the robust check
+/// over a mirrored box, the nominal RMS of the linear loop, and a b x K0 map.
+#[test]
+fn practical_design_inputs_and_maps_are_mirrored() {
+    use madrc::analysis::robust::{Interval, MapParam, ParameterBox, PlantPoint};
+    let s = scenario(3, 99.9, false, 1.0);
+    let m = s.build().unwrap();
+    let a = m.plant.a().to_vec();
+    let mut neg_spec = m.controller.clone();
+    neg_spec.b_sign = -1.0;
+    let bx = |sign: f64| ParameterBox {
+        a: a.iter()
+            .map(|&x| Interval {
+                lo: 0.9 * x,
+                hi: 1.1 * x,
+                distribution: Default::default(),
+            })
+            .collect(),
+        b: if sign > 0.0 {
+            Interval {
+                lo: 60.0,
+                hi: 140.0,
+                distribution: Default::default(),
+            }
+        } else {
+            Interval {
+                lo: -140.0,
+                hi: -60.0,
+                distribution: Default::default(),
+            }
+        },
+    };
+    let rp = robust::robust_check(&bx(1.0), &m.controller, 1e-3, 3);
+    let rn = robust::robust_check(&bx(-1.0), &neg_spec, 1e-3, 3);
+    assert!(rp.stable_sampled && rn.stable_sampled);
+    assert!(close(rp.worst_sampled, rn.worst_sampled, 1e-12));
+    let r: Vec<f64> = (0..500).map(|k| 0.005 * (k as f64 * 1e-3).sin()).collect();
+    let jp = robust::nominal_rms(
+        &PlantPoint {
+            a: a.clone(),
+            b: 99.9,
+        },
+        &m.controller,
+        1e-3,
+        &r,
+    );
+    let jn = robust::nominal_rms(
+        &PlantPoint {
+            a: a.clone(),
+            b: -99.9,
+        },
+        &neg_spec,
+        1e-3,
+        &r,
+    );
+    assert!(close(jp, jn, 1e-9), "{jp} {jn}");
+    let map = |b: f64, spec| {
+        robust::stability_map(
+            &a,
+            b,
+            spec,
+            1e-3,
+            MapParam::B,
+            (10.0, 1000.0),
+            MapParam::K0,
+            (0.3, 30.0),
+            6,
+        )
+    };
+    let (mp, mn) = (map(99.9, &m.controller), map(-99.9, &neg_spec));
+    for (rp, rn) in mp.margin.iter().zip(&mn.margin) {
+        for (x, y) in rp.iter().zip(rn) {
+            assert!(close(*x, *y, 1e-12), "{x} {y}");
+        }
+    }
+    // The map crosses the boundary: it is no constant.
+    assert!(
+        mp.margin.iter().flatten().any(|&z| z > 1.0)
+            && mp.margin.iter().flatten().any(|&z| z < 1.0)
+    );
+}
