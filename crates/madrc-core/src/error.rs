@@ -30,21 +30,59 @@ pub enum DesignError {
     },
 }
 
+impl DesignError {
+    /// The parameter's name as in the configuration.
+    pub fn param(&self) -> &'static str {
+        match *self {
+            DesignError::NonPositive { param, .. }
+            | DesignError::NonFinite { param, .. }
+            | DesignError::OutOfRange { param, .. } => param,
+        }
+    }
+
+    /// The offending value.
+    pub fn value(&self) -> f64 {
+        match *self {
+            DesignError::NonPositive { value, .. }
+            | DesignError::NonFinite { value, .. }
+            | DesignError::OutOfRange { value, .. } => value,
+        }
+    }
+
+    /// What is allowed, in words.
+    pub fn allowed(&self) -> &'static str {
+        match *self {
+            DesignError::NonPositive { .. } => "finite and > 0",
+            DesignError::NonFinite { .. } => "a finite number",
+            DesignError::OutOfRange { allowed, .. } => allowed,
+        }
+    }
+}
+
+/// An `f64` as a person reads it: shortest round-trip digits, in exponent form outside
+/// [1e-4, 1e16) so that `1e-300` is not written with 300 digits.
+pub struct Shown(pub f64);
+
+impl fmt::Display for Shown {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let x = self.0;
+        if x == 0.0 || !x.is_finite() || (1e-4..1e16).contains(&x.abs()) {
+            write!(f, "{x}")
+        } else {
+            write!(f, "{x:e}")
+        }
+    }
+}
+
 impl fmt::Display for DesignError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match *self {
-            DesignError::NonPositive { param, value } => {
-                write!(f, "`{param}` = {value}: must be finite and > 0")
-            }
-            DesignError::NonFinite { param, value } => {
-                write!(f, "`{param}` = {value}: must be a finite number")
-            }
-            DesignError::OutOfRange {
-                param,
-                value,
-                allowed,
-            } => write!(f, "`{param}` = {value}: allowed {allowed}"),
-        }
+        write!(
+            f,
+            "`{}` = {}: allowed {}",
+            self.param(),
+            Shown(self.value()),
+            self.allowed()
+        )
     }
 }
 

@@ -108,14 +108,19 @@ fn balance(a: &mut Mat) -> [f64; DMAX] {
                 continue;
             }
             let s = c + r;
+            // A non-finite norm would never settle (inf / 4 = inf): leave such a row alone; the
+            // caller's finiteness check refuses the result.
+            if !s.is_finite() {
+                continue;
+            }
             let mut f = 1.0;
             let mut g = r / 2.0;
-            while c < g {
+            while c < g && f < 1e150 {
                 f *= 2.0;
                 c *= 4.0;
             }
             g = r * 2.0;
-            while c > g {
+            while c > g && f > 1e-150 {
                 f /= 2.0;
                 c /= 4.0;
             }

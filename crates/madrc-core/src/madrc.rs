@@ -156,6 +156,26 @@ impl<const N: usize, const M: usize> MadrcConfig<N, M> {
         self.limits.validate()?;
         let alpha = self.alpha();
         let l = self.observer_gains()?;
+        // Design coefficients past 1e100 overflow the products the discretisation and the loop
+        // analysis form (alpha_i L_j, K0 L_j, their squares): refuse them here.
+        if alpha.iter().any(|a| !(a.abs() <= COEFFICIENT_MAX)) {
+            return Err(DesignError::OutOfRange {
+                param: "gamma",
+                value: self.gamma,
+                allowed: "small enough that the filter coefficients (gamma^n and the binomial terms) stay below 1e100",
+            });
+        }
+        if l.iter().any(|x| !(x.abs() <= COEFFICIENT_MAX)) {
+            let (param, value) = match self.observer {
+                ObserverGains::Bandwidth { w0 } => ("w0", w0),
+                ObserverGains::Explicit(g) => ("observer_gains", g.iter().fold(0.0f64, |m, x| m.max(x.abs()))),
+            };
+            return Err(DesignError::OutOfRange {
+                param,
+                value,
+                allowed: "small enough that every observer gain (w0^(n+1) and the placed terms) stays below 1e100",
+            });
+        }
 
         let filter = FilterQ0::new(&alpha, ts, self.discretization);
         let eso = Eso::new(&alpha, &l, ts, self.discretization);
@@ -179,6 +199,9 @@ impl<const N: usize, const M: usize> MadrcConfig<N, M> {
         })
     }
 }
+
+/// Largest magnitude of a design coefficient (alpha_i, L_i) that [`MadrcConfig::try_build`] accepts.
+pub const COEFFICIENT_MAX: f64 = 1e100;
 
 /// Mitigate the subnormal slowdown: a state decaying towards zero (a filter at rest, an observer
 /// while the valve is saturated) would otherwise reach subnormal numbers, which many processors

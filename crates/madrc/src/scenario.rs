@@ -393,9 +393,16 @@ fn invalid(
     value: impl std::fmt::Display,
     allowed: impl Into<String>,
 ) -> FieldError {
+    // A number is shown with its shortest round-trip digits, in exponent form when plain
+    // notation would be long (1e-300, 1e102).
+    let value = value.to_string();
+    let value = match value.parse::<f64>() {
+        Ok(x) if value.len() > 17 => madrc_core::error::Shown(x).to_string(),
+        _ => value,
+    };
     FieldError {
         field: field.into(),
-        value: value.to_string(),
+        value,
         allowed: allowed.into(),
     }
 }
@@ -856,7 +863,11 @@ impl Scenario {
         // Any remaining design failure (e.g. a discretisation overflowing, or coefficients beyond
         // the range of f32 when that is the precision) names its parameter.
         let refused = |e: SpecError| match e {
-            SpecError::Design(d) => invalid("controller", d, "a buildable design"),
+            SpecError::Design(d) => invalid(
+                format!("controller.{}", d.param()),
+                madrc_core::error::Shown(d.value()),
+                d.allowed(),
+            ),
             other => invalid("controller", other, "a buildable design"),
         };
         AnyMadrc::<f64>::build(&spec, s.ts).map_err(refused)?;
