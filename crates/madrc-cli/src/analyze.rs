@@ -196,7 +196,7 @@ pub(crate) fn run(path: Option<&Path>, json: bool, out: &Path) -> Result<(), Fai
 }
 
 fn write(js: &str, f: &report::Figures, out: &Path) -> anyhow::Result<()> {
-    let mut st = Staged::new(out)?;
+    let mut st = Staged::new(out)?.family(&["eq56.svg", "eq56.png"]);
     st.write("analysis.json", js.as_bytes())?;
     st.figure("bode", &f.bode)?;
     for (name, map, ylab) in [

@@ -9,6 +9,7 @@ use madrc::sim::{Outcome, Sample};
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 #[derive(Parser)]
@@ -90,13 +91,14 @@ enum Command {
     Montecarlo {
         /// Scenario TOML file; without it, the built-in paper scenario.
         scenario: Option<PathBuf>,
-        /// Number of runs.
-        #[arg(long)]
+        /// Number of runs (1 ..= 1e8, and no more than half the free memory at about 1 kB a run).
+        #[arg(long, allow_hyphen_values = true)]
         runs: usize,
         /// Seed of the sampler (run i uses stream i).
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Worker threads (default: all cores). Results do not depend on it.
+        /// Worker threads (default: all cores; more than the core count is capped at it). Results
+        /// do not depend on it.
         #[arg(long)]
         jobs: Option<usize>,
         /// Output directory.
@@ -113,7 +115,7 @@ enum Command {
         /// Metric to report (rms_error, max_abs_error, rms_error_second_half, max_abs_u, ...).
         #[arg(long, default_value = "rms_error")]
         metric: String,
-        /// Worker threads (default: all cores).
+        /// Worker threads (default: all cores; more than the core count is capped at it).
         #[arg(long)]
         jobs: Option<usize>,
         /// Output directory.
@@ -151,8 +153,28 @@ pub(crate) enum Failure {
     Run(anyhow::Error),
 }
 
+/// Set by the first SIGINT/SIGTERM while a command that can stop cleanly runs (Monte Carlo).
+pub(crate) static STOP: AtomicBool = AtomicBool::new(false);
+/// The running command polls [`STOP`] and writes what finished.
+pub(crate) static GRACEFUL: AtomicBool = AtomicBool::new(false);
+
+/// SIGINT/SIGTERM: a graceful command gets one request to stop; otherwise (or at the second
+/// signal) every staged temporary file is removed and the process exits with 130, leaving earlier
+/// output as it was.
+fn install_signal_handler() {
+    let _ = ctrlc::set_handler(|| {
+        if GRACEFUL.load(Ordering::SeqCst) && !STOP.swap(true, Ordering::SeqCst) {
+            return;
+        }
+        madrc::output::remove_staged_files();
+        eprintln!("interrupted: nothing written, earlier output kept");
+        std::process::exit(130);
+    });
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    install_signal_handler();
     let result = match cli.command {
         Command::Simulate { scenario, out } => simulate(scenario.as_deref(), &out),
         Command::Analyze {

@@ -2,6 +2,7 @@
 
 use crate::{load, print, Failure};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use madrc::human::num;
 use madrc::montecarlo::{self, Status};
 use madrc::output::Staged;
 use madrc::plant::{a_unit, b_unit, state_unit, EhaPhysical};
@@ -10,8 +11,7 @@ use madrc::sweep::{self, Param};
 use std::fmt::Write as _;
 use std::io::{IsTerminal, Write as _};
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::time::Instant;
 
 fn pool(jobs: Option<usize>) -> Result<rayon::ThreadPool, Failure> {
@@ -20,10 +20,28 @@ fn pool(jobs: Option<usize>) -> Result<rayon::ThreadPool, Failure> {
             "--jobs = 0: allowed 1 or more"
         )));
     }
+    // More workers than cores cannot speed up CPU-bound runs: cap at the core count.
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = match jobs {
+        Some(j) if j > cores => {
+            eprintln!("note: --jobs {j} capped at the {cores} cores of this machine");
+            cores
+        }
+        Some(j) => j,
+        None => cores,
+    };
     rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs.unwrap_or(0))
+        .num_threads(threads)
         .build()
         .map_err(|e| Failure::Run(e.into()))
+}
+
+/// Memory available to a new allocation [bytes] (Linux's MemAvailable), when known.
+fn available_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
 }
 
 pub(crate) fn run(
@@ -33,19 +51,28 @@ pub(crate) fn run(
     jobs: Option<usize>,
     out: &Path,
 ) -> Result<(), Failure> {
-    if runs == 0 {
+    if runs == 0 || runs > montecarlo::MAX_RUNS {
         return Err(Failure::Input(anyhow::anyhow!(
-            "--runs = 0: allowed 1 or more"
+            "--runs = {runs}: allowed 1 ..= {} (each run's draw and metrics are kept in memory)",
+            montecarlo::MAX_RUNS
         )));
+    }
+    if let Some(avail) = available_memory() {
+        let need = runs as u64 * montecarlo::BYTES_PER_RUN;
+        if need > avail / 2 {
+            return Err(Failure::Input(anyhow::anyhow!(
+                "--runs = {runs}: needs about {} MB for the runs kept in memory, more than half of the {} MB available",
+                need / 1_000_000,
+                avail / 1_000_000
+            )));
+        }
     }
     let (name, scenario, model) = load(path)?;
     let pool = pool(jobs)?;
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        // Ctrl-C: finish the chunk in flight, then write what is done.
-        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed));
-    }
+    // Ctrl-C: stop after the runs in flight (chunks last about half a second), then write what
+    // is done; a second Ctrl-C exits at once without writing.
+    crate::GRACEFUL.store(true, Ordering::SeqCst);
+    let stop = &crate::STOP;
     let bar = if std::io::stderr().is_terminal() {
         let b = ProgressBar::with_draw_target(Some(runs as u64), ProgressDrawTarget::stderr());
         b.set_style(
@@ -62,7 +89,7 @@ pub(crate) fn run(
         .clamp(64 * montecarlo::LANES, 8192)
         .next_multiple_of(montecarlo::LANES);
     let outcome = pool.install(|| {
-        montecarlo::run(&scenario, &model, runs, seed, chunk, &stop, |d| {
+        montecarlo::run(&scenario, &model, runs, seed, chunk, stop, |d| {
             bar.set_position(d as u64)
         })
     });
@@ -74,10 +101,11 @@ pub(crate) fn run(
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{name}: {} runs ({} diverged) in {wall:.2} s on {threads} threads: {:.1} runs/s{}",
+        "{name}: {} runs ({} diverged) in {} s on {threads} threads: {} runs/s{}",
         summary.runs,
         summary.diverged,
-        summary.runs as f64 / wall,
+        num(wall),
+        num(summary.runs as f64 / wall),
         if summary.interrupted {
             " (interrupted)"
         } else {
@@ -97,8 +125,11 @@ pub(crate) fn run(
     ] {
         let _ = writeln!(
             s,
-            "{label:<24}{:>13.4e}{:>13.4e}{:>13.4e}{:>13.4e}",
-            p.p5, p.p50, p.p95, p.max
+            "{label:<24}{:>13}{:>13}{:>13}{:>13}",
+            num(p.p5),
+            num(p.p50),
+            num(p.p95),
+            num(p.max)
         );
     }
     let _ = writeln!(s, "outputs in {}", out.display());
@@ -108,6 +139,12 @@ pub(crate) fn run(
             "interrupted: {} of {} runs written",
             summary.runs,
             runs
+        )));
+    }
+    if summary.runs > 0 && summary.diverged == summary.runs {
+        return Err(Failure::Run(anyhow::anyhow!(
+            "every one of the {} runs diverged (runs.csv names when each stopped)",
+            summary.runs
         )));
     }
     Ok(())
@@ -120,7 +157,8 @@ fn write_mc(
     threads: usize,
     out: &Path,
 ) -> anyhow::Result<()> {
-    let mut st = Staged::new(out)?;
+    let mut st =
+        Staged::new(out)?.family(&["rms_error_distribution.svg", "rms_error_distribution.png"]);
     let csv = st.path("runs.csv");
     {
         let mut w = std::io::BufWriter::new(std::fs::File::create(&csv)?);
@@ -241,11 +279,11 @@ pub(crate) fn sweep(
         .map(|s| Param::parse(s))
         .collect::<Result<_, _>>()
         .map_err(|e| Failure::Input(anyhow::anyhow!("{e}")))?;
-    let (name, _, model) = load(path)?;
+    let (name, scenario, model) = load(path)?;
     let pool = pool(jobs)?;
     let start = Instant::now();
     let points = pool
-        .install(|| sweep::run(&model, &params, metric))
+        .install(|| sweep::run(&scenario, &params, metric))
         .map_err(|e| Failure::Input(anyhow::anyhow!("{e}")))?;
     let wall = start.elapsed().as_secs_f64();
     let mut st = Staged::new(out).map_err(|e| Failure::Run(e.into()))?;
@@ -333,11 +371,18 @@ pub(crate) fn sweep(
     st.commit().map_err(|e| Failure::Run(e.into()))?;
     let failed = points.iter().filter(|p| p.failure.is_some()).count();
     print(&format!(
-        "{name}: {} points ({failed} diverged) in {wall:.2} s; {metric} in {}/sweep.csv\n",
+        "{name}: {} points ({failed} diverged) in {} s; {metric} in {}/sweep.csv\n",
         points.len(),
+        num(wall),
         out.display()
     ))
-    .map_err(|e| Failure::Run(e.into()))
+    .map_err(|e| Failure::Run(e.into()))?;
+    if failed == points.len() {
+        return Err(Failure::Run(anyhow::anyhow!(
+            "every one of the {failed} grid points diverged (sweep.csv names why)"
+        )));
+    }
+    Ok(())
 }
 
 /// The header of `runs.csv`: every column with its unit.

@@ -168,7 +168,10 @@ impl<const N: usize, const M: usize> MadrcConfig<N, M> {
         if l.iter().any(|x| !(x.abs() <= COEFFICIENT_MAX)) {
             let (param, value) = match self.observer {
                 ObserverGains::Bandwidth { w0 } => ("w0", w0),
-                ObserverGains::Explicit(g) => ("observer_gains", g.iter().fold(0.0f64, |m, x| m.max(x.abs()))),
+                ObserverGains::Explicit(g) => (
+                    "observer_gains",
+                    g.iter().fold(0.0f64, |m, x| m.max(x.abs())),
+                ),
             };
             return Err(DesignError::OutOfRange {
                 param,

@@ -507,8 +507,18 @@ fn finish(
 /// Runs simulated together in one lane group.
 pub const LANES: usize = 8;
 
-/// Runs `runs` samples in parallel on the current rayon pool, in chunks of `chunk`, calling
-/// `progress(done)` after each chunk and stopping early (keeping finished runs) once `stop` is set.
+/// Most runs one call accepts.
+pub const MAX_RUNS: usize = 100_000_000;
+
+/// Memory one finished run occupies, an upper estimate [bytes] (its draw, metrics and status).
+pub const BYTES_PER_RUN: u64 = 1024;
+
+/// Wall time one chunk aims at [s]: how soon a stop request is honoured.
+const CHUNK_SECONDS: f64 = 0.5;
+
+/// Runs `runs` samples in parallel on the current rayon pool, in chunks of `chunk` at first, then
+/// sized to take about half a second each, calling `progress(done)` after each chunk and stopping
+/// early (keeping finished runs) once `stop` is set. Chunks do not change results.
 pub fn run(
     scenario: &Scenario,
     model: &Model,
@@ -528,15 +538,18 @@ pub fn run(
         .map(|k| (k * stride) as f64 * model.settings.ts)
         .collect();
     let mut envelope = Envelope::new(times.clone());
-    let mut all = Vec::with_capacity(runs);
+    let mut all = Vec::new();
     let mut interrupted = false;
     let mut start = 0;
+    let mut chunk = chunk.max(1);
+    let min_chunk = LANES * rayon::current_num_threads();
     while start < runs {
         if stop.load(Ordering::Relaxed) {
             interrupted = true;
             break;
         }
-        let end = (start + chunk.max(1)).min(runs);
+        let began = std::time::Instant::now();
+        let end = (start + chunk).min(runs);
         let groups: Vec<Vec<usize>> = (start..end)
             .step_by(LANES)
             .map(|g| (g..(g + LANES).min(end)).collect())
@@ -561,6 +574,11 @@ pub fn run(
         rows.sort_by_key(|r| r.index);
         all.extend(rows);
         envelope.merge(&env);
+        // The next chunk sized from this one's speed.
+        let per_run = began.elapsed().as_secs_f64() / (end - start) as f64;
+        if per_run > 0.0 {
+            chunk = ((CHUNK_SECONDS / per_run) as usize).clamp(min_chunk, 65_536);
+        }
         start = end;
         progress(start);
     }

@@ -13,6 +13,39 @@ use std::path::{Path, PathBuf};
 pub struct Staged {
     dir: PathBuf,
     files: Vec<(PathBuf, PathBuf)>,
+    family: Vec<String>,
+}
+
+/// Every staged temporary file not yet committed or dropped, process-wide, so that a signal
+/// handler can remove them ([`remove_staged_files`]) before the process exits.
+static LIVE: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
+
+fn live() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    LIVE.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Removes every staged file of the process that is neither committed nor dropped yet: for a
+/// SIGINT or SIGTERM handler, which then exits without committing.
+pub fn remove_staged_files() {
+    for p in live().drain(..) {
+        let _ = fs::remove_file(p);
+    }
+}
+
+/// Checks that `dir` can hold a command's outputs before anything is computed: it exists or can
+/// be created, is a directory, and a file can be created in it. The error names `dir`.
+pub fn check_dir(dir: &Path) -> Result<(), OutputError> {
+    if dir.exists() && !dir.is_dir() {
+        return Err(OutputError::Io {
+            path: dir.display().to_string(),
+            source: io::Error::new(io::ErrorKind::AlreadyExists, "not a directory"),
+        });
+    }
+    fs::create_dir_all(dir).map_err(io_err(dir))?;
+    let probe = dir.join(format!(".madrc-tmp-{}-probe", std::process::id()));
+    fs::write(&probe, b"").map_err(io_err(dir))?;
+    let _ = fs::remove_file(&probe);
+    Ok(())
 }
 
 /// Writing an output failed.
@@ -45,7 +78,16 @@ impl Staged {
         Ok(Staged {
             dir: dir.to_path_buf(),
             files: Vec::new(),
+            family: Vec::new(),
         })
+    }
+
+    /// Declares every file name the command can write (`family`): on commit, any of them left in
+    /// the directory by an earlier run and not written by this one is removed, so that the
+    /// directory always holds the files of one run.
+    pub fn family(mut self, family: &[&str]) -> Self {
+        self.family = family.iter().map(|s| s.to_string()).collect();
+        self
     }
 
     /// The temporary path under which `name` is staged; the caller writes it.
@@ -53,6 +95,7 @@ impl Staged {
         let tmp = self
             .dir
             .join(format!(".madrc-tmp-{}-{name}", std::process::id()));
+        live().push(tmp.clone());
         self.files.push((tmp.clone(), self.dir.join(name)));
         tmp
     }
@@ -76,9 +119,16 @@ impl Staged {
     pub fn commit(mut self) -> Result<Vec<PathBuf>, OutputError> {
         let files = std::mem::take(&mut self.files);
         let mut done = Vec::new();
-        for (tmp, dst) in files {
-            fs::rename(&tmp, &dst).map_err(io_err(&dst))?;
-            done.push(dst);
+        for (tmp, dst) in &files {
+            fs::rename(tmp, dst).map_err(io_err(dst))?;
+            live().retain(|p| p != tmp);
+            done.push(dst.clone());
+        }
+        for name in &self.family {
+            let p = self.dir.join(name);
+            if !done.contains(&p) && p.is_file() {
+                fs::remove_file(&p).map_err(io_err(&p))?;
+            }
         }
         Ok(done)
     }
@@ -87,8 +137,10 @@ impl Staged {
 impl Drop for Staged {
     fn drop(&mut self) {
         // Not committed: remove whatever was staged.
+        let mut l = live();
         for (tmp, _) in &self.files {
             let _ = fs::remove_file(tmp);
+            l.retain(|p| p != tmp);
         }
     }
 }

@@ -1,9 +1,8 @@
 //! Parameter sweeps: one or two scenario parameters on a grid, a metric per point, in parallel.
 
-use crate::controller::Observer;
 use crate::metrics::Metrics;
 use crate::plant::{a_unit, b_unit, DeadZone, EhaPhysical};
-use crate::scenario::Model;
+use crate::scenario::{Model, Scenario};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -80,54 +79,80 @@ impl Param {
         }
     }
 
-    /// Sets the parameter on a model.
-    pub fn apply(&self, m: &mut Model, v: f64) -> Result<(), String> {
-        let n = m.plant.a().len();
+    /// Sets the parameter on a scenario, as if the file had said so; [`Scenario::build`] then
+    /// validates the point exactly as it validates a file.
+    ///
+    /// `b` on a plant given by `[plant.eha]` scales `valve_gain` so that b at rest is `v`; `a_i`
+    /// needs a plant given by `a` (with `[plant.eha]`, a follows from the physical parameters:
+    /// sweep `eha.FIELD`).
+    pub fn apply(&self, s: &mut Scenario, v: f64) -> Result<(), String> {
+        let n = s.plant.order;
         match self.name.as_str() {
-            "k0" => m.controller.k0 = v,
-            "gamma" => m.controller.gamma = v,
-            "w0" => m.controller.observer = Observer::Bandwidth(v),
-            "b" => m.plant = m.plant.with_b(v),
+            "k0" => s.controller.k0 = v,
+            "gamma" => s.controller.gamma = v,
+            "w0" => {
+                s.controller.w0 = Some(v);
+                s.controller.observer_gains = None;
+            }
+            "b" => match &mut s.plant.eha {
+                Some(e) => {
+                    let rest = e.gain_at_rest();
+                    e.valve_gain *= v / rest;
+                }
+                None => s.plant.b = Some(v),
+            },
             "dead_zone" => {
-                let (slope_left, slope_right) = m
+                let (slope_left, slope_right) = s
                     .plant
-                    .dead_zone()
+                    .dead_zone
                     .map_or((1.0, 1.0), |d| (d.slope_left, d.slope_right));
-                m.plant = m.plant.clone().with_dead_zone_opt(Some(DeadZone {
+                s.plant.dead_zone = Some(DeadZone {
                     left: -v,
                     right: v,
                     slope_left,
                     slope_right,
-                }))
+                });
             }
             field if field.starts_with("eha.") => {
                 let name = &field[4..];
-                let mut p = m.physical.ok_or_else(|| {
+                let e = s.plant.eha.as_mut().ok_or_else(|| {
                     format!("--param `{field}`: the scenario has no [plant.eha] table")
                 })?;
-                let slot = p
+                let slot = e
                     .field_mut(name)
                     .ok_or_else(|| format!("--param `{field}`: allowed {NAMES}"))?;
-                if !(v.is_finite() && v > 0.0) {
-                    return Err(format!(
-                        "--param `{field}`: value {v} must be finite and > 0"
-                    ));
-                }
                 *slot = v;
-                m.physical = Some(p);
-                m.plant = m.plant.with_physical(p);
             }
-            "noise_std" => m.settings.measurement.noise_std = v,
+            "noise_std" => s.measurement.noise_std = v,
             a if a.starts_with('a') && a[1..].parse::<usize>().is_ok_and(|i| i < n) => {
                 let i: usize = a[1..].parse().unwrap_or(0);
-                let mut c = m.plant.a().to_vec();
+                let c = s.plant.a.as_mut().ok_or_else(|| {
+                    format!(
+                        "--param `{a}`: the scenario's plant is given by [plant.eha] (a follows from it): sweep eha.FIELD"
+                    )
+                })?;
                 c[i] = v;
-                m.plant = m.plant.with_a(&c);
             }
             other => return Err(format!("--param `{other}`: allowed {NAMES}")),
         }
         Ok(())
     }
+}
+
+/// The scenario at one grid point: every parameter applied, then built (validated) as a file.
+fn build_point(base: &Scenario, params: &[Param], vals: &[f64]) -> Result<Model, String> {
+    let mut s = base.clone();
+    for (p, &v) in params.iter().zip(vals) {
+        p.apply(&mut s, v)?;
+    }
+    s.build().map_err(|e| {
+        let at: Vec<String> = params
+            .iter()
+            .zip(vals)
+            .map(|(p, v)| format!("{} = {}", p.name, madrc_core::error::Shown(*v)))
+            .collect();
+        format!("--param {}: {e}", at.join(", "))
+    })
 }
 
 /// A metric of a run, by name.
@@ -169,10 +194,19 @@ pub struct Point {
     pub failure: Option<String>,
 }
 
-/// Runs the grid (row-major over the parameters, the last fastest), in parallel.
-pub fn run(model: &Model, params: &[Param], metric_name: &str) -> Result<Vec<Point>, String> {
+/// Runs the grid (row-major over the parameters, the last fastest), in parallel. Every grid
+/// point is validated as a scenario file before anything runs; the same name twice is refused.
+pub fn run(scenario: &Scenario, params: &[Param], metric_name: &str) -> Result<Vec<Point>, String> {
     if metric(&Metrics::default(), metric_name).is_none() {
         return Err(format!("--metric `{metric_name}`: allowed {METRICS}"));
+    }
+    for (i, p) in params.iter().enumerate() {
+        if params[..i].iter().any(|q| q.name == p.name) {
+            return Err(format!(
+                "--param `{}` given twice: each parameter at most once",
+                p.name
+            ));
+        }
     }
     // a and b follow from the physical parameters: sweeping both would let the later override.
     let physical = params.iter().find(|p| p.name.starts_with("eha."));
@@ -185,35 +219,26 @@ pub fn run(model: &Model, params: &[Param], metric_name: &str) -> Result<Vec<Poi
             e.name, d.name
         ));
     }
-    // Validate every name and value before running anything.
-    for p in params {
-        for &v in &p.values {
-            p.apply(&mut model.clone(), v)?;
-        }
-    }
     let total: usize = params.iter().map(|p| p.values.len()).product();
+    let values_at = |idx: usize| {
+        let mut r = idx;
+        let mut vals = vec![0.0; params.len()];
+        for (k, p) in params.iter().enumerate().rev() {
+            vals[k] = p.values[r % p.values.len()];
+            r /= p.values.len();
+        }
+        vals
+    };
+    // Validate every grid point before running anything.
+    (0..total)
+        .into_par_iter()
+        .try_for_each(|idx| build_point(scenario, params, &values_at(idx)).map(|_| ()))?;
     Ok((0..total)
         .into_par_iter()
         .map(|idx| {
-            let mut r = idx;
-            let mut vals = vec![0.0; params.len()];
-            for (k, p) in params.iter().enumerate().rev() {
-                vals[k] = p.values[r % p.values.len()];
-                r /= p.values.len();
-            }
-            let mut m = model.clone();
-            for (p, &v) in params.iter().zip(&vals) {
-                // names and values were validated above
-                let _ = p.apply(&mut m, v);
-            }
-            let ctrl = crate::controller::AnyMadrc::<f64>::build(&m.controller, m.settings.ts);
-            let res = match ctrl {
-                Err(e) => Err(e.to_string()),
-                Ok(c) => {
-                    crate::sim::simulate(&m.plant, &c, &m.reference, &m.settings, &m.x0, |_| {})
-                        .map_err(|e| e.to_string())
-                }
-            };
+            let vals = values_at(idx);
+            let res = build_point(scenario, params, &vals)
+                .and_then(|m| m.run(|_| {}).map_err(|e| e.to_string()));
             match res {
                 Ok(o) => Point {
                     values: vals,
