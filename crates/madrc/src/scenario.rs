@@ -874,6 +874,8 @@ impl Scenario {
         if s.precision == Precision::F32 {
             AnyMadrc::<f32>::build(&spec, s.ts).map_err(|e| {
                 let mut f = refused(e);
+                // The design as a whole does not fit f32: no single field is at fault.
+                f.field = "controller".into();
                 f.allowed = "a design whose discrete coefficients fit in f32 (simulation.precision = \"f32\")".into();
                 f
             })?;
