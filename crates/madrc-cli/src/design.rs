@@ -162,7 +162,14 @@ pub(crate) fn run(
             })
         });
     }
-    if let Some(path) = out {
+    // The file a user takes away is the design the report recommends: the practical one with
+    // --practical (none when no practical design exists), Algorithm 1's otherwise.
+    let recommended = if practical {
+        rep.practical_controller_toml.clone()
+    } else {
+        Some(alg_toml.clone())
+    };
+    if let (Some(path), Some(toml_text)) = (out, recommended.as_ref()) {
         let dir = path
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
@@ -172,7 +179,7 @@ pub(crate) fn run(
             .file_name()
             .and_then(|f| f.to_str())
             .unwrap_or("controller.toml");
-        st.write(file, alg_toml.as_bytes())
+        st.write(file, toml_text.as_bytes())
             .map_err(|e| Failure::Run(e.into()))?;
         st.commit().map_err(|e| Failure::Run(e.into()))?;
     }
@@ -184,7 +191,12 @@ pub(crate) fn run(
     print(&shown).map_err(|e| Failure::Run(e.into()))?;
     if practical && rep.practical.is_none() {
         return Err(Failure::Run(anyhow::anyhow!(
-            "{name}: no design in the search range is robustly stable over the box at this Ts"
+            "{name}: no design in the search range is robustly stable over the box at this Ts{}",
+            if out.is_some() {
+                "; no file written"
+            } else {
+                ""
+            }
         )));
     }
     Ok(())

@@ -172,9 +172,52 @@ fn install_signal_handler() {
     });
 }
 
+/// An unusable `--out` is bad input (exit 2), found before anything is computed.
+fn check_out(out: &Path) -> Result<(), Failure> {
+    madrc::output::check_dir(out).map_err(|e| {
+        let cause = match &e {
+            madrc::output::OutputError::Io { source, .. } => source.to_string(),
+            other => other.to_string(),
+        };
+        Failure::Input(anyhow::anyhow!(
+            "--out `{}`: cannot hold the outputs ({cause}): allowed a directory that exists or can be created, writable",
+            out.display()
+        ))
+    })
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     install_signal_handler();
+    let out_dir = match &cli.command {
+        Command::Simulate { out, .. }
+        | Command::Analyze { out, .. }
+        | Command::Compare { out, .. }
+        | Command::Montecarlo { out, .. }
+        | Command::Sweep { out, .. } => Some(out.clone()),
+        Command::Design { out: Some(f), .. } => {
+            if f.is_dir() {
+                eprintln!(
+                    "error: --out `{}`: is a directory: allowed a file path",
+                    f.display()
+                );
+                return ExitCode::from(2);
+            }
+            Some(
+                f.parent()
+                    .filter(|p| !p.as_os_str().is_empty())
+                    .unwrap_or(Path::new("."))
+                    .to_path_buf(),
+            )
+        }
+        _ => None,
+    };
+    if let Some(out) = out_dir {
+        if let Err(Failure::Input(e)) = check_out(&out) {
+            eprintln!("error: {e:#}");
+            return ExitCode::from(2);
+        }
+    }
     let result = match cli.command {
         Command::Simulate { scenario, out } => simulate(scenario.as_deref(), &out),
         Command::Analyze {
@@ -268,16 +311,45 @@ pub(crate) fn load(path: Option<&Path>) -> Result<(String, Scenario, Model), Fai
     }
 }
 
+/// Runs up to this many samples are held in memory and written after the simulation, so that
+/// `wall_time_s` is the simulation's alone; longer runs stream their rows to the CSV as they come
+/// (memory stays bounded) and keep every k-th sample for the figure.
+const BUFFERED_SAMPLES: u64 = 1_000_000;
+
 fn simulate(path: Option<&Path>, out: &Path) -> Result<(), Failure> {
     let (name, _scenario, model) = load(path)?;
-    let mut samples: Vec<Sample> = Vec::with_capacity(model.settings.steps() as usize);
+    let steps = model.settings.steps();
+    let stream = steps > BUFFERED_SAMPLES;
+    let keep_every = if stream {
+        steps.div_ceil(BUFFERED_SAMPLES / 5)
+    } else {
+        1
+    };
+    let mut staged = Staged::new(out).map_err(|e| Failure::Run(e.into()))?;
+    let csv = staged.path("trajectory.csv");
+    let mut writer = output::TrajectoryWriter::create(&csv).map_err(|e| Failure::Run(e.into()))?;
+    let mut samples: Vec<Sample> =
+        Vec::with_capacity((steps / keep_every).min(BUFFERED_SAMPLES) as usize + 1);
+    let mut k = 0u64;
     let start = Instant::now();
     let outcome = model
-        .run(|s| samples.push(*s))
+        .run(|s| {
+            if stream {
+                writer.push(s);
+            }
+            if k % keep_every == 0 || k + 1 == steps {
+                samples.push(*s);
+            }
+            k += 1;
+        })
         .with_context(|| name.clone())
         .map_err(Failure::Run)?;
     let wall = start.elapsed().as_secs_f64();
-    write_outputs(&name, &model, &samples, &outcome, wall, out).map_err(Failure::Run)?;
+    if !stream {
+        samples.iter().for_each(|s| writer.push(s));
+    }
+    writer.finish().map_err(|e| Failure::Run(e.into()))?;
+    write_outputs(&name, &model, &samples, &outcome, wall, staged).map_err(Failure::Run)?;
     let m = &outcome.metrics;
     let table = format!(
         "{name}: {} samples at Ts = {} s, wall time {:.3} s\n\
@@ -313,11 +385,8 @@ fn write_outputs(
     samples: &[Sample],
     outcome: &Outcome,
     wall: f64,
-    out: &Path,
+    mut staged: Staged,
 ) -> anyhow::Result<()> {
-    let mut staged = Staged::new(out)?;
-    let csv = staged.path("trajectory.csv");
-    output::write_trajectory_csv(samples, &csv)?;
     let m = &outcome.metrics;
     let units: serde_json::Map<String, serde_json::Value> = TRAJECTORY_COLUMNS
         .iter()

@@ -159,6 +159,54 @@ pub const TRAJECTORY_COLUMNS: [(&str, &str); 10] = [
     ("y_meas", "m"),
 ];
 
+/// `trajectory.csv` written as the samples come, so that a long simulation need not hold them:
+/// a header row of [`TRAJECTORY_COLUMNS`] as `name [unit]`, then one row per sample.
+pub struct TrajectoryWriter {
+    w: BufWriter<fs::File>,
+    path: PathBuf,
+    error: Option<io::Error>,
+}
+
+impl TrajectoryWriter {
+    /// Creates the file and writes the header.
+    pub fn create(path: &Path) -> Result<Self, OutputError> {
+        let f = fs::File::create(path).map_err(io_err(path))?;
+        let mut w = BufWriter::with_capacity(1 << 20, f);
+        let header: Vec<String> = TRAJECTORY_COLUMNS
+            .iter()
+            .map(|(name, unit)| format!("{name} [{unit}]"))
+            .collect();
+        writeln!(w, "{}", header.join(",")).map_err(io_err(path))?;
+        Ok(TrajectoryWriter {
+            w,
+            path: path.to_path_buf(),
+            error: None,
+        })
+    }
+
+    /// Appends one row; the first write error is kept for [`TrajectoryWriter::finish`].
+    pub fn push(&mut self, s: &Sample) {
+        if self.error.is_some() {
+            return;
+        }
+        if let Err(e) = writeln!(
+            self.w,
+            "{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e}",
+            s.t, s.y, s.y_ref, s.e, s.u, s.u_dot, s.z, s.z_hat, s.omega_hat, s.y_meas
+        ) {
+            self.error = Some(e);
+        }
+    }
+
+    /// Flushes; reports the first error of any write.
+    pub fn finish(mut self) -> Result<(), OutputError> {
+        if let Some(e) = self.error.take() {
+            return Err(io_err(&self.path)(e));
+        }
+        self.w.flush().map_err(io_err(&self.path))
+    }
+}
+
 /// Writes the samples as CSV: a header row of [`TRAJECTORY_COLUMNS`] as `name [unit]`, then one
 /// row per sample.
 pub fn write_trajectory_csv(samples: &[Sample], path: &Path) -> Result<(), OutputError> {

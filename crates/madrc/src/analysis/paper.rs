@@ -81,7 +81,7 @@ pub struct Algorithm1 {
 
 /// A value of a bounds file out of range.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
-#[error("field `{field}` = {value}: {allowed}")]
+#[error("field `{field}` = {}: allowed {allowed}", madrc_core::error::Shown(*.value))]
 pub struct BoundsError {
     /// Field.
     pub field: &'static str,
@@ -170,6 +170,29 @@ impl Bounds {
             discretization: Discretization::ZeroOrderHold,
         };
         let (_, l) = crate::linear::coefficients(&spec);
+        // A design that overflows is no design: name the bound that drove it there.
+        let driver = if w_c == self.h_rate_max {
+            ("h_rate_max", self.h_rate_max)
+        } else if w_c == self.d_rate_max {
+            ("d_rate_max", self.d_rate_max)
+        } else {
+            ("gamma", gamma)
+        };
+        let limit = madrc_core::madrc::COEFFICIENT_MAX;
+        if !(w0.is_finite() && l.iter().all(|x| x.abs() <= limit)) {
+            return err(
+                driver.0,
+                driver.1,
+                "small enough that w0 = w0_factor max(h_rate_max, d_rate_max, 5 gamma) gives observer gains below 1e100",
+            );
+        }
+        if !(k0.is_finite() && k0_min.is_finite()) {
+            return err(
+                "a_max",
+                self.a_max,
+                "small enough against b_min that K0 = l0 a_max / b_min is finite",
+            );
+        }
         Ok(Algorithm1 {
             order: n,
             gamma,

@@ -290,10 +290,23 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
                 robust::robust_check_points(&points, spec, ts),
                 "physical parameter sets (corners and grid of [uncertainty.eha]) mapped to a and b",
             ),
-            None => (
-                robust::robust_check(&bx, spec, ts, 7),
-                "the box of a and b (vertices and a 7-point grid per axis)",
-            ),
+            None => {
+                // 7 points per axis, fewer for high orders: at most 20 000 grid points.
+                let dims = bx.a.len() as u32 + 1;
+                let mut g = 7usize;
+                while g > 2 && g.pow(dims) > 20_000 {
+                    g -= 1;
+                }
+                let what = if g == 7 {
+                    "the box of a and b (vertices and a 7-point grid per axis)"
+                } else {
+                    "the box of a and b (vertices and a coarser grid per axis, at most 20 000 points)"
+                };
+                // The nominal plant lies in the box: when its loop is unstable, so is the box's,
+                // and the vertices alone say where it is worst.
+                let grid = if poles.max_abs_sampled < 1.0 { g } else { 0 };
+                (robust::robust_check(&bx, spec, ts, grid), what)
+            }
         };
         let (lo, hi) = robust::paper_interval_polynomial(&bx, spec.k0, spec.gamma, (0.25, 1.0));
         let kh = robust::kharitonov(&lo, &hi);
