@@ -84,10 +84,9 @@ pub(crate) fn run(
         ProgressBar::hidden()
     };
     let start = Instant::now();
-    // Chunks only pace progress and Ctrl-C; they do not change results.
-    let chunk = (runs / 20)
-        .clamp(64 * montecarlo::LANES, 8192)
-        .next_multiple_of(montecarlo::LANES);
+    // Chunks only pace progress and Ctrl-C; they do not change results. A small first chunk
+    // measures the speed; the library sizes the next ones to about half a second.
+    let chunk = 2 * montecarlo::LANES * pool.current_num_threads();
     let outcome = pool.install(|| {
         montecarlo::run(&scenario, &model, runs, seed, chunk, stop, |d| {
             bar.set_position(d as u64)

@@ -158,14 +158,20 @@ impl<const N: usize, const M: usize> MadrcConfig<N, M> {
         let l = self.observer_gains()?;
         // Design coefficients past 1e100 overflow the products the discretisation and the loop
         // analysis form (alpha_i L_j, K0 L_j, their squares): refuse them here.
-        if alpha.iter().any(|a| !(a.abs() <= COEFFICIENT_MAX)) {
+        if !alpha
+            .iter()
+            .all(|a| a.is_finite() && a.abs() <= COEFFICIENT_MAX)
+        {
             return Err(DesignError::OutOfRange {
                 param: "gamma",
                 value: self.gamma,
                 allowed: "small enough that the filter coefficients (gamma^n and the binomial terms) stay below 1e100",
             });
         }
-        if l.iter().any(|x| !(x.abs() <= COEFFICIENT_MAX)) {
+        if !l
+            .iter()
+            .all(|x| x.is_finite() && x.abs() <= COEFFICIENT_MAX)
+        {
             let (param, value) = match self.observer {
                 ObserverGains::Bandwidth { w0 } => ("w0", w0),
                 ObserverGains::Explicit(g) => (

@@ -32,17 +32,31 @@ pub fn remove_staged_files() {
     }
 }
 
-/// Checks that `dir` can hold a command's outputs before anything is computed: it exists or can
-/// be created, is a directory, and a file can be created in it. The error names `dir`.
+/// Checks that `dir` can hold a command's outputs before anything is computed, without creating
+/// it: it is a writable directory, or the nearest existing ancestor is one (so that it can be
+/// created). The error names `dir`.
 pub fn check_dir(dir: &Path) -> Result<(), OutputError> {
-    if dir.exists() && !dir.is_dir() {
-        return Err(OutputError::Io {
-            path: dir.display().to_string(),
-            source: io::Error::new(io::ErrorKind::AlreadyExists, "not a directory"),
-        });
+    let not_dir = |p: &Path| OutputError::Io {
+        path: dir.display().to_string(),
+        source: io::Error::new(
+            io::ErrorKind::AlreadyExists,
+            format!("{} is not a directory", p.display()),
+        ),
+    };
+    let mut probe_dir = dir;
+    while !probe_dir.exists() {
+        match probe_dir.parent() {
+            Some(p) if !p.as_os_str().is_empty() => probe_dir = p,
+            _ => {
+                probe_dir = Path::new(".");
+                break;
+            }
+        }
     }
-    fs::create_dir_all(dir).map_err(io_err(dir))?;
-    let probe = dir.join(format!(".madrc-tmp-{}-probe", std::process::id()));
+    if !probe_dir.is_dir() {
+        return Err(not_dir(probe_dir));
+    }
+    let probe = probe_dir.join(format!(".madrc-tmp-{}-probe", std::process::id()));
     fs::write(&probe, b"").map_err(io_err(dir))?;
     let _ = fs::remove_file(&probe);
     Ok(())
