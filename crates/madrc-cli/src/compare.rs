@@ -20,12 +20,12 @@ fn table(name: &str, rows: &[Row]) -> String {
             Some(m) => {
                 let _ = writeln!(
                     s,
-                    "{:<24}{:>14.4e}{:>16.4e}{:>14.4e}{:>14.4e}  {}",
+                    "{:<24}{:>14}{:>16}{:>14}{:>14}  {}",
                     r.controller,
-                    m.rms_error,
-                    m.max_abs_error,
-                    m.max_abs_u,
-                    m.total_variation_u,
+                    madrc::human::num(m.rms_error),
+                    madrc::human::num(m.max_abs_error),
+                    madrc::human::num(m.max_abs_u),
+                    madrc::human::num(m.total_variation_u),
                     r.outcome
                 );
             }

@@ -1,6 +1,7 @@
 //! `madrc design`: Algorithm 1, and with `--practical` a robust design realisable at the scenario's Ts.
 
 use crate::{load, print, Failure};
+use madrc::human::{list, sig};
 use madrc::analysis::paper::{Algorithm1, Bounds};
 use madrc::analysis::robust::{
     self, Interval, ParameterBox, PlantPoint, Practical, PracticalOptions,
@@ -208,65 +209,75 @@ fn report_text(name: &str, r: &DesignReport) -> String {
     let _ = writeln!(s, "Algorithm 1 for {name} (n = {}):", a.order);
     let _ = writeln!(
         s,
-        "  Filter Q0, step 1: gamma = {} rad/s (> n); alpha = {:?}",
-        a.gamma, a.alpha
+        "  Filter Q0, step 1: gamma = {} rad/s (> n); alpha = {}",
+        sig(a.gamma, 6),
+        list(&a.alpha, 6)
     );
     let _ = writeln!(
         s,
         "  ESO, step 2: w_c = max(H_bar, D_bar, 5 gamma) = {} rad/s",
-        a.w_c
+        sig(a.w_c, 6)
     );
-    let _ = writeln!(s, "  ESO, step 3: w0 = {} rad/s", a.w0);
+    let _ = writeln!(s, "  ESO, step 3: w0 = {} rad/s", sig(a.w0, 6));
     let _ = writeln!(
         s,
-        "  ESO, step 4: L = {:?} (poles of A_m - L C at -w0, A_m as in eq. 17)",
-        a.observer_gains
+        "  ESO, step 4: L = {} (poles of A_m - L C at -w0, A_m as in eq. 17)",
+        list(&a.observer_gains, 6)
     );
     let _ = writeln!(s, "  gain, step 2: c0 = {}", a.c0);
     let _ = writeln!(
         s,
-        "  gain, step 3: K0 > 20 gamma a_M / (n b_m) = {:.6e}; l0 = {:.6e}",
-        a.k0_min, a.l0
+        "  gain, step 3: K0 > 20 gamma a_M / (n b_m) = {}; l0 = {}",
+        sig(a.k0_min, 6),
+        sig(a.l0, 6)
     );
     let _ = writeln!(
         s,
-        "  gain, step 4: K0 = l0 a_M / b_m = {:.6e}, beta = {:.6e}",
-        a.k0, a.beta
+        "  gain, step 4: K0 = l0 a_M / b_m = {}, beta = {}",
+        sig(a.k0, 6),
+        sig(a.beta, 6)
     );
     let _ = writeln!(s, "\n{}", r.algorithm1_controller_toml.trim_end());
     if let (Some(e), Some(ba), Some(bb)) = (&r.algorithm1_on_box, &r.box_a, &r.box_b) {
-        let _ = writeln!(s, "\nbox: a = {ba:?}, b = {bb:?}; Ts = {} s", a.ts);
+        let ba: Vec<String> = ba.iter().map(|r| list(r, 6)).collect();
+        let _ = writeln!(
+            s,
+            "\nbox: a = [{}], b = {}; Ts = {} s",
+            ba.join(", "),
+            list(bb, 6),
+            sig(a.ts, 6)
+        );
         let _ = writeln!(s, "{:<28}{:>18}{:>18}", "", "Algorithm 1", "practical");
         let p = r.practical.as_ref();
         let col = |v: Option<String>| v.unwrap_or_else(|| "-".into());
         let rows = [
             (
                 "gamma [rad/s]",
-                Some(format!("{:.4}", a.gamma)),
-                p.map(|p| format!("{:.4}", p.gamma)),
+                Some(sig(a.gamma, 5)),
+                p.map(|p| sig(p.gamma, 5)),
             ),
             (
                 "K0",
-                Some(format!("{:.4e}", a.k0)),
-                p.map(|p| format!("{:.4e}", p.k0)),
+                Some(sig(a.k0, 5)),
+                p.map(|p| sig(p.k0, 5)),
             ),
             (
                 "w0 [rad/s]",
-                Some(format!("{:.4}", a.w0)),
-                p.map(|p| format!("{:.4}", p.w0)),
+                Some(sig(a.w0, 5)),
+                p.map(|p| sig(p.w0, 5)),
             ),
             (
                 "worst max |z| over box",
-                Some(format!("{:.6}", e.worst_abs_z_sampled)),
-                p.map(|p| format!("{:.6}", p.worst_abs_z)),
+                Some(sig(e.worst_abs_z_sampled, 7)),
+                p.map(|p| sig(p.worst_abs_z, 7)),
             ),
             (
                 "rms error nominal [m]",
                 Some(
                     e.rms_error_nominal
-                        .map_or("unstable".into(), |v| format!("{v:.4e}")),
+                        .map_or("unstable".into(), |v| sig(v, 5)),
                 ),
-                p.map(|p| format!("{:.4e}", p.rms_error_nominal)),
+                p.map(|p| sig(p.rms_error_nominal, 5)),
             ),
         ];
         for (label, x, y) in rows {

@@ -351,31 +351,28 @@ fn simulate(path: Option<&Path>, out: &Path) -> Result<(), Failure> {
     writer.finish().map_err(|e| Failure::Run(e.into()))?;
     write_outputs(&name, &model, &samples, &outcome, wall, staged).map_err(Failure::Run)?;
     let m = &outcome.metrics;
-    let table = format!(
-        "{name}: {} samples at Ts = {} s, wall time {:.3} s\n\
-         {:<26}{:>14}\n{:<26}{:>14.6e}\n{:<26}{:>14.6e}\n{:<26}{:>14.6e}\n{:<26}{:>14.6e}\n{:<26}{:>14.6e}\n{:<26}{:>14.6e}\n{:<26}{:>14.6e}\n\
-         outputs in {}\n",
+    let rows = [
+        ("rms_error [m]", m.rms_error),
+        ("max_abs_error [m]", m.max_abs_error),
+        ("rms_error_second_half [m]", m.rms_error_second_half),
+        ("max_abs_error_second_half [m]", m.max_abs_error_second_half),
+        ("iae [m s]", m.iae),
+        ("itae [m s^2]", m.itae),
+        ("max_abs_u [V]", m.max_abs_u),
+        ("total_variation_u [V]", m.total_variation_u),
+    ];
+    let mut table = format!(
+        "{name}: {} samples at Ts = {} s, wall time {} s\n{:<30}{:>12}\n",
         m.steps,
-        model.settings.ts,
-        wall,
+        madrc::human::sig(model.settings.ts, 6),
+        madrc::human::sig(wall, 3),
         "metric",
-        "value",
-        "rms_error [m]",
-        m.rms_error,
-        "max_abs_error [m]",
-        m.max_abs_error,
-        "rms_error_second_half [m]",
-        m.rms_error_second_half,
-        "iae [m s]",
-        m.iae,
-        "itae [m s^2]",
-        m.itae,
-        "max_abs_u [V]",
-        m.max_abs_u,
-        "total_variation_u [V]",
-        m.total_variation_u,
-        out.display()
+        "value"
     );
+    for (label, v) in rows {
+        table += &format!("{label:<30}{:>12}\n", madrc::human::sig(v, 6));
+    }
+    table += &format!("outputs in {}\n", out.display());
     print(&table).map_err(|e| Failure::Run(e.into()))
 }
 

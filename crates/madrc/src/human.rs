@@ -47,6 +47,12 @@ pub fn num(x: f64) -> String {
     sig(x, 4)
 }
 
+/// `[x0, x1, ..]` with `sig` significant digits each.
+pub fn list(xs: &[f64], digits: usize) -> String {
+    let v: Vec<String> = xs.iter().map(|x| sig(*x, digits)).collect();
+    format!("[{}]", v.join(", "))
+}
+
 fn trim(s: String) -> String {
     if s.contains('.') {
         let t = s.trim_end_matches('0').trim_end_matches('.');

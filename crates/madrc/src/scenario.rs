@@ -411,12 +411,12 @@ fn invalid(
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
     /// The file could not be read.
-    #[error("{path}: cannot read: {source}")]
+    #[error("{path}: cannot read: {cause}")]
     Io {
         /// File.
         path: String,
-        /// Cause.
-        source: std::io::Error,
+        /// Cause (shown in the message, not chained again).
+        cause: std::io::Error,
     },
     /// Malformed TOML, an unknown field or a wrong type (the message has line and column).
     #[error("{path}: {message}")]
@@ -537,9 +537,9 @@ impl Scenario {
     /// Reads, parses and validates a scenario file.
     pub fn load(path: &Path) -> Result<(Self, Model), ScenarioError> {
         let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+        let text = std::fs::read_to_string(path).map_err(|cause| ScenarioError::Io {
             path: p.clone(),
-            source,
+            cause,
         })?;
         let s = Self::from_toml(&text, &p)?;
         let m = s
@@ -742,6 +742,22 @@ impl Scenario {
         let u_min = c.u_min.unwrap_or(-u_max);
         if u_max.is_nan() || u_max <= 0.0 && c.u_min.is_none() {
             return Err(invalid("controller.u_max", u_max, "> 0 (inf allowed)"));
+        }
+        // u starts at 0 (eq. 21 integrates u_dot from rest): 0 must be a command the valve
+        // may hold.
+        if u_max < 0.0 {
+            return Err(invalid(
+                "controller.u_max",
+                u_max,
+                ">= 0 (u starts at 0, which must lie in [u_min, u_max])",
+            ));
+        }
+        if u_min > 0.0 {
+            return Err(invalid(
+                "controller.u_min",
+                u_min,
+                "<= 0 (u starts at 0, which must lie in [u_min, u_max])",
+            ));
         }
         if u_min.is_nan() || u_min >= u_max {
             return Err(invalid(
@@ -1014,12 +1030,10 @@ fn build_faults(
 }
 
 fn validate_interval(field: &str, i: &Interval) -> Result<(), FieldError> {
-    if !(i.lo.is_finite() && i.hi.is_finite()) {
-        return Err(invalid(
-            format!("{field}.lo"),
-            format!("[{}, {}]", i.lo, i.hi),
-            "finite ends",
-        ));
+    for (end, v) in [("lo", i.lo), ("hi", i.hi)] {
+        if !v.is_finite() {
+            return Err(invalid(format!("{field}.{end}"), v, "a finite number"));
+        }
     }
     if i.lo > i.hi {
         return Err(invalid(

@@ -187,7 +187,7 @@ pub struct Sample {
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum SimError {
     /// The plant state or the command left the allowed region.
-    #[error("simulation diverged at t = {time} s: {reason}; plant state {state:?}")]
+    #[error("simulation diverged at t = {} s: {reason}; plant state {}", crate::human::sig(*.time, 10), crate::human::list(.state, 6))]
     Diverged {
         /// Time of detection [s].
         time: f64,
@@ -200,7 +200,7 @@ pub enum SimError {
     #[error("the controller cannot be built: {0}")]
     Design(String),
     /// The adaptive integrator could not proceed.
-    #[error("integration failed at t = {time} s: step size below 1e-14 s; plant state {state:?}")]
+    #[error("integration failed at t = {} s: step size below 1e-14 s; plant state {}", crate::human::sig(*.time, 10), crate::human::list(.state, 6))]
     StepSizeTooSmall {
         /// Time [s].
         time: f64,

@@ -213,11 +213,14 @@ impl Bounds {
 impl Algorithm1 {
     /// The design as a `[controller]` section that a scenario accepts.
     pub fn controller_section(&self) -> crate::scenario::ControllerSection {
+        // 12 significant digits: K0 = l0 a_M / b_m computed as 37400.00000000001 is written
+        // as 37400.0 (far below any design tolerance).
+        let round = |x: f64| -> f64 { format!("{x:.11e}").parse().unwrap_or(x) };
         crate::scenario::ControllerSection {
-            gamma: self.gamma,
-            k0: self.k0,
+            gamma: round(self.gamma),
+            k0: round(self.k0),
             b_sign: self.beta.signum(),
-            w0: Some(self.w0),
+            w0: Some(round(self.w0)),
             observer_gains: None,
             discretization: Default::default(),
             u_max: None,
