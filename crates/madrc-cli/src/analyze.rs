@@ -204,7 +204,7 @@ fn write(js: &str, f: &report::Figures, out: &Path) -> anyhow::Result<()> {
         ("stability_b_w0", &f.map_b_w0, "w0 [rad/s]"),
     ] {
         let title = format!(
-            "sampled-data stability map: max |z| over b x {}",
+            "sampled-data stability map: max |z| over |b| x {}",
             ylab.split(' ').next().unwrap_or("")
         );
         for png in [false, true] {

@@ -111,6 +111,7 @@ fn write(rows: &[Row], sweep: &compare::BSweep, out: &Path) -> anyhow::Result<()
             .enumerate()
             .map(|(k, r)| Panel {
                 y_label: "e [m]".into(),
+                y_range: None,
                 series: vec![Series {
                     label: r.controller.clone(),
                     points: r.error_trace.clone(),
@@ -125,6 +126,7 @@ fn write(rows: &[Row], sweep: &compare::BSweep, out: &Path) -> anyhow::Result<()
         x_label: "log10(b [m/(s^3 V)])".into(),
         panels: vec![Panel {
             y_label: "log10(rms_error [m])".into(),
+            y_range: None,
             series: sweep
                 .controllers
                 .iter()

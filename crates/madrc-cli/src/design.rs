@@ -1,12 +1,12 @@
 //! `madrc design`: Algorithm 1, and with `--practical` a robust design realisable at the scenario's Ts.
 
 use crate::{load, print, Failure};
-use madrc::human::{list, sig};
 use madrc::analysis::paper::{Algorithm1, Bounds};
 use madrc::analysis::robust::{
     self, Interval, ParameterBox, PlantPoint, Practical, PracticalOptions,
 };
 use madrc::controller::{ControllerSpec, Observer};
+use madrc::human::{list, sig};
 use madrc::scenario::{ControllerSection, Model};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -256,16 +256,8 @@ fn report_text(name: &str, r: &DesignReport) -> String {
                 Some(sig(a.gamma, 5)),
                 p.map(|p| sig(p.gamma, 5)),
             ),
-            (
-                "K0",
-                Some(sig(a.k0, 5)),
-                p.map(|p| sig(p.k0, 5)),
-            ),
-            (
-                "w0 [rad/s]",
-                Some(sig(a.w0, 5)),
-                p.map(|p| sig(p.w0, 5)),
-            ),
+            ("K0", Some(sig(a.k0, 5)), p.map(|p| sig(p.k0, 5))),
+            ("w0 [rad/s]", Some(sig(a.w0, 5)), p.map(|p| sig(p.w0, 5))),
             (
                 "worst max |z| over box",
                 Some(sig(e.worst_abs_z_sampled, 7)),
@@ -273,10 +265,7 @@ fn report_text(name: &str, r: &DesignReport) -> String {
             ),
             (
                 "rms error nominal [m]",
-                Some(
-                    e.rms_error_nominal
-                        .map_or("unstable".into(), |v| sig(v, 5)),
-                ),
+                Some(e.rms_error_nominal.map_or("unstable".into(), |v| sig(v, 5))),
                 p.map(|p| sig(p.rms_error_nominal, 5)),
             ),
         ];

@@ -109,10 +109,15 @@ enum Command {
     Sweep {
         /// Scenario TOML file; without it, the built-in paper scenario.
         scenario: Option<PathBuf>,
-        /// NAME=LO:HI:N[:log], once or twice (k0, gamma, w0, b, a0.., dead_zone, noise_std).
+        /// NAME=LO:HI:N[:log], once or twice (N in 1 ..= 1000; each grid point is validated as a
+        /// scenario file). NAME: k0, gamma, w0, b, a0 .. a(n-1) (a plant given by `a`),
+        /// dead_zone (half-width [V]), noise_std [m], or eha.FIELD for a plant given by
+        /// [plant.eha], FIELD one of bulk_modulus, volume, leakage, mass, spring, damper, area,
+        /// supply_pressure, valve_gain.
         #[arg(long = "param", required = true)]
         params: Vec<String>,
-        /// Metric to report (rms_error, max_abs_error, rms_error_second_half, max_abs_u, ...).
+        /// Metric to report: rms_error, max_abs_error, rms_error_second_half,
+        /// max_abs_error_second_half, iae, itae, max_abs_u, total_variation_u.
         #[arg(long, default_value = "rms_error")]
         metric: String,
         /// Worker threads (default: all cores; more than the core count is capped at it).

@@ -36,6 +36,21 @@ fn pool(jobs: Option<usize>) -> Result<rayon::ThreadPool, Failure> {
         .map_err(|e| Failure::Run(e.into()))
 }
 
+/// A progress bar on a terminal's stderr; hidden otherwise.
+fn progress_bar(len: u64, what: &str) -> ProgressBar {
+    if !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let b = ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::stderr());
+    b.set_style(
+        ProgressStyle::with_template(&format!(
+            "{{bar:40}} {{pos}}/{{len}} {what}  {{per_sec}}  eta {{eta}}"
+        ))
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    b
+}
+
 /// Memory available to a new allocation [bytes] (Linux's MemAvailable), when known.
 fn available_memory() -> Option<u64> {
     let text = std::fs::read_to_string("/proc/meminfo").ok()?;
@@ -73,16 +88,12 @@ pub(crate) fn run(
     // is done; a second Ctrl-C exits at once without writing.
     crate::GRACEFUL.store(true, Ordering::SeqCst);
     let stop = &crate::STOP;
-    let bar = if std::io::stderr().is_terminal() {
-        let b = ProgressBar::with_draw_target(Some(runs as u64), ProgressDrawTarget::stderr());
-        b.set_style(
-            ProgressStyle::with_template("{bar:40} {pos}/{len} runs  {per_sec}  eta {eta}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    if scenario.uncertainty.is_none() {
+        eprintln!(
+            "warning: the scenario has no [uncertainty] section: every run will be identical"
         );
-        b
-    } else {
-        ProgressBar::hidden()
-    };
+    }
+    let bar = progress_bar(runs as u64, "runs");
     let start = Instant::now();
     // Chunks only pace progress and Ctrl-C; they do not change results. A small first chunk
     // measures the speed; the library sizes the next ones to about half a second.
@@ -199,17 +210,19 @@ fn write_mc(
             let k = (((v / lo).ln() / (hi / lo).ln()) * bins as f64) as usize;
             c[k.min(bins - 1)] += 1;
         }
-        let mut pts = Vec::new();
+        // One step outline: down to zero only at the two ends.
+        let edge = |k: usize| (lo * (hi / lo).powf(k as f64 / bins as f64)).log10();
+        let mut pts = vec![(edge(0), 0.0)];
         for (k, &n) in c.iter().enumerate() {
-            let x0 = (lo * (hi / lo).powf(k as f64 / bins as f64)).log10();
-            let x1 = (lo * (hi / lo).powf((k + 1) as f64 / bins as f64)).log10();
-            pts.extend([(x0, 0.0), (x0, n as f64), (x1, n as f64), (x1, 0.0)]);
+            pts.extend([(edge(k), n as f64), (edge(k + 1), n as f64)]);
         }
+        pts.push((edge(bins), 0.0));
         let fig = Figure {
             title: format!("distribution of rms_error over {} runs", vals.len()),
             x_label: "log10(rms_error [m])".into(),
             panels: vec![Panel {
                 y_label: "runs per bin".into(),
+                y_range: None,
                 series: vec![Series {
                     label: "runs".into(),
                     points: pts,
@@ -236,6 +249,7 @@ fn write_mc(
         x_label: "t [s]".into(),
         panels: vec![Panel {
             y_label: "e [m]".into(),
+            y_range: None,
             series: vec![
                 Series {
                     label: "p95".into(),
@@ -281,9 +295,12 @@ pub(crate) fn sweep(
     let (name, scenario, model) = load(path)?;
     let pool = pool(jobs)?;
     let start = Instant::now();
+    let total: usize = params.iter().map(|p| p.values.len()).product();
+    let bar = progress_bar(total as u64, "points");
     let points = pool
-        .install(|| sweep::run(&scenario, &params, metric))
+        .install(|| sweep::run(&scenario, &params, metric, &|d| bar.set_position(d as u64)))
         .map_err(|e| Failure::Input(anyhow::anyhow!("{e}")))?;
+    bar.finish_and_clear();
     let wall = start.elapsed().as_secs_f64();
     let mut st = Staged::new(out).map_err(|e| Failure::Run(e.into()))?;
     let mut csv = String::new();
@@ -331,6 +348,7 @@ pub(crate) fn sweep(
                 x_label: axis(&params[0]),
                 panels: vec![Panel {
                     y_label: format!("{metric} [{unit}]"),
+                    y_range: None,
                     series: vec![Series {
                         label: metric.into(),
                         points: pts,
@@ -340,7 +358,7 @@ pub(crate) fn sweep(
             };
             st.figure("sweep", &fig)?;
         } else {
-            // Log axes when every grid value is positive, linear ones otherwise.
+            // Log axes for log grids (`:log`), linear ones otherwise.
             let (nx, ny) = (params[0].values.len(), params[1].values.len());
             let z: Vec<Vec<f64>> = (0..ny)
                 .map(|j| (0..nx).map(|i| points[i * ny + j].metric).collect())
@@ -349,6 +367,8 @@ pub(crate) fn sweep(
                 x: params[0].values.clone(),
                 y: params[1].values.clone(),
                 z,
+                log_x: params[0].log,
+                log_y: params[1].log,
             };
             let title = format!("{metric} [{unit}], grey: diverged");
             for png in [false, true] {

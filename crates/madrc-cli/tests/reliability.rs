@@ -401,3 +401,34 @@ fn unusable_out_is_bad_input() {
         );
     }
 }
+
+/// `--help` lists every accepted name: sweep's parameters (eha.FIELD included) and metrics.
+#[test]
+fn help_lists_every_accepted_name() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = madrc(&["sweep", "--help"], tmp.path());
+    let help = String::from_utf8_lossy(&o.stdout).replace('\n', " ");
+    for name in madrc::sweep::METRICS.split(", ") {
+        assert!(help.contains(name), "metric {name} missing");
+    }
+    for (field, _) in madrc::plant::EhaPhysical::FIELDS {
+        assert!(help.contains(field), "eha.{field} missing");
+    }
+    for name in ["k0", "gamma", "w0", "dead_zone", "noise_std", "eha.FIELD"] {
+        assert!(help.contains(name), "{name} missing");
+    }
+}
+
+/// A Monte Carlo of a scenario without `[uncertainty]` warns that every run is identical.
+#[test]
+fn identical_runs_are_warned_of() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = paper_with(tmp.path(), "p.toml", short);
+    let o = madrc(&["montecarlo", &p, "--runs", "8", "--out", "o"], tmp.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("every run will be identical"),
+        "{}",
+        stderr(&o)
+    );
+}

@@ -255,12 +255,35 @@ pub fn tracking_figure(samples: &[Sample], title: &str) -> Figure {
         points,
         color: PALETTE[k],
     };
+    // The observer error's start (the ESO converging from rest) can be orders of magnitude
+    // above the rest of the run: then the axis is fitted to the samples after the first 2 % of
+    // the run and the start is clipped, as the label says.
+    let obs = |s: &Sample| s.z - s.z_hat;
+    let skip = samples.len() / 50;
+    let (lo_all, hi_all) =
+        crate::metrics::extent(samples.iter().map(obs).filter(|v| v.is_finite()));
+    let (lo, hi) =
+        crate::metrics::extent(samples[skip..].iter().map(obs).filter(|v| v.is_finite()));
+    let clipped = skip > 0 && hi > lo && (hi_all - lo_all) > 3.0 * (hi - lo);
+    let (obs_label, obs_range) = if clipped {
+        let t = samples[skip].t;
+        (
+            format!(
+                "z - z_hat [V] (clipped for t < {} s)",
+                crate::human::sig(t, 3)
+            ),
+            Some((lo, hi)),
+        )
+    } else {
+        ("z - z_hat [V]".to_string(), None)
+    };
     Figure {
         title: title.into(),
         x_label: "t [s]".into(),
         panels: vec![
             Panel {
                 y_label: "position [m]".into(),
+                y_range: None,
                 series: vec![
                     series("y", col(|s| s.y), 0),
                     series("y* (eq. 57)", col(|s| s.y_ref), 1),
@@ -268,14 +291,17 @@ pub fn tracking_figure(samples: &[Sample], title: &str) -> Figure {
             },
             Panel {
                 y_label: "e = y - y* [m]".into(),
+                y_range: None,
                 series: vec![series("e", col(|s| s.e), 3)],
             },
             Panel {
                 y_label: "u [V]".into(),
+                y_range: None,
                 series: vec![series("u", col(|s| s.u), 2)],
             },
             Panel {
-                y_label: "z - z_hat [V]".into(),
+                y_label: obs_label,
+                y_range: obs_range,
                 series: vec![series(
                     "observer error z - z_hat",
                     col(|s| s.z - s.z_hat),

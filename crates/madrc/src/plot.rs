@@ -25,6 +25,8 @@ pub struct Panel {
     pub y_label: String,
     /// Curves.
     pub series: Vec<Series>,
+    /// Fixed y range (points outside are clipped); `None`: fitted to the data.
+    pub y_range: Option<(f64, f64)>,
 }
 
 /// Panels stacked vertically over a common x axis.
@@ -103,7 +105,7 @@ fn register_font() {
 pub fn write_svg(fig: &Figure, path: &Path) -> Result<(), PlotError> {
     register_font();
     let root = SVGBackend::new(path, SIZE).into_drawing_area();
-    draw(fig, root).map_err(|message| PlotError {
+    draw(fig, root, 2).map_err(|message| PlotError {
         path: path.display().to_string(),
         message,
     })
@@ -112,14 +114,20 @@ pub fn write_svg(fig: &Figure, path: &Path) -> Result<(), PlotError> {
 /// Writes the figure as PNG.
 pub fn write_png(fig: &Figure, path: &Path) -> Result<(), PlotError> {
     register_font();
+    // One pixel wide: plotters' bitmap backend draws wider lines as polygons that break up on
+    // steep, spiky data (the observer error at dead-zone crossings).
     let root = BitMapBackend::new(path, SIZE).into_drawing_area();
-    draw(fig, root).map_err(|message| PlotError {
+    draw(fig, root, 1).map_err(|message| PlotError {
         path: path.display().to_string(),
         message,
     })
 }
 
-fn draw<DB: DrawingBackend>(fig: &Figure, root: DrawingArea<DB, Shift>) -> Result<(), String> {
+fn draw<DB: DrawingBackend>(
+    fig: &Figure,
+    root: DrawingArea<DB, Shift>,
+    width: u32,
+) -> Result<(), String> {
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(err)?;
     let (title_area, body) = root.split_vertically(40);
@@ -133,7 +141,9 @@ fn draw<DB: DrawingBackend>(fig: &Figure, root: DrawingArea<DB, Shift>) -> Resul
             .flat_map(|p| p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0))),
     );
     let (x0, x1) = if x0.is_finite() && x1 > x0 {
-        (x0, x1)
+        // A hair of room at the right end, so that a round last tick (60 s for samples ending
+        // at 59.999 s) is drawn.
+        (x0, x1 + 2e-3 * (x1 - x0))
     } else {
         (0.0, 1.0)
     };
@@ -147,6 +157,9 @@ fn draw<DB: DrawingBackend>(fig: &Figure, root: DrawingArea<DB, Shift>) -> Resul
         );
         if !(y0.is_finite() && y1.is_finite()) {
             (y0, y1) = (-1.0, 1.0);
+        }
+        if let Some((lo, hi)) = panel.y_range {
+            (y0, y1) = (lo, hi);
         }
         let pad = if y1 > y0 {
             0.05 * (y1 - y0)
@@ -176,9 +189,12 @@ fn draw<DB: DrawingBackend>(fig: &Figure, root: DrawingArea<DB, Shift>) -> Resul
                 .split(|p| !p.1.is_finite())
                 .filter(|seg| !seg.is_empty())
                 .collect();
+            let (ylo, yhi) = (y0 - pad, y1 + pad);
             for (k, seg) in segments.iter().enumerate() {
+                // Clipped to a fixed range (plotters would draw outside the panel).
+                let pts = seg.iter().map(|&(x, y)| (x, y.clamp(ylo, yhi)));
                 let drawn = chart
-                    .draw_series(LineSeries::new(seg.iter().copied(), color.stroke_width(2)))
+                    .draw_series(LineSeries::new(pts, color.stroke_width(width)))
                     .map_err(err)?;
                 if k == 0 {
                     drawn.label(s.label.as_str()).legend(move |(x, y)| {
@@ -208,7 +224,7 @@ fn format_tick(v: f64) -> String {
     }
 }
 
-/// Values on a grid: `z[j][i]` at `(x[i], y[j])`, both axes log-spaced.
+/// Values on a grid: `z[j][i]` at `(x[i], y[j])`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Grid2 {
     /// X centres.
@@ -217,6 +233,10 @@ pub struct Grid2 {
     pub y: Vec<f64>,
     /// Values.
     pub z: Vec<Vec<f64>>,
+    /// The x grid is log-spaced (drawn on a log axis).
+    pub log_x: bool,
+    /// The y grid is log-spaced.
+    pub log_y: bool,
 }
 
 /// How a heatmap colours its cells.
@@ -242,12 +262,14 @@ pub fn write_heatmap(
         x: map.x.clone(),
         y: map.y.clone(),
         z: map.margin.clone(),
+        log_x: true,
+        log_y: true,
     };
     write_grid(&g, HeatScale::Stability, title, x_label, y_label, path, png)
 }
 
-/// Writes any [`Grid2`] as a heatmap with the given colour scale: log axes when every centre is
-/// positive, linear ones otherwise; a log colour scale states its range in the caption.
+/// Writes any [`Grid2`] as a heatmap with the given colour scale and a colour bar: log axes for
+/// log grids, linear ones otherwise.
 pub fn write_grid(
     map: &Grid2,
     scale: HeatScale,
@@ -313,10 +335,12 @@ fn draw_heatmap<DB: DrawingBackend>(
 ) -> Result<(), String> {
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(err)?;
-    // Log axes when every centre is positive, linear ones otherwise.
-    let log = map.x.iter().chain(&map.y).all(|v| *v > 0.0);
-    let xe = cell_edges(&map.x, log);
-    let ye = cell_edges(&map.y, log);
+    let (log_x, log_y) = (
+        map.log_x && map.x.iter().all(|v| *v > 0.0),
+        map.log_y && map.y.iter().all(|v| *v > 0.0),
+    );
+    let xe = cell_edges(&map.x, log_x);
+    let ye = cell_edges(&map.y, log_y);
     let (xr, yr) = (xe[0]..xe[xe.len() - 1], ye[0]..ye[ye.len() - 1]);
     // The positive finite values span the log colour scale.
     let value_range = extent(
@@ -326,16 +350,10 @@ fn draw_heatmap<DB: DrawingBackend>(
             .copied()
             .filter(|v| v.is_finite() && *v > 0.0),
     );
-    let caption = match scale {
-        HeatScale::LogValue => format!(
-            "{title}; log colour scale {:.3e} (blue) to {:.3e} (yellow)",
-            value_range.0, value_range.1
-        ),
-        HeatScale::Stability => title.to_string(),
-    };
-    let mut builder = ChartBuilder::on(&root);
+    let (main, bar) = root.split_horizontally(root.dim_in_pixel().0 as i32 - 150);
+    let mut builder = ChartBuilder::on(&main);
     builder
-        .caption(caption, ("sans-serif", 20))
+        .caption(title, ("sans-serif", 20))
         .margin(15)
         .x_label_area_size(45)
         .y_label_area_size(80);
@@ -348,16 +366,147 @@ fn draw_heatmap<DB: DrawingBackend>(
         xe: &xe,
         ye: &ye,
     };
-    if log {
-        let chart = builder
-            .build_cartesian_2d(xr.log_scale(), yr.log_scale())
-            .map_err(err)?;
-        cells.paint(chart)?;
-    } else {
-        let chart = builder.build_cartesian_2d(xr, yr).map_err(err)?;
-        cells.paint(chart)?;
+    match (log_x, log_y) {
+        (true, true) => cells.paint(
+            builder
+                .build_cartesian_2d(xr.log_scale(), yr.log_scale())
+                .map_err(err)?,
+        )?,
+        (true, false) => cells.paint(
+            builder
+                .build_cartesian_2d(xr.log_scale(), yr)
+                .map_err(err)?,
+        )?,
+        (false, true) => cells.paint(
+            builder
+                .build_cartesian_2d(xr, yr.log_scale())
+                .map_err(err)?,
+        )?,
+        (false, false) => cells.paint(builder.build_cartesian_2d(xr, yr).map_err(err)?)?,
     }
+    colour_bar(&bar, scale, value_range)?;
     root.present().map_err(err)?;
+    Ok(())
+}
+
+/// Grey of cells without a value (diverged): outside both colour maps.
+const NO_VALUE: RGBColor = RGBColor(150, 150, 150);
+
+fn rgb(c: colorous::Color) -> RGBColor {
+    RGBColor(c.r, c.g, c.b)
+}
+
+/// The colour of a cell: viridis (perceptually uniform) on a log scale of the value for
+/// [`HeatScale::LogValue`]; for [`HeatScale::Stability`], viridis over the decay per sample
+/// `-ln |z|` (1e-4 to 1, log scale) inside the unit circle and a sequential red outside it.
+fn cell_colour(scale: HeatScale, (vlo, vhi): (f64, f64), m: f64) -> RGBColor {
+    match scale {
+        HeatScale::LogValue => {
+            if !(m.is_finite() && m > 0.0) {
+                return NO_VALUE;
+            }
+            let k = if vhi > vlo {
+                (m / vlo).ln() / (vhi / vlo).ln()
+            } else {
+                0.5
+            };
+            rgb(colorous::VIRIDIS.eval_continuous(k.clamp(0.0, 1.0)))
+        }
+        HeatScale::Stability => match stability_position(m) {
+            Some(y) if y < 1.0 => rgb(colorous::VIRIDIS.eval_continuous(y)),
+            Some(y) => rgb(colorous::REDS.eval_continuous(0.35 + 0.65 * (y - 1.0))),
+            None => NO_VALUE,
+        },
+    }
+}
+
+/// Where |z| = m sits on the stability colour bar: [0, 1) inside the unit circle (0 for a decay
+/// per sample of 1 or more, towards 1 as |z| -> 1), [1, 2] outside (2 for |z| >= e^2).
+fn stability_position(m: f64) -> Option<f64> {
+    if m.is_nan() {
+        return None;
+    }
+    if m < 1.0 {
+        let d = (-m.ln()).max(1e-4);
+        Some((-d.log10() / 4.0).clamp(0.0, 0.999))
+    } else {
+        Some(1.0 + (m.ln() / 2.0).min(1.0))
+    }
+}
+
+/// The inverse of [`stability_position`], for the colour bar's ticks.
+fn stability_value(y: f64) -> f64 {
+    if y < 1.0 {
+        (-(10f64.powf(-4.0 * y))).exp()
+    } else {
+        (2.0 * (y - 1.0)).exp()
+    }
+}
+
+/// A vertical colour bar beside a heatmap, with ticks in the value's own units.
+fn colour_bar<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    scale: HeatScale,
+    range: (f64, f64),
+) -> Result<(), String> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    let (lo, hi) = range;
+    let (y0, y1, label) = match scale {
+        HeatScale::Stability => (0.0, 2.0, "max |z|"),
+        HeatScale::LogValue if lo.is_finite() && hi > lo => (lo.log10(), hi.log10(), "value (log)"),
+        HeatScale::LogValue => (0.0, 1.0, "value"),
+    };
+    let mut chart = ChartBuilder::on(area)
+        .margin_top(60)
+        .margin_bottom(60)
+        .margin_right(10)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..1.0, y0..y1)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .disable_x_axis()
+        .y_desc(label)
+        .y_labels(9)
+        .y_label_formatter(&|y| match scale {
+            HeatScale::Stability => format_tick(stability_value(*y)),
+            HeatScale::LogValue => format_tick(10f64.powf(*y)),
+        })
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 14))
+        .draw()
+        .map_err(err)?;
+    let steps = 200;
+    chart
+        .draw_series((0..steps).map(|k| {
+            let (a, b) = (
+                y0 + (y1 - y0) * k as f64 / steps as f64,
+                y0 + (y1 - y0) * (k + 1) as f64 / steps as f64,
+            );
+            let mid = 0.5 * (a + b);
+            let colour = match scale {
+                HeatScale::Stability => cell_colour(scale, range, stability_value(mid)),
+                HeatScale::LogValue => cell_colour(scale, range, 10f64.powf(mid)),
+            };
+            Rectangle::new([(0.0, a), (1.0, b)], colour.filled())
+        }))
+        .map_err(err)?;
+    if scale == HeatScale::Stability {
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(0.0, 1.0), (1.0, 1.0)],
+                BLACK.stroke_width(3),
+            )))
+            .map_err(err)?;
+    }
+    if scale == HeatScale::LogValue {
+        // The grey of diverged cells, shown below the bar.
+        area.draw(&Rectangle::new([(20, 700), (50, 720)], NO_VALUE.filled()))
+            .map_err(err)?;
+        area.draw(&Text::new("diverged", (55, 703), ("sans-serif", 13)))
+            .map_err(err)?;
+    }
     Ok(())
 }
 
@@ -395,43 +544,7 @@ impl Cells<'_> {
             .axis_desc_style(("sans-serif", 16))
             .draw()
             .map_err(err)?;
-        let (vlo, vhi) = self.value_range;
-        let color = |m: f64| -> RGBColor {
-            if scale == HeatScale::LogValue {
-                if !(m.is_finite() && m > 0.0) {
-                    return RGBColor(160, 160, 160);
-                }
-                let k = if vhi > vlo {
-                    (m / vlo).ln() / (vhi / vlo).ln()
-                } else {
-                    0.5
-                };
-                // viridis-like: dark blue (small) to yellow (large)
-                return RGBColor(
-                    (30.0 + 220.0 * k) as u8,
-                    (40.0 + 180.0 * k) as u8,
-                    (120.0 * (1.0 - k) + 40.0) as u8,
-                );
-            }
-            if !m.is_finite() || m >= 1.0 {
-                // unstable: red, brighter the further out
-                let k = ((m - 1.0).max(0.0).ln_1p() / 2.0).min(1.0);
-                RGBColor(
-                    200 + (55.0 * k) as u8,
-                    (120.0 * (1.0 - k)) as u8,
-                    (120.0 * (1.0 - k)) as u8,
-                )
-            } else {
-                // stable: decay per sample -ln|z|, mapped on a log scale
-                let d = (-m.ln()).max(1e-6);
-                let k = ((d.log10() + 4.0) / 4.0).clamp(0.0, 1.0);
-                RGBColor(
-                    (220.0 * (1.0 - k)) as u8 + 20,
-                    (230.0 * (1.0 - k)) as u8 + 20,
-                    255 - (90.0 * k) as u8,
-                )
-            }
-        };
+        let color = |m: f64| cell_colour(scale, self.value_range, m);
         for (j, row) in map.z.iter().enumerate() {
             for (i, &m) in row.iter().enumerate() {
                 chart
@@ -464,7 +577,7 @@ impl Cells<'_> {
                     .map(|s| PathElement::new(s, BLACK.stroke_width(3))),
             )
             .map_err(err)?
-            .label("stability boundary, max |z| = 1 (red: unstable)")
+            .label("stability boundary, max |z| = 1 (red: unstable, grey: not computable)")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(3)));
         legend(&mut chart, SeriesLabelPosition::LowerRight)
     }

@@ -14,6 +14,8 @@ pub struct Param {
     pub name: String,
     /// Grid values.
     pub values: Vec<f64>,
+    /// The grid is log-spaced (`:log`).
+    pub log: bool,
 }
 
 /// Names accepted by [`Param::parse`].
@@ -63,6 +65,7 @@ impl Param {
         Ok(Param {
             name: name.to_string(),
             values,
+            log,
         })
     }
 
@@ -196,7 +199,13 @@ pub struct Point {
 
 /// Runs the grid (row-major over the parameters, the last fastest), in parallel. Every grid
 /// point is validated as a scenario file before anything runs; the same name twice is refused.
-pub fn run(scenario: &Scenario, params: &[Param], metric_name: &str) -> Result<Vec<Point>, String> {
+/// `progress(done)` is called (from any worker) after each point.
+pub fn run(
+    scenario: &Scenario,
+    params: &[Param],
+    metric_name: &str,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<Vec<Point>, String> {
     if metric(&Metrics::default(), metric_name).is_none() {
         return Err(format!("--metric `{metric_name}`: allowed {METRICS}"));
     }
@@ -233,12 +242,14 @@ pub fn run(scenario: &Scenario, params: &[Param], metric_name: &str) -> Result<V
     (0..total)
         .into_par_iter()
         .try_for_each(|idx| build_point(scenario, params, &values_at(idx)).map(|_| ()))?;
+    let done = std::sync::atomic::AtomicUsize::new(0);
     Ok((0..total)
         .into_par_iter()
         .map(|idx| {
             let vals = values_at(idx);
             let res = build_point(scenario, params, &vals)
                 .and_then(|m| m.run(|_| {}).map_err(|e| e.to_string()));
+            progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
             match res {
                 Ok(o) => Point {
                     values: vals,

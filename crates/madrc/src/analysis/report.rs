@@ -379,6 +379,7 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
     };
     let panel = |db: bool| crate::plot::Panel {
         y_label: if db { "magnitude [dB]" } else { "phase [deg]" }.into(),
+        y_range: None,
         series: vec![
             series("M, formula (eq. 25)", curve(&m, db), 0),
             series("M, real ESO (A_m - L C)", curve(&m_real, db), 2),
@@ -409,6 +410,7 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
             x_label: "t [s]".into(),
             panels: vec![crate::plot::Panel {
                 y_label: "u [V]".into(),
+                y_range: None,
                 series: vec![
                     series("simulated u", pts(&us), 2),
                     series(
