@@ -245,6 +245,15 @@ fn analyze_json_fields() {
         2
     );
     assert_eq!(v["stable_b_range_sampled"].as_array().unwrap().len(), 2);
+    // The numbers, against tools/eig_reference.py's mpmath spectral radius and the bisection.
+    let rho = v["max_abs_sampled"].as_f64().unwrap();
+    assert!((rho - 0.997016553343914).abs() < 1e-9, "max |z| = {rho}");
+    let hi = v["stable_b_range_sampled"][1].as_f64().unwrap();
+    assert!((hi - 279.9616).abs() < 1e-3, "b_hi = {hi}");
+    assert_eq!(v["stable_b_range_sampled"][0].as_f64(), Some(0.0));
+    let slowest = &v["closed_loop_poles_continuous"][0];
+    assert!((slowest[0].as_f64().unwrap() + 2.9653260244846242).abs() < 1e-8);
+    assert_eq!(v["robust"]["full_loop"]["stable_sampled"], false);
     for f in [
         "analysis.json",
         "bode.svg",

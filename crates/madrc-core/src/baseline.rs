@@ -372,6 +372,42 @@ mod tests {
         }
     }
 
+    /// PID derivative on the measurement, by hand: y rising by 0.1 per sample from 0 (reference
+    /// 0) gives D(k) = a D(k-1) - (kd / (tf + ts)) 0.1 from the second sample on, a = tf/(tf + ts);
+    /// the derivative opposes the rise (u falls below the proportional part).
+    #[test]
+    fn pid_derivative_by_hand() {
+        let (kp, kd, tf, ts) = (2.0, 0.5, 0.05, 0.01);
+        let cfg = PidConfig {
+            kp,
+            ki: 0.0,
+            kd,
+            tf,
+            kb: 0.0,
+            limits: Limits::default(),
+        };
+        let p = cfg.try_build::<f64>(ts).unwrap();
+        let mut s = PidState::default();
+        let (a, c) = (tf / (tf + ts), kd / (tf + ts));
+        let mut d = 0.0;
+        for k in 0..20 {
+            let y = 0.1 * k as f64;
+            let o = p.step(&mut s, y, 0.0);
+            if k > 0 {
+                d = a * d - c * 0.1;
+            }
+            assert!(
+                (o.u - (-kp * y + d)).abs() < 1e-12,
+                "k = {k}: {} vs {}",
+                o.u,
+                -kp * y + d
+            );
+            if k > 0 {
+                assert!(o.u < -kp * y, "the derivative opposes the rise");
+            }
+        }
+    }
+
     /// PID: a constant error integrates linearly; saturation bleeds the integrator.
     #[test]
     fn pid_integrates_and_unwinds() {

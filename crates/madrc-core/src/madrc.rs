@@ -568,6 +568,7 @@ mod tests {
         let d = c.try_build::<f64>(1e-3).unwrap();
         let mut s = MadrcState::default();
         let mut shadow = [0.0; 3];
+        let mut shadow_eso = [0.0; 4];
         let mut limited = 0;
         for k in 0..3000 {
             let y = if k < 100 { 0.0 } else { -0.002 };
@@ -576,8 +577,11 @@ mod tests {
             assert!((o.u - u_before).abs() <= 2.0 * 1e-3 * (1.0 + 1e-12));
             assert!(o.u_dot.abs() <= 2.0);
             limited += o.limited as usize;
+            // Filter and ESO both advance with the applied rate (anti-windup), not the law's.
             d.filter().step(&mut shadow, o.u_dot);
             assert_eq!(shadow, s.sigma);
+            d.eso().step(&mut shadow_eso, o.z, o.u_dot);
+            assert_eq!(shadow_eso, s.zeta_hat);
         }
         assert!(limited > 10, "the scenario must hit the rate limit");
     }

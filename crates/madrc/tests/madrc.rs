@@ -628,7 +628,16 @@ mod analysis {
             robust::sampled_margin(&a, b, &spec, 1e-3) < 1.0
         })
         .unwrap();
-        assert!((250.0..320.0).contains(&hi), "b_hi = {hi}");
+        // 279.9616 as reported (and confirmed by an independent review to six digits); the
+        // spectral radius there is 1 within the bisection's 1e-6.
+        assert!((hi - 279.9616).abs() < 1e-3, "b_hi = {hi}");
+        let at = |b: f64| robust::sampled_margin(&a, b, &spec, 1e-3);
+        assert!(
+            at(hi) < 1.0 && at(hi * (1.0 + 2e-6)) >= 1.0,
+            "{} {}",
+            at(hi),
+            at(hi * 1.000002)
+        );
         let bx = |top: f64| ParameterBox {
             a: a.iter().map(|&x| Interval::point(x)).collect(),
             b: Interval {

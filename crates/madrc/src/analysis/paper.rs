@@ -452,6 +452,31 @@ mod tests {
         assert!((ratio - 10.0).abs() < 1.5, "ratio {ratio}");
     }
 
+    /// Lemma 1's condition B0 > 10 d0 / n holds exactly from its threshold on (probed 1 % either
+    /// side, for two orders), and the other two conditions at theirs.
+    #[test]
+    fn lemma1_condition_thresholds() {
+        for (d0, n) in [(5.0, 3usize), (12.0, 2)] {
+            let t = 10.0 * d0 / n as f64;
+            assert!(lemma1(d0, n, 1.01 * t).b0_condition);
+            assert!(!lemma1(d0, n, 0.99 * t).b0_condition);
+        }
+        assert!(!lemma1(2.0, 3, 1e3).d0_gt_2 && lemma1(2.01, 3, 1e3).d0_gt_2);
+        assert!(!lemma1(3.0, 3, 1e3).d0_gt_n && lemma1(3.01, 3, 1e3).d0_gt_n);
+    }
+
+    /// Theorem 1's bound (eq. 54) by hand: (H + D) / gamma^(n-k+1) + ||y*^(k)||.
+    #[test]
+    fn theorem1_bound_by_hand() {
+        let b = theorem1_bound(2.0, 3, 8.0, &[0.0, 0.5, 0.25, 0.125]);
+        assert_eq!(
+            b,
+            vec![8.0 / 8.0 + 0.5, 8.0 / 4.0 + 0.25, 8.0 / 2.0 + 0.125]
+        );
+        let b = theorem1_bound(10.0, 2, 1.0, &[]);
+        assert_eq!(b, vec![1.0 / 100.0, 1.0 / 10.0]);
+    }
+
     /// P(s) of eq. (30): leading coefficients by hand.
     #[test]
     fn paper_polynomial_coefficients() {
