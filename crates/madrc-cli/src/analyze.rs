@@ -1,7 +1,7 @@
 //! `madrc analyze`.
 
 use crate::{load, print, Failure};
-use madrc::analysis::report::{self, Report};
+use madrc::report::{self, Report};
 use madrc::human::{num, sig};
 use madrc::output::Staged;
 use madrc::plot;

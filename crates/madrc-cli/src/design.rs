@@ -80,7 +80,7 @@ pub(crate) fn run(
     let alg = bounds
         .algorithm1()
         .map_err(|e| Failure::Input(anyhow::anyhow!("{name}: {e}")))?;
-    let section = alg.controller_section();
+    let section = madrc::scenario::ControllerSection::from_algorithm1(&alg);
     let alg_toml = section_toml(&section);
 
     let mut rep = DesignReport {

@@ -3,6 +3,20 @@
 //!
 //! The controller itself lives in the `no_std` crate [`madrc_core`]; this crate adds the plants
 //! (eq. 1 and eq. 3), references, a sampled-data simulator, metrics, scenario files and plots.
+//!
+//! Imports run one way, from the top of this list to the bottom (a module uses only modules of
+//! lower layers; `tests/layers.rs` checks it):
+//!
+//! | layer | modules |
+//! |---|---|
+//! | commands | [`report`] (`madrc analyze`), [`compare`], [`montecarlo`], [`sweep`], [`models`], [`output`] |
+//! | file format and figures | [`scenario`], [`plot`] |
+//! | analysis | [`analysis`] (the paper's formulas, the real loop's poles, robust checks) |
+//! | exact linear loops | [`linear`] |
+//! | simulation | [`sim`] |
+//! | controllers and integrators | [`controller`], [`integrate`] |
+//! | plants and metrics | [`plant`], [`metrics`] |
+//! | foundations | [`uncertainty`], [`numeric`], [`spectrum`], [`signal`], [`reference`], [`human`] |
 #![warn(missing_docs)]
 // Index loops mirror the matrix equations they implement (row i, column j).
 #![allow(clippy::needless_range_loop)]
@@ -17,15 +31,18 @@ pub mod integrate;
 pub mod linear;
 pub mod metrics;
 pub mod models;
+pub mod numeric;
 pub mod montecarlo;
 pub mod output;
 pub mod plant;
 pub mod plot;
 pub mod reference;
+pub mod report;
 pub mod scenario;
 pub mod signal;
 pub mod sim;
 pub mod spectrum;
 pub mod sweep;
+pub mod uncertainty;
 
 pub use madrc_core as core;

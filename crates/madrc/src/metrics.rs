@@ -2,14 +2,7 @@
 
 use serde::Serialize;
 
-/// Smallest and largest of `values`; `(inf, -inf)` when there are none.
-pub fn extent(values: impl IntoIterator<Item = f64>) -> (f64, f64) {
-    values
-        .into_iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-            (lo.min(v), hi.max(v))
-        })
-}
+pub use crate::numeric::extent;
 
 /// Metrics of one run; every field in SI units (errors in m, u in V, times in s).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]

@@ -4,7 +4,7 @@
 //!
 //! Two stages, as the user wrote it ([`Scenario`], serde) and validated and built ([`Model`]).
 
-use crate::analysis::robust::{Distribution, Interval, ParameterBox};
+use crate::uncertainty::{Distribution, Interval, ParameterBox, PlantPoint};
 use crate::controller::{AnyMadrc, ControllerSpec, Observer, SpecError};
 use crate::integrate::Method;
 use crate::plant::{DeadZone, EhaPhysical, GainLaw, NthOrderPlant, SwitchedPlant, MAX_ORDER};
@@ -285,6 +285,28 @@ pub struct ControllerSection {
     /// Rate limit on |u_dot| [V/s] (absent: none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rate_max: Option<f64>,
+}
+
+impl ControllerSection {
+    /// Algorithm 1's design as a `[controller]` section that a scenario accepts (gains placed by
+    /// the rule at its w0). Was `Algorithm1::controller_section` (analysis no longer reads the file
+    /// format).
+    pub fn from_algorithm1(a: &crate::analysis::paper::Algorithm1) -> Self {
+        // 12 significant digits: K0 = l0 a_M / b_m computed as 37400.00000000001 is written
+        // as 37400.0 (far below any design tolerance).
+        let round = |x: f64| -> f64 { format!("{x:.11e}").parse().unwrap_or(x) };
+        ControllerSection {
+            gamma: round(a.gamma),
+            k0: round(a.k0),
+            b_sign: a.beta.signum(),
+            w0: Some(round(a.w0)),
+            observer_gains: None,
+            discretization: Default::default(),
+            u_max: None,
+            u_min: None,
+            rate_max: None,
+        }
+    }
 }
 
 /// Name of a discretisation in a scenario.
@@ -1211,12 +1233,12 @@ impl Model {
     pub fn parameter_box(&self, uncertainty: Option<&UncertaintySection>) -> ParameterBox {
         // g = 2: the corners alone.
         if let Some(corners) = self.physical_points(uncertainty, 2) {
-            let hull = |f: &dyn Fn(&crate::analysis::robust::PlantPoint) -> f64| {
+            let hull = |f: &dyn Fn(&PlantPoint) -> f64| {
                 let (lo, hi) = crate::metrics::extent(corners.iter().map(f));
                 Interval {
                     lo,
                     hi,
-                    distribution: crate::analysis::robust::Distribution::Uniform,
+                    distribution: Distribution::Uniform,
                 }
             };
             return ParameterBox {
@@ -1250,7 +1272,7 @@ impl Model {
         &self,
         uncertainty: Option<&UncertaintySection>,
         max_points: usize,
-    ) -> Option<Vec<crate::analysis::robust::PlantPoint>> {
+    ) -> Option<Vec<PlantPoint>> {
         let e = uncertainty?.eha.as_ref()?;
         let nominal = self.physical?;
         let k = e.fields().iter().filter(|(_, iv)| iv.is_some()).count() as u32;
@@ -1275,7 +1297,7 @@ impl Model {
                         }
                     });
                     // |b|, as in the boxes of a and b.
-                    crate::analysis::robust::PlantPoint {
+                    PlantPoint {
                         a: p.coefficients().to_vec(),
                         b: p.gain_at_rest(),
                     }

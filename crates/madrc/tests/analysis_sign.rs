@@ -2,7 +2,7 @@
 //! only that the sign is known), and the verdicts agree with simulation on both sides of the
 //! stability boundary, for both signs.
 
-use madrc::analysis::report::{analyze, Report};
+use madrc::report::{analyze, Report};
 use madrc::analysis::robust;
 use madrc::scenario::Scenario;
 

@@ -3,5 +3,4 @@
 
 pub mod paper;
 pub mod poly;
-pub mod report;
 pub mod robust;

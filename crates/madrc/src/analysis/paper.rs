@@ -210,25 +210,6 @@ impl Bounds {
     }
 }
 
-impl Algorithm1 {
-    /// The design as a `[controller]` section that a scenario accepts.
-    pub fn controller_section(&self) -> crate::scenario::ControllerSection {
-        // 12 significant digits: K0 = l0 a_M / b_m computed as 37400.00000000001 is written
-        // as 37400.0 (far below any design tolerance).
-        let round = |x: f64| -> f64 { format!("{x:.11e}").parse().unwrap_or(x) };
-        crate::scenario::ControllerSection {
-            gamma: round(self.gamma),
-            k0: round(self.k0),
-            b_sign: self.beta.signum(),
-            w0: Some(round(self.w0)),
-            observer_gains: None,
-            discretization: Default::default(),
-            u_max: None,
-            u_min: None,
-            rate_max: None,
-        }
-    }
-}
 
 /// Lemma 1 for `(d0, n, B0)`: its conditions and how well `P0(s) = s^(n+1) + B0 (s + d0)^n`
 /// (eq. 38) is approximated by `(s + B0)(s + d0)^n` (eq. 39).
@@ -384,12 +365,7 @@ fn observer_g(alpha: &[f64], l: &[f64], w: f64) -> Complex<f64> {
         .map_or(Complex::new(f64::NAN, f64::NAN), |x| s * x[n])
 }
 
-/// `count` log-spaced frequencies from `lo` to `hi` [rad/s].
-pub fn logspace(lo: f64, hi: f64, count: usize) -> Vec<f64> {
-    (0..count)
-        .map(|i| lo * (hi / lo).powf(i as f64 / (count.max(2) - 1) as f64))
-        .collect()
-}
+pub use crate::numeric::logspace;
 
 /// The bound of Theorem 1 (ii) / eq. (54) for k = 1..n, with the worst case |1 - c0_bar| -> 1:
 /// `(H + D) / gamma^(n-k+1) + ||y*^(k)||_inf`.

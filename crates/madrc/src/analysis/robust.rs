@@ -9,73 +9,8 @@ use super::poly;
 use crate::controller::{ControllerSpec, Observer};
 use crate::linear::{self, LinearSystem};
 use nalgebra::Complex;
-use serde::{Deserialize, Serialize};
-
-/// A closed interval `[lo, hi]`, with a sampling distribution for Monte Carlo use.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Interval {
-    /// Lower end.
-    pub lo: f64,
-    /// Upper end.
-    pub hi: f64,
-    /// How Monte Carlo samples it (analysis uses only the ends).
-    #[serde(default)]
-    pub distribution: Distribution,
-}
-
-/// Sampling distribution of an uncertain quantity.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Distribution {
-    /// Uniform on [lo, hi].
-    #[default]
-    Uniform,
-    /// log(x) uniform on [log lo, log hi] (lo > 0).
-    LogUniform,
-    /// Normal with mean (lo + hi)/2 and standard deviation (hi - lo)/4, truncated to [lo, hi].
-    Normal,
-}
-
-impl Interval {
-    /// A point interval.
-    pub fn point(x: f64) -> Self {
-        Interval {
-            lo: x,
-            hi: x,
-            distribution: Distribution::Uniform,
-        }
-    }
-
-    /// `lo + f (hi - lo)`, geometric for log-uniform intervals.
-    pub fn at(&self, f: f64) -> f64 {
-        match self.distribution {
-            Distribution::LogUniform if self.lo * self.hi > 0.0 => {
-                self.lo * (self.hi / self.lo).powf(f)
-            }
-            _ => self.lo + f * (self.hi - self.lo),
-        }
-    }
-}
-
-/// The uncertain plant parameters of the linearised loop.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ParameterBox {
-    /// Intervals of a0 .. a(n-1) (eq. 1 convention).
-    pub a: Vec<Interval>,
-    /// Interval of b, signed (for b < 0 the mirror of the scenario's `[uncertainty] b`, an
-    /// interval of |b|).
-    pub b: Interval,
-}
-
-/// A plant in the box.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct PlantPoint {
-    /// a0 .. a(n-1).
-    pub a: Vec<f64>,
-    /// b.
-    pub b: f64,
-}
+pub use crate::uncertainty::{Distribution, Interval, ParameterBox, PlantPoint};
+use serde::Serialize;
 
 /// Poles and margins of one loop.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -469,8 +404,8 @@ pub fn stability_map(
     (y0, y1): (f64, f64),
     res: usize,
 ) -> StabilityMap {
-    let x = super::paper::logspace(x0, x1, res);
-    let y = super::paper::logspace(y0, y1, res);
+    let x = crate::numeric::logspace(x0, x1, res);
+    let y = crate::numeric::logspace(y0, y1, res);
     let margin = y
         .iter()
         .map(|&yv| {
@@ -562,9 +497,9 @@ pub fn practical_design(
         Some(nominal_rms(nominal, &s, ts, &r))
     };
     let mut best: Option<(f64, f64, f64, f64)> = None;
-    let gammas = super::paper::logspace(n as f64 + 0.5, (0.3 / ts).max(2.0 * n as f64 + 1.0), 8);
-    let k0s = super::paper::logspace(0.05, 200.0, 10);
-    let w0s = super::paper::logspace(10.0, 0.6 / ts, 9);
+    let gammas = crate::numeric::logspace(n as f64 + 0.5, (0.3 / ts).max(2.0 * n as f64 + 1.0), 8);
+    let k0s = crate::numeric::logspace(0.05, 200.0, 10);
+    let w0s = crate::numeric::logspace(10.0, 0.6 / ts, 9);
     for &g in &gammas {
         for &k in &k0s {
             for &w in &w0s {

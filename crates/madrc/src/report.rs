@@ -1,7 +1,8 @@
 //! `madrc analyze`: everything the paper states about a scenario, beside what the real loop does.
+//! (Was `report`: it reads scenarios, so it sits above `analysis`, which does not.)
 
-use super::paper::{self, FreqPoint, Lemma1};
-use super::robust::{self, Kharitonov, LoopPoles, Robust, StabilityMap};
+use crate::analysis::paper::{self, FreqPoint, Lemma1};
+use crate::analysis::robust::{self, Kharitonov, LoopPoles, Robust, StabilityMap};
 use crate::scenario::{Model, Scenario};
 use crate::sim::SimError;
 use serde::Serialize;
@@ -198,7 +199,7 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
     };
     let c0 = 0.5;
     let p = paper::paper_polynomial(&a, b, beta, spec.gamma, c0);
-    let proots = super::poly::roots(&p);
+    let proots = crate::analysis::poly::roots(&p);
     let mut approx = vec![[-c0 * beta * b, 0.0]];
     approx.extend(std::iter::repeat_n([-spec.gamma, 0.0], n));
     let lemma1 = paper::lemma1(spec.gamma, n, c0 * beta * b);

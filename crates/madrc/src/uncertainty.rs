@@ -1,0 +1,72 @@
+//! Uncertainty: intervals with their sampling distributions, the box of a linearised plant's
+//! parameters and a plant point in it. Used alike by scenario files (`[uncertainty]`), Monte Carlo
+//! sampling and the robust analysis, so it sits below all three.
+
+use serde::{Deserialize, Serialize};
+
+/// A closed interval `[lo, hi]`, with a sampling distribution for Monte Carlo use.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Interval {
+    /// Lower end.
+    pub lo: f64,
+    /// Upper end.
+    pub hi: f64,
+    /// How Monte Carlo samples it (analysis uses only the ends).
+    #[serde(default)]
+    pub distribution: Distribution,
+}
+
+/// Sampling distribution of an uncertain quantity.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Distribution {
+    /// Uniform on [lo, hi].
+    #[default]
+    Uniform,
+    /// log(x) uniform on [log lo, log hi] (lo > 0).
+    LogUniform,
+    /// Normal with mean (lo + hi)/2 and standard deviation (hi - lo)/4, truncated to [lo, hi].
+    Normal,
+}
+
+impl Interval {
+    /// A point interval.
+    pub fn point(x: f64) -> Self {
+        Interval {
+            lo: x,
+            hi: x,
+            distribution: Distribution::Uniform,
+        }
+    }
+
+    /// `lo + f (hi - lo)`, geometric for log-uniform intervals.
+    pub fn at(&self, f: f64) -> f64 {
+        match self.distribution {
+            Distribution::LogUniform if self.lo * self.hi > 0.0 => {
+                self.lo * (self.hi / self.lo).powf(f)
+            }
+            _ => self.lo + f * (self.hi - self.lo),
+        }
+    }
+}
+
+/// The uncertain plant parameters of the linearised loop.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParameterBox {
+    /// Intervals of a0 .. a(n-1) (eq. 1 convention).
+    pub a: Vec<Interval>,
+    /// Interval of b, signed (for b < 0 the mirror of the scenario's `[uncertainty] b`, an
+    /// interval of |b|).
+    pub b: Interval,
+}
+
+/// A plant in the box.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PlantPoint {
+    /// a0 .. a(n-1).
+    pub a: Vec<f64>,
+    /// b.
+    pub b: f64,
+}
+
