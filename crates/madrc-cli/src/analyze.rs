@@ -1,10 +1,10 @@
 //! `madrc analyze`.
 
 use crate::{load, print, Failure};
-use madrc::report::{self, Report};
 use madrc::human::{num, sig};
 use madrc::output::Staged;
 use madrc::plot;
+use madrc::report::{self, Report};
 use std::fmt::Write as _;
 use std::path::Path;
 

@@ -7,7 +7,6 @@ pub fn logspace(lo: f64, hi: f64, count: usize) -> Vec<f64> {
         .collect()
 }
 
-
 /// Smallest and largest of `values`; `(inf, -inf)` when there are none.
 pub fn extent(values: impl IntoIterator<Item = f64>) -> (f64, f64) {
     values

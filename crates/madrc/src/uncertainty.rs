@@ -69,4 +69,3 @@ pub struct PlantPoint {
     /// b.
     pub b: f64,
 }
-

@@ -2,8 +2,8 @@
 //! only that the sign is known), and the verdicts agree with simulation on both sides of the
 //! stability boundary, for both signs.
 
-use madrc::report::{analyze, Report};
 use madrc::analysis::robust;
+use madrc::report::{analyze, Report};
 use madrc::scenario::Scenario;
 
 /// A constant-b plant of order 3 (the paper EHA's a at rest) or 2, with the paper's controller

@@ -6,14 +6,28 @@ use std::fs;
 use std::path::Path;
 
 const LAYERS: &[&[&str]] = &[
-    &["numeric", "human", "signal", "reference", "spectrum", "uncertainty"],
+    &[
+        "numeric",
+        "human",
+        "signal",
+        "reference",
+        "spectrum",
+        "uncertainty",
+    ],
     &["plant", "metrics"],
     &["integrate", "controller"],
     &["sim"],
     &["linear"],
     &["analysis"],
     &["scenario", "plot"],
-    &["models", "montecarlo", "sweep", "compare", "report", "output"],
+    &[
+        "models",
+        "montecarlo",
+        "sweep",
+        "compare",
+        "report",
+        "output",
+    ],
 ];
 
 fn layer(m: &str) -> Option<usize> {
@@ -24,7 +38,10 @@ fn layer(m: &str) -> Option<usize> {
 fn uses(path: &Path) -> BTreeSet<String> {
     let mut out = BTreeSet::new();
     let files: Vec<_> = if path.is_dir() {
-        fs::read_dir(path).unwrap().map(|e| e.unwrap().path()).collect()
+        fs::read_dir(path)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect()
     } else {
         vec![path.to_path_buf()]
     };
@@ -61,7 +78,10 @@ fn imports_run_one_way() {
                 continue;
             }
             let l = layer(&used).unwrap_or_else(|| panic!("`{name}` uses unknown `{used}`"));
-            assert!(l < own, "`{name}` (layer {own}) uses `{used}` (layer {l}): imports must run down");
+            assert!(
+                l < own,
+                "`{name}` (layer {own}) uses `{used}` (layer {l}): imports must run down"
+            );
         }
         seen += 1;
     }

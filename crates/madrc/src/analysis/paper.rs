@@ -210,7 +210,6 @@ impl Bounds {
     }
 }
 
-
 /// Lemma 1 for `(d0, n, B0)`: its conditions and how well `P0(s) = s^(n+1) + B0 (s + d0)^n`
 /// (eq. 38) is approximated by `(s + B0)(s + d0)^n` (eq. 39).
 #[derive(Clone, Debug, PartialEq, Serialize)]

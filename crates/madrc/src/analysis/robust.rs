@@ -8,8 +8,8 @@
 use super::poly;
 use crate::controller::{ControllerSpec, Observer};
 use crate::linear::{self, LinearSystem};
-use nalgebra::Complex;
 pub use crate::uncertainty::{Distribution, Interval, ParameterBox, PlantPoint};
+use nalgebra::Complex;
 use serde::Serialize;
 
 /// Poles and margins of one loop.

@@ -1,0 +1,482 @@
+//! Validation and building of a whole scenario: every field checked, then the plant, controller,
+//! settings and faults built.
+
+use super::validate::*;
+use super::*;
+
+impl Scenario {
+    /// Validates every field and builds the plant, controller and settings.
+    pub fn build(&self) -> Result<Model, FieldError> {
+        let p = &self.plant;
+        let n = p.order;
+        if !(1..=MAX_ORDER).contains(&n) {
+            return Err(invalid(
+                "plant.order",
+                n,
+                format!("an integer in 1 ..= {MAX_ORDER}"),
+            ));
+        }
+        let plant = if let Some(eha) = &p.eha {
+            if n != 3 {
+                return Err(invalid("plant.order", n, "3 when [plant.eha] is given"));
+            }
+            if p.a.is_some() {
+                return Err(invalid(
+                    "plant.a",
+                    "[..]",
+                    "absent when [plant.eha] is given (a follows from it)",
+                ));
+            }
+            if let Some(b) = p.b {
+                return Err(invalid(
+                    "plant.b",
+                    b,
+                    "absent when [plant.eha] is given (b follows from it)",
+                ));
+            }
+            for ((name, _), v) in EhaPhysical::FIELDS.iter().zip(eha.values()) {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(invalid(format!("plant.eha.{name}"), v, "finite and > 0"));
+                }
+            }
+            match p.b_law.unwrap_or(GainLawName::ValveFlow) {
+                GainLawName::ValveFlow => NthOrderPlant::eha(*eha),
+                GainLawName::Constant => {
+                    NthOrderPlant::new(&eha.coefficients(), GainLaw::Constant(eha.gain_at_rest()))
+                }
+            }
+        } else {
+            let a = p.a.as_ref().ok_or_else(|| {
+                invalid(
+                    "plant.a",
+                    "(missing)",
+                    "a list of n numbers, or a [plant.eha] table",
+                )
+            })?;
+            if a.len() != n {
+                return Err(invalid(
+                    "plant.a",
+                    format!("{a:?}"),
+                    format!("exactly plant.order = {n} numbers"),
+                ));
+            }
+            if let Some(i) = a.iter().position(|v| !v.is_finite()) {
+                return Err(invalid(format!("plant.a[{i}]"), a[i], "a finite number"));
+            }
+            let b = p.b.ok_or_else(|| {
+                invalid(
+                    "plant.b",
+                    "(missing)",
+                    "a finite non-zero number, or a [plant.eha] table",
+                )
+            })?;
+            if !b.is_finite() || b == 0.0 {
+                return Err(invalid("plant.b", b, "a finite non-zero number"));
+            }
+            if p.b_law == Some(GainLawName::ValveFlow) {
+                return Err(invalid(
+                    "plant.b_law",
+                    "valve_flow",
+                    "\"constant\" unless [plant.eha] is given",
+                ));
+            }
+            NthOrderPlant::new(a, GainLaw::Constant(b))
+        };
+        let mut plant = plant;
+        if let Some(dz) = p.dead_zone {
+            for (name, v) in [("left", dz.left), ("right", dz.right)] {
+                if !v.is_finite() {
+                    return Err(invalid(
+                        format!("plant.dead_zone.{name}"),
+                        v,
+                        "a finite number [V]",
+                    ));
+                }
+            }
+            if dz.left > dz.right {
+                return Err(invalid(
+                    "plant.dead_zone.left",
+                    dz.left,
+                    format!("<= plant.dead_zone.right = {}", dz.right),
+                ));
+            }
+            for (name, v) in [
+                ("slope_left", dz.slope_left),
+                ("slope_right", dz.slope_right),
+            ] {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(invalid(
+                        format!("plant.dead_zone.{name}"),
+                        v,
+                        "finite and > 0",
+                    ));
+                }
+            }
+            plant = plant.with_dead_zone(dz);
+        }
+        for (i, term) in p.disturbance.iter().enumerate() {
+            for (name, v) in term.fields() {
+                if !v.is_finite() {
+                    return Err(invalid(
+                        format!("plant.disturbance[{i}].{name}"),
+                        v,
+                        "a finite number",
+                    ));
+                }
+            }
+        }
+        plant = plant.with_disturbance(p.disturbance.clone());
+        let x0 = match &p.initial_state {
+            None => vec![0.0; n],
+            Some(x) if x.len() != n => {
+                return Err(invalid(
+                    "plant.initial_state",
+                    format!("{x:?}"),
+                    format!("exactly plant.order = {n} numbers"),
+                ))
+            }
+            Some(x) => {
+                if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+                    return Err(invalid(
+                        format!("plant.initial_state[{i}]"),
+                        x[i],
+                        "a finite number",
+                    ));
+                }
+                x.clone()
+            }
+        };
+
+        let c = &self.controller;
+        positive("controller.gamma", c.gamma)?;
+        positive("controller.k0", c.k0)?;
+        if c.b_sign != 1.0 && c.b_sign != -1.0 {
+            return Err(invalid("controller.b_sign", c.b_sign, "1 or -1"));
+        }
+        let observer = match (&c.w0, &c.observer_gains) {
+            (Some(w0), None) => {
+                positive("controller.w0", *w0)?;
+                Observer::Bandwidth(*w0)
+            }
+            (None, Some(l)) => {
+                if l.len() != n + 1 {
+                    return Err(invalid(
+                        "controller.observer_gains",
+                        format!("{l:?}"),
+                        format!("exactly n + 1 = {} numbers", n + 1),
+                    ));
+                }
+                if let Some(i) = l.iter().position(|v| !v.is_finite()) {
+                    return Err(invalid(
+                        format!("controller.observer_gains[{i}]"),
+                        l[i],
+                        "a finite number",
+                    ));
+                }
+                Observer::Explicit(l.clone())
+            }
+            (Some(_), Some(_)) => {
+                return Err(invalid(
+                    "controller.w0",
+                    "(given)",
+                    "absent when controller.observer_gains is given",
+                ))
+            }
+            (None, None) => {
+                return Err(invalid(
+                    "controller.w0",
+                    "(missing)",
+                    "w0 [rad/s] or observer_gains is required",
+                ))
+            }
+        };
+        let u_max = c.u_max.unwrap_or(f64::INFINITY);
+        let u_min = c.u_min.unwrap_or(-u_max);
+        if u_max.is_nan() || u_max <= 0.0 && c.u_min.is_none() {
+            return Err(invalid("controller.u_max", u_max, "> 0 (inf allowed)"));
+        }
+        // u starts at 0 (eq. 21 integrates u_dot from rest): 0 must be a command the valve
+        // may hold.
+        if u_max < 0.0 {
+            return Err(invalid(
+                "controller.u_max",
+                u_max,
+                ">= 0 (u starts at 0, which must lie in [u_min, u_max])",
+            ));
+        }
+        if u_min > 0.0 {
+            return Err(invalid(
+                "controller.u_min",
+                u_min,
+                "<= 0 (u starts at 0, which must lie in [u_min, u_max])",
+            ));
+        }
+        if u_min.is_nan() || u_min >= u_max {
+            return Err(invalid(
+                "controller.u_min",
+                u_min,
+                format!("< controller.u_max = {u_max}"),
+            ));
+        }
+        let rate_max = c.rate_max.unwrap_or(f64::INFINITY);
+        if rate_max.is_nan() || rate_max <= 0.0 {
+            return Err(invalid(
+                "controller.rate_max",
+                rate_max,
+                "> 0 [V/s] (inf allowed)",
+            ));
+        }
+        let spec = ControllerSpec {
+            order: n,
+            gamma: c.gamma,
+            k0: c.k0,
+            b_sign: c.b_sign,
+            observer,
+            limits: Limits {
+                u_min,
+                u_max,
+                rate_max,
+            },
+            discretization: match c.discretization {
+                DiscretizationName::Zoh => Discretization::ZeroOrderHold,
+                DiscretizationName::Euler => Discretization::ForwardEuler,
+            },
+        };
+
+        validate_reference(&self.reference)?;
+
+        let s = &self.simulation;
+        positive("simulation.ts", s.ts)?;
+        positive("simulation.duration", s.duration)?;
+        if s.duration < s.ts {
+            return Err(invalid(
+                "simulation.duration",
+                s.duration,
+                format!(">= simulation.ts = {}", s.ts),
+            ));
+        }
+        if s.duration / s.ts > 1.0e9 {
+            return Err(invalid(
+                "simulation.duration",
+                s.duration,
+                "at most 1e9 samples (duration / ts)",
+            ));
+        }
+        positive("simulation.divergence_bound", s.divergence_bound)?;
+        let method = match s.integrator {
+            IntegratorName::Rk4 => {
+                if !(1..=10_000).contains(&s.substeps) {
+                    return Err(invalid(
+                        "simulation.substeps",
+                        s.substeps,
+                        "an integer in 1 ..= 10000",
+                    ));
+                }
+                Method::Rk4 {
+                    substeps: s.substeps,
+                }
+            }
+            IntegratorName::Dopri5 => {
+                if !(s.rtol.is_finite() && s.rtol >= 1e-14 && s.rtol < 1.0) {
+                    return Err(invalid("simulation.rtol", s.rtol, "in [1e-14, 1)"));
+                }
+                positive("simulation.atol", s.atol)?;
+                Method::Dopri5 {
+                    rtol: s.rtol,
+                    atol: s.atol,
+                }
+            }
+        };
+        let m = &self.measurement;
+        if !(m.noise_std.is_finite() && m.noise_std >= 0.0) {
+            return Err(invalid(
+                "measurement.noise_std",
+                m.noise_std,
+                "finite and >= 0 [m]",
+            ));
+        }
+        if m.seed > i64::MAX as u64 {
+            return Err(invalid(
+                "measurement.seed",
+                m.seed,
+                "0 ..= 9223372036854775807 (a TOML integer)",
+            ));
+        }
+        if !(m.quantization.is_finite() && m.quantization >= 0.0) {
+            return Err(invalid(
+                "measurement.quantization",
+                m.quantization,
+                "finite and >= 0 [m]",
+            ));
+        }
+        let (faults, plant_after) = match &self.faults {
+            None => (Faults::default(), None),
+            Some(f) => build_faults(f, &plant)?,
+        };
+        let settings = Settings {
+            ts: s.ts,
+            duration: s.duration,
+            method,
+            divergence_bound: s.divergence_bound,
+            measurement: Measurement {
+                noise_std: m.noise_std,
+                quantization: m.quantization,
+                seed: m.seed,
+            },
+            faults,
+        };
+        if let Some(u) = &self.uncertainty {
+            validate_uncertainty(u, n, self.plant.eha.is_some())?;
+        }
+        // Any remaining design failure (e.g. a discretisation overflowing, or coefficients beyond
+        // the range of f32 when that is the precision) names its parameter.
+        let refused = |e: SpecError| match e {
+            SpecError::Design(d) => invalid(
+                format!("controller.{}", d.param()),
+                madrc_core::error::Shown(d.value()),
+                d.allowed(),
+            ),
+            other => invalid("controller", other, "a buildable design"),
+        };
+        AnyMadrc::<f64>::build(&spec, s.ts).map_err(refused)?;
+        if s.precision == Precision::F32 {
+            AnyMadrc::<f32>::build(&spec, s.ts).map_err(|e| {
+                let mut f = refused(e);
+                // The design as a whole does not fit f32: no single field is at fault.
+                f.field = "controller".into();
+                f.allowed = "a design whose discrete coefficients fit in f32 (simulation.precision = \"f32\")".into();
+                f
+            })?;
+        }
+        Ok(Model {
+            plant,
+            controller: spec,
+            reference: self.reference.clone(),
+            settings,
+            x0,
+            precision: s.precision,
+            plant_after,
+            physical: self.plant.eha,
+        })
+    }
+}
+
+fn time_window(field: &str, w: [f64; 2]) -> Result<(f64, f64), FieldError> {
+    if !(w[0].is_finite() && w[1].is_finite() && w[0] >= 0.0 && w[0] <= w[1]) {
+        return Err(invalid(
+            field,
+            format!("{w:?}"),
+            "[start, end] [s] with 0 <= start <= end, finite",
+        ));
+    }
+    Ok((w[0], w[1]))
+}
+
+fn build_faults(
+    f: &FaultsSection,
+    plant: &NthOrderPlant,
+) -> Result<(Faults, Option<(NthOrderPlant, f64)>), FieldError> {
+    if f.delay_samples > crate::sim::MAX_DELAY {
+        return Err(invalid(
+            "faults.delay_samples",
+            f.delay_samples,
+            format!("0 ..= {}", crate::sim::MAX_DELAY),
+        ));
+    }
+    if !(0.0..1.0).contains(&f.drop_probability) {
+        return Err(invalid(
+            "faults.drop_probability",
+            f.drop_probability,
+            "in [0, 1)",
+        ));
+    }
+    if !f.sensor_bias.is_finite() {
+        return Err(invalid(
+            "faults.sensor_bias",
+            f.sensor_bias,
+            "a finite number [m]",
+        ));
+    }
+    if !(f.sensor_bias_time.is_finite() && f.sensor_bias_time >= 0.0) {
+        return Err(invalid(
+            "faults.sensor_bias_time",
+            f.sensor_bias_time,
+            "finite and >= 0 [s]",
+        ));
+    }
+    let drop_interval = f
+        .drop_interval
+        .map(|w| time_window("faults.drop_interval", w))
+        .transpose()?;
+    let valve_stuck = f
+        .valve_stuck
+        .map(|w| time_window("faults.valve_stuck", w))
+        .transpose()?;
+    let valve_forced = match f.valve_forced {
+        None => None,
+        Some(v) => {
+            let (a, b) = time_window("faults.valve_forced.start", [v.start, v.end])?;
+            if !v.value.is_finite() {
+                return Err(invalid(
+                    "faults.valve_forced.value",
+                    v.value,
+                    "a finite number [V]",
+                ));
+            }
+            Some((a, b, v.value))
+        }
+    };
+    let after = match &f.parameter_step {
+        None => None,
+        Some(p) => {
+            if !(p.time.is_finite() && p.time >= 0.0) {
+                return Err(invalid(
+                    "faults.parameter_step.time",
+                    p.time,
+                    "finite and >= 0 [s]",
+                ));
+            }
+            if !(p.b_factor.is_finite() && p.b_factor > 0.0) {
+                return Err(invalid(
+                    "faults.parameter_step.b_factor",
+                    p.b_factor,
+                    "finite and > 0",
+                ));
+            }
+            let mut a = plant.a().to_vec();
+            if let Some(fa) = &p.a_factor {
+                if fa.len() != a.len() {
+                    return Err(invalid(
+                        "faults.parameter_step.a_factor",
+                        format!("{fa:?}"),
+                        format!("exactly plant.order = {} numbers", a.len()),
+                    ));
+                }
+                for (i, (ai, fi)) in a.iter_mut().zip(fa).enumerate() {
+                    if !fi.is_finite() {
+                        return Err(invalid(
+                            format!("faults.parameter_step.a_factor[{i}]"),
+                            fi,
+                            "a finite number",
+                        ));
+                    }
+                    *ai *= fi;
+                }
+            }
+            let b = plant.b_nominal() * p.b_factor;
+            Some((plant.with_a(&a).with_b(b), p.time))
+        }
+    };
+    Ok((
+        Faults {
+            delay_samples: f.delay_samples,
+            drop_probability: f.drop_probability,
+            drop_interval,
+            sensor_bias: f.sensor_bias,
+            sensor_bias_time: f.sensor_bias_time,
+            valve_stuck,
+            valve_forced,
+        },
+        after,
+    ))
+}

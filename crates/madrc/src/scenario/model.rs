@@ -1,0 +1,120 @@
+//! What a built scenario does: run it, and give its parameter box and physical sets.
+
+use super::*;
+
+impl Model {
+    /// The linearised plant's parameter box: the scenario's intervals for a and b, or points at
+    /// the nominal values. With `[uncertainty.eha]`, the smallest box holding a and b(0, v) of
+    /// every physical set in the given intervals: each a_i and b is monotone in every (positive)
+    /// parameter, so its extremes lie at corners of the physical box, which
+    /// [`Model::physical_points`] with two values per parameter enumerates.
+    /// The box is then a superset of the reachable (correlated) set: stability over it suffices.
+    pub fn parameter_box(&self, uncertainty: Option<&UncertaintySection>) -> ParameterBox {
+        // g = 2: the corners alone.
+        if let Some(corners) = self.physical_points(uncertainty, 2) {
+            let hull = |f: &dyn Fn(&PlantPoint) -> f64| {
+                let (lo, hi) = crate::metrics::extent(corners.iter().map(f));
+                Interval {
+                    lo,
+                    hi,
+                    distribution: Distribution::Uniform,
+                }
+            };
+            return ParameterBox {
+                a: (0..3).map(|i| hull(&|p| p.a[i])).collect(),
+                b: hull(&|p| p.b),
+            };
+        }
+        let a_nom = self.plant.a();
+        let a = match uncertainty.and_then(|u| u.a.clone()) {
+            Some(a) => a,
+            None => a_nom.iter().map(|&x| Interval::point(x)).collect(),
+        };
+        // `[uncertainty] b` is an interval of |b| (the sign is known); the box holds signed b.
+        let b_nom = self.plant.b_nominal();
+        let b = match uncertainty.and_then(|u| u.b) {
+            Some(iv) if b_nom < 0.0 => Interval {
+                lo: -iv.hi,
+                hi: -iv.lo,
+                distribution: iv.distribution,
+            },
+            Some(iv) => iv,
+            None => Interval::point(b_nom),
+        };
+        ParameterBox { a, b }
+    }
+
+    /// With `[uncertainty.eha]`, the physical parameter sets at the corners of its intervals and
+    /// on a grid of `g` values per uncertain parameter (g the largest with g^k <= `max_points`,
+    /// k parameters, at least 2), each mapped to its a and b(0, v); `None` without it.
+    pub fn physical_points(
+        &self,
+        uncertainty: Option<&UncertaintySection>,
+        max_points: usize,
+    ) -> Option<Vec<PlantPoint>> {
+        let e = uncertainty?.eha.as_ref()?;
+        let nominal = self.physical?;
+        let k = e.fields().iter().filter(|(_, iv)| iv.is_some()).count() as u32;
+        let mut g = 2usize;
+        // With no parameter given (k = 0) the one point is the nominal set.
+        while k > 0 && (g + 1).checked_pow(k).is_some_and(|t| t <= max_points) {
+            g += 1;
+        }
+        let total = g.pow(k);
+        Some(
+            (0..total)
+                .map(|idx| {
+                    let mut r = idx;
+                    let p = e.apply(&nominal, |_, iv| {
+                        let i = r % g;
+                        r /= g;
+                        // The ends exactly, whatever the distribution's spacing.
+                        match i {
+                            0 => iv.lo,
+                            i if i == g - 1 => iv.hi,
+                            i => iv.at(i as f64 / (g - 1) as f64),
+                        }
+                    });
+                    // |b|, as in the boxes of a and b.
+                    PlantPoint {
+                        a: p.coefficients().to_vec(),
+                        b: p.gain_at_rest(),
+                    }
+                })
+                .collect(),
+        )
+    }
+
+    /// Runs the scenario in its precision, calling `sink` with every sample.
+    pub fn run(&self, sink: impl FnMut(&Sample)) -> Result<Outcome, SimError> {
+        match self.precision {
+            Precision::F64 => self.run_as::<f64>(sink),
+            Precision::F32 => self.run_as::<f32>(sink),
+        }
+    }
+
+    /// Runs with the controller in arithmetic `T`.
+    pub fn run_as<T: num_traits::Float + Send + Sync>(
+        &self,
+        sink: impl FnMut(&Sample),
+    ) -> Result<Outcome, SimError> {
+        let ctrl = AnyMadrc::<T>::build(&self.controller, self.settings.ts)
+            .map_err(|e| SimError::Design(e.to_string()))?;
+        if let Some((after, time)) = &self.plant_after {
+            let sw = SwitchedPlant {
+                before: &self.plant,
+                after,
+                time: *time,
+            };
+            return sim::simulate(&sw, &ctrl, &self.reference, &self.settings, &self.x0, sink);
+        }
+        sim::simulate(
+            &self.plant,
+            &ctrl,
+            &self.reference,
+            &self.settings,
+            &self.x0,
+            sink,
+        )
+    }
+}

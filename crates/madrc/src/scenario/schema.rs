@@ -1,0 +1,363 @@
+//! The scenario file's sections exactly as written (serde): names, defaults and units.
+
+use super::*;
+
+/// `[faults]`: sensor and valve faults and plant parameter jumps. All optional.
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultsSection {
+    /// Measurement delay [samples] (0 ..= 1000).
+    #[serde(default)]
+    pub delay_samples: usize,
+    /// Probability that a sample is lost (the last value held), in [0, 1).
+    #[serde(default)]
+    pub drop_probability: f64,
+    /// Every sample in `[start, end)` [s] is lost.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drop_interval: Option<[f64; 2]>,
+    /// Sensor bias [m].
+    #[serde(default)]
+    pub sensor_bias: f64,
+    /// Time the bias appears [s].
+    #[serde(default)]
+    pub sensor_bias_time: f64,
+    /// The valve holds its command over `[start, end)` [s].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub valve_stuck: Option<[f64; 2]>,
+    /// The valve is forced to `value` [V] over `[start, end)` [s].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub valve_forced: Option<ValveForced>,
+    /// A jump of the plant parameters at `time`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub parameter_step: Option<ParameterStep>,
+}
+
+/// A forced (saturated) valve episode.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ValveForced {
+    /// Start [s].
+    pub start: f64,
+    /// End [s].
+    pub end: f64,
+    /// Valve command during the episode [V].
+    pub value: f64,
+}
+
+/// A step in b and/or the a_i at `time`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParameterStep {
+    /// Time of the jump [s].
+    pub time: f64,
+    /// b is multiplied by this (> 0) [-].
+    #[serde(default = "one")]
+    pub b_factor: f64,
+    /// Each a_i is multiplied by its factor (n entries) [-].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub a_factor: Option<Vec<f64>>,
+}
+
+pub(super) fn one() -> f64 {
+    1.0
+}
+
+/// `[uncertainty]`: each entry an interval `{ lo, hi, distribution }` (distribution `"uniform"`,
+/// `"log_uniform"` or `"normal"`, used by Monte Carlo; analysis uses the ends). Absent entries are
+/// certain (nominal).
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UncertaintySection {
+    /// Intervals of a0 .. a(n-1) (eq. 1 convention), one per coefficient.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub a: Option<Vec<Interval>>,
+    /// Interval of b [m/(s^3 V)]; for a valve-flow EHA it scales the valve gain so b(0, v) is the sample.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub b: Option<Interval>,
+    /// Dead-zone left breakpoint [V].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dead_zone_left: Option<Interval>,
+    /// Dead-zone right breakpoint [V].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dead_zone_right: Option<Interval>,
+    /// Dead-zone slopes, both with one draw [-].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dead_zone_slope: Option<Interval>,
+    /// Dead-zone left slope ml alone [-] (not with `dead_zone_slope`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dead_zone_slope_left: Option<Interval>,
+    /// Dead-zone right slope mr alone [-] (not with `dead_zone_slope`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dead_zone_slope_right: Option<Interval>,
+    /// Factor on every disturbance term [-].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub disturbance_scale: Option<Interval>,
+    /// Measurement noise standard deviation [m].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_std: Option<Interval>,
+    /// Initial position y(0) [m].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_position: Option<Interval>,
+    /// The whole initial state `[y, y', .., y^(n-1)]` [m, m/s, ..], one interval per component
+    /// (not with `initial_position`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_state: Option<Vec<Interval>>,
+    /// `[uncertainty.eha]`: the physical EHA parameters, from which a and b(Y, v) follow per run
+    /// (needs `[plant.eha]`; not with `a` or `b`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eha: Option<EhaUncertainty>,
+}
+
+/// `[uncertainty.eha]`: intervals of the physical parameters (SI, as in `[plant.eha]`); absent
+/// ones stay nominal.
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EhaUncertainty {
+    /// Effective bulk modulus be [Pa].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bulk_modulus: Option<Interval>,
+    /// Total actuator volume Vt [m^3].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub volume: Option<Interval>,
+    /// Total leakage coefficient Ctl [m^3/(s Pa)].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub leakage: Option<Interval>,
+    /// Load mass m [kg].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mass: Option<Interval>,
+    /// Load spring k [N/m].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spring: Option<Interval>,
+    /// Load damper c [N s/m].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub damper: Option<Interval>,
+    /// Piston area A [m^2].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub area: Option<Interval>,
+    /// Supply pressure Ps [Pa].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub supply_pressure: Option<Interval>,
+    /// Valve flow gain Kv [m^3/(s V sqrt(Pa))].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub valve_gain: Option<Interval>,
+}
+
+impl EhaUncertainty {
+    /// `(name, interval)` in the order of [`EhaPhysical`]'s fields.
+    pub fn fields(&self) -> [(&'static str, Option<&Interval>); 9] {
+        let ivs = [
+            &self.bulk_modulus,
+            &self.volume,
+            &self.leakage,
+            &self.mass,
+            &self.spring,
+            &self.damper,
+            &self.area,
+            &self.supply_pressure,
+            &self.valve_gain,
+        ];
+        std::array::from_fn(|k| (EhaPhysical::FIELDS[k].0, ivs[k].as_ref()))
+    }
+
+    /// A physical set from `nominal` with the parameter of each given interval replaced by
+    /// `pick(name, interval)`.
+    pub fn apply(
+        &self,
+        nominal: &EhaPhysical,
+        mut pick: impl FnMut(&'static str, &Interval) -> f64,
+    ) -> EhaPhysical {
+        let mut p = *nominal;
+        for (name, iv) in self.fields() {
+            if let Some(iv) = iv {
+                let x = pick(name, iv);
+                if let Some(slot) = p.field_mut(name) {
+                    *slot = x;
+                }
+            }
+        }
+        p
+    }
+}
+
+/// `[plant]`: either `a` and `b` given directly, or an `[plant.eha]` table of physical parameters
+/// from which a = [a0, a1, a2] and b(Y, v) follow (the project's EHA model).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantSection {
+    /// Order n of the plant (1 ..= 8); 3 for the EHA.
+    pub order: usize,
+    /// `[a0, .., a(n-1)]` of eq. (1): `y^(n) = -a0 y - .. - a(n-1) y^(n-1) + g + b DZ(u)` [1/s^(n-i)].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub a: Option<Vec<f64>>,
+    /// Constant control gain b [units of y^(n) per V; m/(s^3 V) for the EHA].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub b: Option<f64>,
+    /// `"valve_flow"` (b(Y, v) from the orifice law, default with `eha`) or `"constant"`
+    /// (b = b(0, v) with `eha`, or `b`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub b_law: Option<GainLawName>,
+    /// Initial plant state `[y, y', .., y^(n-1)]` [m, m/s, ..]; zero when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_state: Option<Vec<f64>>,
+    /// Dead-zone between command and valve.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dead_zone: Option<DeadZone>,
+    /// Physical EHA parameters (SI).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eha: Option<EhaPhysical>,
+    /// Disturbance g(t) of eq. (3), the sum of these terms [units of y^(n)].
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub disturbance: Vec<Signal>,
+}
+
+/// Name of a gain law in a scenario.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GainLawName {
+    /// b constant.
+    Constant,
+    /// b(Y, v) from the valve-flow law.
+    ValveFlow,
+}
+
+/// `[controller]`: the modified ADRC (section 4) and its limits.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSection {
+    /// Filter pole gamma [rad/s]: `(s + gamma)^n` gives alpha (eq. 10).
+    pub gamma: f64,
+    /// Output gain magnitude K0 > 0; `beta = K0 sign(b)` (eq. 31).
+    pub k0: f64,
+    /// sign(b): 1 or -1 (Assumption 3).
+    pub b_sign: f64,
+    /// ESO bandwidth w0 [rad/s]: gains placed at `(s + w0)^(n+1)` for A_m as in eq. (17).
+    /// Exactly one of `w0` and `observer_gains`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub w0: Option<f64>,
+    /// ESO gains `[L1, .., L(n+1)]` used verbatim.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub observer_gains: Option<Vec<f64>>,
+    /// `"zoh"` (exact zero-order hold, default) or `"euler"` (forward Euler).
+    #[serde(default)]
+    pub discretization: DiscretizationName,
+    /// Upper command limit [V] (absent: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub u_max: Option<f64>,
+    /// Lower command limit [V] (absent: `-u_max`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub u_min: Option<f64>,
+    /// Rate limit on |u_dot| [V/s] (absent: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate_max: Option<f64>,
+}
+
+impl ControllerSection {
+    /// Algorithm 1's design as a `[controller]` section that a scenario accepts (gains placed by
+    /// the rule at its w0). Was `Algorithm1::controller_section` (analysis no longer reads the file
+    /// format).
+    pub fn from_algorithm1(a: &crate::analysis::paper::Algorithm1) -> Self {
+        // 12 significant digits: K0 = l0 a_M / b_m computed as 37400.00000000001 is written
+        // as 37400.0 (far below any design tolerance).
+        let round = |x: f64| -> f64 { format!("{x:.11e}").parse().unwrap_or(x) };
+        ControllerSection {
+            gamma: round(a.gamma),
+            k0: round(a.k0),
+            b_sign: a.beta.signum(),
+            w0: Some(round(a.w0)),
+            observer_gains: None,
+            discretization: Default::default(),
+            u_max: None,
+            u_min: None,
+            rate_max: None,
+        }
+    }
+}
+
+/// Name of a discretisation in a scenario.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DiscretizationName {
+    /// Exact zero-order hold.
+    #[default]
+    Zoh,
+    /// Forward Euler.
+    Euler,
+}
+
+/// `[simulation]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationSection {
+    /// Sample time Ts [s].
+    pub ts: f64,
+    /// Duration [s].
+    pub duration: f64,
+    /// `"rk4"` (fixed step, default) or `"dopri5"` (adaptive).
+    #[serde(default)]
+    pub integrator: IntegratorName,
+    /// RK4 steps per sample (default 10).
+    #[serde(default = "default_substeps")]
+    pub substeps: usize,
+    /// Dopri5 relative tolerance (default 1e-8).
+    #[serde(default = "default_rtol")]
+    pub rtol: f64,
+    /// Dopri5 absolute tolerance (default 1e-12) [state units].
+    #[serde(default = "default_atol")]
+    pub atol: f64,
+    /// The run stops as diverged when |y| exceeds this [m] (default 1).
+    #[serde(default = "default_bound")]
+    pub divergence_bound: f64,
+    /// Arithmetic of the controller: `"f64"` (default) or `"f32"`.
+    #[serde(default)]
+    pub precision: Precision,
+}
+
+pub(super) fn default_substeps() -> usize {
+    10
+}
+pub(super) fn default_rtol() -> f64 {
+    1e-8
+}
+pub(super) fn default_atol() -> f64 {
+    1e-12
+}
+pub(super) fn default_bound() -> f64 {
+    1.0
+}
+
+/// Integrator name in a scenario.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IntegratorName {
+    /// Fixed-step RK4.
+    #[default]
+    Rk4,
+    /// Adaptive Dormand-Prince 5(4).
+    Dopri5,
+}
+
+/// Controller arithmetic.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Precision {
+    /// Double precision.
+    #[default]
+    F64,
+    /// Single precision (as on a microcontroller FPU).
+    F32,
+}
+
+/// `[measurement]`.
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeasurementSection {
+    /// Standard deviation of Gaussian noise on y [m].
+    #[serde(default)]
+    pub noise_std: f64,
+    /// Sensor quantisation step [m] (0 = none).
+    #[serde(default)]
+    pub quantization: f64,
+    /// Noise seed.
+    #[serde(default)]
+    pub seed: u64,
+}
