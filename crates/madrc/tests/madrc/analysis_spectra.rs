@@ -7,7 +7,7 @@ use madrc_core::{Discretization, Limits};
 use serde_json::Value;
 
 fn reference() -> Vec<Value> {
-    let text = include_str!("data/eig_reference.json");
+    let text = include_str!("../data/eig_reference.json");
     let v: Value = serde_json::from_str(text).unwrap();
     v["cases"].as_array().unwrap().clone()
 }

@@ -1,0 +1,139 @@
+//! Baselines: LADRC against pyadrc's reference, the comparison rows.
+
+mod pyadrc_cross_check {
+    use madrc_core::baseline::{LadrcConfig, LadrcState};
+    use madrc_core::Limits;
+    use serde_json::Value;
+
+    fn run<const N: usize, const M: usize>(c: &Value) -> (Vec<f64>, Vec<f64>) {
+        let f = |k: &str| c[k].as_f64().unwrap();
+        let ts = f("ts");
+        let lim = |k: &str| {
+            c[k].as_array()
+                .map(|a| (a[0].as_f64().unwrap(), a[1].as_f64().unwrap()))
+        };
+        let mut limits = Limits::default();
+        if let Some((lo, hi)) = lim("m_lim") {
+            limits.u_min = lo;
+            limits.u_max = hi;
+        }
+        if let Some((_, hi)) = lim("r_lim") {
+            // pyadrc limits the increment per sample; madrc's rate_max is per second.
+            limits.rate_max = hi / ts;
+        }
+        let cfg = LadrcConfig {
+            b0: f("b0"),
+            w_c: f("w_cl"),
+            w_o: f("k_eso") * f("w_cl"),
+            feedforward: false,
+            limits,
+        };
+        let d = cfg.try_build::<f64, N, M>(ts).unwrap();
+        let mat = |k: &str| -> Vec<Vec<f64>> {
+            c[k].as_array()
+                .unwrap()
+                .iter()
+                .map(|r| {
+                    r.as_array()
+                        .unwrap()
+                        .iter()
+                        .map(|x| x.as_f64().unwrap())
+                        .collect()
+                })
+                .collect()
+        };
+        let vecf = |k: &str| -> Vec<f64> {
+            c[k].as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        };
+        let (phi, gam, cc, r) = (mat("phi"), vecf("gamma"), vecf("c"), vecf("r"));
+        let n = gam.len();
+        let mut x = vec![0.0; n];
+        let mut s = LadrcState::<f64, M>::default();
+        let (mut ys, mut us) = (Vec::new(), Vec::new());
+        for &rk in &r {
+            let y: f64 = cc.iter().zip(&x).map(|(a, b)| a * b).sum();
+            let u = d.step(&mut s, y, &[rk]).u;
+            ys.push(y);
+            us.push(u);
+            x = (0..n)
+                .map(|i| (0..n).map(|j| phi[i][j] * x[j]).sum::<f64>() + gam[i] * u)
+                .collect();
+        }
+        (ys, us)
+    }
+
+    /// madrc-core's LADRC reproduces pyadrc 0.6.1's StateSpace (orders 1 and 2, with and without
+    /// rate and magnitude limits) to 1e-9 relative; the reference was produced by
+    /// tools/pyadrc_reference.py.
+    #[test]
+    fn ladrc_matches_pyadrc() {
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/data/pyadrc_reference.json"
+        ))
+        .unwrap();
+        let data: Value = serde_json::from_str(&text).unwrap();
+        let cases = data["cases"].as_array().unwrap();
+        assert_eq!(cases.len(), 4);
+        for (i, c) in cases.iter().enumerate() {
+            let (ys, us) = match c["order"].as_u64().unwrap() {
+                1 => run::<1, 2>(c),
+                2 => run::<2, 3>(c),
+                o => panic!("order {o}"),
+            };
+            for (name, got, want) in [("y", &ys, &c["y"]), ("u", &us, &c["u"])] {
+                let want: Vec<f64> = want
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|x| x.as_f64().unwrap())
+                    .collect();
+                let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                let err = got
+                    .iter()
+                    .zip(&want)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                assert!(
+                    err <= 1e-9 * scale,
+                    "case {i}: {name} differs by {err:e} (scale {scale:e})"
+                );
+            }
+        }
+    }
+}
+
+mod comparison {
+    use madrc::compare;
+    use madrc::scenario::Scenario;
+
+    /// The comparison runs the scenario's own controller (its row equals a plain run), and the
+    /// Ziegler-Nichols gains follow from the exact ultimate point of the EHA:
+    /// Ku = (a1 a2 - a0) / b, wu = sqrt(a1), Kp = 0.6 Ku, Ti = pi / wu, Td = pi / (4 wu).
+    #[test]
+    fn rows_and_tuning_are_consistent() {
+        let mut s = Scenario::paper();
+        s.simulation.duration = 2.0;
+        let m = s.build().unwrap();
+        let rows = compare::compare(&m);
+        assert_eq!(rows.len(), 7);
+        let own = m.run(|_| {}).unwrap().metrics;
+        assert_eq!(rows[0].metrics.unwrap(), own);
+        let a = m.plant.a();
+        let b = m.plant.b_nominal();
+        let ku = (a[1] * a[2] - a[0]) / b;
+        let wu = a[1].sqrt();
+        let pid = compare::pid_config(&m).unwrap();
+        assert!((pid.kp - 0.6 * ku).abs() < 1e-6 * ku);
+        let ti = std::f64::consts::PI / wu;
+        let td = std::f64::consts::PI / (4.0 * wu);
+        assert!((pid.ki - pid.kp / ti).abs() < 1e-6 * pid.ki);
+        assert!((pid.kd - pid.kp * td).abs() < 1e-6 * pid.kd);
+        let l = compare::ladrc_config(&m, 2.0);
+        assert_eq!((l.b0, l.w_c, l.w_o), (2.0 * b, 15.0, 150.0));
+    }
+}
