@@ -2,7 +2,7 @@
 
 use super::*;
 
-mod analysis {
+mod loop_analysis {
     use super::*;
     use madrc::analysis::robust::{self, Interval, ParameterBox};
     use madrc_core::design::discretize;

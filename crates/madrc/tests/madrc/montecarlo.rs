@@ -2,7 +2,7 @@
 
 use super::*;
 
-mod montecarlo {
+mod runs {
     use super::*;
     use madrc::montecarlo::{self, Envelope, Sampler};
     use std::sync::atomic::AtomicBool;
