@@ -1,9 +1,9 @@
 //! `madrc analyze`.
 
 use crate::{load, print, Failure};
+use madrc::artifacts;
 use madrc::human::{num, sig};
 use madrc::output::Staged;
-use madrc::plot;
 use madrc::report::{self, Report};
 use std::fmt::Write as _;
 use std::path::Path;
@@ -179,7 +179,10 @@ pub(crate) fn run(path: Option<&Path>, json: bool, out: &Path) -> Result<(), Fai
     let (name, scenario, model) = load(path)?;
     let (r, figs) = report::analyze(&scenario, &model);
     let js = serde_json::to_string_pretty(&r).map_err(|e| Failure::Run(e.into()))?;
-    write(&js, &figs, out).map_err(Failure::Run)?;
+    let mut st = Staged::new(out).map_err(|e| Failure::Run(e.into()))?;
+    artifacts::analyze_files(&mut st, &js, &figs)
+        .and_then(|()| st.commit().map(|_| ()))
+        .map_err(|e| Failure::Run(e.into()))?;
     let shown = if json {
         js + "\n"
     } else {
@@ -192,29 +195,5 @@ pub(crate) fn run(path: Option<&Path>, json: bool, out: &Path) -> Result<(), Fai
             r.max_abs_sampled
         )));
     }
-    Ok(())
-}
-
-fn write(js: &str, f: &report::Figures, out: &Path) -> anyhow::Result<()> {
-    let mut st = Staged::new(out)?.family(&["eq56.svg", "eq56.png"]);
-    st.write("analysis.json", js.as_bytes())?;
-    st.figure("bode", &f.bode)?;
-    for (name, map, ylab) in [
-        ("stability_b_k0", &f.map_b_k0, "K0 [V/m]"),
-        ("stability_b_w0", &f.map_b_w0, "w0 [rad/s]"),
-    ] {
-        let title = format!(
-            "sampled-data stability map: max |z| over |b| x {}",
-            ylab.split(' ').next().unwrap_or("")
-        );
-        for png in [false, true] {
-            let p = st.path(&format!("{name}.{}", if png { "png" } else { "svg" }));
-            plot::write_heatmap(map, &title, "|b| [m/(s^3 V)]", ylab, &p, png)?;
-        }
-    }
-    if let Some(fig) = &f.eq56 {
-        st.figure("eq56", fig)?;
-    }
-    st.commit()?;
     Ok(())
 }

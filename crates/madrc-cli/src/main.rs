@@ -3,9 +3,9 @@
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use madrc::output::{self, Staged, TRAJECTORY_COLUMNS};
+use madrc::output::{self, Staged};
 use madrc::scenario::{Model, Scenario};
-use madrc::sim::{Outcome, Sample};
+use madrc::sim::Sample;
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -181,7 +181,7 @@ fn install_signal_handler() {
 fn check_out(out: &Path) -> Result<(), Failure> {
     madrc::output::check_dir(out).map_err(|e| {
         let cause = match &e {
-            madrc::output::OutputError::Io { source, .. } => source.to_string(),
+            madrc::output::OutputError::Io { cause, .. } => cause.to_string(),
             other => other.to_string(),
         };
         Failure::Input(anyhow::anyhow!(
@@ -354,7 +354,10 @@ fn simulate(path: Option<&Path>, out: &Path) -> Result<(), Failure> {
         samples.iter().for_each(|s| writer.push(s));
     }
     writer.finish().map_err(|e| Failure::Run(e.into()))?;
-    write_outputs(&name, &model, &samples, &outcome, wall, staged).map_err(Failure::Run)?;
+    let mut staged = staged;
+    madrc::artifacts::simulate_files(&mut staged, &name, &model, &samples, &outcome, wall)
+        .and_then(|()| staged.commit().map(|_| ()))
+        .map_err(|e| Failure::Run(e.into()))?;
     let m = &outcome.metrics;
     let rows = [
         ("rms_error [m]", m.rms_error),
@@ -379,56 +382,4 @@ fn simulate(path: Option<&Path>, out: &Path) -> Result<(), Failure> {
     }
     table += &format!("outputs in {}\n", out.display());
     print(&table).map_err(|e| Failure::Run(e.into()))
-}
-
-fn write_outputs(
-    name: &str,
-    model: &Model,
-    samples: &[Sample],
-    outcome: &Outcome,
-    wall: f64,
-    mut staged: Staged,
-) -> anyhow::Result<()> {
-    let m = &outcome.metrics;
-    let units: serde_json::Map<String, serde_json::Value> = TRAJECTORY_COLUMNS
-        .iter()
-        .map(|(c, u)| (c.to_string(), serde_json::Value::from(*u)))
-        .collect();
-    let summary = serde_json::json!({
-        "scenario": name,
-        "rms_error": m.rms_error,
-        "max_abs_error": m.max_abs_error,
-        "rms_error_second_half": m.rms_error_second_half,
-        "max_abs_error_second_half": m.max_abs_error_second_half,
-        "iae": m.iae,
-        "itae": m.itae,
-        "max_abs_u": m.max_abs_u,
-        "total_variation_u": m.total_variation_u,
-        "steps": m.steps,
-        "ts": model.settings.ts,
-        "duration": model.settings.duration,
-        "wall_time_s": wall,
-        "integrator": outcome.integrator,
-        "observer_gains": model_gains(model),
-        "units": {
-            "rms_error": "m", "max_abs_error": "m", "rms_error_second_half": "m",
-            "max_abs_error_second_half": "m", "iae": "m s", "itae": "m s^2", "max_abs_u": "V",
-            "total_variation_u": "V", "ts": "s", "duration": "s", "wall_time_s": "s",
-            "trajectory_columns": units,
-        },
-    });
-    staged.write(
-        "summary.json",
-        serde_json::to_string_pretty(&summary)?.as_bytes(),
-    )?;
-    let fig = output::tracking_figure(samples, &format!("madrc: tracking, {name}"));
-    staged.figure("tracking", &fig)?;
-    staged.commit()?;
-    Ok(())
-}
-
-fn model_gains(model: &Model) -> Vec<f64> {
-    madrc::controller::AnyMadrc::<f64>::build(&model.controller, model.settings.ts)
-        .map(|c| c.observer_gains())
-        .unwrap_or_default()
 }

@@ -9,6 +9,7 @@
 //!
 //! | layer | modules |
 //! |---|---|
+//! | files | [`artifacts`] (what each command writes) |
 //! | commands | [`report`] (`madrc analyze`), [`compare`], [`montecarlo`], [`sweep`], [`models`], [`output`] |
 //! | file format and figures | [`scenario`], [`plot`] |
 //! | analysis | [`analysis`] (the paper's formulas, the real loop's poles, robust checks) |
@@ -24,6 +25,7 @@
 #![allow(rustdoc::broken_intra_doc_links)]
 
 pub mod analysis;
+pub mod artifacts;
 pub mod compare;
 pub mod controller;
 pub mod human;

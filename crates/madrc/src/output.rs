@@ -38,7 +38,7 @@ pub fn remove_staged_files() {
 pub fn check_dir(dir: &Path) -> Result<(), OutputError> {
     let not_dir = |p: &Path| OutputError::Io {
         path: dir.display().to_string(),
-        source: io::Error::new(
+        cause: io::Error::new(
             io::ErrorKind::AlreadyExists,
             format!("{} is not a directory", p.display()),
         ),
@@ -66,22 +66,25 @@ pub fn check_dir(dir: &Path) -> Result<(), OutputError> {
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
     /// File-system error.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// File or directory.
         path: String,
-        /// Cause.
-        source: io::Error,
+        /// Cause (in the message, not chained again).
+        cause: io::Error,
     },
     /// A plot could not be drawn.
     #[error(transparent)]
     Plot(#[from] plot::PlotError),
+    /// A JSON document could not be formed.
+    #[error("JSON: {0}")]
+    Json(#[from] serde_json::Error),
 }
 
-fn io_err(path: &Path) -> impl FnOnce(io::Error) -> OutputError + '_ {
-    move |source| OutputError::Io {
+pub(crate) fn io_err(path: &Path) -> impl FnOnce(io::Error) -> OutputError + '_ {
+    move |cause| OutputError::Io {
         path: path.display().to_string(),
-        source,
+        cause,
     }
 }
 
@@ -100,8 +103,13 @@ impl Staged {
     /// the directory by an earlier run and not written by this one is removed, so that the
     /// directory always holds the files of one run.
     pub fn family(mut self, family: &[&str]) -> Self {
-        self.family = family.iter().map(|s| s.to_string()).collect();
+        self.declare_family(family);
         self
+    }
+
+    /// [`Staged::family`] on a set already made.
+    pub fn declare_family(&mut self, family: &[&str]) {
+        self.family.extend(family.iter().map(|s| s.to_string()));
     }
 
     /// The temporary path under which `name` is staged; the caller writes it.
