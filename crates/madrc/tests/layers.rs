@@ -28,6 +28,7 @@ const LAYERS: &[&[&str]] = &[
         "report",
         "output",
     ],
+    &["artifacts", "design"],
 ];
 
 fn layer(m: &str) -> Option<usize> {
