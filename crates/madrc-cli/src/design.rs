@@ -1,69 +1,10 @@
 //! `madrc design`: Algorithm 1, and with `--practical` a robust design realisable at the scenario's Ts.
 
 use crate::{load, print, Failure};
-use madrc::analysis::paper::{Algorithm1, Bounds};
-use madrc::analysis::robust::{
-    self, Interval, ParameterBox, PlantPoint, Practical, PracticalOptions,
-};
-use madrc::controller::{ControllerSpec, Observer};
+use madrc::analysis::paper::Bounds;
 use madrc::human::{list, sig};
-use madrc::scenario::{ControllerSection, Model};
-use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::Path;
-
-#[derive(Serialize)]
-struct Section<'a> {
-    controller: &'a ControllerSection,
-}
-
-#[derive(Serialize)]
-struct Evaluation {
-    worst_abs_z_sampled: f64,
-    robustly_stable_sampled: bool,
-    robustly_stable_continuous: bool,
-    rms_error_nominal: Option<f64>,
-}
-
-#[derive(Serialize)]
-struct DesignReport {
-    algorithm1: Algorithm1,
-    algorithm1_controller_toml: String,
-    algorithm1_on_box: Option<Evaluation>,
-    practical: Option<Practical>,
-    practical_controller_toml: Option<String>,
-    box_a: Option<Vec<[f64; 2]>>,
-    box_b: Option<[f64; 2]>,
-}
-
-fn section_toml(c: &ControllerSection) -> String {
-    toml::to_string(&Section { controller: c }).unwrap_or_default()
-}
-
-fn evaluate(
-    spec: &ControllerSpec,
-    model: &Model,
-    nominal: &PlantPoint,
-    bx: &ParameterBox,
-    horizon: f64,
-) -> Evaluation {
-    let ts = model.settings.ts;
-    let rb = robust::robust_check(bx, spec, ts, 5);
-    let nominal_ok = robust::sampled_margin(&nominal.a, nominal.b, spec, ts) < 1.0;
-    let rms = nominal_ok.then(|| {
-        let steps = (horizon / ts).round() as usize;
-        let r: Vec<f64> = (0..steps)
-            .map(|k| model.reference.value(k as f64 * ts))
-            .collect();
-        robust::nominal_rms(nominal, spec, ts, &r)
-    });
-    Evaluation {
-        worst_abs_z_sampled: rb.worst_sampled,
-        robustly_stable_sampled: rb.stable_sampled,
-        robustly_stable_continuous: rb.stable_continuous,
-        rms_error_nominal: rms,
-    }
-}
 
 pub(crate) fn run(
     bounds_path: &Path,
@@ -77,100 +18,17 @@ pub(crate) fn run(
         .map_err(|e| Failure::Input(anyhow::anyhow!("{name}: cannot read: {e}")))?;
     let bounds: Bounds = toml::from_str(&text)
         .map_err(|e| Failure::Input(anyhow::anyhow!("{name}: {}", e.to_string().trim_end())))?;
-    let alg = bounds
-        .algorithm1()
-        .map_err(|e| Failure::Input(anyhow::anyhow!("{name}: {e}")))?;
-    let section = madrc::scenario::ControllerSection::from_algorithm1(&alg);
-    let alg_toml = section_toml(&section);
-
-    let mut rep = DesignReport {
-        algorithm1: alg.clone(),
-        algorithm1_controller_toml: alg_toml.clone(),
-        algorithm1_on_box: None,
-        practical: None,
-        practical_controller_toml: None,
-        box_a: None,
-        box_b: None,
-    };
-    if practical {
+    let practical_input = if practical {
         let (_, sc, model) = load(scenario)?;
-        if model.plant.a().len() != bounds.order {
-            return Err(Failure::Input(anyhow::anyhow!(
-                "{name}: field `order` = {}: must equal the scenario's plant.order = {}",
-                bounds.order,
-                model.plant.a().len()
-            )));
-        }
-        let nominal = PlantPoint {
-            a: model.plant.a().to_vec(),
-            b: model.plant.b_nominal(),
-        };
-        let bx = match &sc.uncertainty {
-            Some(u) if u.a.is_some() || u.b.is_some() || u.eha.is_some() => {
-                model.parameter_box(Some(u))
-            }
-            _ => ParameterBox {
-                a: nominal
-                    .a
-                    .iter()
-                    .map(|&x| Interval {
-                        lo: x - 0.2 * x.abs(),
-                        hi: x + 0.2 * x.abs(),
-                        distribution: Default::default(),
-                    })
-                    .collect(),
-                // |b| in [b_min, b_max], with the known sign.
-                b: {
-                    let (lo, hi) = (bounds.b_min, bounds.b_max.unwrap_or(4.0 * bounds.b_min));
-                    let (lo, hi) = if bounds.b_sign < 0.0 {
-                        (-hi, -lo)
-                    } else {
-                        (lo, hi)
-                    };
-                    Interval {
-                        lo,
-                        hi,
-                        distribution: Default::default(),
-                    }
-                },
-            },
-        };
-        rep.box_a = Some(bx.a.iter().map(|i| [i.lo, i.hi]).collect());
-        rep.box_b = Some([bx.b.lo, bx.b.hi]);
-        let horizon = model.settings.duration.min(20.0);
-        let mut alg_spec = model.controller.clone();
-        alg_spec.gamma = alg.gamma;
-        alg_spec.k0 = alg.k0;
-        alg_spec.b_sign = bounds.b_sign;
-        alg_spec.observer = Observer::Bandwidth(alg.w0);
-        rep.algorithm1_on_box = Some(evaluate(&alg_spec, &model, &nominal, &bx, horizon));
-        let opt = PracticalOptions {
-            ts: model.settings.ts,
-            sigma: 1.0,
-            grid: 5,
-        };
-        let mut base = model.controller.clone();
-        base.b_sign = bounds.b_sign;
-        rep.practical =
-            robust::practical_design(&nominal, &bx, &base, &model.reference, horizon, &opt);
-        rep.practical_controller_toml = rep.practical.as_ref().map(|p| {
-            section_toml(&ControllerSection {
-                gamma: p.gamma,
-                k0: p.k0,
-                b_sign: bounds.b_sign,
-                w0: Some(p.w0),
-                ..section.clone()
-            })
-        });
-    }
+        Some((sc, model))
+    } else {
+        None
+    };
+    let rep = madrc::design::design(&bounds, practical_input.as_ref().map(|(s, m)| (s, m)))
+        .map_err(|e| Failure::Input(anyhow::anyhow!("{name}: {e}")))?;
     // The file a user takes away is the design the report recommends: the practical one with
     // --practical (none when no practical design exists), Algorithm 1's otherwise.
-    let recommended = if practical {
-        rep.practical_controller_toml.clone()
-    } else {
-        Some(alg_toml.clone())
-    };
-    if let (Some(path), Some(toml_text)) = (out, recommended.as_ref()) {
+    if let (Some(path), Some(toml_text)) = (out, rep.recommended_toml(practical)) {
         let dir = path
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
@@ -203,7 +61,7 @@ pub(crate) fn run(
     Ok(())
 }
 
-fn report_text(name: &str, r: &DesignReport) -> String {
+fn report_text(name: &str, r: &madrc::design::DesignReport) -> String {
     let a = &r.algorithm1;
     let mut s = String::new();
     let _ = writeln!(s, "Algorithm 1 for {name} (n = {}):", a.order);

@@ -9,7 +9,7 @@
 //!
 //! | layer | modules |
 //! |---|---|
-//! | files | [`artifacts`] (what each command writes) |
+//! | files and design | [`artifacts`] (what each command writes), [`design`] (`madrc design`) |
 //! | commands | [`report`] (`madrc analyze`), [`compare`], [`montecarlo`], [`sweep`], [`models`], [`output`] |
 //! | file format and figures | [`scenario`], [`plot`] |
 //! | analysis | [`analysis`] (the paper's formulas, the real loop's poles, robust checks) |
@@ -28,6 +28,7 @@ pub mod analysis;
 pub mod artifacts;
 pub mod compare;
 pub mod controller;
+pub mod design;
 pub mod human;
 pub mod integrate;
 pub mod linear;
