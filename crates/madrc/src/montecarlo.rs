@@ -9,14 +9,14 @@
 //! [`ENVELOPE_POINTS`] instants, folded at once into a per-instant histogram. The envelope
 //! quantiles are read from those histograms (bin ratio 1.1, i.e. within 10 %).
 
-use crate::analysis::robust::{Distribution, Interval};
 use crate::controller::AnyMadrc;
 use crate::metrics::Metrics;
 use crate::plant::{DeadZone, EhaPhysical, NthOrderPlant};
 use crate::scenario::{Model, Scenario, UncertaintySection};
 use crate::signal::Signal;
 use crate::sim::{self, SimError};
-use rand::{Rng, SeedableRng};
+use crate::uncertainty::Interval;
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -256,28 +256,6 @@ impl Outcome {
     }
 }
 
-fn draw_interval(rng: &mut ChaCha8Rng, iv: &Interval) -> f64 {
-    let u: f64 = rng.gen();
-    match iv.distribution {
-        Distribution::Uniform | Distribution::LogUniform => iv.at(u),
-        Distribution::Normal => {
-            let (m, sd) = (0.5 * (iv.lo + iv.hi), 0.25 * (iv.hi - iv.lo));
-            // Box-Muller, rejected outside [lo, hi] (accepts 95 % of draws); bounded tries.
-            let mut u1 = u;
-            for _ in 0..64 {
-                let u2: f64 = rng.gen();
-                let z = (-2.0 * (1.0 - u1).ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
-                let x = m + sd * z;
-                if (iv.lo..=iv.hi).contains(&x) {
-                    return x;
-                }
-                u1 = rng.gen();
-            }
-            m
-        }
-    }
-}
-
 /// The sampler: the scenario's nominal model and its uncertainty.
 #[derive(Clone, Debug)]
 pub struct Sampler {
@@ -303,11 +281,11 @@ impl Sampler {
         let p = &self.model.plant;
         // Each quantity draws only when it is uncertain, in a fixed order.
         let eha = match (&self.u.eha, &self.model.physical) {
-            (Some(e), Some(nominal)) => Some(e.apply(nominal, |_, iv| draw_interval(&mut rng, iv))),
+            (Some(e), Some(nominal)) => Some(e.apply(nominal, |_, iv| iv.sample(&mut rng))),
             _ => None,
         };
         let mut pick = |iv: Option<&Interval>, nominal: f64| match iv {
-            Some(iv) => draw_interval(&mut rng, iv),
+            Some(iv) => iv.sample(&mut rng),
             None => nominal,
         };
         let (a, b) = match &eha {

@@ -40,6 +40,31 @@ impl Interval {
         }
     }
 
+    /// One draw of its distribution (a uniform draw u mapped by [`Interval::at`], or a normal draw
+    /// truncated to [lo, hi] by rejection, at most 64 tries, else the mean). Consumes the same
+    /// random numbers in the same order for the same interval, so runs are reproducible.
+    pub fn sample(&self, rng: &mut impl rand::Rng) -> f64 {
+        let u: f64 = rng.gen();
+        match self.distribution {
+            Distribution::Uniform | Distribution::LogUniform => self.at(u),
+            Distribution::Normal => {
+                let (m, sd) = (0.5 * (self.lo + self.hi), 0.25 * (self.hi - self.lo));
+                // Box-Muller, rejected outside [lo, hi] (accepts 95 % of draws); bounded tries.
+                let mut u1 = u;
+                for _ in 0..64 {
+                    let u2: f64 = rng.gen();
+                    let z = (-2.0 * (1.0 - u1).ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+                    let x = m + sd * z;
+                    if (self.lo..=self.hi).contains(&x) {
+                        return x;
+                    }
+                    u1 = rng.gen();
+                }
+                m
+            }
+        }
+    }
+
     /// `lo + f (hi - lo)`, geometric for log-uniform intervals.
     pub fn at(&self, f: f64) -> f64 {
         match self.distribution {
