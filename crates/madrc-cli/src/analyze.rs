@@ -178,7 +178,7 @@ fn text(name: &str, r: &Report) -> String {
 pub(crate) fn run(path: Option<&Path>, json: bool, out: &Path) -> Result<(), Failure> {
     let (name, scenario, model) = load(path)?;
     let (r, figs) = report::analyze(&scenario, &model);
-    let js = serde_json::to_string_pretty(&r).map_err(|e| Failure::Run(e.into()))?;
+    let js = artifacts::report_json(&r).map_err(|e| Failure::Run(e.into()))?;
     let mut st = Staged::new(out).map_err(|e| Failure::Run(e.into()))?;
     artifacts::analyze_files(&mut st, &js, &figs)
         .and_then(|()| st.commit().map(|_| ()))

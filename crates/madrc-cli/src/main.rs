@@ -6,7 +6,7 @@ use clap::{Parser, Subcommand};
 use madrc::output::{self, Staged};
 use madrc::scenario::{Model, Scenario};
 use madrc::sim::Sample;
-use std::io::{self, Write};
+use std::io::{self, IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -336,11 +336,25 @@ fn simulate(path: Option<&Path>, out: &Path) -> Result<(), Failure> {
     let mut samples: Vec<Sample> =
         Vec::with_capacity((steps / keep_every).min(BUFFERED_SAMPLES) as usize + 1);
     let mut k = 0u64;
+    // A streamed (long) run shows its progress on a terminal.
+    let bar = if stream && io::stderr().is_terminal() {
+        let b = indicatif::ProgressBar::new(steps);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} samples  eta {eta}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
     let start = Instant::now();
     let outcome = model
         .run(|s| {
             if stream {
                 writer.push(s);
+                if k % 65_536 == 0 {
+                    bar.set_position(k);
+                }
             }
             if k % keep_every == 0 || k + 1 == steps {
                 samples.push(*s);
@@ -349,6 +363,7 @@ fn simulate(path: Option<&Path>, out: &Path) -> Result<(), Failure> {
         })
         .with_context(|| name.clone())
         .map_err(Failure::Run)?;
+    bar.finish_and_clear();
     let wall = start.elapsed().as_secs_f64();
     if !stream {
         samples.iter().for_each(|s| writer.push(s));

@@ -14,7 +14,12 @@ use crate::sweep::{self, Param};
 use std::fmt::Write as _;
 use std::io::Write as _;
 
-/// `madrc analyze`'s files: `analysis.json` (the report, `js`), the Bode plot of M and G, the two
+/// The analysis report as `analysis.json` and `madrc analyze --json` print it.
+pub fn report_json(r: &report::Report) -> Result<String, OutputError> {
+    Ok(serde_json::to_string_pretty(r)?)
+}
+
+/// `madrc analyze`'s files: `analysis.json` (the report, `js` from [`report_json`]), the Bode plot of M and G, the two
 /// stability maps and, when the simulation completed, u against eq. (56).
 pub fn analyze_files(st: &mut Staged, js: &str, f: &report::Figures) -> Result<(), OutputError> {
     st.declare_family(&["eq56.svg", "eq56.png"]);
