@@ -143,6 +143,57 @@ fn text(name: &str, r: &Report) -> String {
             num(e.rms_u), num(e.rms_diff_as_written), num(e.rms_diff_rescaled)
         );
     }
+    let opt = |v: Option<[f64; 2]>, unit: &str| match v {
+        Some([x, w]) => format!("{} {unit} at {} rad/s", sig(x, 5), sig(w, 5)),
+        None => "none".into(),
+    };
+    for (label, m) in [
+        ("sampled-data loop at Ts", &r.margins.sampled),
+        ("continuous loop", &r.margins.continuous),
+    ] {
+        let _ = writeln!(
+            s,
+            "margins, {label} (broken at the plant input = at the output): gain {}; lower gain {}; phase {}; delay {}{}",
+            opt(m.gain_margin, "x"),
+            opt(m.gain_margin_lower, "x"),
+            opt(m.phase_margin_deg, "deg"),
+            opt(m.delay_margin_s, "s"),
+            m.delay_margin_samples
+                .map(|d| format!(" ({} samples)", sig(d, 5)))
+                .unwrap_or_default()
+        );
+        let _ = writeln!(
+            s,
+            "  disk margin {} at {} rad/s (gain x{} .. x{}, phase +-{} deg); Ms {} at {} rad/s; Mt {} at {} rad/s; bandwidth {}",
+            sig(m.disk_margin[0], 4),
+            sig(m.disk_margin[1], 4),
+            sig(m.disk_gain_range[0], 4),
+            sig(m.disk_gain_range[1], 4),
+            sig(m.disk_phase_deg, 4),
+            sig(m.ms[0], 4),
+            sig(m.ms[1], 4),
+            sig(m.mt[0], 4),
+            sig(m.mt[1], 4),
+            m.bandwidth.map_or("above the range".into(), |b| format!("{} rad/s", sig(b, 4)))
+        );
+    }
+    if let Some(w) = &r.margins.worst_over_box {
+        let show = |v: &Option<(f64, madrc::analysis::robust::PlantPoint)>, unit: &str| match v {
+            Some((x, p)) => format!("{} {unit} (b = {})", sig(*x, 5), sig(p.b, 5)),
+            None => "none".into(),
+        };
+        let _ = writeln!(
+            s,
+            "  worst over the box ({} vertices, sampled loop; {} unstable, left out): gain {}; phase {}; delay {}; disk {}; Ms {}",
+            w.points_checked,
+            w.unstable.len(),
+            show(&w.gain_margin, "x"),
+            show(&w.phase_margin_deg, "deg"),
+            show(&w.delay_margin_s, "s"),
+            show(&w.disk_margin, ""),
+            show(&w.ms, "")
+        );
+    }
     let o = &r.observer_response;
     let _ = writeln!(
         s,

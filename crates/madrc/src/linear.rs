@@ -233,6 +233,58 @@ pub fn sampled_loop(a: &[f64], b: f64, spec: &ControllerSpec, ts: f64) -> Linear
     LinearSystem { a: f, b: g, c }
 }
 
+/// The sampled-data loop of [`sampled_loop`] broken at the plant input: `x(k+1) = A x(k) + B u_in(k)`
+/// with the plant driven by `u_in` instead of the controller's u(k), and `u(k) = C x(k)` the
+/// controller's command. Closing `u_in = u` gives back [`sampled_loop`]'s matrix `A + B C`; the
+/// loop gain (negative feedback) is `L(z) = -C (zI - A)^-1 B`.
+pub fn sampled_loop_broken(
+    a: &[f64],
+    b: f64,
+    spec: &ControllerSpec,
+    ts: f64,
+) -> (DMatrix<f64>, DVector<f64>, DVector<f64>) {
+    let closed = sampled_loop(a, b, spec, ts);
+    let k = blocks(a, b, spec);
+    let n = k.n;
+    let (ip, _, io, iu) = idx(n);
+    let (_, gam_p) = zoh(
+        &k.ap,
+        &DMatrix::from_column_slice(n, 1, k.bp.as_slice()),
+        ts,
+    );
+    let dim = 3 * n + 2;
+    // u(k) = u(k-1) + ts u_dot(k), u_dot = -zeta_hat(n+1).
+    let mut c = DVector::zeros(dim);
+    c[iu] = 1.0;
+    c[io + n] = -ts;
+    let mut bl = DVector::zeros(dim);
+    for i in 0..n {
+        bl[ip + i] = gam_p[(i, 0)];
+    }
+    let al = &closed.a - &bl * c.transpose();
+    (al, bl, c)
+}
+
+/// The continuous loop of [`continuous_loop`] broken at the plant input: the plant driven by
+/// `u_in`, the output the controller's u. `L(s) = -C (sI - A)^-1 B`.
+pub fn continuous_loop_broken(
+    a: &[f64],
+    b: f64,
+    spec: &ControllerSpec,
+) -> (DMatrix<f64>, DVector<f64>, DVector<f64>) {
+    let closed = continuous_loop(a, b, spec);
+    let n = a.len();
+    let (ip, _, _, iu) = idx(n);
+    let dim = 3 * n + 2;
+    let mut al = closed.a;
+    al[(ip + n - 1, iu)] -= b;
+    let mut bl = DVector::zeros(dim);
+    bl[ip + n - 1] = b;
+    let mut c = DVector::zeros(dim);
+    c[iu] = 1.0;
+    (al, bl, c)
+}
+
 /// Exact response of a continuous system `x' = A x + B r` to a constant `r` from `x(0) = 0`, at
 /// times `t_k = k dt`, `k = 0..count`: the output `C x(t_k)`.
 pub fn continuous_step_response(sys: &LinearSystem, r: f64, dt: f64, count: usize) -> Vec<f64> {

@@ -68,6 +68,97 @@ pub struct Report {
     pub robust: Option<RobustReport>,
     /// The real observer's G(s) and M(s) (from A_m - L C) beside the formula of eq. (24)-(25).
     pub observer_response: ObserverResponse,
+    /// Gain, phase, delay and disk margins, Ms, Mt and bandwidth of the loop broken at the plant
+    /// input (= at the measured output for this single-loop system), nominal plant.
+    pub margins: LoopMargins,
+}
+
+/// Margins of the sampled-data loop (as simulated) and of the continuous loop, and the worst
+/// over the uncertainty box's vertices.
+#[derive(Clone, Debug, Serialize)]
+pub struct LoopMargins {
+    /// The sampled-data loop at Ts (controller's discrete state space, plant by exact ZOH; the
+    /// valve-flow EHA linearised at rest, b = b(0)).
+    pub sampled: crate::analysis::margins::Margins,
+    /// The continuous-time loop.
+    pub continuous: crate::analysis::margins::Margins,
+    /// Worst sampled-loop margins over the vertices of the `[uncertainty]` box (or the corners of
+    /// the physical set), each with the plant where it occurs.
+    pub worst_over_box: Option<WorstMargins>,
+}
+
+/// The smallest of each sampled-loop margin over a set of plants, and where.
+#[derive(Clone, Debug, Serialize)]
+pub struct WorstMargins {
+    /// Smallest upper gain margin and its plant (`None`: no plant has a phase crossover).
+    pub gain_margin: Option<(f64, robust::PlantPoint)>,
+    /// Smallest phase margin [deg] and its plant.
+    pub phase_margin_deg: Option<(f64, robust::PlantPoint)>,
+    /// Smallest delay margin [s] and its plant.
+    pub delay_margin_s: Option<(f64, robust::PlantPoint)>,
+    /// Smallest disk margin and its plant.
+    pub disk_margin: Option<(f64, robust::PlantPoint)>,
+    /// Largest Ms and its plant.
+    pub ms: Option<(f64, robust::PlantPoint)>,
+    /// Plants checked.
+    pub points_checked: usize,
+    /// Plants whose closed loop is unstable (their margins are left out: a margin is a distance
+    /// to instability from a stable loop).
+    pub unstable: Vec<robust::PlantPoint>,
+}
+
+/// The worst sampled-loop margins over `points`.
+pub fn worst_margins(
+    points: &[robust::PlantPoint],
+    spec: &crate::controller::ControllerSpec,
+    ts: f64,
+) -> WorstMargins {
+    let mut w = WorstMargins {
+        gain_margin: None,
+        phase_margin_deg: None,
+        delay_margin_s: None,
+        disk_margin: None,
+        ms: None,
+        points_checked: points.len(),
+        unstable: Vec::new(),
+    };
+    let keep = |slot: &mut Option<(f64, robust::PlantPoint)>,
+                v: Option<f64>,
+                p: &robust::PlantPoint,
+                smaller: bool| {
+        if let Some(v) = v {
+            let better = match slot {
+                Some((x, _)) => (smaller && v < *x) || (!smaller && v > *x),
+                None => true,
+            };
+            if better {
+                *slot = Some((v, p.clone()));
+            }
+        }
+    };
+    for p in points {
+        if robust::sampled_margin(&p.a, p.b, spec, ts) >= 1.0 {
+            w.unstable.push(p.clone());
+            continue;
+        }
+        let m = crate::analysis::margins::sampled_margins(&p.a, p.b, spec, ts);
+        keep(&mut w.gain_margin, m.gain_margin.map(|g| g[0]), p, true);
+        keep(
+            &mut w.phase_margin_deg,
+            m.phase_margin_deg.map(|g| g[0]),
+            p,
+            true,
+        );
+        keep(
+            &mut w.delay_margin_s,
+            m.delay_margin_s.map(|g| g[0]),
+            p,
+            true,
+        );
+        keep(&mut w.disk_margin, Some(m.disk_margin[0]), p, true);
+        keep(&mut w.ms, Some(m.ms[0]), p, false);
+    }
+    w
 }
 
 /// The real observer's transfer functions beside eq. (24)-(25)'s formula.
@@ -424,6 +515,26 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
         }
     });
 
+    let worst_over_box = scenario.uncertainty.as_ref().map(|u| {
+        let points = model.physical_points(Some(u), 2).unwrap_or_else(|| {
+            let bx = model.parameter_box(Some(u));
+            let dims = bx.a.len() + 1;
+            (0..1usize << dims)
+                .map(|v| robust::PlantPoint {
+                    a: (0..dims - 1)
+                        .map(|d| bx.a[d].at(((v >> d) & 1) as f64))
+                        .collect(),
+                    b: bx.b.at(((v >> (dims - 1)) & 1) as f64),
+                })
+                .collect()
+        });
+        worst_margins(&points, spec, ts)
+    });
+    let margins = LoopMargins {
+        sampled: crate::analysis::margins::sampled_margins(&a, b, spec, ts),
+        continuous: crate::analysis::margins::continuous_margins(&a, b, spec),
+        worst_over_box,
+    };
     let report = Report {
         ts,
         plant_a: a.clone(),
@@ -453,6 +564,7 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
         eq56,
         robust,
         observer_response: obs_response,
+        margins,
     };
     (
         report,

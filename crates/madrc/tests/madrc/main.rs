@@ -44,6 +44,7 @@ fn observer_error_matrix(alpha: &[f64], l: &[f64]) -> DMatrix<f64> {
 }
 
 mod analysis;
+mod analysis_margins;
 mod analysis_observer;
 mod analysis_sign;
 mod analysis_spectra;

@@ -1,0 +1,79 @@
+//! Analysis: stability margins checked by consistency with parts of the tool that do not use the
+//! margin code (the bisected stable range of b, a simulation with an extra measurement delay).
+
+use madrc::analysis::{margins, robust};
+use madrc::models::{linear_paper_plant, paper_controller};
+use madrc::scenario::{FaultsSection, GainLawName, Scenario};
+
+/// The upper gain margin times b is the upper end of the stable range of b found by bisection,
+/// sampled and continuous (the loop gain is linear in b).
+#[test]
+fn gain_margin_is_the_stable_range_of_b() {
+    let plant = linear_paper_plant();
+    let spec = paper_controller();
+    let a = plant.a().to_vec();
+    let b = plant.b_nominal();
+    let ts = 1e-3;
+    let (_, hi_s) =
+        robust::stable_range(b, 1e-9, |x| robust::sampled_margin(&a, x, &spec, ts) < 1.0).unwrap();
+    let (_, hi_c) =
+        robust::stable_range(b, 1e-9, |x| robust::continuous_margin(&a, x, &spec) < 0.0).unwrap();
+    let ms = margins::sampled_margins(&a, b, &spec, ts);
+    let mc = margins::continuous_margins(&a, b, &spec);
+    let gs = ms.gain_margin.unwrap()[0] * b;
+    let gc = mc.gain_margin.unwrap()[0] * b;
+    assert!((gs / hi_s - 1.0).abs() < 1e-6, "sampled: {gs} vs {hi_s}");
+    assert!((gc / hi_c - 1.0).abs() < 1e-6, "continuous: {gc} vs {hi_c}");
+    // The loop is stable down to b -> 0: no lower gain margin.
+    assert!(ms.gain_margin_lower.is_none(), "{:?}", ms.gain_margin_lower);
+    assert!(ms.ms[0] > 1.0 && ms.mt[0] > 0.0 && ms.disk_margin[0] > 0.0);
+    assert!(
+        ms.disk_gain_range[1] <= ms.gain_margin.unwrap()[0] + 1e-9,
+        "the disk is inside the gain margin"
+    );
+}
+
+/// The delay margin, applied as an extra measurement delay rounded down, leaves the loop stable;
+/// rounded up, unstable: simulated on the linearised plant from an initial offset with y* = 0,
+/// the oscillation at the crossover decays (down) or grows (up, possibly past the divergence
+/// bound) from one 50 s window to the next.
+#[test]
+fn delay_margin_matches_a_delayed_simulation() {
+    let mut s = Scenario::paper();
+    s.plant.b_law = Some(GainLawName::Constant);
+    s.plant.dead_zone = None;
+    s.plant.initial_state = Some(vec![1e-3, 0.0, 0.0]);
+    s.controller.u_max = None;
+    s.controller.u_min = None;
+    s.reference = madrc::reference::Reference::Polynomial {
+        coefficients: vec![0.0],
+    };
+    s.simulation.duration = 200.0;
+    let m = s.build().unwrap();
+    let mg = margins::sampled_margins(m.plant.a(), m.plant.b_nominal(), &m.controller, 1e-3);
+    let d = mg.delay_margin_samples.unwrap();
+    assert!((1.0..1000.0).contains(&d), "delay margin {d} samples");
+    let growth = |delay: usize| {
+        let mut s = s.clone();
+        s.faults = Some(FaultsSection {
+            delay_samples: delay,
+            ..FaultsSection::default()
+        });
+        let mut y = Vec::new();
+        if s.build().unwrap().run(|x| y.push(x.y)).is_err() {
+            return f64::INFINITY; // grew past the divergence bound
+        }
+        let peak = |a: usize, b: usize| y[a..b].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        peak(150_000, 200_000) / peak(100_000, 150_000)
+    };
+    let (lo, hi) = (d.floor() as usize, d.ceil() as usize);
+    let (g_lo, g_hi) = (growth(lo), growth(hi));
+    assert!(
+        g_lo < 1.0,
+        "{lo} samples of delay (margin {d}): grows by {g_lo}"
+    );
+    assert!(
+        g_hi > 1.0,
+        "{hi} samples of delay (margin {d}): decays by {g_hi}"
+    );
+}
