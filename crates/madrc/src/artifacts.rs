@@ -41,6 +41,9 @@ pub fn analyze_files(st: &mut Staged, js: &str, f: &report::Figures) -> Result<(
     if let Some(fig) = &f.eq56 {
         st.figure("eq56", fig)?;
     }
+    st.figure("margins_bode", &f.loop_bode)?;
+    st.figure("nyquist", &f.nyquist)?;
+    st.figure("sensitivity", &f.sensitivity)?;
     Ok(())
 }
 

@@ -258,6 +258,21 @@ fn response(a: &DMatrix<f64>, b: &DVector<f64>, c: &DVector<f64>, s: Complex<f64
     }
 }
 
+/// The sampled-data loop gain `L(e^(j w Ts))` (broken at the plant input, negative-feedback
+/// convention) at each frequency of `ws` [rad/s].
+pub fn sampled_loop_gain(
+    a: &[f64],
+    b: f64,
+    spec: &ControllerSpec,
+    ts: f64,
+    ws: &[f64],
+) -> Vec<Complex<f64>> {
+    let (am, bm, cm) = linear::sampled_loop_broken(a, b, spec, ts);
+    ws.iter()
+        .map(|&w| response(&am, &bm, &cm, Complex::from_polar(1.0, w * ts)))
+        .collect()
+}
+
 /// Margins of the sampled-data loop exactly as simulated (controller's discrete state space at
 /// `ts`, plant by exact ZOH), broken at the plant input, for plant `a` (eq. 1) and constant `b`.
 pub fn sampled_margins(a: &[f64], b: f64, spec: &ControllerSpec, ts: f64) -> Margins {

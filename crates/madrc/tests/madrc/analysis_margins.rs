@@ -77,3 +77,49 @@ fn delay_margin_matches_a_delayed_simulation() {
         "{hi} samples of delay (margin {d}): decays by {g_hi}"
     );
 }
+
+/// The loop gain against python-control's (tools/margins_reference.py: the plant by
+/// `control.c2d`, the controller's discrete state space, `control.series`), at 24 frequencies up
+/// to the Nyquist frequency, to 1e-9 relative. python-control's own `margin()` on the same loop
+/// reports a gain margin of 1.25 and a phase margin of 1 deg for the paper loop, which is stable
+/// for b up to 2.8 times the nominal (the test above): its polynomial path is ill-conditioned.
+#[test]
+fn loop_gain_matches_python_control() {
+    use madrc::controller::{ControllerSpec, Observer};
+    let v: serde_json::Value =
+        serde_json::from_str(include_str!("../data/margins_reference.json")).unwrap();
+    for case in v["cases"].as_array().unwrap() {
+        let f = |k: &str| case[k].as_f64().unwrap();
+        let list = |k: &str| -> Vec<f64> {
+            case[k]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        };
+        let a = list("a");
+        let spec = ControllerSpec {
+            order: a.len(),
+            gamma: f("gamma"),
+            k0: f("k0"),
+            b_sign: f("b").signum(),
+            observer: Observer::Explicit(list("observer_gains")),
+            limits: Default::default(),
+            discretization: Default::default(),
+        };
+        let ws = list("frequencies");
+        let mine = margins::sampled_loop_gain(&a, f("b"), &spec, f("ts"), &ws);
+        for (k, z) in mine.iter().enumerate() {
+            let r = &case["loop_gain"][k];
+            let theirs = nalgebra::Complex::new(r[0].as_f64().unwrap(), r[1].as_f64().unwrap());
+            let d = (z - theirs).norm() / theirs.norm();
+            assert!(
+                d < 1e-9,
+                "{} at {} rad/s: {z} vs {theirs} ({d:e})",
+                case["name"],
+                ws[k]
+            );
+        }
+    }
+}
