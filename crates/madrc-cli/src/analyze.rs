@@ -153,7 +153,12 @@ fn text(name: &str, r: &Report) -> String {
     ] {
         let _ = writeln!(
             s,
-            "margins, {label} (broken at the plant input = at the output): gain {}; lower gain {}; phase {}; delay {}{}",
+            "margins, {label} (broken at the plant input = at the output){}: gain {}; lower gain {}; phase {}; delay {}{}",
+            if m.closed_loop_stable == Some(false) {
+                " [closed loop UNSTABLE: not margins]"
+            } else {
+                ""
+            },
             opt(m.gain_margin, "x"),
             opt(m.gain_margin_lower, "x"),
             opt(m.phase_margin_deg, "deg"),

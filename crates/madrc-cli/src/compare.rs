@@ -38,6 +38,32 @@ fn table(name: &str, rows: &[Row]) -> String {
             }
         }
     }
+    let _ = writeln!(
+        s,
+        "\nmargins, sampled loop with the plant linearised at rest (broken at the plant input):\n{:<24}{:>12}{:>12}{:>14}{:>10}{:>9}{:>9}  closed loop",
+        "controller", "gain [x]", "phase [deg]", "delay [samp.]", "disk", "Ms", "Mt"
+    );
+    for r in rows {
+        let Some(m) = &r.margins else { continue };
+        let first = |v: Option<[f64; 2]>| v.map_or("-".to_string(), |x| madrc::human::sig(x[0], 4));
+        let _ = writeln!(
+            s,
+            "{:<24}{:>12}{:>12}{:>14}{:>10}{:>9}{:>9}  {}",
+            r.controller,
+            first(m.gain_margin),
+            first(m.phase_margin_deg),
+            m.delay_margin_samples
+                .map_or("-".to_string(), |d| madrc::human::sig(d, 4)),
+            madrc::human::sig(m.disk_margin[0], 3),
+            madrc::human::sig(m.ms[0], 3),
+            madrc::human::sig(m.mt[0], 3),
+            match m.closed_loop_stable {
+                Some(true) => "stable",
+                Some(false) => "UNSTABLE (margins not meaningful)",
+                None => "-",
+            }
+        );
+    }
     s
 }
 

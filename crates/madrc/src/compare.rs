@@ -143,6 +143,9 @@ pub struct Row {
     /// e(t), decimated for plotting [s, m].
     #[serde(skip)]
     pub error_trace: Vec<(f64, f64)>,
+    /// Margins of the sampled loop with the nominal plant linearised (b at rest, no dead-zone),
+    /// broken at the plant input; `None` when the controller could not be built.
+    pub margins: Option<crate::analysis::margins::Margins>,
 }
 
 fn run_with<C: Controller>(
@@ -189,24 +192,36 @@ fn run_with<C: Controller>(
 /// Runs one candidate on `plant` (the scenario's, or one with another b).
 pub fn run_candidate(model: &Model, plant: &NthOrderPlant, c: &Candidate, trace: bool) -> Row {
     let ts = model.settings.ts;
-    let (metrics, outcome, error_trace) = match c {
+    // Margins only for the main table (`trace`), on the plant under test linearised.
+    let margins = |ctrl: &dyn Fn() -> crate::analysis::margins::Margins| trace.then(ctrl);
+    let (a, b) = (plant.a().to_vec(), plant.b_nominal());
+    let ((metrics, outcome, error_trace), m) = match c {
         Candidate::Madrc => {
             match crate::controller::AnyMadrc::<f64>::build(&model.controller, ts) {
-                Ok(ctrl) => run_with(model, plant, &ctrl, trace),
-                Err(e) => (None, format!("not built: {e}"), Vec::new()),
+                Ok(ctrl) => (
+                    run_with(model, plant, &ctrl, trace),
+                    margins(&|| crate::analysis::margins::controller_margins(&a, b, &ctrl, ts)),
+                ),
+                Err(e) => ((None, format!("not built: {e}"), Vec::new()), None),
             }
         }
         Candidate::Ladrc(f) => {
             match AnyLadrc::build(model.plant.a().len(), &ladrc_config(model, *f), ts) {
-                Ok(ctrl) => run_with(model, plant, &ctrl, trace),
-                Err(e) => (None, format!("not built: {e}"), Vec::new()),
+                Ok(ctrl) => (
+                    run_with(model, plant, &ctrl, trace),
+                    margins(&|| crate::analysis::margins::controller_margins(&a, b, &ctrl, ts)),
+                ),
+                Err(e) => ((None, format!("not built: {e}"), Vec::new()), None),
             }
         }
         Candidate::Pid => match pid_config(model)
             .and_then(|p| PidController::build(&p, ts).map_err(|e| e.to_string()))
         {
-            Ok(ctrl) => run_with(model, plant, &ctrl, trace),
-            Err(e) => (None, format!("not built: {e}"), Vec::new()),
+            Ok(ctrl) => (
+                run_with(model, plant, &ctrl, trace),
+                margins(&|| crate::analysis::margins::controller_margins(&a, b, &ctrl, ts)),
+            ),
+            Err(e) => ((None, format!("not built: {e}"), Vec::new()), None),
         },
     };
     Row {
@@ -214,6 +229,7 @@ pub fn run_candidate(model: &Model, plant: &NthOrderPlant, c: &Candidate, trace:
         metrics,
         outcome,
         error_trace,
+        margins: m,
     }
 }
 

@@ -22,6 +22,10 @@ pub trait Controller: Sync {
     }
     /// One sample: measured y [m] and reference derivatives `r[k] = d^k y*/dt^k`.
     fn step(&self, state: &mut Self::State, y: f64, r: &[f64]) -> StepReport<f64>;
+    /// The state as a flat vector (for [`crate::linear::identify`]).
+    fn state_vector(&self, state: &Self::State) -> Vec<f64>;
+    /// Sets the state from a vector of [`Controller::state_vector`]'s layout.
+    fn set_state_vector(&self, state: &mut Self::State, v: &[f64]);
 }
 
 fn cast<T: Float>(x: f64) -> T {
@@ -51,6 +55,12 @@ impl<T: Float + Send + Sync> Controller for AnyMadrc<T> {
             limited: o.limited,
             measurement_ok: o.measurement_ok,
         }
+    }
+    fn state_vector(&self, state: &Self::State) -> Vec<f64> {
+        state.to_vector()
+    }
+    fn set_state_vector(&self, state: &mut Self::State, v: &[f64]) {
+        state.set_vector(v);
     }
 }
 
@@ -102,6 +112,13 @@ impl Controller for PidController {
         let rep = baseline_report(o, s.1, self.ts, y, r[0]);
         s.1 = o.u;
         rep
+    }
+    /// `[i, d, y_prev, u_prev]`.
+    fn state_vector(&self, s: &Self::State) -> Vec<f64> {
+        vec![s.0.i, s.0.d, s.0.y_prev, s.1]
+    }
+    fn set_state_vector(&self, s: &mut Self::State, v: &[f64]) {
+        (s.0.i, s.0.d, s.0.y_prev, s.1) = (v[0], v[1], v[2], v[3]);
     }
 }
 
@@ -195,6 +212,37 @@ macro_rules! any_order {
                 #[doc = concat!("Order ", $n, ".")]
                 $v(MadrcState<T, $n, $m>)
             ),*
+        }
+
+        impl<T: Float> AnyMadrcState<T> {
+            /// `[sigma.., zeta_hat.., u]` in f64.
+            pub fn to_vector(&self) -> Vec<f64> {
+                match self {
+                    $(AnyMadrcState::$v(s) => s
+                        .sigma
+                        .iter()
+                        .chain(&s.zeta_hat)
+                        .chain(core::iter::once(&s.u))
+                        .map(|x| back(*x))
+                        .collect(),)*
+                }
+            }
+
+            /// Sets the state from [`AnyMadrcState::to_vector`]'s layout.
+            pub fn set_vector(&mut self, v: &[f64]) {
+                match self {
+                    $(AnyMadrcState::$v(s) => {
+                        let (n, m) = (s.sigma.len(), s.zeta_hat.len());
+                        for i in 0..n {
+                            s.sigma[i] = cast(v[i]);
+                        }
+                        for i in 0..m {
+                            s.zeta_hat[i] = cast(v[n + i]);
+                        }
+                        s.u = cast(v[n + m]);
+                    })*
+                }
+            }
         }
 
         impl<T: Float> AnyMadrc<T> {
@@ -319,6 +367,25 @@ macro_rules! any_ladrc {
                         baseline_report(o, u_prev, *ts, y, r[0])
                     })*
                     _ => panic!("controller state of another order than its design"),
+                }
+            }
+            /// `[xhat.., u_prev]`.
+            fn state_vector(&self, state: &Self::State) -> Vec<f64> {
+                match state {
+                    $(AnyLadrcState::$v(s) => {
+                        let mut v = s.xhat.to_vec();
+                        v.push(s.u);
+                        v
+                    })*
+                }
+            }
+            fn set_state_vector(&self, state: &mut Self::State, v: &[f64]) {
+                match state {
+                    $(AnyLadrcState::$v(s) => {
+                        let m = s.xhat.len();
+                        s.xhat.copy_from_slice(&v[..m]);
+                        s.u = v[m];
+                    })*
                 }
             }
         }

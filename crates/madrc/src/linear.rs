@@ -285,6 +285,78 @@ pub fn continuous_loop_broken(
     (al, bl, c)
 }
 
+/// A discrete controller's linear map at sample time, identified exactly from its step function
+/// (it is linear below its limits): `x(k+1) = A x(k) + B y(k)`, `u(k) = C x(k) + D y(k)`, with the
+/// reference at zero. Probed with inputs of size 1e-9, far below any limit; exact to rounding.
+pub fn identify<C: crate::controller::Controller>(
+    ctrl: &C,
+) -> (DMatrix<f64>, DVector<f64>, DVector<f64>, f64) {
+    let h = 1e-9;
+    let zero_state = ctrl.state_vector(&ctrl.new_state());
+    let dim = zero_state.len();
+    let r = vec![0.0; ctrl.reference_order() + 1];
+    let probe = |x0: &[f64], y: f64| {
+        let mut s = ctrl.new_state();
+        ctrl.set_state_vector(&mut s, x0);
+        let u = ctrl.step(&mut s, y, &r).u;
+        (ctrl.state_vector(&s), u)
+    };
+    let mut a = DMatrix::zeros(dim, dim);
+    let mut c = DVector::zeros(dim);
+    for j in 0..dim {
+        let mut x0 = vec![0.0; dim];
+        x0[j] = h;
+        let (x1, u) = probe(&x0, 0.0);
+        for i in 0..dim {
+            a[(i, j)] = x1[i] / h;
+        }
+        c[j] = u / h;
+    }
+    let (x1, u) = probe(&vec![0.0; dim], h);
+    let b = DVector::from_iterator(dim, x1.iter().map(|x| x / h));
+    (a, b, c, u / h)
+}
+
+/// The loop of any controller ([`identify`]) with the plant `a`, b (exact ZOH at `ts`), broken at
+/// the plant input: `(A, B, C, D)` with `L(z) = -(C (zI - A)^-1 B + D)`.
+pub fn controller_loop_broken<Ctl: crate::controller::Controller>(
+    a: &[f64],
+    b: f64,
+    ctrl: &Ctl,
+    ts: f64,
+) -> (DMatrix<f64>, DVector<f64>, DVector<f64>, f64) {
+    let n = a.len();
+    let mut ap = DMatrix::zeros(n, n);
+    for i in 0..n - 1 {
+        ap[(i, i + 1)] = 1.0;
+    }
+    for (j, x) in a.iter().enumerate() {
+        ap[(n - 1, j)] = -x;
+    }
+    let mut bp = DMatrix::zeros(n, 1);
+    bp[(n - 1, 0)] = b;
+    let (phi, gam) = zoh(&ap, &bp, ts);
+    let (ac, bc, cc, dc) = identify(ctrl);
+    let m = ac.nrows();
+    let mut al = DMatrix::zeros(n + m, n + m);
+    al.view_mut((0, 0), (n, n)).copy_from(&phi);
+    al.view_mut((n, n), (m, m)).copy_from(&ac);
+    // y = x_p[0] drives the controller.
+    for i in 0..m {
+        al[(n + i, 0)] = bc[i];
+    }
+    let mut bl = DVector::zeros(n + m);
+    for i in 0..n {
+        bl[i] = gam[(i, 0)];
+    }
+    let mut cl = DVector::zeros(n + m);
+    cl[0] = dc;
+    for j in 0..m {
+        cl[n + j] = cc[j];
+    }
+    (al, bl, cl, 0.0)
+}
+
 /// Exact response of a continuous system `x' = A x + B r` to a constant `r` from `x(0) = 0`, at
 /// times `t_k = k dt`, `k = 0..count`: the output `C x(t_k)`.
 pub fn continuous_step_response(sys: &LinearSystem, r: f64, dt: f64, count: usize) -> Vec<f64> {

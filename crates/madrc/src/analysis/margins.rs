@@ -24,8 +24,8 @@ pub struct GainCrossing {
     pub frequency: f64,
     /// Phase margin 180 deg + arg L, in (-180, 180] [deg].
     pub phase_margin_deg: f64,
-    /// Extra pure delay that brings this crossing to -180 deg [s] (`None` when the phase margin
-    /// is negative).
+    /// Extra pure delay that brings this crossing to -180 deg [s]: the phase lag to add,
+    /// phase margin taken in [0, 360) deg, over the frequency.
     pub delay_margin_s: Option<f64>,
 }
 
@@ -72,6 +72,9 @@ pub struct Margins {
     pub phase_crossings: Vec<PhaseCrossing>,
     /// The frequency range searched [rad/s].
     pub frequency_range: [f64; 2],
+    /// The closed loop (1 + L = 0) is stable: only then are the margins distances to
+    /// instability. `None` when not checked ([`margins_of`] on a bare frequency response).
+    pub closed_loop_stable: Option<bool>,
 }
 
 /// Margins of a loop gain `l(w)` (negative-feedback convention: the closed loop's characteristic
@@ -118,7 +121,7 @@ pub fn margins_of(
             gain_crossings.push(GainCrossing {
                 frequency: w,
                 phase_margin_deg: pm,
-                delay_margin_s: (pm >= 0.0).then(|| pm.to_radians() / w),
+                delay_margin_s: Some(pm.rem_euclid(360.0).to_radians() / w),
             });
         }
         // arg L = -180 deg: Im L changes sign where Re L < 0.
@@ -225,7 +228,15 @@ pub fn margins_of(
         gain_crossings,
         phase_crossings,
         frequency_range: [w_lo, w_hi],
+        closed_loop_stable: None,
     }
+}
+
+/// Largest |z| of `A + B C^T` (the loop closed).
+fn closed_radius(a: &DMatrix<f64>, b: &DVector<f64>, c: &DVector<f64>) -> f64 {
+    crate::spectrum::eigenvalues(&(a + b * c.transpose())).map_or(f64::INFINITY, |e| {
+        e.iter().map(|z| z.norm()).fold(0.0, f64::max)
+    })
 }
 
 /// A phase in (-180, 180] deg.
@@ -278,12 +289,35 @@ pub fn sampled_loop_gain(
 pub fn sampled_margins(a: &[f64], b: f64, spec: &ControllerSpec, ts: f64) -> Margins {
     let (am, bm, cm) = linear::sampled_loop_broken(a, b, spec, ts);
     let nyquist = std::f64::consts::PI / ts;
-    margins_of(
+    let mut m = margins_of(
         |w| response(&am, &bm, &cm, Complex::from_polar(1.0, w * ts)),
         nyquist * 1e-6,
         nyquist * (1.0 - 1e-9),
         Some(ts),
-    )
+    );
+    m.closed_loop_stable = Some(closed_radius(&am, &bm, &cm) < 1.0);
+    m
+}
+
+/// Margins of the sampled-data loop of any controller (LADRC, PID, the modified ADRC) with the
+/// plant `a`, constant `b` (exact ZOH at `ts`), broken at the plant input; the controller's
+/// linear map is identified from its step function ([`linear::identify`]).
+pub fn controller_margins<C: crate::controller::Controller>(
+    a: &[f64],
+    b: f64,
+    ctrl: &C,
+    ts: f64,
+) -> Margins {
+    let (am, bm, cm, _) = linear::controller_loop_broken(a, b, ctrl, ts);
+    let nyquist = std::f64::consts::PI / ts;
+    let mut m = margins_of(
+        |w| response(&am, &bm, &cm, Complex::from_polar(1.0, w * ts)),
+        nyquist * 1e-6,
+        nyquist * (1.0 - 1e-9),
+        Some(ts),
+    );
+    m.closed_loop_stable = Some(closed_radius(&am, &bm, &cm) < 1.0);
+    m
 }
 
 /// Margins of the continuous-time loop, broken at the plant input.
@@ -292,12 +326,17 @@ pub fn continuous_margins(a: &[f64], b: f64, spec: &ControllerSpec) -> Margins {
     let fastest = crate::spectrum::eigenvalues(&am)
         .map(|e| e.iter().map(|z| z.norm()).fold(1.0, f64::max))
         .unwrap_or(1e3);
-    margins_of(
+    let mut m = margins_of(
         |w| response(&am, &bm, &cm, Complex::new(0.0, w)),
         1e-4,
         fastest * 1e3,
         None,
-    )
+    );
+    m.closed_loop_stable = Some(
+        crate::spectrum::eigenvalues(&(&am + &bm * cm.transpose()))
+            .is_some_and(|e| e.iter().all(|z| z.re < 0.0)),
+    );
+    m
 }
 
 #[cfg(test)]

@@ -123,3 +123,62 @@ fn loop_gain_matches_python_control() {
         }
     }
 }
+
+/// Margins of any controller from its identified linear map: for the modified ADRC they equal
+/// the ones from the loop built by hand (`linear::sampled_loop_broken`); for LADRC and PID the
+/// upper gain margin times b is where their own closed loop (the identified map closed, spectral
+/// radius by the balanced eigensolver) loses stability.
+#[test]
+fn every_controller_has_consistent_margins() {
+    use madrc::compare::{ladrc_config, pid_config};
+    use madrc::controller::{AnyLadrc, AnyMadrc, PidController};
+    let s = Scenario::paper();
+    let m = s.build().unwrap();
+    let (a, b, ts) = (m.plant.a().to_vec(), m.plant.b_nominal(), 1e-3);
+    let adrc = AnyMadrc::<f64>::build(&m.controller, ts).unwrap();
+    let by_hand = margins::sampled_margins(&a, b, &m.controller, ts);
+    let identified = margins::controller_margins(&a, b, &adrc, ts);
+    let (g1, g2) = (
+        by_hand.gain_margin.unwrap(),
+        identified.gain_margin.unwrap(),
+    );
+    assert!((g1[0] / g2[0] - 1.0).abs() < 1e-9, "{g1:?} {g2:?}");
+    let (p1, p2) = (
+        by_hand.phase_margin_deg.unwrap(),
+        identified.phase_margin_deg.unwrap(),
+    );
+    assert!((p1[0] - p2[0]).abs() < 1e-7, "{p1:?} {p2:?}");
+
+    let radius = |closed: nalgebra::DMatrix<f64>| {
+        madrc::spectrum::eigenvalues(&closed)
+            .unwrap()
+            .iter()
+            .map(|z| z.norm())
+            .fold(0.0, f64::max)
+    };
+    let check = |name: &str, mg: margins::Margins, stable_at: &dyn Fn(f64) -> bool| {
+        let gm = mg.gain_margin.expect(name)[0];
+        assert!(
+            stable_at(b * gm * (1.0 - 1e-6)),
+            "{name}: unstable below its gain margin {gm}"
+        );
+        assert!(
+            !stable_at(b * gm * (1.0 + 1e-6)),
+            "{name}: stable above its gain margin {gm}"
+        );
+    };
+    let ladrc = AnyLadrc::build(3, &ladrc_config(&m, 1.0), ts).unwrap();
+    check(
+        "LADRC",
+        margins::controller_margins(&a, b, &ladrc, ts),
+        &|bb| {
+            let (al, bl, cl, _) = madrc::linear::controller_loop_broken(&a, bb, &ladrc, ts);
+            radius(&al + &bl * cl.transpose()) < 1.0
+        },
+    );
+    let pid = PidController::build(&pid_config(&m).unwrap(), ts).unwrap();
+    check("PID", margins::controller_margins(&a, b, &pid, ts), &|bb| {
+        let (al, bl, cl, _) = madrc::linear::controller_loop_broken(&a, bb, &pid, ts);
+        radius(&al + &bl * cl.transpose()) < 1.0
+    });
+}
