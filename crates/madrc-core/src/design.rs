@@ -188,6 +188,72 @@ mod tests {
         }
     }
 
+    /// Both discretisations of x' = A x + B w by hand, A = [[-a, 1], [0, -c]] with two inputs
+    /// B = [[1, 0], [0, 2]]: Euler is I + T A, T B; the zero-order hold is exp(A T) and its
+    /// integral, in closed form for this triangular A.
+    #[test]
+    fn discretisations_by_hand() {
+        let (a, c, t) = (2.0f64, 5.0f64, 0.1f64);
+        let mut m = Mat::zeros(2);
+        m.a[0][0] = -a;
+        m.a[0][1] = 1.0;
+        m.a[1][1] = -c;
+        let mut b = [[0.0; 2]; DMAX];
+        b[0][0] = 1.0;
+        b[1][1] = 2.0;
+        let e = discretize(&m, &b, 2, t, Discretization::ForwardEuler);
+        let want_phi = [[1.0 - a * t, t], [0.0, 1.0 - c * t]];
+        let want_gam = [[t, 0.0], [0.0, 2.0 * t]];
+        for i in 0..2 {
+            for j in 0..2 {
+                assert!((e.phi.a[i][j] - want_phi[i][j]).abs() < 1e-15);
+                assert!((e.gam[i][j] - want_gam[i][j]).abs() < 1e-15);
+            }
+        }
+        let z = discretize(&m, &b, 2, t, Discretization::ZeroOrderHold);
+        let (ea, ec) = ((-a * t).exp(), (-c * t).exp());
+        let e12 = (ea - ec) / (c - a);
+        // Gamma = int_0^T exp(A s) ds B.
+        let g11 = (1.0 - ea) / a;
+        let i12 = ((1.0 - ea) / a - (1.0 - ec) / c) / (c - a);
+        let g22 = 2.0 * (1.0 - ec) / c;
+        let want_phi = [[ea, e12], [0.0, ec]];
+        let want_gam = [[g11, 2.0 * i12], [0.0, g22]];
+        for i in 0..2 {
+            for j in 0..2 {
+                assert!((z.phi.a[i][j] - want_phi[i][j]).abs() < 1e-14, "phi {i}{j}");
+                assert!((z.gam[i][j] - want_gam[i][j]).abs() < 1e-14, "gam {i}{j}");
+            }
+        }
+        // One input only: the same Phi and the first column.
+        let one = discretize(&m, &b, 1, t, Discretization::ZeroOrderHold);
+        for i in 0..2 {
+            for j in 0..2 {
+                assert!((one.phi.a[i][j] - want_phi[i][j]).abs() < 1e-14);
+            }
+            assert!((one.gam[i][0] - want_gam[i][0]).abs() < 1e-14);
+        }
+    }
+
+    /// The filter and observer matrices by hand for n = 2: A_f = [[0, 1], [-a0, -a1]], B_f = e2;
+    /// A_m - L C = [[-L1, 1, 0], [-a0 - L2, -a1, 1], [-L3, 0, 0]], inputs [e2, L].
+    #[test]
+    fn filter_and_observer_matrices_by_hand() {
+        let alpha = [6.0, 5.0];
+        let (af, bf) = filter_matrices(&alpha);
+        assert_eq!(af.a[0][..2], [0.0, 1.0]);
+        assert_eq!(af.a[1][..2], [-6.0, -5.0]);
+        assert_eq!((bf[0][0], bf[1][0]), (0.0, 1.0));
+        let l = [10.0, 20.0, 30.0];
+        let (ao, bo) = observer_matrices(&alpha, &l);
+        let want = [[-10.0, 1.0, 0.0], [-26.0, -5.0, 1.0], [-30.0, 0.0, 0.0]];
+        for i in 0..3 {
+            assert_eq!(ao.a[i][..3], want[i], "row {i}");
+            assert_eq!(bo[i][1], l[i]);
+        }
+        assert_eq!((bo[0][0], bo[1][0], bo[2][0]), (0.0, 1.0, 0.0));
+    }
+
     /// (s + 15)^3 = s^3 + 45 s^2 + 675 s + 3375: the paper's filter.
     #[test]
     fn paper_filter_coefficients() {
