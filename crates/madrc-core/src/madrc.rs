@@ -503,6 +503,159 @@ mod tests {
         }
     }
 
+    /// One step by hand from a non-zero state, Euler discretisation (Phi = I + T A, Gamma = T B):
+    /// e = y - y*, z = beta e + u_f (eq. 7), u_dot = -zeta_hat(n+1) (eq. 21), u = u(k-1) + T u_dot,
+    /// the filter and ESO advanced with u_dot (eq. 9, 18), for b_sign = -1 (beta = -K0).
+    #[test]
+    fn one_step_by_hand() {
+        let mut c = paper();
+        c.b_sign = -1.0;
+        c.discretization = Discretization::ForwardEuler;
+        let t = 1e-3;
+        let d = c.try_build::<f64>(t).unwrap();
+        assert_eq!(c.alpha(), [3375.0, 675.0, 45.0]);
+        assert_eq!(c.beta(), -2.7);
+        let mut s = MadrcState {
+            sigma: [0.1, -0.2, 0.3],
+            zeta_hat: [0.01, 0.02, -0.03, 0.5],
+            u: 0.25,
+        };
+        let s0 = s;
+        let (y, r) = (0.004, 0.001);
+        let o = d.step(&mut s, y, r);
+        let e = y - r;
+        let z = -2.7 * e + s0.sigma[0];
+        let u_dot = -s0.zeta_hat[3];
+        assert_eq!(o.e, e);
+        assert!((o.z - z).abs() < 1e-15);
+        assert_eq!(o.u_dot, u_dot);
+        assert!((o.u - (0.25 + t * u_dot)).abs() < 1e-15);
+        assert_eq!(s.u, o.u);
+        // Filter: sigma' = sigma + T (A_f sigma + e_n u_dot).
+        let a = [3375.0, 675.0, 45.0];
+        let sg = s0.sigma;
+        let want_sigma = [
+            sg[0] + t * sg[1],
+            sg[1] + t * sg[2],
+            sg[2] + t * (-a[0] * sg[0] - a[1] * sg[1] - a[2] * sg[2] + u_dot),
+        ];
+        for i in 0..3 {
+            assert!((s.sigma[i] - want_sigma[i]).abs() < 1e-12, "sigma {i}");
+        }
+        // ESO: zeta' = zeta + T ((A_m - L C) zeta + e_n u_dot + L z).
+        let l = [400.0, 6.0e4, 4.0e6, 1.0e8];
+        let zh = s0.zeta_hat;
+        let innov = z - zh[0];
+        let want = [
+            zh[0] + t * (zh[1] + l[0] * innov),
+            zh[1] + t * (zh[2] + l[1] * innov),
+            zh[2]
+                + t * (-a[0] * zh[0] - a[1] * zh[1] - a[2] * zh[2] + zh[3] + u_dot + l[2] * innov),
+            zh[3] + t * (l[3] * innov),
+        ];
+        for i in 0..4 {
+            assert!(
+                (s.zeta_hat[i] - want[i]).abs() < 1e-9 * want[i].abs().max(1.0),
+                "zeta {i}: {} vs {}",
+                s.zeta_hat[i],
+                want[i]
+            );
+        }
+        assert!(!o.limited && o.measurement_ok);
+    }
+
+    /// The clamp at u_max: the applied rate is what the clamp let through, (u_max - u) / T.
+    #[test]
+    fn clamped_rate_is_what_got_through() {
+        let mut c = paper();
+        c.limits = Limits::symmetric(0.3);
+        let d = c.try_build::<f64>(1e-3).unwrap();
+        let mut s = MadrcState {
+            zeta_hat: [0.0, 0.0, 0.0, -500.0],
+            u: 0.1,
+            ..MadrcState::default()
+        };
+        let o = d.step(&mut s, 0.0, 0.0);
+        assert_eq!(o.u, 0.3);
+        assert!((o.u_dot - 0.2 / 1e-3).abs() < 1e-9, "{}", o.u_dot);
+        assert_eq!(o.u_dot_law, 500.0);
+        assert!(o.limited);
+    }
+
+    /// Limits::validate refuses each bad field on its own.
+    #[test]
+    fn limits_are_validated_field_by_field() {
+        let ok = Limits::symmetric(1.0);
+        assert!(ok.validate().is_ok());
+        let param = |l: Limits| l.validate().unwrap_err().param();
+        assert_eq!(
+            param(Limits {
+                u_min: f64::NAN,
+                ..ok
+            }),
+            "u_min"
+        );
+        assert_eq!(
+            param(Limits {
+                u_min: f64::INFINITY,
+                ..ok
+            }),
+            "u_min"
+        );
+        assert_eq!(
+            param(Limits {
+                u_max: f64::NAN,
+                ..ok
+            }),
+            "u_max"
+        );
+        assert_eq!(param(Limits { u_max: -2.0, ..ok }), "u_max");
+        assert_eq!(
+            param(Limits {
+                rate_max: 0.0,
+                ..ok
+            }),
+            "rate_max"
+        );
+        assert_eq!(
+            param(Limits {
+                rate_max: f64::NAN,
+                ..ok
+            }),
+            "rate_max"
+        );
+    }
+
+    /// Design checks name their parameter: a non-finite discretisation, an overflowing gain, a bad
+    /// sign.
+    #[test]
+    fn design_refusals_name_their_parameter() {
+        let mut c = paper();
+        c.b_sign = 0.5;
+        assert_eq!(c.try_build::<f64>(1e-3).unwrap_err().param(), "b_sign");
+        let mut c = paper();
+        c.observer = ObserverGains::Explicit([400.0, 6.0e4, 4.0e6, 1e120]);
+        assert_eq!(
+            c.try_build::<f64>(1e-3).unwrap_err().param(),
+            "observer_gains"
+        );
+        let mut c = paper();
+        c.gamma = 1e40;
+        assert_eq!(c.try_build::<f64>(1e-3).unwrap_err().param(), "gamma");
+        let mut c = paper();
+        c.observer = ObserverGains::Bandwidth { w0: 1e30 };
+        assert_eq!(c.try_build::<f64>(1e-3).unwrap_err().param(), "w0");
+        assert!(paper().try_build::<f64>(1e-3).is_ok());
+    }
+
+    /// Subnormal values are flushed to zero; the smallest normal number is kept.
+    #[test]
+    fn subnormals_flush_to_zero() {
+        assert_eq!(flush_subnormal(f64::MIN_POSITIVE / 4.0), 0.0);
+        assert_eq!(flush_subnormal(f64::MIN_POSITIVE), f64::MIN_POSITIVE);
+        assert_eq!(flush_subnormal(-1.5), -1.5);
+    }
+
     /// A NaN measurement leaves every state finite.
     #[test]
     fn nan_measurement_never_enters_state() {
