@@ -729,6 +729,8 @@ mod tests {
             let o = d.step(&mut s, y, 0.0);
             assert!((o.u - u_before).abs() <= 2.0 * 1e-3 * (1.0 + 1e-12));
             assert!(o.u_dot.abs() <= 2.0);
+            // Exactly the law clamped to +-rate_max (no magnitude limit here).
+            assert_eq!(o.u_dot, o.u_dot_law.clamp(-2.0, 2.0));
             limited += o.limited as usize;
             // Filter and ESO both advance with the applied rate (anti-windup), not the law's.
             d.filter().step(&mut shadow, o.u_dot);
