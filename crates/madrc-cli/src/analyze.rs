@@ -6,6 +6,7 @@ use madrc::human::{num, sig};
 use madrc::output::Staged;
 use madrc::report::{self, Report};
 use std::fmt::Write as _;
+use std::io::IsTerminal;
 use std::path::Path;
 
 /// Poles to six significant digits; one whose estimated error exceeds 1e-6 of its size is marked
@@ -233,7 +234,17 @@ fn text(name: &str, r: &Report) -> String {
 
 pub(crate) fn run(path: Option<&Path>, json: bool, out: &Path) -> Result<(), Failure> {
     let (name, scenario, model) = load(path)?;
-    let (r, figs) = report::analyze(&scenario, &model);
+    // Progress of the robust check on a terminal.
+    let bar = if std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::new(0)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let (r, figs) = report::analyze_with_progress(&scenario, &model, &|d, total| {
+        bar.set_length(total as u64);
+        bar.set_position(d as u64);
+    });
+    bar.finish_and_clear();
     let js = artifacts::report_json(&r).map_err(|e| Failure::Run(e.into()))?;
     let mut st = Staged::new(out).map_err(|e| Failure::Run(e.into()))?;
     artifacts::analyze_files(&mut st, &js, &figs)

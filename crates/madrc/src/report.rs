@@ -433,6 +433,15 @@ pub fn observer_response(w0: f64, alpha: &[f64], l: &[f64]) -> ObserverResponse 
 
 /// Analyses a scenario; runs its simulation once for Theorem 1 and eq. (56).
 pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
+    analyze_with_progress(scenario, model, &|_, _| {})
+}
+
+/// [`analyze`], calling `progress(done, total)` while the robust check walks its points.
+pub fn analyze_with_progress(
+    scenario: &Scenario,
+    model: &Model,
+    progress: &dyn Fn(usize, usize),
+) -> (Report, Figures) {
     let spec = &model.controller;
     let ts = model.settings.ts;
     let a = model.plant.a().to_vec();
@@ -543,7 +552,9 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
         // them); the box of a and b, their hull, serves Kharitonov only.
         let (full, over) = match model.physical_points(Some(u), 20_000) {
             Some(points) => (
-                robust::robust_check_points(&points, spec, ts),
+                robust::robust_check_points_progress(&points, spec, ts, &|d| {
+                    progress(d, points.len())
+                }),
                 "physical parameter sets (corners and grid of [uncertainty.eha]) mapped to a and b",
             ),
             None => {
@@ -561,7 +572,11 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
                 // The nominal plant lies in the box: when its loop is unstable, so is the box's,
                 // and the vertices alone say where it is worst.
                 let grid = if poles.max_abs_sampled < 1.0 { g } else { 0 };
-                (robust::robust_check(&bx, spec, ts, grid), what)
+                let points = robust::box_points(&bx, grid);
+                let r = robust::robust_check_points_progress(&points, spec, ts, &|d| {
+                    progress(d, points.len())
+                });
+                (r, what)
             }
         };
         let (lo, hi) = robust::paper_interval_polynomial(&bx, spec.k0, spec.gamma, (0.25, 1.0));

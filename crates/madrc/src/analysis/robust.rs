@@ -269,6 +269,11 @@ pub struct Robust {
 
 /// Checks every vertex of the box and a `grid^(n+1)` grid (`grid >= 2`; 0 for vertices only).
 pub fn robust_check(bx: &ParameterBox, spec: &ControllerSpec, ts: f64, grid: usize) -> Robust {
+    robust_check_points(&box_points(bx, grid), spec, ts)
+}
+
+/// The vertices of the box and a `grid^(n+1)` grid (`grid >= 2`; 0 for vertices only), as plants.
+pub fn box_points(bx: &ParameterBox, grid: usize) -> Vec<PlantPoint> {
     let dims = bx.a.len() + 1;
     let interval = |d: usize| if d < bx.a.len() { bx.a[d] } else { bx.b };
     let mut points: Vec<Vec<f64>> = Vec::new();
@@ -301,12 +306,22 @@ pub fn robust_check(bx: &ParameterBox, spec: &ControllerSpec, ts: f64, grid: usi
             a: p[..dims - 1].to_vec(),
         })
         .collect();
-    robust_check_points(&points, spec, ts)
+    points
 }
 
 /// Checks the continuous and sampled-data loops at each of `points` (for instance physical
 /// parameter sets mapped to a and b).
 pub fn robust_check_points(points: &[PlantPoint], spec: &ControllerSpec, ts: f64) -> Robust {
+    robust_check_points_progress(points, spec, ts, &|_| {})
+}
+
+/// [`robust_check_points`], calling `progress(done)` every 256 points.
+pub fn robust_check_points_progress(
+    points: &[PlantPoint],
+    spec: &ControllerSpec,
+    ts: f64,
+    progress: &dyn Fn(usize),
+) -> Robust {
     let mut out = Robust {
         stable_continuous: true,
         stable_sampled: true,
@@ -316,7 +331,10 @@ pub fn robust_check_points(points: &[PlantPoint], spec: &ControllerSpec, ts: f64
         worst_sampled_point: PlantPoint { a: vec![], b: 0.0 },
         points_checked: points.len(),
     };
-    for p in points {
+    for (k, p) in points.iter().enumerate() {
+        if k % 256 == 0 {
+            progress(k);
+        }
         let (a, b) = (&p.a[..], p.b);
         let c = continuous_margin(a, b, spec);
         let s = sampled_margin(a, b, spec, ts);
