@@ -17,11 +17,11 @@ Usage: python3 tools/eig_reference.py
 """
 import json
 import os
-import subprocess
 import sys
 
+from venvs import reexec_in_venv
+
 HERE = os.path.dirname(os.path.abspath(__file__))
-VENV = os.path.join(HERE, ".venv-ref")
 PINS = ["mpmath==1.3.0"]
 OUT = os.path.join(HERE, "..", "crates", "madrc", "tests", "data", "eig_reference.json")
 
@@ -38,13 +38,6 @@ CASES = [
     ("order 2", [4.0, 3.0], 2.0, 5.0, 1.5, ("w0", 40.0), 1e-2),
 ]
 
-
-def ensure_venv():
-    py = os.path.join(VENV, "bin", "python")
-    if not os.path.exists(py):
-        subprocess.check_call([sys.executable, "-m", "venv", VENV])
-        subprocess.check_call([py, "-m", "pip", "install", "--quiet", *PINS])
-    return py
 
 
 def run():
@@ -203,8 +196,5 @@ def run():
 
 
 if __name__ == "__main__":
-    if os.environ.get("MADRC_REF_VENV") != "1":
-        py = ensure_venv()
-        env = dict(os.environ, MADRC_REF_VENV="1")
-        sys.exit(subprocess.call([py, os.path.abspath(__file__)], env=env))
+    reexec_in_venv(__file__, ".venv-ref", PINS)
     run()

@@ -15,11 +15,11 @@ Usage: python3 tools/margins_reference.py
 """
 import json
 import os
-import subprocess
 import sys
 
+from venvs import reexec_in_venv
+
 HERE = os.path.dirname(os.path.abspath(__file__))
-VENV = os.path.join(HERE, ".venv-control")
 PINS = ["control==0.10.2", "numpy==2.4.6", "scipy==1.17.1"]
 OUT = os.path.join(HERE, "..", "crates", "madrc", "tests", "data", "margins_reference.json")
 
@@ -31,13 +31,6 @@ CASES = [
     ("paper plant, order-2 style gains", PAPER_A, 150.0, 10.0, 1.2, [800.0, 2.4e5, 3.2e7, 1.6e9], 5e-4),
 ]
 
-
-def ensure_venv():
-    py = os.path.join(VENV, "bin", "python")
-    if not os.path.exists(py):
-        subprocess.check_call([sys.executable, "-m", "venv", VENV])
-        subprocess.check_call([py, "-m", "pip", "install", "--quiet", *PINS])
-    return py
 
 
 def run():
@@ -129,8 +122,5 @@ def run():
 
 
 if __name__ == "__main__":
-    if os.environ.get("MADRC_REF_VENV") != "1":
-        py = ensure_venv()
-        env = dict(os.environ, MADRC_REF_VENV="1")
-        sys.exit(subprocess.call([py, os.path.abspath(__file__)], env=env))
+    reexec_in_venv(__file__, ".venv-control", PINS)
     run()

@@ -10,21 +10,14 @@ the controllers are compared. Usage: python3 tools/pyadrc_reference.py
 """
 import json
 import os
-import subprocess
 import sys
 
+from venvs import reexec_in_venv
+
 HERE = os.path.dirname(os.path.abspath(__file__))
-VENV = os.path.join(HERE, ".venv-pyadrc")
 PINS = ["pyadrc==0.6.1", "numpy==2.4.6", "scipy==1.17.1"]
 OUT = os.path.join(HERE, "..", "crates", "madrc", "tests", "data", "pyadrc_reference.json")
 
-
-def ensure_venv():
-    py = os.path.join(VENV, "bin", "python")
-    if not os.path.exists(py):
-        subprocess.check_call([sys.executable, "-m", "venv", VENV])
-        subprocess.check_call([py, "-m", "pip", "install", "--quiet", *PINS])
-    return py
 
 
 def run_cases():
@@ -79,10 +72,7 @@ def run_cases():
 
 
 if __name__ == "__main__":
-    if os.environ.get("MADRC_IN_VENV") != "1":
-        py = ensure_venv()
-        env = dict(os.environ, MADRC_IN_VENV="1")
-        sys.exit(subprocess.call([py, os.path.abspath(__file__)], env=env))
+    reexec_in_venv(__file__, ".venv-pyadrc", PINS)
     data = run_cases()
     with open(OUT, "w") as f:
         json.dump(data, f, indent=1)

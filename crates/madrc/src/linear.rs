@@ -51,6 +51,20 @@ pub fn coefficients(spec: &ControllerSpec) -> (Vec<f64>, Vec<f64>) {
     by_order!(1 2, 2 3, 3 4, 4 5, 5 6, 6 7, 7 8, 8 9)
 }
 
+/// The companion matrix of `s^k + c(k-1) s^(k-1) + .. + c0` (ones above the diagonal, `-c` in
+/// the last row), as in eq. (1) and eq. (9).
+fn companion(coef: &[f64]) -> DMatrix<f64> {
+    let k = coef.len();
+    let mut m = DMatrix::zeros(k, k);
+    for i in 0..k - 1 {
+        m[(i, i + 1)] = 1.0;
+    }
+    for (j, c) in coef.iter().enumerate() {
+        m[(k - 1, j)] = -c;
+    }
+    m
+}
+
 struct Blocks {
     n: usize,
     ap: DMatrix<f64>,
@@ -66,17 +80,6 @@ struct Blocks {
 fn blocks(a: &[f64], b: f64, spec: &ControllerSpec) -> Blocks {
     let n = a.len();
     let (alpha, l) = coefficients(spec);
-    let companion = |coef: &[f64]| {
-        let k = coef.len();
-        let mut m = DMatrix::zeros(k, k);
-        for i in 0..k - 1 {
-            m[(i, i + 1)] = 1.0;
-        }
-        for (j, c) in coef.iter().enumerate() {
-            m[(k - 1, j)] = -c;
-        }
-        m
-    };
     let ap = companion(a);
     let mut bp = DVector::zeros(n);
     bp[n - 1] = b;
@@ -326,13 +329,7 @@ pub fn controller_loop_broken<Ctl: crate::controller::Controller>(
     ts: f64,
 ) -> (DMatrix<f64>, DVector<f64>, DVector<f64>, f64) {
     let n = a.len();
-    let mut ap = DMatrix::zeros(n, n);
-    for i in 0..n - 1 {
-        ap[(i, i + 1)] = 1.0;
-    }
-    for (j, x) in a.iter().enumerate() {
-        ap[(n - 1, j)] = -x;
-    }
+    let ap = companion(a);
     let mut bp = DMatrix::zeros(n, 1);
     bp[(n - 1, 0)] = b;
     let (phi, gam) = zoh(&ap, &bp, ts);

@@ -6,7 +6,8 @@
 //! eigenvalue of size 10 can be lost in an error of size `1e-16 * 1e16`. [`balance`] first applies a
 //! diagonal similarity by powers of two (exact in floating point) that makes every row and column of
 //! comparable norm, as LAPACK's `dgebal` (job 'S') does; nalgebra offers no balancing, hence this
-//! one. [`Spectrum::uncertainty`] then estimates each eigenvalue's error by solving a perturbed
+//! one (madrc-core's `linalg` balances its fixed-size, at most 9 x 9 `Mat` the same way when a
+//! controller is built; loop matrices are larger and dynamic, so they get this copy). [`Spectrum::uncertainty`] then estimates each eigenvalue's error by solving a perturbed
 //! problem: the balanced matrix plus random perturbations of the size of the solver's backward
 //! error. This captures both ill-conditioned simple eigenvalues and multiple ones (whose error grows
 //! like `eps^(1/m)`), where a first-order condition number would say "infinite".

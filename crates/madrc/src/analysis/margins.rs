@@ -288,14 +288,20 @@ pub fn sampled_loop_gain(
 /// `ts`, plant by exact ZOH), broken at the plant input, for plant `a` (eq. 1) and constant `b`.
 pub fn sampled_margins(a: &[f64], b: f64, spec: &ControllerSpec, ts: f64) -> Margins {
     let (am, bm, cm) = linear::sampled_loop_broken(a, b, spec, ts);
+    discrete_margins(&am, &bm, &cm, ts)
+}
+
+/// Margins of the discrete loop `L(z) = -C (zI - A)^-1 B` at `ts`, up to the Nyquist frequency,
+/// with the closed loop's stability.
+fn discrete_margins(am: &DMatrix<f64>, bm: &DVector<f64>, cm: &DVector<f64>, ts: f64) -> Margins {
     let nyquist = std::f64::consts::PI / ts;
     let mut m = margins_of(
-        |w| response(&am, &bm, &cm, Complex::from_polar(1.0, w * ts)),
+        |w| response(am, bm, cm, Complex::from_polar(1.0, w * ts)),
         nyquist * 1e-6,
         nyquist * (1.0 - 1e-9),
         Some(ts),
     );
-    m.closed_loop_stable = Some(closed_radius(&am, &bm, &cm) < 1.0);
+    m.closed_loop_stable = Some(closed_radius(am, bm, cm) < 1.0);
     m
 }
 
@@ -309,15 +315,7 @@ pub fn controller_margins<C: crate::controller::Controller>(
     ts: f64,
 ) -> Margins {
     let (am, bm, cm, _) = linear::controller_loop_broken(a, b, ctrl, ts);
-    let nyquist = std::f64::consts::PI / ts;
-    let mut m = margins_of(
-        |w| response(&am, &bm, &cm, Complex::from_polar(1.0, w * ts)),
-        nyquist * 1e-6,
-        nyquist * (1.0 - 1e-9),
-        Some(ts),
-    );
-    m.closed_loop_stable = Some(closed_radius(&am, &bm, &cm) < 1.0);
-    m
+    discrete_margins(&am, &bm, &cm, ts)
 }
 
 /// Margins of the continuous-time loop, broken at the plant input.
