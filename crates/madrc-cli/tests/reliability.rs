@@ -339,8 +339,8 @@ fn all_diverged_is_an_error() {
     );
 }
 
-/// Class 10: analyze of an order-6 plant with uncertainty returns promptly, with the robust grid
-/// bounded (and skipped when the nominal loop is already unstable).
+/// Class 10: analyze of an order-6 plant with uncertainty returns promptly: its nominal loop is
+/// unstable, so the robust grid is skipped and only the vertices are checked.
 #[test]
 fn high_order_analysis_is_bounded() {
     let tmp = tempfile::tempdir().unwrap();
@@ -375,8 +375,11 @@ b = { lo = 1.0, hi = 3.0 }
         stderr(&o)
     );
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    // This loop is unstable at its nominal plant, so the grid is skipped: the 2^7 vertices only.
+    // (The grid's bound itself is `report::grid_per_axis`, unit-tested.)
+    assert_eq!(v["stable_sampled"], false);
     let checked = v["robust"]["full_loop"]["points_checked"].as_u64().unwrap();
-    assert!(checked <= 20_000 + 128, "{checked} points");
+    assert_eq!(checked, 128, "{checked} points");
     assert!(start.elapsed() < TIMEOUT);
 }
 

@@ -321,13 +321,14 @@ pub fn identify<C: crate::controller::Controller>(
 }
 
 /// The loop of any controller ([`identify`]) with the plant `a`, b (exact ZOH at `ts`), broken at
-/// the plant input: `(A, B, C, D)` with `L(z) = -(C (zI - A)^-1 B + D)`.
+/// the plant input: `(A, B, C)` with `L(z) = -C (zI - A)^-1 B` (the controller's feedthrough D
+/// enters C through y = x_p[0]).
 pub fn controller_loop_broken<Ctl: crate::controller::Controller>(
     a: &[f64],
     b: f64,
     ctrl: &Ctl,
     ts: f64,
-) -> (DMatrix<f64>, DVector<f64>, DVector<f64>, f64) {
+) -> (DMatrix<f64>, DVector<f64>, DVector<f64>) {
     let n = a.len();
     let ap = companion(a);
     let mut bp = DMatrix::zeros(n, 1);
@@ -351,7 +352,7 @@ pub fn controller_loop_broken<Ctl: crate::controller::Controller>(
     for j in 0..m {
         cl[n + j] = cc[j];
     }
-    (al, bl, cl, 0.0)
+    (al, bl, cl)
 }
 
 /// Exact response of a continuous system `x' = A x + B r` to a constant `r` from `x(0) = 0`, at

@@ -102,12 +102,6 @@ impl Staged {
     /// Declares every file name the command can write (`family`): on commit, any of them left in
     /// the directory by an earlier run and not written by this one is removed, so that the
     /// directory always holds the files of one run.
-    pub fn family(mut self, family: &[&str]) -> Self {
-        self.declare_family(family);
-        self
-    }
-
-    /// [`Staged::family`] on a set already made.
     pub fn declare_family(&mut self, family: &[&str]) {
         self.family.extend(family.iter().map(|s| s.to_string()));
     }
@@ -229,27 +223,11 @@ impl TrajectoryWriter {
     }
 }
 
-/// Writes the samples as CSV: a header row of [`TRAJECTORY_COLUMNS`] as `name [unit]`, then one
-/// row per sample.
+/// Writes the samples as CSV ([`TrajectoryWriter`]'s layout).
 pub fn write_trajectory_csv(samples: &[Sample], path: &Path) -> Result<(), OutputError> {
-    let f = fs::File::create(path).map_err(io_err(path))?;
-    let mut w = BufWriter::new(f);
-    let header: Vec<String> = TRAJECTORY_COLUMNS
-        .iter()
-        .map(|(name, unit)| format!("{name} [{unit}]"))
-        .collect();
-    let write = |w: &mut BufWriter<fs::File>| -> io::Result<()> {
-        writeln!(w, "{}", header.join(","))?;
-        for s in samples {
-            writeln!(
-                w,
-                "{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e}",
-                s.t, s.y, s.y_ref, s.e, s.u, s.u_dot, s.z, s.z_hat, s.omega_hat, s.y_meas
-            )?;
-        }
-        w.flush()
-    };
-    write(&mut w).map_err(io_err(path))
+    let mut w = TrajectoryWriter::create(path)?;
+    samples.iter().for_each(|s| w.push(s));
+    w.finish()
 }
 
 /// The paper's Figure 6 (y and y* against t) with panels for e(t), u(t) and z - z_hat.

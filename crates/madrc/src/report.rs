@@ -333,14 +333,13 @@ pub fn margin_figures(
             .collect()
     };
     let keep = |z: &nalgebra::Complex<f64>| z.norm() <= 4.0;
-    let mut pos: Vec<(f64, f64)> = l.iter().filter(|z| keep(z)).map(|z| (z.re, z.im)).collect();
+    let pos: Vec<(f64, f64)> = l.iter().filter(|z| keep(z)).map(|z| (z.re, z.im)).collect();
     let neg: Vec<(f64, f64)> = l
         .iter()
         .rev()
         .filter(|z| keep(z))
         .map(|z| (z.re, -z.im))
         .collect();
-    pos.truncate(pos.len());
     let [glo, ghi] = m.disk_gain_range;
     let (x0, x1) = (-1.0 / glo, if ghi.is_finite() { -1.0 / ghi } else { 0.0 });
     let nyquist = Figure {
@@ -414,8 +413,7 @@ pub fn observer_response(w0: f64, alpha: &[f64], l: &[f64]) -> ObserverResponse 
     for &w in &ws {
         let formula = nalgebra::Complex::new(1.0, 0.0)
             - (nalgebra::Complex::new(w0, 0.0) / nalgebra::Complex::new(w0, w)).powi(n as i32 + 1);
-        let real = paper::observer_g_response(alpha, l, &[w])[0];
-        let real = nalgebra::Complex::from_polar(real.magnitude, real.phase_deg.to_radians());
+        let real = paper::observer_g(alpha, l, w);
         let d = (formula - real).norm();
         worst_mag = worst_mag.max((formula.norm() - real.norm()).abs());
         if d > worst || d.is_nan() {
@@ -558,12 +556,7 @@ pub fn analyze_with_progress(
                 "physical parameter sets (corners and grid of [uncertainty.eha]) mapped to a and b",
             ),
             None => {
-                // 7 points per axis, fewer for high orders: at most 20 000 grid points.
-                let dims = bx.a.len() as u32 + 1;
-                let mut g = 7usize;
-                while g > 2 && g.pow(dims) > 20_000 {
-                    g -= 1;
-                }
+                let g = grid_per_axis(bx.a.len() as u32 + 1);
                 let what = if g == 7 {
                     "the box of a and b (vertices and a 7-point grid per axis)"
                 } else {
@@ -695,18 +688,9 @@ pub fn analyze_with_progress(
     });
 
     let worst_over_box = scenario.uncertainty.as_ref().map(|u| {
-        let points = model.physical_points(Some(u), 2).unwrap_or_else(|| {
-            let bx = model.parameter_box(Some(u));
-            let dims = bx.a.len() + 1;
-            (0..1usize << dims)
-                .map(|v| robust::PlantPoint {
-                    a: (0..dims - 1)
-                        .map(|d| bx.a[d].at(((v >> d) & 1) as f64))
-                        .collect(),
-                    b: bx.b.at(((v >> (dims - 1)) & 1) as f64),
-                })
-                .collect()
-        });
+        let points = model
+            .physical_points(Some(u), 2)
+            .unwrap_or_else(|| robust::box_points(&model.parameter_box(Some(u)), 0));
         worst_margins(&points, spec, ts)
     });
     let sampled_margins = crate::analysis::margins::sampled_margins(&a, b, spec, ts);
@@ -761,6 +745,16 @@ pub fn analyze_with_progress(
     )
 }
 
+/// Grid points per axis of the robust check over a box of `dims` parameters: 7, fewer for high
+/// orders so that the grid has at most 20 000 points (2 at the least).
+pub fn grid_per_axis(dims: u32) -> usize {
+    let mut g = 7usize;
+    while g > 2 && g.pow(dims) > 20_000 {
+        g -= 1;
+    }
+    g
+}
+
 /// Eq. (56) at the samples, two ways, filtered exactly (ZOH) with `p = c0 beta b` (> 0 when
 /// b_sign = sign(b)):
 /// - `.0`, the form the loop's steady state needs (at DC the loop gives `u = (A(0) y* - g) / b`):
@@ -791,4 +785,23 @@ fn eq56_rescaled(model: &Model, a: &[f64], b: f64, pole: f64, samples: usize) ->
 
 fn sim_error(e: &SimError) -> String {
     e.to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// 7^4 = 2401 for the paper's order 3; order 6 (7 parameters) drops to 4 (4^7 = 16 384,
+    /// 5^7 = 78 125); order 8 to 3 (3^9 = 19 683); never below 2.
+    #[test]
+    fn robust_grid_is_bounded() {
+        assert_eq!(grid_per_axis(4), 7);
+        assert_eq!(grid_per_axis(7), 4);
+        assert_eq!(grid_per_axis(9), 3);
+        assert_eq!(grid_per_axis(20), 2);
+        for d in 1..=9 {
+            let g = grid_per_axis(d);
+            assert!(g.pow(d) <= 20_000 || g == 2, "dims {d}: {g}");
+        }
+    }
 }

@@ -314,7 +314,7 @@ pub fn controller_margins<C: crate::controller::Controller>(
     ctrl: &C,
     ts: f64,
 ) -> Margins {
-    let (am, bm, cm, _) = linear::controller_loop_broken(a, b, ctrl, ts);
+    let (am, bm, cm) = linear::controller_loop_broken(a, b, ctrl, ts);
     discrete_margins(&am, &bm, &cm, ts)
 }
 

@@ -338,7 +338,8 @@ pub fn observer_m_response(alpha: &[f64], l: &[f64], ws: &[f64]) -> Vec<FreqPoin
         .collect()
 }
 
-fn observer_g(alpha: &[f64], l: &[f64], w: f64) -> Complex<f64> {
+/// `G(jw)` of the real observer at one frequency ([`observer_g_response`]).
+pub fn observer_g(alpha: &[f64], l: &[f64], w: f64) -> Complex<f64> {
     let n = alpha.len();
     let s = Complex::new(0.0, w);
     let zero = Complex::new(0.0, 0.0);

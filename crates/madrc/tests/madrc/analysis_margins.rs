@@ -172,13 +172,13 @@ fn every_controller_has_consistent_margins() {
         "LADRC",
         margins::controller_margins(&a, b, &ladrc, ts),
         &|bb| {
-            let (al, bl, cl, _) = madrc::linear::controller_loop_broken(&a, bb, &ladrc, ts);
+            let (al, bl, cl) = madrc::linear::controller_loop_broken(&a, bb, &ladrc, ts);
             radius(&al + &bl * cl.transpose()) < 1.0
         },
     );
     let pid = PidController::build(&pid_config(&m).unwrap(), ts).unwrap();
     check("PID", margins::controller_margins(&a, b, &pid, ts), &|bb| {
-        let (al, bl, cl, _) = madrc::linear::controller_loop_broken(&a, bb, &pid, ts);
+        let (al, bl, cl) = madrc::linear::controller_loop_broken(&a, bb, &pid, ts);
         radius(&al + &bl * cl.transpose()) < 1.0
     });
 }
