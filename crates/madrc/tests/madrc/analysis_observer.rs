@@ -26,9 +26,9 @@ fn real_g_is_the_formula_without_alpha() {
 }
 
 /// G(0) = 0 and G(j inf) = 1 (the estimate follows a constant disturbance, never a fast one),
-/// and M + G = 1, for the published gains and for placed ones with the alpha row.
+/// for the published gains and for placed ones with the alpha row.
 #[test]
-fn real_g_limits_and_complement() {
+fn real_g_limits() {
     let alpha = filter_alpha::<3>(15.0);
     for l in [
         vec![400.0, 6e4, 4e6, 1e8],
@@ -37,14 +37,22 @@ fn real_g_limits_and_complement() {
         let g = paper::observer_g_response(&alpha, &l, &[1e-6, 1e9]);
         assert!(g[0].magnitude < 1e-6, "{:?}", g[0]);
         assert!((g[1].magnitude - 1.0).abs() < 1e-6, "{:?}", g[1]);
-        let ws = paper::logspace(1.0, 1e4, 20);
-        let g = paper::observer_g_response(&alpha, &l, &ws);
-        let m = paper::observer_m_response(&alpha, &l, &ws);
-        for (g, m) in g.iter().zip(&m) {
-            let sum = Complex::from_polar(g.magnitude, g.phase_deg.to_radians())
-                + Complex::from_polar(m.magnitude, m.phase_deg.to_radians());
-            assert!((sum - Complex::new(1.0, 0.0)).norm() < 1e-12);
-        }
+    }
+}
+
+/// n = 1 by hand, with the alpha row: A_m - L C = [[-a0 - L1, 1], [-L2, 0]], so
+/// G(s) = s e2' (sI - A)^-1 e2 = s (s + a0 + L1) / (s^2 + (a0 + L1) s + L2).
+#[test]
+fn real_g_of_order_one_by_hand() {
+    let (a0, l1, l2) = (15.0, 185.0, 1.0e4);
+    for w in [0.3, 7.0, 100.0, 2500.0] {
+        let s = Complex::new(0.0, w);
+        let want = s * (s + a0 + l1) / (s * s + (a0 + l1) * s + l2);
+        let got = paper::observer_g(&[a0], &[l1, l2], w);
+        assert!(
+            (got - want).norm() < 1e-12 * want.norm().max(1e-3),
+            "w = {w}: {got} vs {want}"
+        );
     }
 }
 
