@@ -85,3 +85,168 @@ pub(crate) fn run(path: Option<&Path>, json: bool, out: &Path) -> Result<(), Fai
     };
     print(&text).map_err(|e| Failure::Run(e.into()))
 }
+
+/// `madrc compare --tune`'s options.
+pub(crate) struct TuneArgs {
+    pub seed: u64,
+    pub iterations: u64,
+    pub restarts: usize,
+    pub horizon: Option<f64>,
+    pub effort_limit: Option<f64>,
+    pub sensor_u_limit: Option<f64>,
+    pub pareto: usize,
+    pub runs: usize,
+}
+
+fn bad(flag: &str, value: impl std::fmt::Display, allowed: &str) -> Failure {
+    Failure::Input(anyhow::anyhow!("--{flag} = {value}: allowed {allowed}"))
+}
+
+fn positive(flag: &str, v: Option<f64>) -> Result<(), Failure> {
+    match v {
+        Some(x) if !(x.is_finite() && x > 0.0) => Err(bad(flag, x, "a finite number > 0")),
+        _ => Ok(()),
+    }
+}
+
+fn fair_table(name: &str, f: &madrc::tune::Fair) -> String {
+    use madrc::human::num;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{name}: every family tuned on the worst rms error over {} plants (box vertices and nominal, {} s runs), \
+         stable over {} plants of the box",
+        f.sim_points, madrc::human::sig(f.horizon, 4), f.stability_points
+    );
+    let _ = writeln!(
+        s,
+        "{:<15}{:>14}{:>14}{:>14}{:>12}{:>14}{:>14}{:>9}{:>16}{:>14}",
+        "family",
+        "worst rms [m]",
+        "mean rms [m]",
+        "untuned [m]",
+        "max|u| [V]",
+        "rms u' [V/s]",
+        "sensor u [V]",
+        "radius",
+        "MC p50 rms [m]",
+        "MC max [m]"
+    );
+    for (t, mc) in f.tuned.iter().zip(&f.monte_carlo) {
+        let e = &t.evaluation;
+        let _ = writeln!(
+            s,
+            "{:<15}{:>14}{:>14}{:>14}{:>12}{:>14}{:>14}{:>9}{:>16}{:>14}",
+            t.family.label(),
+            num(e.worst_rms_error),
+            num(e.mean_rms_error),
+            format!(
+                "{}{}",
+                num(t.start_evaluation.worst_rms_error),
+                if t.start_evaluation.robustly_stable {
+                    ""
+                } else {
+                    " (U)"
+                }
+            ),
+            num(e.max_abs_u),
+            num(e.rms_u_dot),
+            num(e.sensor_u_rms),
+            madrc::human::sig(e.worst_radius, 4),
+            mc.as_ref().map_or("-".into(), |m| num(m.rms_error.p50)),
+            mc.as_ref().map_or("-".into(), |m| format!(
+                "{}{}",
+                num(m.rms_error.max),
+                if m.diverged > 0 {
+                    format!(" ({} div.)", m.diverged)
+                } else {
+                    String::new()
+                }
+            )),
+        );
+    }
+    let _ = writeln!(
+        s,
+        "(U): the untuned design is not stable over the whole box (its worst rms is still simulated)\n\ntuned gains:"
+    );
+    for t in &f.tuned {
+        let g: Vec<String> = t
+            .gain_names
+            .iter()
+            .zip(&t.design.gains)
+            .map(|(n, g)| format!("{n} = {}", madrc::human::sig(*g, 5)))
+            .collect();
+        let _ = writeln!(
+            s,
+            "  {:<15}{}  ({} designs evaluated{})",
+            t.family.label(),
+            g.join(", "),
+            t.evaluations,
+            if t.evaluation.robustly_stable {
+                ""
+            } else {
+                "; NOT robustly stable"
+            }
+        );
+    }
+    s
+}
+
+pub(crate) fn run_tuned(
+    path: Option<&Path>,
+    json: bool,
+    out: &Path,
+    a: &TuneArgs,
+) -> Result<(), Failure> {
+    if !(1..=100_000).contains(&a.iterations) {
+        return Err(bad("iterations", a.iterations, "1 ..= 100000"));
+    }
+    if a.restarts > 100 {
+        return Err(bad("restarts", a.restarts, "0 ..= 100"));
+    }
+    if a.pareto > 20 {
+        return Err(bad("pareto", a.pareto, "0 ..= 20"));
+    }
+    if a.runs > 100_000 {
+        return Err(bad("runs", a.runs, "0 ..= 100000"));
+    }
+    positive("horizon", a.horizon)?;
+    positive("effort-limit", a.effort_limit)?;
+    positive("sensor-u-limit", a.sensor_u_limit)?;
+    let (name, scenario, model) = load(path)?;
+    if let Some(h) = a.horizon {
+        if h < 10.0 * model.settings.ts {
+            return Err(bad("horizon", h, "at least 10 sample times"));
+        }
+    }
+    let opts = madrc::tune::FairOptions {
+        tune: madrc::tune::TuneOptions {
+            seed: a.seed,
+            iterations: a.iterations,
+            restarts: a.restarts,
+        },
+        horizon: a.horizon,
+        effort_limit: a.effort_limit,
+        sensor_u_limit: a.sensor_u_limit,
+        pareto_points: a.pareto,
+        monte_carlo_runs: a.runs,
+        monte_carlo_seed: a.seed,
+    };
+    let bar = crate::montecarlo::spinner("designs evaluated");
+    let fair = madrc::tune::fair(&scenario, &model, &opts, &|what, k| {
+        bar.set_message(what.to_string());
+        bar.set_position(k as u64);
+    })
+    .map_err(|e| Failure::Run(anyhow::anyhow!(e)))?;
+    bar.finish_and_clear();
+    let mut st = Staged::new(out).map_err(|e| Failure::Run(e.into()))?;
+    artifacts::fair_files(&mut st, &fair)
+        .and_then(|()| st.commit().map(|_| ()))
+        .map_err(|e| Failure::Run(e.into()))?;
+    let text = if json {
+        serde_json::to_string_pretty(&fair).map_err(|e| Failure::Run(e.into()))? + "\n"
+    } else {
+        fair_table(&name, &fair) + &format!("outputs in {}\n", out.display())
+    };
+    print(&text).map_err(|e| Failure::Run(e.into()))
+}

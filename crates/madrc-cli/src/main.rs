@@ -77,6 +77,13 @@ enum Command {
     },
     /// The modified ADRC beside LADRC (b0 = b and b0 off by 0.25, 0.5, 2, 4) and PID, and a sweep
     /// of the true b from 10 to 1000.
+    ///
+    /// With --tune, every family (modified ADRC, LADRC with feed-forward, PID with a filtered
+    /// derivative) is first tuned on the same objective: the worst rms error over the vertices of
+    /// the scenario's `[uncertainty]` box and the nominal plant, with its sensor, limits and Ts,
+    /// subject to sampled-data stability over the box (vertices and a 3-point grid per axis);
+    /// Nelder-Mead (argmin) in log-gains, seeded restarts. Then each tuned design's b sweep, Monte
+    /// Carlo and Pareto front of error against sensor-induced command.
     Compare {
         /// Scenario TOML file; without it, the built-in paper scenario.
         scenario: Option<PathBuf>,
@@ -86,6 +93,33 @@ enum Command {
         /// Output directory.
         #[arg(long, default_value = "madrc-out")]
         out: PathBuf,
+        /// Tune every family alike before comparing.
+        #[arg(long)]
+        tune: bool,
+        /// Seed of the tuner's restarts (--tune).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Nelder-Mead iterations per start (--tune; 1 ..= 100000).
+        #[arg(long, default_value_t = 60)]
+        iterations: u64,
+        /// Restarts besides the untuned design (--tune; 0 ..= 100).
+        #[arg(long, default_value_t = 1)]
+        restarts: usize,
+        /// Simulated horizon while tuning [s] (--tune; default: the scenario's duration).
+        #[arg(long, allow_hyphen_values = true)]
+        horizon: Option<f64>,
+        /// Limit on the rms of u_dot [V/s] (--tune).
+        #[arg(long, allow_hyphen_values = true)]
+        effort_limit: Option<f64>,
+        /// Limit on the sensor-induced rms of u [V] (--tune).
+        #[arg(long, allow_hyphen_values = true)]
+        sensor_u_limit: Option<f64>,
+        /// Points of each Pareto front besides the optimum (--tune; 0 ..= 20).
+        #[arg(long, default_value_t = 3)]
+        pareto: usize,
+        /// Monte Carlo runs of each tuned design (--tune; 0 ..= 100000).
+        #[arg(long, default_value_t = 100)]
+        runs: usize,
     },
     /// Monte Carlo over the scenario's `[uncertainty]` section, in parallel.
     Montecarlo {
@@ -247,7 +281,37 @@ fn main() -> ExitCode {
             scenario,
             json,
             out,
+            tune: false,
+            ..
         } => compare::run(scenario.as_deref(), json, &out),
+        Command::Compare {
+            scenario,
+            json,
+            out,
+            tune: true,
+            seed,
+            iterations,
+            restarts,
+            horizon,
+            effort_limit,
+            sensor_u_limit,
+            pareto,
+            runs,
+        } => compare::run_tuned(
+            scenario.as_deref(),
+            json,
+            &out,
+            &compare::TuneArgs {
+                seed,
+                iterations,
+                restarts,
+                horizon,
+                effort_limit,
+                sensor_u_limit,
+                pareto,
+                runs,
+            },
+        ),
         Command::Montecarlo {
             scenario,
             runs,

@@ -50,6 +50,20 @@ fn progress_bar(len: u64, what: &str) -> ProgressBar {
     b
 }
 
+/// A counter without a known end on a terminal's stderr (its message names the stage); hidden
+/// otherwise.
+pub(crate) fn spinner(what: &str) -> ProgressBar {
+    if !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let b = ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr());
+    b.set_style(
+        ProgressStyle::with_template(&format!("{{spinner}} {{msg}}: {{pos}} {what}  {{elapsed}}"))
+            .unwrap_or_else(|_| ProgressStyle::default_spinner()),
+    );
+    b
+}
+
 /// Memory available to a new allocation [bytes] (Linux's MemAvailable), when known.
 fn available_memory() -> Option<u64> {
     let text = std::fs::read_to_string("/proc/meminfo").ok()?;

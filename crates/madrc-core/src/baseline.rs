@@ -437,4 +437,175 @@ mod tests {
         // Equilibrium of back-calculation: ki e = kb (v - u_max), v = kp e + i: i = 0.5 + 0.4.
         assert!((s2.i - 0.9).abs() < 1e-6, "{}", s2.i);
     }
+
+    fn ladrc_cfg(feedforward: bool, limits: Limits) -> LadrcConfig {
+        LadrcConfig {
+            b0: 4.0,
+            w_c: 30.0,
+            w_o: 120.0,
+            feedforward,
+            limits,
+        }
+    }
+
+    /// The discrete model by hand for n = 2 (Ad = [[1, ts, ts^2/2], [0, 1, ts], [0, 0, 1]],
+    /// Bd = b0 [ts^2/2, ts, 0]), the observer matrices oA = Ad - L C Ad, oB = Bd - L C Bd, and the
+    /// controller gains (s + w_c)^2 = s^2 + 2 w_c s + w_c^2.
+    #[test]
+    fn ladrc_matrices_by_hand() {
+        let ts = 2e-3;
+        let d = ladrc_cfg(false, Limits::default())
+            .try_build::<f64, 2, 3>(ts)
+            .unwrap();
+        let ad = [[1.0, ts, ts * ts / 2.0], [0.0, 1.0, ts], [0.0, 0.0, 1.0]];
+        let bd = [4.0 * ts * ts / 2.0, 4.0 * ts, 0.0];
+        let l = d.gains;
+        for i in 0..3 {
+            for j in 0..3 {
+                let want = ad[i][j] - l[i] * ad[0][j];
+                assert!(
+                    (d.oa[i][j] - want).abs() <= 1e-12 * (1.0 + want.abs()),
+                    "oa[{i}][{j}]"
+                );
+            }
+            let want = bd[i] - l[i] * bd[0];
+            assert!(
+                (d.ob[i] - want).abs() <= 1e-15,
+                "ob[{i}]: {} vs {want}",
+                d.ob[i]
+            );
+            assert_eq!(d.l[i], l[i]);
+        }
+        assert_eq!(d.k, [900.0, 60.0]);
+        assert_eq!(d.inv_b0, 0.25);
+    }
+
+    /// Independent of Ackermann's formula: the observer error matrix oA has every pole at
+    /// z0 = exp(-w_o ts), so (oA - z0 I)^M = 0 (Cayley-Hamilton), and no lower power vanishes.
+    #[test]
+    fn ladrc_observer_poles_are_placed() {
+        let ts = 1e-3;
+        let d = ladrc_cfg(false, Limits::default())
+            .try_build::<f64, 2, 3>(ts)
+            .unwrap();
+        let z0 = (-120.0f64 * ts).exp();
+        let mut e = Mat::zeros(3);
+        for i in 0..3 {
+            for j in 0..3 {
+                e.a[i][j] = d.oa[i][j] - if i == j { z0 } else { 0.0 };
+            }
+        }
+        let p2 = e.mul(&e);
+        let p3 = p2.mul(&e);
+        assert!(p3.norm1() < 1e-12, "(oA - z0)^3 = {}", p3.norm1());
+        assert!(p2.norm1() > 1e-6, "(oA - z0)^2 = {}", p2.norm1());
+    }
+
+    /// Two steps by hand, with and without feed-forward: the current observer takes y(k) and
+    /// u(k-1), then u = (k0 (r0 - x1) + k1 (r1 - x2) [+ r2] - x3) / b0.
+    #[test]
+    fn ladrc_step_by_hand() {
+        let ts = 1e-3;
+        for ff in [false, true] {
+            let d = ladrc_cfg(ff, Limits::default())
+                .try_build::<f64, 2, 3>(ts)
+                .unwrap();
+            let mut s = LadrcState::<f64, 3>::default();
+            let mut x = [0.0; 3];
+            let mut u = 0.0;
+            let r = [0.3, -2.0, 5.0];
+            for (k, y) in [0.01, 0.02].into_iter().enumerate() {
+                let old = x;
+                for i in 0..3 {
+                    x[i] = d.ob[i] * u + d.l[i] * y;
+                    for j in 0..3 {
+                        x[i] += d.oa[i][j] * old[j];
+                    }
+                }
+                let f = if ff { 1.0 } else { 0.0 };
+                u = (900.0 * (r[0] - x[0]) + 60.0 * (f * r[1] - x[1]) + f * r[2] - x[2]) / 4.0;
+                let o = d.step(&mut s, y, &r);
+                assert!(
+                    (o.u - u).abs() <= 1e-12 * u.abs(),
+                    "ff {ff}, k {k}: {} vs {u}",
+                    o.u
+                );
+                assert!(!o.limited);
+                assert_eq!(o.y_hat, s.xhat[0]);
+                assert_eq!(o.f_hat, s.xhat[2]);
+                for i in 0..3 {
+                    assert!((s.xhat[i] - x[i]).abs() <= 1e-12 * (1.0 + x[i].abs()));
+                }
+            }
+        }
+    }
+
+    /// The rate and magnitude limits clamp exactly and say so; a command inside both is not
+    /// flagged.
+    #[test]
+    fn ladrc_limits_clamp_and_flag() {
+        let ts = 1e-3;
+        let limits = Limits {
+            u_min: -1.0,
+            u_max: 2.0,
+            rate_max: 100.0,
+        };
+        let d = ladrc_cfg(false, limits).try_build::<f64, 2, 3>(ts).unwrap();
+        let mut s = LadrcState::<f64, 3>::default();
+        // a large positive error: the rate limit allows 0.1 V per sample
+        let o = d.step(&mut s, 0.0, &[1.0]);
+        assert!(o.limited);
+        assert!((o.u - 0.1).abs() < 1e-15, "{}", o.u);
+        s.u = 1.95;
+        let o = d.step(&mut s, 0.0, &[1.0]);
+        assert_eq!(o.u, 2.0);
+        assert!(o.limited);
+        let mut s = LadrcState::<f64, 3>::default();
+        let o = d.step(&mut s, 0.0, &[1e-6]);
+        assert!(!o.limited, "{}", o.u);
+        assert!(o.u > 0.0);
+    }
+
+    /// b0 must be finite and non-zero (its sign is free); a PID gain must be finite and >= 0.
+    #[test]
+    fn refusals() {
+        for b0 in [0.0, f64::INFINITY, f64::NAN] {
+            let mut c = ladrc_cfg(false, Limits::default());
+            c.b0 = b0;
+            assert!(c.try_build::<f64, 1, 2>(1e-3).is_err(), "b0 = {b0}");
+        }
+        let mut c = ladrc_cfg(false, Limits::default());
+        c.b0 = -4.0;
+        assert!(c.try_build::<f64, 1, 2>(1e-3).is_ok());
+        for v in [-1.0, f64::INFINITY, f64::NAN] {
+            let c = PidConfig {
+                kp: 1.0,
+                ki: v,
+                kd: 0.0,
+                tf: 0.01,
+                kb: 0.0,
+                limits: Limits::default(),
+            };
+            assert!(c.try_build::<f64>(1e-3).is_err(), "ki = {v}");
+        }
+    }
+
+    /// The PID's saturation flag: set when the magnitude limit cuts, clear otherwise.
+    #[test]
+    fn pid_flags_saturation() {
+        let c = PidConfig {
+            kp: 10.0,
+            ki: 0.0,
+            kd: 0.0,
+            tf: 0.01,
+            kb: 0.0,
+            limits: Limits::symmetric(1.0),
+        };
+        let p = c.try_build::<f64>(1e-3).unwrap();
+        let mut s = PidState::default();
+        assert!(!p.step(&mut s, 0.0, 0.05).limited);
+        let o = p.step(&mut s, 0.0, 0.5);
+        assert!(o.limited);
+        assert_eq!(o.u, 1.0);
+    }
 }

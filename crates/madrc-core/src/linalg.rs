@@ -296,4 +296,168 @@ mod tests {
         assert!((e.a[0][0] - 7.0f64.cos()).abs() < 1e-13);
         assert!((e.a[1][0] - 7.0f64.sin()).abs() < 1e-13);
     }
+
+    fn mat(rows: &[&[f64]]) -> Mat {
+        let mut m = Mat::zeros(rows.len());
+        for (i, r) in rows.iter().enumerate() {
+            m.a[i][..r.len()].copy_from_slice(r);
+        }
+        m
+    }
+
+    /// The induced 1-norm is the largest absolute column sum.
+    #[test]
+    fn norm1_by_hand() {
+        assert_eq!(mat(&[&[1.0, -2.0], &[-3.0, 4.0]]).norm1(), 6.0);
+        assert_eq!(mat(&[&[-5.0, 1.0], &[-3.0, 1.0]]).norm1(), 8.0);
+        assert_eq!(Mat::zeros(3).norm1(), 0.0);
+    }
+
+    /// Balancing applies powers of two only (so `D B D^-1` gives back A exactly), brings a pair
+    /// of off-diagonal entries 1e12 apart to within a factor of 4, and leaves a balanced matrix
+    /// alone.
+    #[test]
+    fn balance_by_hand() {
+        let a = mat(&[&[1.0, 1e6], &[1e-6, 2.0]]);
+        let mut b = a;
+        let d = balance(&mut b);
+        for &di in &d[..2] {
+            assert_eq!(di.log2().fract(), 0.0, "{di} is a power of two");
+        }
+        let ratio = b.a[0][1].abs() / b.a[1][0].abs();
+        assert!((0.25..=4.0).contains(&ratio), "{:?}", b.a);
+        for i in 0..2 {
+            for j in 0..2 {
+                assert_eq!(b.a[i][j] * d[i] / d[j], a.a[i][j]);
+            }
+        }
+        assert_eq!((b.a[0][0], b.a[1][1]), (1.0, 2.0));
+        let mut c = mat(&[&[1.0, 3.0], &[2.0, 4.0]]);
+        let before = c;
+        assert_eq!(&balance(&mut c)[..2], &[1.0, 1.0]);
+        assert_eq!(c.a, before.a);
+        // A row or a column of zeros off the diagonal: nothing to balance against.
+        let mut z = mat(&[&[1.0, 1e9], &[0.0, 2.0]]);
+        assert_eq!(&balance(&mut z)[..2], &[1.0, 1.0]);
+    }
+
+    /// exp of an upper-triangular 2 x 2 block in closed form,
+    /// exp([[a, c], [0, d]]) = [[e^a, c (e^a - e^d) / (a - d)], [0, e^d]], with a norm of 60 (so
+    /// scaling and squaring matter: the unscaled Taylor series of e^-60 cancels to garbage).
+    /// A triangular block cannot be balanced (a zero column), and each of the s squarings after
+    /// scaling by 2^-s costs about one rounding: the tolerance grows with ||A||_1 (2^11 eps for
+    /// c = 1e3), the known price of scaling and squaring on a non-normal matrix.
+    #[test]
+    fn expm_closed_forms() {
+        for (a, c, d, tol) in [
+            (-1.0, 1e3, -3.0, 1e-11),
+            (-30.0, 0.5, -29.0, 1e-13),
+            (0.2, -4e-7, 1.5, 1e-14),
+        ] {
+            let e = expm(&mat(&[&[a, c], &[0.0, d]]));
+            let (ea, ed) = (f64::exp(a), f64::exp(d));
+            let off = c * (ea - ed) / (a - d);
+            assert!(
+                (e.a[0][0] - ea).abs() <= tol * ea,
+                "{a}: {} vs {ea}",
+                e.a[0][0]
+            );
+            assert!((e.a[1][1] - ed).abs() <= tol * ed);
+            assert!(
+                (e.a[0][1] - off).abs() <= tol * off.abs(),
+                "{} vs {off}",
+                e.a[0][1]
+            );
+            assert_eq!(e.a[1][0], 0.0);
+        }
+        // Full 2 x 2 matrices by e^m (cosh q I + sinh q / q (A - m I)), m = tr/2,
+        // q^2 = m^2 - det: a dense one with no zero entry in any power, and one whose
+        // off-diagonal entries are 1e12 apart (balancing brings it to norm 4; undoing the
+        // balancing must put the 1e6 back).
+        for (rows, tol) in [
+            ([[0.1, 0.2], [0.3, 0.4]], 1e-15),
+            ([[-1.0, 1e6], [1e-6, -3.0]], 1e-14),
+        ] {
+            let a = mat(&[&rows[0], &rows[1]]);
+            let m = (rows[0][0] + rows[1][1]) / 2.0;
+            let det = rows[0][0] * rows[1][1] - rows[0][1] * rows[1][0];
+            let q = (m * m - det).sqrt();
+            let e = expm(&a);
+            for i in 0..2 {
+                for j in 0..2 {
+                    let id = if i == j { 1.0 } else { 0.0 };
+                    let want = m.exp() * (q.cosh() * id + q.sinh() / q * (rows[i][j] - m * id));
+                    assert!(
+                        (e.a[i][j] - want).abs() <= tol * want.abs(),
+                        "{rows:?} [{i}][{j}] {} vs {want}",
+                        e.a[i][j]
+                    );
+                }
+            }
+        }
+    }
+
+    /// Singular is judged relative to the matrix's size: a pivot of 4e-12 is singular against a
+    /// norm of 2e4 (relative 2e-16), not against a norm of 1e-4.
+    #[test]
+    fn solve_singularity_is_relative() {
+        let big = mat(&[&[1e4, 1e4], &[1e4, 1e4 + 4e-12]]);
+        assert!(solve(&big, &[1.0, 1.0]).is_none());
+        let small = mat(&[&[1e-4, 0.0], &[0.0, 4e-12]]);
+        let x = solve(&small, &[1.0, 1.0]).unwrap();
+        assert!((x[1] - 2.5e11).abs() < 1e-3);
+    }
+
+    /// Balancing's defining property on an ESO error matrix `A_m - L C` with `L` the binomial
+    /// gains of w0 = 1000 (entries from 1 to 1e12): afterwards every row's off-diagonal sum is
+    /// within a factor of 8 of its column's (before: 1e12 apart), the result is a fixed point
+    /// (balancing it again changes nothing), D B D^-1 gives back A exactly, and the 1-norm falls
+    /// by more than 1e8.
+    #[test]
+    fn balance_equalises_an_eso_matrix() {
+        let mut l = [0.0; 5];
+        binomial_poly(1000.0, 4, &mut l);
+        // (s + w0)^4 = s^4 + 4e3 s^3 + 6e6 s^2 + 4e9 s + 1e12: L = [4e3, 6e6, 4e9, 1e12].
+        let gains = [l[3], l[2], l[1], l[0]];
+        let mut a = Mat::zeros(4);
+        for i in 0..4 {
+            a.a[i][0] = -gains[i];
+            if i + 1 < 4 {
+                a.a[i][i + 1] = 1.0;
+            }
+        }
+        let mut b = a;
+        let d = balance(&mut b);
+        let sums = |m: &Mat, i: usize| {
+            let (mut c, mut r) = (0.0, 0.0);
+            for j in 0..4 {
+                if j != i {
+                    c += m.a[j][i].abs();
+                    r += m.a[i][j].abs();
+                }
+            }
+            (c, r)
+        };
+        let (c, r) = sums(&a, 0);
+        assert!(
+            c / r > 1e12,
+            "the test matrix starts unbalanced: {c} vs {r}"
+        );
+        for i in 0..4 {
+            let (c, r) = sums(&b, i);
+            assert!((0.125..=8.0).contains(&(c / r)), "row {i}: {c} vs {r}");
+            for j in 0..4 {
+                assert_eq!(b.a[i][j] * d[i] / d[j], a.a[i][j]);
+            }
+        }
+        let mut again = b;
+        assert_eq!(&balance(&mut again)[..4], &[1.0; 4]);
+        assert_eq!(again.a, b.a);
+        assert!(
+            b.norm1() < a.norm1() * 1e-8,
+            "{} vs {}",
+            b.norm1(),
+            a.norm1()
+        );
+    }
 }

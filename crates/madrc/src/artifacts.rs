@@ -496,3 +496,136 @@ fn model_gains(model: &Model) -> Vec<f64> {
         .map(|c| c.observer_gains())
         .unwrap_or_default()
 }
+
+/// `madrc compare --tune`'s files: `fair.json` (everything), `fair.csv` (one row per family:
+/// gains, worst and mean rms error, effort, sensor-induced u, radius, Monte Carlo), `fair_b_sweep.csv`,
+/// `pareto.csv`, and the Pareto and b-sweep plots.
+pub fn fair_files(st: &mut Staged, fair: &crate::tune::Fair) -> Result<(), OutputError> {
+    st.write("fair.json", serde_json::to_string_pretty(fair)?.as_bytes())?;
+    let mut csv = String::from(
+        "family,gains,worst_rms_error [m],mean_rms_error [m],max_abs_u [V],rms_u_dot [V/s],\
+         total_variation_u [V],sensor_u_rms [V],worst_radius [1],robustly_stable,\
+         untuned_worst_rms_error [m],mc_runs,mc_diverged,mc_rms_error_p50 [m],mc_rms_error_max [m]\n",
+    );
+    for (t, mc) in fair.tuned.iter().zip(&fair.monte_carlo) {
+        let e = &t.evaluation;
+        let gains: Vec<String> = t
+            .gain_names
+            .iter()
+            .zip(&t.design.gains)
+            .map(|(n, g)| format!("{n} = {g:e}"))
+            .collect();
+        let _ = writeln!(
+            csv,
+            "{},\"{}\",{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{:e},{},{},{},{}",
+            t.family.label(),
+            gains.join("; "),
+            e.worst_rms_error,
+            e.mean_rms_error,
+            e.max_abs_u,
+            e.rms_u_dot,
+            e.total_variation_u,
+            e.sensor_u_rms,
+            e.worst_radius,
+            e.robustly_stable,
+            t.start_evaluation.worst_rms_error,
+            mc.as_ref().map_or(0, |m| m.runs),
+            mc.as_ref().map_or(0, |m| m.diverged),
+            mc.as_ref()
+                .map_or(String::new(), |m| format!("{:e}", m.rms_error.p50)),
+            mc.as_ref()
+                .map_or(String::new(), |m| format!("{:e}", m.rms_error.max)),
+        );
+    }
+    st.write("fair.csv", csv.as_bytes())?;
+    let s = &fair.b_sweep;
+    let mut sc = String::from("b [m/(s^n V)]");
+    for c in &s.controllers {
+        let _ = write!(sc, ",{c} rms_error [m]");
+    }
+    sc.push('\n');
+    for (i, b) in s.b.iter().enumerate() {
+        let _ = write!(sc, "{b:e}");
+        for c in &s.rms_error {
+            let _ = write!(
+                sc,
+                ",{}",
+                c[i].map(|v| format!("{v:e}")).unwrap_or_default()
+            );
+        }
+        sc.push('\n');
+    }
+    st.write("fair_b_sweep.csv", sc.as_bytes())?;
+    let mut pc =
+        String::from("family,sensor_u_limit [V],sensor_u_rms [V],worst_rms_error [m],gains\n");
+    for (t, front) in fair.tuned.iter().zip(&fair.pareto) {
+        for p in front {
+            let g: Vec<String> = p.gains.iter().map(|g| format!("{g:e}")).collect();
+            let _ = writeln!(
+                pc,
+                "{},{},{:e},{:e},\"{}\"",
+                t.family.label(),
+                p.sensor_u_limit.map_or(String::new(), |l| format!("{l:e}")),
+                p.sensor_u_rms,
+                p.worst_rms_error,
+                g.join(" ")
+            );
+        }
+    }
+    st.write("pareto.csv", pc.as_bytes())?;
+    let log = |x: f64| if x > 0.0 { x.log10() } else { f64::NAN };
+    let fig = Figure {
+        title: "tuned under a limit on the sensor-induced command: worst rms error over the box"
+            .into(),
+        x_label: "log10(sensor-induced rms u [V])".into(),
+        panels: vec![Panel {
+            y_label: "log10(worst rms error [m])".into(),
+            y_range: None,
+            series: fair
+                .tuned
+                .iter()
+                .zip(&fair.pareto)
+                .enumerate()
+                .map(|(k, (t, front))| {
+                    let mut pts: Vec<(f64, f64)> = front
+                        .iter()
+                        .map(|p| (log(p.sensor_u_rms), log(p.worst_rms_error)))
+                        .collect();
+                    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+                    Series {
+                        label: t.family.label().into(),
+                        points: pts,
+                        color: PALETTE[k % PALETTE.len()],
+                    }
+                })
+                .collect(),
+        }],
+    };
+    st.figure("pareto", &fig)?;
+    let fig = Figure {
+        title: "tuned designs: rms error against the true b (nominal a, full run)".into(),
+        x_label: "log10(|b| [m/(s^n V)])".into(),
+        panels: vec![Panel {
+            y_label: "log10(rms_error [m])".into(),
+            y_range: None,
+            series: s
+                .controllers
+                .iter()
+                .zip(&s.rms_error)
+                .enumerate()
+                .map(|(k, (c, v))| Series {
+                    label: c.clone(),
+                    points: s
+                        .b
+                        .iter()
+                        .zip(v)
+                        .map(|(b, r)| (b.log10(), r.map_or(f64::NAN, log)))
+                        .collect(),
+                    color: PALETTE[k % PALETTE.len()],
+                })
+                .collect(),
+        }],
+    };
+    st.figure("fair_b_sweep", &fig)?;
+    Ok(())
+}

@@ -10,6 +10,7 @@
 //! | layer | modules |
 //! |---|---|
 //! | files and design | [`artifacts`] (what each command writes), [`design`] (`madrc design`) |
+//! | tuning | [`tune`] (every family tuned alike: `madrc compare --tune`) |
 //! | commands | [`report`] (`madrc analyze`), [`compare`], [`montecarlo`], [`sweep`], [`models`], [`output`] |
 //! | file format and figures | [`scenario`], [`plot`] |
 //! | analysis | [`analysis`] (the paper's formulas, the real loop's poles, robust checks) |
@@ -46,6 +47,7 @@ pub mod signal;
 pub mod sim;
 pub mod spectrum;
 pub mod sweep;
+pub mod tune;
 pub mod uncertainty;
 
 pub use madrc_core as core;

@@ -124,8 +124,8 @@ impl Envelope {
         s * E_MIN * RATIO.powf(k as f64 - 0.5)
     }
 
-    /// An empty envelope over the given instants (for tests and custom drivers).
-    pub fn new_for_test(times: Vec<f64>) -> Self {
+    /// An empty envelope over the given instants (for custom drivers; none to keep no envelope).
+    pub fn over(times: Vec<f64>) -> Self {
         Self::new(times)
     }
 
@@ -364,7 +364,13 @@ impl Sampler {
     /// Simulates run `i` under `ctrl`, adding e(t) at the envelope instants to `env`.
     ///
     /// One run through the scalar simulator ([`sim::simulate`]), independent of the lane kernel.
-    pub fn run(&self, i: usize, ctrl: &AnyMadrc<f64>, env: &mut Envelope, stride: usize) -> Run {
+    pub fn run<C: crate::controller::Controller>(
+        &self,
+        i: usize,
+        ctrl: &C,
+        env: &mut Envelope,
+        stride: usize,
+    ) -> Run {
         let draw = self.draw(i);
         let plant = self.plant(&draw);
         let mut settings = self.model.settings;

@@ -28,6 +28,7 @@ const LAYERS: &[&[&str]] = &[
         "report",
         "output",
     ],
+    &["tune"],
     &["artifacts", "design"],
 ];
 

@@ -233,6 +233,18 @@ pub fn margins_of(
 }
 
 /// Largest |z| of `A + B C^T` (the loop closed).
+/// The spectral radius of the sampled loop of any controller with the plant `a`, constant `b`
+/// (exact ZOH at `ts`), closed: below 1 is stable; infinite when the eigenvalues fail.
+pub fn controller_closed_radius<C: crate::controller::Controller>(
+    a: &[f64],
+    b: f64,
+    ctrl: &C,
+    ts: f64,
+) -> f64 {
+    let (am, bm, cm) = linear::controller_loop_broken(a, b, ctrl, ts);
+    closed_radius(&am, &bm, &cm)
+}
+
 fn closed_radius(a: &DMatrix<f64>, b: &DVector<f64>, c: &DVector<f64>) -> f64 {
     crate::spectrum::eigenvalues(&(a + b * c.transpose())).map_or(f64::INFINITY, |e| {
         e.iter().map(|z| z.norm()).fold(0.0, f64::max)

@@ -58,7 +58,7 @@ mod runs {
         let sampler = Sampler::new(&s, &m, 5);
         let ctrl = AnyMadrc::<f64>::build(&m.controller, m.settings.ts).unwrap();
         let idx: Vec<usize> = (0..montecarlo::LANES + 3).collect();
-        let mut env = Envelope::new_for_test(vec![0.0, 1.0]);
+        let mut env = Envelope::over(vec![0.0, 1.0]);
         let group = sampler.run_group(&idx[..montecarlo::LANES], &ctrl, &mut env, 1000);
         for r in &group {
             let single = sampler.run(r.index, &ctrl, &mut env, 1000);
@@ -249,7 +249,7 @@ mod runs {
         let sampler = Sampler::new(&s, &m, 8);
         let ctrl = AnyMadrc::<f64>::build(&m.controller, m.settings.ts).unwrap();
         let idx: Vec<usize> = (0..montecarlo::LANES).collect();
-        let mut env = Envelope::new_for_test(vec![0.0, 0.5]);
+        let mut env = Envelope::over(vec![0.0, 0.5]);
         for r in sampler.run_group(&idx, &ctrl, &mut env, 500) {
             assert_eq!(r, sampler.run(r.index, &ctrl, &mut env, 500));
         }

@@ -1,0 +1,812 @@
+//! Every controller family tuned the same way before it is compared (`madrc compare --tune`).
+//!
+//! The families: the modified ADRC (gamma, K0, w0 with the ESO's poles all at -w0, eq. 18), linear
+//! ADRC (w_c, w_o, b0; reference feed-forward on, its natural form) and PID with a first-order
+//! derivative filter (Kp, Ki, Kd, N with `Tf = Kd / (Kp N)`; no feed-forward, back-calculation
+//! `1 / sqrt(Ti Td)`). Each is tuned on one objective:
+//!
+//! - **cost**: the worst rms tracking error over the plants of the scenario's `[uncertainty]` box
+//!   (its vertices and the nominal plant), each simulated with the scenario's sensor (noise,
+//!   quantisation), valve limits, dead-zone, disturbance and sample time;
+//! - **constraint**: sampled-data stability of the linearised loop at every vertex and on a 3-point
+//!   grid per axis of the box (the spectral radius of the loop as simulated, below 1);
+//! - **optional limits**: on the control effort (rms of u_dot, V/s) and on the sensor-induced
+//!   command (the rms difference between u with and without the sensor's noise and quantisation on
+//!   the nominal plant, V).
+//!
+//! The optimiser is argmin's Nelder-Mead in the logarithm of the gains (every gain is positive),
+//! from the untuned design (the rules of [`crate::compare`]) and from `restarts` further simplices
+//! drawn from a seeded ChaCha8 stream; the best of all is kept. A violated constraint adds a
+//! penalty that grows with the violation, so the simplex is pushed back inside. Deterministic for a
+//! seed: the plants are evaluated in parallel but reduced in a fixed order.
+
+use crate::analysis::robust;
+use crate::compare;
+use crate::controller::{
+    AnyLadrc, AnyLadrcState, AnyMadrc, AnyMadrcState, Controller, ControllerSpec, Observer,
+    PidController, StepReport,
+};
+use crate::plant::NthOrderPlant;
+use crate::scenario::Model;
+use crate::sim::{self, Settings};
+use crate::uncertainty::{ParameterBox, PlantPoint};
+use argmin::core::{CostFunction, Error as ArgminError, Executor, State};
+use argmin::solver::neldermead::NelderMead;
+use madrc_core::baseline::{LadrcConfig, PidConfig, PidState};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// A controller family of the comparison.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum Family {
+    /// The paper's modified ADRC.
+    Madrc,
+    /// Linear ADRC with reference feed-forward.
+    Ladrc,
+    /// PID with a filtered derivative.
+    Pid,
+}
+
+impl Family {
+    /// The three families, in table order.
+    pub const ALL: [Family; 3] = [Family::Madrc, Family::Ladrc, Family::Pid];
+
+    /// Row label.
+    pub fn label(self) -> &'static str {
+        match self {
+            Family::Madrc => "modified ADRC",
+            Family::Ladrc => "LADRC",
+            Family::Pid => "PID",
+        }
+    }
+
+    /// The tuned gains' names with units, in [`Design::gains`] order.
+    pub fn gain_names(self) -> &'static [&'static str] {
+        match self {
+            Family::Madrc => &["gamma [rad/s]", "k0 [1]", "w0 [rad/s]"],
+            Family::Ladrc => &["w_c [rad/s]", "w_o [rad/s]", "|b0| [m/(s^n V)]"],
+            Family::Pid => &["kp [V/m]", "ki [V/(m s)]", "kd [V s/m]", "N [1]"],
+        }
+    }
+}
+
+/// One member of a family: its positive gains in [`Family::gain_names`] order.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Design {
+    /// Family.
+    pub family: Family,
+    /// Gains, SI units as named by [`Family::gain_names`].
+    pub gains: Vec<f64>,
+}
+
+/// A built design of any family: one [`Controller`] the simulator and the linear analysis run.
+#[derive(Clone, Debug)]
+// One value per design, stepped in the simulation's inner loop: kept inline, not boxed.
+#[allow(clippy::large_enum_variant)]
+pub enum Built {
+    /// Modified ADRC.
+    Madrc(AnyMadrc<f64>),
+    /// Linear ADRC.
+    Ladrc(AnyLadrc),
+    /// PID.
+    Pid(PidController),
+}
+
+/// State of a [`Built`] controller.
+#[derive(Clone, Debug)]
+pub enum BuiltState {
+    /// Modified ADRC.
+    Madrc(AnyMadrcState<f64>),
+    /// Linear ADRC.
+    Ladrc(AnyLadrcState),
+    /// PID.
+    Pid((PidState<f64>, f64)),
+}
+
+impl Controller for Built {
+    type State = BuiltState;
+    fn new_state(&self) -> BuiltState {
+        match self {
+            Built::Madrc(c) => BuiltState::Madrc(Controller::new_state(c)),
+            Built::Ladrc(c) => BuiltState::Ladrc(c.new_state()),
+            Built::Pid(c) => BuiltState::Pid(c.new_state()),
+        }
+    }
+    fn reference_order(&self) -> usize {
+        match self {
+            Built::Madrc(c) => c.reference_order(),
+            Built::Ladrc(c) => c.reference_order(),
+            Built::Pid(c) => c.reference_order(),
+        }
+    }
+    #[inline]
+    fn step(&self, state: &mut BuiltState, y: f64, r: &[f64]) -> StepReport<f64> {
+        match (self, state) {
+            (Built::Madrc(c), BuiltState::Madrc(s)) => Controller::step(c, s, y, r),
+            (Built::Ladrc(c), BuiltState::Ladrc(s)) => c.step(s, y, r),
+            (Built::Pid(c), BuiltState::Pid(s)) => c.step(s, y, r),
+            _ => panic!("controller state of another family than its design"),
+        }
+    }
+    fn state_vector(&self, state: &BuiltState) -> Vec<f64> {
+        match (self, state) {
+            (Built::Madrc(c), BuiltState::Madrc(s)) => c.state_vector(s),
+            (Built::Ladrc(c), BuiltState::Ladrc(s)) => c.state_vector(s),
+            (Built::Pid(c), BuiltState::Pid(s)) => c.state_vector(s),
+            _ => panic!("controller state of another family than its design"),
+        }
+    }
+    fn set_state_vector(&self, state: &mut BuiltState, v: &[f64]) {
+        match (self, state) {
+            (Built::Madrc(c), BuiltState::Madrc(s)) => c.set_state_vector(s, v),
+            (Built::Ladrc(c), BuiltState::Ladrc(s)) => c.set_state_vector(s, v),
+            (Built::Pid(c), BuiltState::Pid(s)) => c.set_state_vector(s, v),
+            _ => panic!("controller state of another family than its design"),
+        }
+    }
+}
+
+impl Design {
+    /// The untuned member of `family` for the scenario: the scenario's own modified ADRC (w0 from
+    /// its first observer gain, `L1 = (n + 1) w0`), and LADRC and PID by [`crate::compare`]'s
+    /// rules (LADRC with b0 = b nominal).
+    pub fn untuned(model: &Model, family: Family) -> Result<Design, String> {
+        let spec = &model.controller;
+        let n = spec.order as f64;
+        let gains = match family {
+            Family::Madrc => {
+                let w0 = match &spec.observer {
+                    Observer::Bandwidth(w0) => *w0,
+                    Observer::Explicit(l) => l[0] / (n + 1.0),
+                };
+                vec![spec.gamma, spec.k0, w0]
+            }
+            Family::Ladrc => {
+                let c = compare::ladrc_config(model, 1.0);
+                vec![c.w_c, c.w_o, c.b0.abs()]
+            }
+            Family::Pid => {
+                let c = compare::pid_config(model)?;
+                vec![c.kp, c.ki, c.kd, c.kd / (c.kp * c.tf)]
+            }
+        };
+        Ok(Design { family, gains })
+    }
+
+    /// The modified ADRC's specification (only for [`Family::Madrc`]).
+    pub fn madrc_spec(&self, model: &Model) -> ControllerSpec {
+        let mut spec = model.controller.clone();
+        spec.gamma = self.gains[0];
+        spec.k0 = self.gains[1];
+        spec.observer = Observer::Bandwidth(self.gains[2]);
+        spec
+    }
+
+    /// The LADRC configuration (only for [`Family::Ladrc`]); b0 takes the sign of b.
+    pub fn ladrc_config(&self, model: &Model) -> LadrcConfig {
+        LadrcConfig {
+            b0: self.gains[2] * model.plant.b_nominal().signum(),
+            w_c: self.gains[0],
+            w_o: self.gains[1],
+            feedforward: true,
+            limits: model.controller.limits,
+        }
+    }
+
+    /// The PID configuration (only for [`Family::Pid`]).
+    pub fn pid_config(&self, model: &Model) -> PidConfig {
+        let (kp, ki, kd, nf) = (self.gains[0], self.gains[1], self.gains[2], self.gains[3]);
+        let (ti, td) = (kp / ki, kd / kp);
+        PidConfig {
+            kp,
+            ki,
+            kd,
+            tf: td / nf,
+            kb: 1.0 / (ti * td).sqrt(),
+            limits: model.controller.limits,
+        }
+    }
+
+    /// Discretises the design at the scenario's sample time.
+    pub fn build(&self, model: &Model) -> Result<Built, String> {
+        let ts = model.settings.ts;
+        match self.family {
+            Family::Madrc => AnyMadrc::build(&self.madrc_spec(model), ts).map(Built::Madrc),
+            Family::Ladrc => AnyLadrc::build(model.controller.order, &self.ladrc_config(model), ts)
+                .map(Built::Ladrc),
+            Family::Pid => PidController::build(&self.pid_config(model), ts)
+                .map(Built::Pid)
+                .map_err(Into::into),
+        }
+        .map_err(|e| e.to_string())
+    }
+}
+
+/// What the tuner minimises over, and under which limits.
+#[derive(Clone, Debug)]
+pub struct Problem {
+    /// The scenario (its duration possibly shortened to the tuning horizon).
+    pub model: Model,
+    /// Plants simulated for the cost: the box's vertices, then the nominal plant.
+    pub sim_points: Vec<PlantPoint>,
+    /// Plants whose linearised loop must be stable: the vertices and a 3-point grid per axis.
+    pub stability_points: Vec<PlantPoint>,
+    /// Limit on the rms of u_dot over every simulated plant [V/s].
+    pub effort_limit: Option<f64>,
+    /// Limit on the sensor-induced rms of u on the nominal plant [V].
+    pub sensor_u_limit: Option<f64>,
+}
+
+impl Problem {
+    /// For the scenario and its parameter box; `horizon` [s] shortens the simulated runs.
+    pub fn new(model: &Model, bx: &ParameterBox, horizon: Option<f64>) -> Problem {
+        let mut model = model.clone();
+        if let Some(h) = horizon {
+            model.settings.duration = h.min(model.settings.duration);
+        }
+        let mut sim_points = robust::box_points(bx, 0);
+        sim_points.dedup();
+        sim_points.push(PlantPoint {
+            a: model.plant.a().to_vec(),
+            b: model.plant.b_nominal(),
+        });
+        Problem {
+            model,
+            sim_points,
+            stability_points: robust::box_points(bx, 3),
+            effort_limit: None,
+            sensor_u_limit: None,
+        }
+    }
+
+    /// The scenario's plant moved to `p` (dead-zone, disturbance, b-law kept).
+    pub fn plant_at(&self, p: &PlantPoint) -> NthOrderPlant {
+        self.model.plant.with_a(&p.a).with_b(p.b)
+    }
+}
+
+/// A design's figures on a [`Problem`].
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Evaluation {
+    /// Worst rms tracking error over the simulated plants [m] (infinite when one diverged).
+    pub worst_rms_error: f64,
+    /// Mean rms tracking error over the simulated plants [m].
+    pub mean_rms_error: f64,
+    /// Largest |u| over the simulated plants [V].
+    pub max_abs_u: f64,
+    /// Largest rms of u_dot over the simulated plants [V/s] (control effort).
+    pub rms_u_dot: f64,
+    /// Largest total variation of u over the simulated plants [V].
+    pub total_variation_u: f64,
+    /// rms of u(with sensor) - u(ideal sensor) on the nominal plant [V].
+    pub sensor_u_rms: f64,
+    /// Largest spectral radius of the linearised sampled loop over the stability points; below 1
+    /// is robustly stable (`1 - radius` is the margin).
+    pub worst_radius: f64,
+    /// Every stability point has radius < 1.
+    pub robustly_stable: bool,
+    /// Plants whose simulation diverged (or whose design could not be built).
+    pub diverged: usize,
+    /// The cost the tuner minimised (rms error with the penalties).
+    pub cost: f64,
+}
+
+/// rms error, max |u|, rms u_dot, TV(u) of one run, or `None` when it diverged.
+fn run_figures(
+    c: &Built,
+    plant: &NthOrderPlant,
+    model: &Model,
+    settings: &Settings,
+    u_out: Option<&mut Vec<f64>>,
+) -> Option<(f64, f64, f64, f64)> {
+    let mut sum_du2 = 0.0;
+    let mut n = 0usize;
+    let mut us = u_out;
+    let r = sim::simulate(plant, c, &model.reference, settings, &model.x0, |s| {
+        sum_du2 += s.u_dot * s.u_dot;
+        n += 1;
+        if let Some(v) = us.as_deref_mut() {
+            v.push(s.u);
+        }
+    })
+    .ok()?;
+    let m = r.metrics;
+    Some((
+        m.rms_error,
+        m.max_abs_u,
+        (sum_du2 / n.max(1) as f64).sqrt(),
+        m.total_variation_u,
+    ))
+}
+
+/// The largest spectral radius of the sampled loop of `c` over `points`.
+pub fn worst_radius(c: &Built, points: &[PlantPoint], ts: f64) -> f64 {
+    points
+        .par_iter()
+        .map(|p| crate::analysis::margins::controller_closed_radius(&p.a, p.b, c, ts))
+        .collect::<Vec<f64>>()
+        .into_iter()
+        .fold(
+            0.0,
+            |a, r| if r.is_nan() { f64::INFINITY } else { a.max(r) },
+        )
+}
+
+/// Penalty base: a cost above any achievable rms error (the divergence bound).
+fn penalty_base(p: &Problem) -> f64 {
+    10.0 * p.model.settings.divergence_bound
+}
+
+/// Evaluates `d` on `p` as the tuner does: stability first (a design unstable somewhere in the box
+/// is not simulated: its cost is a penalty falling with the spectral radius), then every plant.
+pub fn evaluate(p: &Problem, d: &Design) -> Evaluation {
+    evaluate_with(p, d, false)
+}
+
+/// Evaluates `d` on `p`, simulating every plant even when the loop is unstable somewhere in the
+/// box (the figures of an untuned design; a clipped unstable loop may still track).
+pub fn evaluate_all(p: &Problem, d: &Design) -> Evaluation {
+    evaluate_with(p, d, true)
+}
+
+fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool) -> Evaluation {
+    let bad = |radius: f64, cost: f64| Evaluation {
+        worst_rms_error: f64::INFINITY,
+        mean_rms_error: f64::INFINITY,
+        max_abs_u: f64::NAN,
+        rms_u_dot: f64::NAN,
+        total_variation_u: f64::NAN,
+        sensor_u_rms: f64::NAN,
+        worst_radius: radius,
+        robustly_stable: false,
+        diverged: p.sim_points.len(),
+        cost,
+    };
+    let base = penalty_base(p);
+    let Ok(c) = d.build(&p.model) else {
+        return bad(f64::INFINITY, 4.0 * base);
+    };
+    let radius = worst_radius(&c, &p.stability_points, p.model.settings.ts);
+    let stable = radius < 1.0;
+    // Pushed towards stability: the penalty falls with the radius.
+    let excess = if radius.is_finite() {
+        radius - 1.0
+    } else {
+        1e3
+    };
+    let unstable_cost = base * (2.0 + excess.min(1e3) / (1.0 + excess.min(1e3)));
+    if !stable && !always_simulate {
+        return bad(radius, unstable_cost);
+    }
+    let settings = p.model.settings;
+    let runs: Vec<Option<(f64, f64, f64, f64)>> = p
+        .sim_points
+        .par_iter()
+        .map(|pt| run_figures(&c, &p.plant_at(pt), &p.model, &settings, None))
+        .collect();
+    // Sensor-induced command on the nominal plant: the same run with an ideal sensor.
+    let nominal = p.plant_at(
+        p.sim_points
+            .last()
+            .expect("the nominal plant is always there"),
+    );
+    let sensor = if settings.measurement.noise_std > 0.0 || settings.measurement.quantization > 0.0
+    {
+        let mut ideal = settings;
+        ideal.measurement.noise_std = 0.0;
+        ideal.measurement.quantization = 0.0;
+        let (mut u0, mut u1) = (Vec::new(), Vec::new());
+        let a = run_figures(&c, &nominal, &p.model, &ideal, Some(&mut u0));
+        let b = run_figures(&c, &nominal, &p.model, &settings, Some(&mut u1));
+        match (a, b) {
+            (Some(_), Some(_)) => {
+                let s: f64 = u0.iter().zip(&u1).map(|(x, y)| (x - y) * (x - y)).sum();
+                (s / u0.len().max(1) as f64).sqrt()
+            }
+            _ => f64::INFINITY,
+        }
+    } else {
+        0.0
+    };
+    let diverged = runs.iter().filter(|r| r.is_none()).count();
+    let ok: Vec<(f64, f64, f64, f64)> = runs.iter().flatten().copied().collect();
+    let fold = |f: fn(&(f64, f64, f64, f64)) -> f64| ok.iter().map(f).fold(0.0, f64::max);
+    let worst = if diverged > 0 {
+        f64::INFINITY
+    } else {
+        fold(|r| r.0)
+    };
+    let mean = if diverged > 0 {
+        f64::INFINITY
+    } else {
+        ok.iter().map(|r| r.0).sum::<f64>() / ok.len().max(1) as f64
+    };
+    let rms_u_dot = fold(|r| r.2);
+    let mut cost = if diverged > 0 {
+        base * (1.0 + diverged as f64 / p.sim_points.len() as f64)
+    } else {
+        worst
+    };
+    // Limits: the cost grows by 100x the relative violation.
+    let violation = |v: f64, lim: Option<f64>| lim.map_or(0.0, |l| (v / l - 1.0).max(0.0));
+    let viol = violation(rms_u_dot, p.effort_limit) + violation(sensor, p.sensor_u_limit);
+    if viol > 0.0 && diverged == 0 {
+        cost = worst * (1.0 + 100.0 * viol.min(1e6));
+    }
+    Evaluation {
+        worst_rms_error: worst,
+        mean_rms_error: mean,
+        max_abs_u: fold(|r| r.1),
+        rms_u_dot,
+        total_variation_u: fold(|r| r.3),
+        sensor_u_rms: sensor,
+        worst_radius: radius,
+        robustly_stable: stable,
+        diverged,
+        cost: if stable { cost } else { unstable_cost },
+    }
+}
+
+/// Tuner settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TuneOptions {
+    /// Seed of the restart simplices.
+    pub seed: u64,
+    /// Nelder-Mead iterations per start.
+    pub iterations: u64,
+    /// Starts besides the untuned design.
+    pub restarts: usize,
+}
+
+impl Default for TuneOptions {
+    fn default() -> Self {
+        TuneOptions {
+            seed: 1,
+            iterations: 60,
+            restarts: 1,
+        }
+    }
+}
+
+/// One tuned family.
+#[derive(Clone, Debug, Serialize)]
+pub struct Tuned {
+    /// Family.
+    pub family: Family,
+    /// Gain names with units.
+    pub gain_names: Vec<String>,
+    /// The untuned design and its evaluation.
+    pub start: Design,
+    /// Evaluation of the untuned design.
+    pub start_evaluation: Evaluation,
+    /// The tuned design.
+    pub design: Design,
+    /// Its evaluation.
+    pub evaluation: Evaluation,
+    /// Designs evaluated.
+    pub evaluations: usize,
+}
+
+struct Cost<'a> {
+    problem: &'a Problem,
+    family: Family,
+    count: &'a AtomicUsize,
+    progress: &'a (dyn Fn(usize) + Sync),
+}
+
+/// Gains from log10 coordinates; N of the PID kept in [1, 1000].
+fn design_of(family: Family, x: &[f64]) -> Design {
+    let mut gains: Vec<f64> = x.iter().map(|v| 10f64.powf(v.clamp(-12.0, 12.0))).collect();
+    if family == Family::Pid {
+        gains[3] = gains[3].clamp(1.0, 1e3);
+    }
+    Design { family, gains }
+}
+
+impl CostFunction for Cost<'_> {
+    type Param = Vec<f64>;
+    type Output = f64;
+    fn cost(&self, x: &Vec<f64>) -> Result<f64, ArgminError> {
+        let e = evaluate(self.problem, &design_of(self.family, x));
+        let k = self.count.fetch_add(1, Ordering::Relaxed) + 1;
+        (self.progress)(k);
+        Ok(e.cost)
+    }
+}
+
+/// Tunes `family` on `p`, calling `progress` with the number of designs evaluated so far.
+pub fn tune(
+    p: &Problem,
+    family: Family,
+    opts: &TuneOptions,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<Tuned, String> {
+    tune_inner(p, Design::untuned(&p.model, family)?, opts, progress)
+}
+
+fn tune_inner(
+    p: &Problem,
+    start: Design,
+    opts: &TuneOptions,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<Tuned, String> {
+    let family = start.family;
+    let start_evaluation = evaluate_all(p, &start);
+    let x0: Vec<f64> = start.gains.iter().map(|g| g.log10()).collect();
+    let dim = x0.len();
+    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
+    rng.set_stream(family as u64);
+    let count = AtomicUsize::new(0);
+    let mut best: (f64, Vec<f64>) = (start_evaluation.cost, x0.clone());
+    for r in 0..=opts.restarts {
+        // The first simplex: the untuned design and a factor of 3 up each gain; later ones: a
+        // random point within a factor of 10 of the best so far, with random steps of 2x to 10x.
+        let centre: Vec<f64> = if r == 0 {
+            x0.clone()
+        } else {
+            best.1
+                .iter()
+                .map(|v| v + rng.gen_range(-1.0..1.0))
+                .collect()
+        };
+        let mut simplex = vec![centre.clone()];
+        for i in 0..dim {
+            let mut v = centre.clone();
+            v[i] += if r == 0 {
+                0.477
+            } else {
+                rng.gen_range(0.3..1.0) * if rng.gen::<bool>() { 1.0 } else { -1.0 }
+            };
+            simplex.push(v);
+        }
+        let cost = Cost {
+            problem: p,
+            family,
+            count: &count,
+            progress,
+        };
+        let solver = NelderMead::new(simplex)
+            .with_sd_tolerance(1e-6)
+            .map_err(|e| e.to_string())?;
+        let res = Executor::new(cost, solver)
+            .configure(|s| s.max_iters(opts.iterations))
+            .run()
+            .map_err(|e| format!("Nelder-Mead: {e}"))?;
+        let state = res.state();
+        if let Some(x) = state.get_best_param() {
+            if state.get_best_cost() < best.0 {
+                best = (state.get_best_cost(), x.clone());
+            }
+        }
+    }
+    let design = design_of(family, &best.1);
+    let design = if best.0 < start_evaluation.cost {
+        design
+    } else {
+        start.clone()
+    };
+    let evaluation = evaluate_all(p, &design);
+    Ok(Tuned {
+        family,
+        gain_names: family.gain_names().iter().map(|s| s.to_string()).collect(),
+        start,
+        start_evaluation,
+        design,
+        evaluation,
+        evaluations: count.load(Ordering::Relaxed),
+    })
+}
+
+/// Tunes `family` on `p` from `start` (instead of the untuned design), as [`tune`] does.
+pub fn tune_from(
+    p: &Problem,
+    start: &Design,
+    opts: &TuneOptions,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<Tuned, String> {
+    tune_inner(p, start.clone(), opts, progress)
+}
+
+/// What `madrc compare --tune` does besides tuning.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FairOptions {
+    /// The tuner's settings.
+    pub tune: TuneOptions,
+    /// Simulated horizon while tuning [s] (the scenario's duration when `None`).
+    pub horizon: Option<f64>,
+    /// Limit on rms u_dot [V/s].
+    pub effort_limit: Option<f64>,
+    /// Limit on the sensor-induced rms of u [V].
+    pub sensor_u_limit: Option<f64>,
+    /// Points of each family's Pareto front (0 for none): the sensor-u limit at these fractions
+    /// of the unconstrained optimum's, 1/2, 1/4, ...
+    pub pareto_points: usize,
+    /// Monte Carlo runs of each tuned design (0 for none).
+    pub monte_carlo_runs: usize,
+    /// Monte Carlo seed.
+    pub monte_carlo_seed: u64,
+}
+
+/// One point of a Pareto front.
+#[derive(Clone, Debug, Serialize)]
+pub struct ParetoPoint {
+    /// The sensor-u limit it was tuned under [V] (`None`: unconstrained).
+    pub sensor_u_limit: Option<f64>,
+    /// Its sensor-induced rms u [V].
+    pub sensor_u_rms: f64,
+    /// Its worst rms error over the box [m].
+    pub worst_rms_error: f64,
+    /// Its gains.
+    pub gains: Vec<f64>,
+}
+
+/// Monte Carlo of one tuned design over the scenario's `[uncertainty]`.
+#[derive(Clone, Debug, Serialize)]
+pub struct MonteCarlo {
+    /// Runs.
+    pub runs: usize,
+    /// Runs that diverged.
+    pub diverged: usize,
+    /// Percentiles of the rms error over completed runs [m].
+    pub rms_error: crate::montecarlo::Percentiles,
+    /// Percentiles of max |u| [V].
+    pub max_abs_u: crate::montecarlo::Percentiles,
+}
+
+/// The fair comparison.
+#[derive(Clone, Debug, Serialize)]
+pub struct Fair {
+    /// Tuning horizon [s].
+    pub horizon: f64,
+    /// Plants simulated per evaluation.
+    pub sim_points: usize,
+    /// Plants whose linearised loop was checked per evaluation.
+    pub stability_points: usize,
+    /// Per family, tuned.
+    pub tuned: Vec<Tuned>,
+    /// rms error of each tuned design against the true b (nominal a, full duration).
+    pub b_sweep: compare::BSweep,
+    /// Per family (same order as `tuned`), the Monte Carlo of the tuned design.
+    pub monte_carlo: Vec<Option<MonteCarlo>>,
+    /// Per family, the Pareto front (worst rms error against sensor-induced u).
+    pub pareto: Vec<Vec<ParetoPoint>>,
+}
+
+/// rms error of `d` on the scenario's plant with b replaced by each of `bs` (full duration).
+pub fn b_sweep(model: &Model, designs: &[Design], bs: &[f64]) -> compare::BSweep {
+    let cells: Vec<(usize, usize)> = (0..designs.len())
+        .flat_map(|c| (0..bs.len()).map(move |i| (c, i)))
+        .collect();
+    let vals: Vec<Option<f64>> = cells
+        .par_iter()
+        .map(|&(c, i)| {
+            let ctrl = designs[c].build(model).ok()?;
+            let plant = model.plant.with_b(bs[i] * model.plant.b_nominal().signum());
+            sim::simulate(
+                &plant,
+                &ctrl,
+                &model.reference,
+                &model.settings,
+                &model.x0,
+                |_| {},
+            )
+            .ok()
+            .map(|o| o.metrics.rms_error)
+        })
+        .collect();
+    compare::BSweep {
+        b: bs.to_vec(),
+        controllers: designs.iter().map(|d| d.family.label().into()).collect(),
+        rms_error: vals.chunks(bs.len()).map(|c| c.to_vec()).collect(),
+    }
+}
+
+/// Monte Carlo of `d` over the scenario's uncertainty (full duration; runs seeded per index).
+pub fn monte_carlo(
+    scenario: &crate::scenario::Scenario,
+    model: &Model,
+    d: &Design,
+    runs: usize,
+    seed: u64,
+) -> Option<MonteCarlo> {
+    let ctrl = d.build(model).ok()?;
+    let sampler = crate::montecarlo::Sampler::new(scenario, model, seed);
+    let results: Vec<crate::montecarlo::Run> = (0..runs)
+        .into_par_iter()
+        .map(|i| {
+            let mut env = crate::montecarlo::Envelope::over(Vec::new());
+            sampler.run(i, &ctrl, &mut env, 1)
+        })
+        .collect();
+    let done: Vec<crate::metrics::Metrics> = results.iter().filter_map(|r| r.metrics).collect();
+    let pick = |f: fn(&crate::metrics::Metrics) -> f64| {
+        crate::montecarlo::percentiles(&done.iter().map(f).collect::<Vec<f64>>())
+    };
+    Some(MonteCarlo {
+        runs,
+        diverged: runs - done.len(),
+        rms_error: pick(|m| m.rms_error),
+        max_abs_u: pick(|m| m.max_abs_u),
+    })
+}
+
+/// Tunes every family on the scenario's box, then sweeps b, runs the Monte Carlo and traces the
+/// Pareto fronts. `progress(family, designs evaluated)`.
+pub fn fair(
+    scenario: &crate::scenario::Scenario,
+    model: &Model,
+    opts: &FairOptions,
+    progress: &(dyn Fn(&str, usize) + Sync),
+) -> Result<Fair, String> {
+    let bx = model.parameter_box(scenario.uncertainty.as_ref());
+    let mut p = Problem::new(model, &bx, opts.horizon);
+    p.effort_limit = opts.effort_limit;
+    p.sensor_u_limit = opts.sensor_u_limit;
+    let mut tuned = Vec::new();
+    for f in Family::ALL {
+        let label = f.label();
+        tuned.push(tune(&p, f, &opts.tune, &|k| progress(label, k))?);
+    }
+    let mut pareto = Vec::new();
+    for t in &tuned {
+        let label = format!("{} (Pareto)", t.family.label());
+        let mut front = vec![ParetoPoint {
+            sensor_u_limit: opts.sensor_u_limit,
+            sensor_u_rms: t.evaluation.sensor_u_rms,
+            worst_rms_error: t.evaluation.worst_rms_error,
+            gains: t.design.gains.clone(),
+        }];
+        let top = t.evaluation.sensor_u_rms;
+        let mut start = t.design.clone();
+        for k in 1..=opts.pareto_points {
+            if !(top > 0.0 && top.is_finite()) {
+                break;
+            }
+            let mut q = p.clone();
+            let limit = top * 0.5f64.powi(k as i32);
+            q.sensor_u_limit = Some(limit);
+            let r = tune_from(&q, &start, &opts.tune, &|n| progress(&label, n))?;
+            if r.evaluation.sensor_u_rms <= limit * 1.001 && r.evaluation.robustly_stable {
+                front.push(ParetoPoint {
+                    sensor_u_limit: Some(limit),
+                    sensor_u_rms: r.evaluation.sensor_u_rms,
+                    worst_rms_error: r.evaluation.worst_rms_error,
+                    gains: r.design.gains.clone(),
+                });
+            }
+            start = r.design;
+        }
+        pareto.push(front);
+    }
+    let designs: Vec<Design> = tuned.iter().map(|t| t.design.clone()).collect();
+    let bs = crate::numeric::logspace(10.0, 1000.0, 21);
+    let sweep = b_sweep(model, &designs, &bs);
+    let mc = designs
+        .iter()
+        .map(|d| {
+            (opts.monte_carlo_runs > 0)
+                .then(|| {
+                    monte_carlo(
+                        scenario,
+                        model,
+                        d,
+                        opts.monte_carlo_runs,
+                        opts.monte_carlo_seed,
+                    )
+                })
+                .flatten()
+        })
+        .collect();
+    Ok(Fair {
+        horizon: p.model.settings.duration,
+        sim_points: p.sim_points.len(),
+        stability_points: p.stability_points.len(),
+        tuned,
+        b_sweep: sweep,
+        monte_carlo: mc,
+        pareto,
+    })
+}
