@@ -568,3 +568,109 @@ fn interrupt_keeps_finished_runs() {
     let csv = fs::read_to_string(tmp.path().join("out/runs.csv")).unwrap();
     assert_eq!(csv.lines().count(), runs + 1);
 }
+
+/// `compare --tune` on a short box scenario: the JSON's tuned rows match fair.csv, each tuned
+/// family is robustly stable and no worse than its untuned start, the Pareto front's points obey
+/// their limits, and the files are all there; bad tuner flags are refused with exit 2, naming
+/// the flag, the value and what is allowed, and leave no output.
+#[test]
+fn compare_tune_writes_the_fair_comparison() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/paper-fair.toml"),
+    )
+    .unwrap()
+    .replace("duration = 60.0", "duration = 2.0");
+    fs::write(tmp.path().join("f.toml"), text).unwrap();
+    for (flag, value, allowed) in [
+        ("--iterations", "0", "1 ..= 100000"),
+        ("--horizon", "-1", "a finite number > 0"),
+        ("--effort-limit", "inf", "a finite number > 0"),
+        ("--pareto", "21", "0 ..= 20"),
+    ] {
+        let o = madrc(
+            &["compare", "f.toml", "--tune", flag, value, "--out", "bad"],
+            tmp.path(),
+        );
+        assert_eq!(o.status.code(), Some(2), "{flag}");
+        let e = stderr(&o);
+        assert!(
+            e.contains(&format!("{flag} = {value}")) && e.contains(allowed),
+            "{e}"
+        );
+        assert!(!tmp.path().join("bad").join("fair.json").exists());
+    }
+    let o = madrc(
+        &[
+            "compare",
+            "f.toml",
+            "--tune",
+            "--iterations",
+            "8",
+            "--restarts",
+            "0",
+            "--pareto",
+            "1",
+            "--runs",
+            "4",
+            "--json",
+            "--out",
+            "out",
+        ],
+        tmp.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let tuned = v["tuned"].as_array().unwrap();
+    assert_eq!(tuned.len(), 3);
+    let csv = fs::read_to_string(tmp.path().join("out/fair.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 4);
+    for (t, line) in tuned.iter().zip(&lines[1..]) {
+        let e = &t["evaluation"];
+        let worst = e["worst_rms_error"].as_f64().unwrap();
+        assert!(e["robustly_stable"].as_bool().unwrap(), "{t}");
+        assert!(
+            worst
+                <= t["start_evaluation"]["worst_rms_error"]
+                    .as_f64()
+                    .unwrap_or(f64::INFINITY)
+        );
+        assert!(line.starts_with(
+            t["family"]
+                .as_str()
+                .map(|f| match f {
+                    "Madrc" => "modified ADRC",
+                    "Ladrc" => "LADRC",
+                    _ => "PID",
+                })
+                .unwrap()
+        ));
+        let cols: Vec<&str> = line.rsplit('"').next().unwrap().split(',').collect();
+        // serde_json's default float parsing may be one ulp off the shortest round-trip text.
+        let in_csv = cols[1].parse::<f64>().unwrap();
+        assert!(
+            (in_csv - worst).abs() <= 4.0 * f64::EPSILON * worst,
+            "{line}"
+        );
+    }
+    for front in v["pareto"].as_array().unwrap() {
+        for p in front.as_array().unwrap().iter().skip(1) {
+            let lim = p["sensor_u_limit"].as_f64().unwrap();
+            assert!(p["sensor_u_rms"].as_f64().unwrap() <= lim * 1.001, "{p}");
+        }
+    }
+    assert_eq!(v["monte_carlo"][0]["runs"], 4);
+    for f in [
+        "fair.json",
+        "fair.csv",
+        "fair_b_sweep.csv",
+        "pareto.csv",
+        "pareto.svg",
+        "pareto.png",
+        "fair_b_sweep.svg",
+        "fair_b_sweep.png",
+    ] {
+        assert!(tmp.path().join("out").join(f).exists(), "{f}");
+    }
+}

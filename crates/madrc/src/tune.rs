@@ -149,10 +149,44 @@ impl Controller for Built {
     }
 }
 
+/// A PID start where Ziegler-Nichols has no ultimate point (orders 1 and 2): the ideal PID's
+/// closed loop with the plant's a and b placed at (s + gamma)^3 (order 2: `b Kd = 3 g - a1`,
+/// `b Kp = 3 g^2 - a0`, `b Ki = g^3`; order 1: a PI at (s + g)^2 with a small Kd), N = 10.
+fn pid_pole_placement(model: &Model) -> Result<Vec<f64>, String> {
+    let (a, b) = (model.plant.a(), model.plant.b_nominal().abs());
+    let g = model.controller.gamma;
+    let v = match a.len() {
+        1 => {
+            let kp = (2.0 * g - a[0]) / b;
+            vec![kp, g * g / b, 0.01 * kp / g, 10.0]
+        }
+        2 => vec![
+            (3.0 * g * g - a[0]) / b,
+            g * g * g / b,
+            (3.0 * g - a[1]) / b,
+            10.0,
+        ],
+        n => {
+            return Err(format!(
+                "PID: no Ziegler-Nichols ultimate point for this order-{n} plant (no -180 deg phase crossing), \
+                 and pole placement is for orders 1 and 2"
+            ))
+        }
+    };
+    if v.iter().all(|x| x.is_finite() && *x > 0.0) {
+        Ok(v)
+    } else {
+        Err(format!(
+            "PID: pole placement at -gamma = -{g} rad/s needs positive gains; got {v:?} (raise gamma)"
+        ))
+    }
+}
+
 impl Design {
     /// The untuned member of `family` for the scenario: the scenario's own modified ADRC (w0 from
     /// its first observer gain, `L1 = (n + 1) w0`), and LADRC and PID by [`crate::compare`]'s
-    /// rules (LADRC with b0 = b nominal).
+    /// rules (LADRC with b0 = b nominal; PID by Ziegler-Nichols, or by pole placement at -gamma
+    /// for plants of order 1 and 2, which have no ultimate point).
     pub fn untuned(model: &Model, family: Family) -> Result<Design, String> {
         let spec = &model.controller;
         let n = spec.order as f64;
@@ -168,10 +202,10 @@ impl Design {
                 let c = compare::ladrc_config(model, 1.0);
                 vec![c.w_c, c.w_o, c.b0.abs()]
             }
-            Family::Pid => {
-                let c = compare::pid_config(model)?;
-                vec![c.kp, c.ki, c.kd, c.kd / (c.kp * c.tf)]
-            }
+            Family::Pid => match compare::pid_config(model) {
+                Ok(c) => vec![c.kp, c.ki, c.kd, c.kd / (c.kp * c.tf)],
+                Err(_) => pid_pole_placement(model)?,
+            },
         };
         Ok(Design { family, gains })
     }
@@ -513,7 +547,8 @@ impl CostFunction for Cost<'_> {
         let e = evaluate(self.problem, &design_of(self.family, x));
         let k = self.count.fetch_add(1, Ordering::Relaxed) + 1;
         (self.progress)(k);
-        Ok(e.cost)
+        // The simplex sees ln(cost): its spread is relative, whatever the scale of the error.
+        Ok(e.cost.ln())
     }
 }
 
@@ -569,7 +604,8 @@ fn tune_inner(
             progress,
         };
         let solver = NelderMead::new(simplex)
-            .with_sd_tolerance(1e-6)
+            // A spread of 1e-4 in ln(cost): the simplex's costs agree to 0.01 %.
+            .with_sd_tolerance(1e-4)
             .map_err(|e| e.to_string())?;
         let res = Executor::new(cost, solver)
             .configure(|s| s.max_iters(opts.iterations))
@@ -577,8 +613,8 @@ fn tune_inner(
             .map_err(|e| format!("Nelder-Mead: {e}"))?;
         let state = res.state();
         if let Some(x) = state.get_best_param() {
-            if state.get_best_cost() < best.0 {
-                best = (state.get_best_cost(), x.clone());
+            if state.get_best_cost().exp() < best.0 {
+                best = (state.get_best_cost().exp(), x.clone());
             }
         }
     }

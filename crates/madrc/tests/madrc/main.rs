@@ -54,3 +54,4 @@ mod measurement_faults;
 mod montecarlo;
 mod scenario_files;
 mod simulation;
+mod tune;

@@ -1,0 +1,176 @@
+//! The tuner of `madrc compare --tune`: reproducible, better than where it starts, honest about
+//! robust stability, and ranking the families as theory says where the answer is known.
+
+use madrc::scenario::Scenario;
+use madrc::tune::{self, Design, Family, Problem, TuneOptions};
+use rand::{Rng, SeedableRng};
+
+/// A double integrator b/s^2 (b = 100 m/(s^2 V), uncertain within [80, 125] when `box_b`),
+/// tracking a 2 rad/s sine of 1 cm for 2 s at Ts = 1 ms, with a sensor of `noise` m rms.
+fn chain(box_b: bool, noise: f64) -> (Scenario, madrc::scenario::Model) {
+    let mut text = format!(
+        r#"
+[plant]
+order = 2
+a = [0.0, 0.0]
+b = 100.0
+
+[controller]
+gamma = 10.0
+k0 = 0.5
+b_sign = 1.0
+w0 = 100.0
+u_max = 10.0
+u_min = -10.0
+
+[reference]
+kind = "sine"
+amplitude = 0.01
+frequency = 2.0
+
+[simulation]
+ts = 0.001
+duration = 2.0
+integrator = "rk4"
+substeps = 2
+
+[measurement]
+noise_std = {noise:e}
+seed = 3
+"#
+    );
+    if box_b {
+        text.push_str("\n[uncertainty.b]\nlo = 80.0\nhi = 125.0\n");
+    }
+    let s = Scenario::from_toml(&text, "chain.toml").unwrap();
+    let m = s.build().unwrap();
+    (s, m)
+}
+
+fn problem(s: &Scenario, m: &madrc::scenario::Model) -> Problem {
+    Problem::new(m, &m.parameter_box(s.uncertainty.as_ref()), None)
+}
+
+const OPTS: TuneOptions = TuneOptions {
+    seed: 5,
+    iterations: 40,
+    restarts: 1,
+};
+
+/// The same seed gives the same gains to the last bit (parallel evaluation reduces in a fixed
+/// order), and every family ends strictly better than its untuned design, robustly stable.
+#[test]
+fn reproducible_and_better_than_untuned() {
+    let (s, m) = chain(true, 1e-5);
+    let p = problem(&s, &m);
+    for f in Family::ALL {
+        let a = tune::tune(&p, f, &OPTS, &|_| {}).unwrap();
+        let b = tune::tune(&p, f, &OPTS, &|_| {}).unwrap();
+        assert_eq!(a.design, b.design, "{f:?}");
+        assert_eq!(a.evaluation, b.evaluation, "{f:?}");
+        assert!(
+            a.evaluation.cost < a.start_evaluation.cost,
+            "{f:?}: {} vs untuned {}",
+            a.evaluation.cost,
+            a.start_evaluation.cost
+        );
+        assert!(a.evaluation.robustly_stable, "{f:?}");
+        assert!(a.evaluation.worst_rms_error.is_finite());
+        assert!(
+            a.evaluation.sensor_u_rms > 0.0,
+            "{f:?}: the sensor noise moves u"
+        );
+    }
+}
+
+/// A design reported robustly stable simulates bounded at every vertex and at random points of
+/// the box, and the reported worst rms (over the vertices and the nominal plant) bounds the
+/// maximum over 40 random plants of the box to 2 %, which it also reaches to within a factor 2.
+#[test]
+fn robust_verdict_holds_in_simulation() {
+    let (s, m) = chain(true, 1e-5);
+    let p = problem(&s, &m);
+    let bx = m.parameter_box(s.uncertainty.as_ref());
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    for f in Family::ALL {
+        let t = tune::tune(&p, f, &OPTS, &|_| {}).unwrap();
+        assert!(t.evaluation.robustly_stable);
+        let c = t.design.build(&m).unwrap();
+        let mut mc_max: f64 = 0.0;
+        for _ in 0..40 {
+            let b = bx.b.lo + (bx.b.hi - bx.b.lo) * rng.gen::<f64>();
+            let plant = m.plant.with_b(b);
+            let o = madrc::sim::simulate(&plant, &c, &m.reference, &m.settings, &m.x0, |_| {})
+                .unwrap_or_else(|e| panic!("{f:?} at b = {b}: {e}"));
+            mc_max = mc_max.max(o.metrics.rms_error);
+        }
+        for v in [bx.b.lo, bx.b.hi] {
+            let o = madrc::sim::simulate(
+                &m.plant.with_b(v),
+                &c,
+                &m.reference,
+                &m.settings,
+                &m.x0,
+                |_| {},
+            );
+            assert!(o.is_ok(), "{f:?} at the vertex b = {v}");
+        }
+        let w = t.evaluation.worst_rms_error;
+        assert!(
+            mc_max <= 1.02 * w,
+            "{f:?}: MC max {mc_max} above the reported worst {w}"
+        );
+        assert!(
+            mc_max >= 0.5 * w,
+            "{f:?}: MC max {mc_max} far below the reported worst {w}"
+        );
+    }
+}
+
+/// Theory on the double integrator with b known and an ideal sensor: LADRC with b0 = b and
+/// reference feed-forward inverts the plant exactly (u = (y*'' + k(e)) / b; the ESO sees no
+/// disturbance), so its error is set by sampling alone, while PID and the modified ADRC act on
+/// the error only and lag the reference by |S(j w_r)|. Tuned, LADRC ranks first by a wide
+/// margin, and its b0 is the true b.
+#[test]
+fn families_rank_as_theory_says_on_a_known_plant() {
+    let (s, m) = chain(false, 0.0);
+    let p = problem(&s, &m);
+    let r: Vec<tune::Tuned> = Family::ALL
+        .iter()
+        .map(|&f| tune::tune(&p, f, &OPTS, &|_| {}).unwrap())
+        .collect();
+    let e: Vec<f64> = r.iter().map(|t| t.evaluation.worst_rms_error).collect();
+    assert!(e[1] * 10.0 < e[0] && e[1] * 10.0 < e[2], "{e:?}");
+    let b0 = r[1].design.gains[2];
+    assert!((b0 / 100.0 - 1.0).abs() < 0.05, "LADRC's tuned b0 = {b0}");
+    assert_eq!(
+        r[0].evaluation.sensor_u_rms, 0.0,
+        "no sensor: no sensor-induced u"
+    );
+}
+
+/// The untuned designs follow the comparison's rules: the scenario's own modified ADRC, LADRC
+/// with b0 = b, and (no Ziegler-Nichols point on b/s^2) the PID placed at (s + gamma)^3.
+#[test]
+fn untuned_designs_follow_the_rules() {
+    let (_, m) = chain(false, 0.0);
+    assert_eq!(
+        Design::untuned(&m, Family::Madrc).unwrap().gains,
+        vec![10.0, 0.5, 100.0]
+    );
+    assert_eq!(
+        Design::untuned(&m, Family::Ladrc).unwrap().gains,
+        vec![10.0, 100.0, 100.0]
+    );
+    let g = 10.0f64;
+    assert_eq!(
+        Design::untuned(&m, Family::Pid).unwrap().gains,
+        vec![
+            3.0 * g * g / 100.0,
+            g * g * g / 100.0,
+            3.0 * g / 100.0,
+            10.0
+        ]
+    );
+}
