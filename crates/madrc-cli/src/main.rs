@@ -114,8 +114,9 @@ enum Command {
         /// Limit on the sensor-induced rms of u [V] (--tune).
         #[arg(long, allow_hyphen_values = true)]
         sensor_u_limit: Option<f64>,
-        /// Points of each Pareto front besides the optimum (--tune; 0 ..= 20).
-        #[arg(long, default_value_t = 3)]
+        /// Limits on the sensor-induced u for the Pareto fronts, log-spaced and common to all
+        /// families, from the loudest optimum to a quarter of the quietest (--tune; 0 ..= 20).
+        #[arg(long, default_value_t = 5)]
         pareto: usize,
         /// Monte Carlo runs of each tuned design (--tune; 0 ..= 100000).
         #[arg(long, default_value_t = 100)]

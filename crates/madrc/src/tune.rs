@@ -657,8 +657,7 @@ pub struct FairOptions {
     pub effort_limit: Option<f64>,
     /// Limit on the sensor-induced rms of u [V].
     pub sensor_u_limit: Option<f64>,
-    /// Points of each family's Pareto front (0 for none): the sensor-u limit at these fractions
-    /// of the unconstrained optimum's, 1/2, 1/4, ...
+    /// Limits of the Pareto fronts (0 for none), common to all families ([`pareto_levels`]).
     pub pareto_points: usize,
     /// Monte Carlo runs of each tuned design (0 for none).
     pub monte_carlo_runs: usize,
@@ -769,6 +768,25 @@ pub fn monte_carlo(
     })
 }
 
+/// The Pareto fronts' limits on the sensor-induced u, common to every family: `points` values
+/// log-spaced from the largest unconstrained optimum's sensor-u down to a quarter of the smallest
+/// (none without sensor noise).
+pub fn pareto_levels(tuned: &[Tuned], points: usize) -> Vec<f64> {
+    let tops: Vec<f64> = tuned
+        .iter()
+        .map(|t| t.evaluation.sensor_u_rms)
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .collect();
+    if tops.is_empty() || points == 0 {
+        return Vec::new();
+    }
+    let (lo, hi) = crate::numeric::extent(tops.iter().copied());
+    let lo = lo / 4.0;
+    // `points` levels strictly below hi: hi r, hi r^2, .., lo with r = (lo/hi)^(1/points).
+    let r = (lo / hi).powf(1.0 / points as f64);
+    (1..=points).map(|k| hi * r.powi(k as i32)).collect()
+}
+
 /// Tunes every family on the scenario's box, then sweeps b, runs the Monte Carlo and traces the
 /// Pareto fronts. `progress(family, designs evaluated)`.
 pub fn fair(
@@ -786,6 +804,7 @@ pub fn fair(
         let label = f.label();
         tuned.push(tune(&p, f, &opts.tune, &|k| progress(label, k))?);
     }
+    let levels = pareto_levels(&tuned, opts.pareto_points);
     let mut pareto = Vec::new();
     for t in &tuned {
         let label = format!("{} (Pareto)", t.family.label());
@@ -795,14 +814,10 @@ pub fn fair(
             worst_rms_error: t.evaluation.worst_rms_error,
             gains: t.design.gains.clone(),
         }];
-        let top = t.evaluation.sensor_u_rms;
         let mut start = t.design.clone();
-        for k in 1..=opts.pareto_points {
-            if !(top > 0.0 && top.is_finite()) {
-                break;
-            }
+        // Descending common limits; one the optimum already meets is the optimum itself.
+        for &limit in levels.iter().filter(|&&l| l < t.evaluation.sensor_u_rms) {
             let mut q = p.clone();
-            let limit = top * 0.5f64.powi(k as i32);
             q.sensor_u_limit = Some(limit);
             let r = tune_from(&q, &start, &opts.tune, &|n| progress(&label, n))?;
             if r.evaluation.sensor_u_rms <= limit * 1.001 && r.evaluation.robustly_stable {
