@@ -15,7 +15,8 @@
 //!   the nominal plant, V).
 //!
 //! The optimiser is argmin's Nelder-Mead in the logarithm of the gains (every gain is positive),
-//! from the untuned design (the rules of [`crate::compare`]) and from `restarts` further simplices
+//! from the untuned design (the rules of [`crate::compare`]; when it is unstable somewhere in the
+//! box, first [`detuned`] until it is not) and from `restarts` further simplices
 //! drawn from a seeded ChaCha8 stream; the best of all is kept. A violated constraint adds a
 //! penalty that grows with the violation, so the simplex is pushed back inside. Deterministic for a
 //! seed: the plants are evaluated in parallel but reduced in a fixed order.
@@ -411,7 +412,9 @@ fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool) -> Evaluation {
     } else {
         1e3
     };
-    let unstable_cost = base * (2.0 + excess.min(1e3) / (1.0 + excess.min(1e3)));
+    // Above every stable cost (those are at most the divergence bound), and in ln(cost), which
+    // the simplex sees, rising linearly with the excess of the radius over 1.
+    let unstable_cost = base * (2.0 * (1.0 + excess.min(1e3))).powi(4);
     if !stable && !always_simulate {
         return bad(radius, unstable_cost);
     }
@@ -553,6 +556,20 @@ impl CostFunction for Cost<'_> {
 }
 
 /// Tunes `family` on `p`, calling `progress` with the number of designs evaluated so far.
+///
+/// ```
+/// use madrc::scenario::Scenario;
+/// use madrc::tune::{tune, Family, Problem, TuneOptions};
+/// let mut s = Scenario::paper_uncertain();
+/// s.simulation.duration = 0.5;
+/// let m = s.build().unwrap();
+/// let p = Problem::new(&m, &m.parameter_box(s.uncertainty.as_ref()), None);
+/// let opts = TuneOptions { seed: 1, iterations: 3, restarts: 0 };
+/// let t = tune(&p, Family::Pid, &opts, &|_| {}).unwrap();
+/// // The untuned Ziegler-Nichols PID is not stable over the paper's box; the tuned one is.
+/// assert!(!t.start_evaluation.robustly_stable && t.evaluation.robustly_stable);
+/// assert_eq!(t.gain_names[0], "kp [V/m]");
+/// ```
 pub fn tune(
     p: &Problem,
     family: Family,
@@ -570,7 +587,14 @@ fn tune_inner(
 ) -> Result<Tuned, String> {
     let family = start.family;
     let start_evaluation = evaluate_all(p, &start);
-    let x0: Vec<f64> = start.gains.iter().map(|g| g.log10()).collect();
+    // A start unstable somewhere in the box is first detuned until it is stable there, so the
+    // simplex begins inside the feasible set.
+    let feasible = if start_evaluation.robustly_stable {
+        start.clone()
+    } else {
+        detuned(p, &start).unwrap_or_else(|| start.clone())
+    };
+    let x0: Vec<f64> = feasible.gains.iter().map(|g| g.log10()).collect();
     let dim = x0.len();
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
     rng.set_stream(family as u64);
@@ -634,6 +658,53 @@ fn tune_inner(
         evaluation,
         evaluations: count.load(Ordering::Relaxed),
     })
+}
+
+/// The first of `start` detuned by 2^-k (k = 1 ..= 40) that is stable over the box: the loop gain
+/// lowered (the modified ADRC's K0, the PID's three gains, LADRC's b0 raised), then, when that
+/// does not suffice, every rate too (gamma and w0; w_c and w_o).
+pub fn detuned(p: &Problem, start: &Design) -> Option<Design> {
+    let ts = p.model.settings.ts;
+    for rates_too in [false, true] {
+        for k in 1..=40 {
+            let s = 0.5f64.powi(k);
+            let mut g = start.gains.clone();
+            match start.family {
+                Family::Madrc => {
+                    g[1] *= s;
+                    if rates_too {
+                        g[0] *= s;
+                        g[2] *= s;
+                    }
+                }
+                Family::Ladrc => {
+                    g[2] /= s;
+                    if rates_too {
+                        g[0] *= s;
+                        g[1] *= s;
+                    }
+                }
+                Family::Pid => {
+                    for x in &mut g[..3] {
+                        *x *= s;
+                    }
+                    if rates_too {
+                        g[1] *= s;
+                    }
+                }
+            }
+            let d = Design {
+                family: start.family,
+                gains: g,
+            };
+            if let Ok(c) = d.build(&p.model) {
+                if worst_radius(&c, &p.stability_points, ts) < 1.0 {
+                    return Some(d);
+                }
+            }
+        }
+    }
+    None
 }
 
 /// Tunes `family` on `p` from `start` (instead of the untuned design), as [`tune`] does.

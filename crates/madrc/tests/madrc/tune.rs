@@ -174,3 +174,68 @@ fn untuned_designs_follow_the_rules() {
         ]
     );
 }
+
+/// On the paper's box the untuned modified ADRC and Ziegler-Nichols PID are unstable at some
+/// plant; detuning finds the first power-of-two reduction of the loop gain that is stable at all
+/// 97 plants, and the next smaller reduction is not.
+#[test]
+fn detuning_finds_the_first_stable_reduction() {
+    let mut s = Scenario::paper_uncertain();
+    s.simulation.duration = 0.5;
+    let m = s.build().unwrap();
+    let p = problem(&s, &m);
+    let ts = m.settings.ts;
+    for f in [Family::Madrc, Family::Pid] {
+        let start = Design::untuned(&m, f).unwrap();
+        let radius =
+            |d: &Design| tune::worst_radius(&d.build(&m).unwrap(), &p.stability_points, ts);
+        assert!(radius(&start) >= 1.0, "{f:?} starts unstable on the box");
+        let d = tune::detuned(&p, &start).unwrap();
+        assert!(radius(&d) < 1.0, "{f:?}");
+        let ratio = d.gains[if f == Family::Madrc { 1 } else { 0 }]
+            / start.gains[if f == Family::Madrc { 1 } else { 0 }];
+        let k = -ratio.log2();
+        assert_eq!(k.fract(), 0.0, "{f:?}: a power of two, {ratio}");
+        assert!(k >= 1.0);
+        if k > 1.0 {
+            // one halving less is still unstable (the first stable one was returned)
+            let mut g = d.clone();
+            let undo = |x: &mut f64| *x *= 2.0;
+            match f {
+                Family::Madrc => undo(&mut g.gains[1]),
+                _ => g.gains[..3].iter_mut().for_each(undo),
+            }
+            assert!(radius(&g) >= 1.0, "{f:?}");
+        }
+    }
+}
+
+/// The Pareto limits are common, descending, strictly below the loudest optimum, and end at a
+/// quarter of the quietest.
+#[test]
+fn pareto_levels_span_the_optima() {
+    let (s, m) = chain(true, 1e-5);
+    let p = problem(&s, &m);
+    let t: Vec<tune::Tuned> = Family::ALL
+        .iter()
+        .map(|&f| {
+            tune::tune(
+                &p,
+                f,
+                &TuneOptions {
+                    iterations: 5,
+                    ..OPTS
+                },
+                &|_| {},
+            )
+            .unwrap()
+        })
+        .collect();
+    let tops: Vec<f64> = t.iter().map(|t| t.evaluation.sensor_u_rms).collect();
+    let (lo, hi) = madrc::numeric::extent(tops.iter().copied());
+    let l = tune::pareto_levels(&t, 4);
+    assert_eq!(l.len(), 4);
+    assert!(l[0] < hi && l.windows(2).all(|w| w[1] < w[0]), "{l:?}");
+    assert!((l[3] / (lo / 4.0) - 1.0).abs() < 1e-12, "{l:?} {lo}");
+    assert!(tune::pareto_levels(&t, 0).is_empty());
+}
