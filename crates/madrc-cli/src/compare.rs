@@ -167,7 +167,10 @@ fn fair_table(name: &str, f: &madrc::tune::Fair) -> String {
     }
     let _ = writeln!(
         s,
-        "(U): the untuned design is not stable over the whole box (its worst rms is still simulated)\n\ntuned gains:"
+        "(U): the untuned design is not stable over the whole box (its worst rms is still simulated)\n\
+         MC: {} runs of {} s each over the scenario's [uncertainty]\n\ntuned gains:",
+        f.monte_carlo.iter().flatten().map(|m| m.runs).next().unwrap_or(0),
+        madrc::human::sig(f.full_duration, 4)
     );
     for t in &f.tuned {
         let g: Vec<String> = t
@@ -187,6 +190,26 @@ fn fair_table(name: &str, f: &madrc::tune::Fair) -> String {
             } else {
                 "; NOT robustly stable"
             }
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nmargins of the tuned designs, sampled loop, nominal plant linearised (broken at the plant input):\n{:<15}{:>12}{:>12}{:>14}{:>10}{:>9}",
+        "family", "gain [x]", "phase [deg]", "delay [samp.]", "disk", "Ms"
+    );
+    for (t, m) in f.tuned.iter().zip(&f.margins) {
+        let Some(m) = m else { continue };
+        let first = |v: Option<[f64; 2]>| v.map_or("-".to_string(), |x| madrc::human::sig(x[0], 4));
+        let _ = writeln!(
+            s,
+            "{:<15}{:>12}{:>12}{:>14}{:>10}{:>9}",
+            t.family.label(),
+            first(m.gain_margin),
+            first(m.phase_margin_deg),
+            m.delay_margin_samples
+                .map_or("-".to_string(), |d| madrc::human::sig(d, 4)),
+            madrc::human::sig(m.disk_margin[0], 3),
+            madrc::human::sig(m.ms[0], 3),
         );
     }
     s

@@ -775,10 +775,15 @@ pub struct Fair {
     pub tuned: Vec<Tuned>,
     /// rms error of each tuned design against the true b (nominal a, full duration).
     pub b_sweep: compare::BSweep,
+    /// Length of each Monte Carlo run and of the b sweep's runs: the scenario's duration [s].
+    pub full_duration: f64,
     /// Per family (same order as `tuned`), the Monte Carlo of the tuned design.
     pub monte_carlo: Vec<Option<MonteCarlo>>,
     /// Per family, the Pareto front (worst rms error against sensor-induced u).
     pub pareto: Vec<Vec<ParetoPoint>>,
+    /// Per family, the margins of the tuned design's sampled loop with the nominal plant
+    /// linearised, broken at the plant input.
+    pub margins: Vec<Option<crate::analysis::margins::Margins>>,
 }
 
 /// rms error of `d` on the scenario's plant with b replaced by each of `bs` (full duration).
@@ -922,7 +927,18 @@ pub fn fair(
                 .flatten()
         })
         .collect();
+    let (a, b, ts) = (model.plant.a(), model.plant.b_nominal(), model.settings.ts);
+    let margins = designs
+        .iter()
+        .map(|d| {
+            d.build(model)
+                .ok()
+                .map(|c| crate::analysis::margins::controller_margins(a, b, &c, ts))
+        })
+        .collect();
     Ok(Fair {
+        full_duration: model.settings.duration,
+        margins,
         horizon: p.model.settings.duration,
         sim_points: p.sim_points.len(),
         stability_points: p.stability_points.len(),
