@@ -94,6 +94,7 @@ pub(crate) struct TuneArgs {
     pub horizon: Option<f64>,
     pub effort_limit: Option<f64>,
     pub sensor_u_limit: Option<f64>,
+    pub ms_max: Option<f64>,
     pub pareto: usize,
     pub runs: usize,
 }
@@ -181,9 +182,10 @@ fn fair_table(name: &str, f: &madrc::tune::Fair) -> String {
             .collect();
         let _ = writeln!(
             s,
-            "  {:<15}{}  ({} designs evaluated{})",
+            "  {:<15}{}  (worst Ms over the vertices {}; {} designs evaluated{})",
             t.family.label(),
             g.join(", "),
+            madrc::human::sig(t.evaluation.worst_ms, 3),
             t.evaluations,
             if t.evaluation.robustly_stable {
                 ""
@@ -236,6 +238,15 @@ pub(crate) fn run_tuned(
     positive("horizon", a.horizon)?;
     positive("effort-limit", a.effort_limit)?;
     positive("sensor-u-limit", a.sensor_u_limit)?;
+    if let Some(m) = a.ms_max {
+        if !(m.is_finite() && m > 1.0) {
+            return Err(bad(
+                "ms-max",
+                m,
+                "a finite number > 1 (Ms >= 1 for every loop)",
+            ));
+        }
+    }
     let (name, scenario, model) = load(path)?;
     if let Some(h) = a.horizon {
         if h < 10.0 * model.settings.ts {
@@ -251,6 +262,7 @@ pub(crate) fn run_tuned(
         horizon: a.horizon,
         effort_limit: a.effort_limit,
         sensor_u_limit: a.sensor_u_limit,
+        ms_max: a.ms_max,
         pareto_points: a.pareto,
         monte_carlo_runs: a.runs,
         monte_carlo_seed: a.seed,

@@ -114,6 +114,10 @@ enum Command {
         /// Limit on the sensor-induced rms of u [V] (--tune).
         #[arg(long, allow_hyphen_values = true)]
         sensor_u_limit: Option<f64>,
+        /// Limit on the peak sensitivity Ms at every vertex of the box and the nominal plant
+        /// (--tune; > 1).
+        #[arg(long, allow_hyphen_values = true)]
+        ms_max: Option<f64>,
         /// Limits on the sensor-induced u for the Pareto fronts, log-spaced and common to all
         /// families, from the loudest optimum to a quarter of the quietest (--tune; 0 ..= 20).
         #[arg(long, default_value_t = 5)]
@@ -296,6 +300,7 @@ fn main() -> ExitCode {
             horizon,
             effort_limit,
             sensor_u_limit,
+            ms_max,
             pareto,
             runs,
         } => compare::run_tuned(
@@ -309,6 +314,7 @@ fn main() -> ExitCode {
                 horizon,
                 effort_limit,
                 sensor_u_limit,
+                ms_max,
                 pareto,
                 runs,
             },

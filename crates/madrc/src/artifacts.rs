@@ -504,7 +504,7 @@ pub fn fair_files(st: &mut Staged, fair: &crate::tune::Fair) -> Result<(), Outpu
     st.write("fair.json", serde_json::to_string_pretty(fair)?.as_bytes())?;
     let mut csv = String::from(
         "family,gains,worst_rms_error [m],mean_rms_error [m],max_abs_u [V],rms_u_dot [V/s],\
-         total_variation_u [V],sensor_u_rms [V],worst_radius [1],robustly_stable,\
+         total_variation_u [V],sensor_u_rms [V],worst_radius [1],worst_ms [1],robustly_stable,\
          untuned_worst_rms_error [m],mc_runs,mc_diverged,mc_rms_error_p50 [m],mc_rms_error_max [m]\n",
     );
     for (t, mc) in fair.tuned.iter().zip(&fair.monte_carlo) {
@@ -517,7 +517,7 @@ pub fn fair_files(st: &mut Staged, fair: &crate::tune::Fair) -> Result<(), Outpu
             .collect();
         let _ = writeln!(
             csv,
-            "{},\"{}\",{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{:e},{},{},{},{}",
+            "{},\"{}\",{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{:e},{},{},{},{}",
             t.family.label(),
             gains.join("; "),
             e.worst_rms_error,
@@ -527,6 +527,7 @@ pub fn fair_files(st: &mut Staged, fair: &crate::tune::Fair) -> Result<(), Outpu
             e.total_variation_u,
             e.sensor_u_rms,
             e.worst_radius,
+            e.worst_ms,
             e.robustly_stable,
             t.start_evaluation.worst_rms_error,
             mc.as_ref().map_or(0, |m| m.runs),

@@ -10,9 +10,11 @@
 //!   quantisation), valve limits, dead-zone, disturbance and sample time;
 //! - **constraint**: sampled-data stability of the linearised loop at every vertex and on a 3-point
 //!   grid per axis of the box (the spectral radius of the loop as simulated, below 1);
-//! - **optional limits**: on the control effort (rms of u_dot, V/s) and on the sensor-induced
+//! - **optional limits**: on the control effort (rms of u_dot, V/s), on the sensor-induced
 //!   command (the rms difference between u with and without the sensor's noise and quantisation on
-//!   the nominal plant, V).
+//!   the nominal plant, V), and on the peak sensitivity Ms of the linearised sampled loop at every
+//!   vertex and the nominal plant (a robustness margin: stability alone lets the optimum sit on
+//!   the boundary).
 //!
 //! The optimiser is argmin's Nelder-Mead in the logarithm of the gains (every gain is positive),
 //! from the untuned design (the rules of [`crate::compare`]; when it is unstable somewhere in the
@@ -273,6 +275,9 @@ pub struct Problem {
     pub effort_limit: Option<f64>,
     /// Limit on the sensor-induced rms of u on the nominal plant [V].
     pub sensor_u_limit: Option<f64>,
+    /// Limit on the peak sensitivity Ms of the linearised sampled loop at every simulated plant
+    /// (the box's vertices and the nominal plant) [1].
+    pub ms_max: Option<f64>,
 }
 
 impl Problem {
@@ -294,6 +299,7 @@ impl Problem {
             stability_points: robust::box_points(bx, 3),
             effort_limit: None,
             sensor_u_limit: None,
+            ms_max: None,
         }
     }
 
@@ -323,6 +329,9 @@ pub struct Evaluation {
     pub worst_radius: f64,
     /// Every stability point has radius < 1.
     pub robustly_stable: bool,
+    /// Largest peak sensitivity Ms of the linearised sampled loop over the simulated plants
+    /// (NaN when not computed: the tuner computes it only under an Ms limit).
+    pub worst_ms: f64,
     /// Plants whose simulation diverged (or whose design could not be built).
     pub diverged: usize,
     /// The cost the tuner minimised (rms error with the penalties).
@@ -370,6 +379,19 @@ pub fn worst_radius(c: &Built, points: &[PlantPoint], ts: f64) -> f64 {
         )
 }
 
+/// The largest peak sensitivity Ms of the sampled loop of `c` over `points` (their margins).
+pub fn worst_ms(c: &Built, points: &[PlantPoint], ts: f64) -> f64 {
+    points
+        .par_iter()
+        .map(|p| crate::analysis::margins::controller_margins(&p.a, p.b, c, ts).ms[0])
+        .collect::<Vec<f64>>()
+        .into_iter()
+        .fold(
+            0.0,
+            |a, m| if m.is_nan() { f64::INFINITY } else { a.max(m) },
+        )
+}
+
 /// Penalty base: a cost above any achievable rms error (the divergence bound).
 fn penalty_base(p: &Problem) -> f64 {
     10.0 * p.model.settings.divergence_bound
@@ -396,6 +418,7 @@ fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool) -> Evaluation {
         total_variation_u: f64::NAN,
         sensor_u_rms: f64::NAN,
         worst_radius: radius,
+        worst_ms: f64::NAN,
         robustly_stable: false,
         diverged: p.sim_points.len(),
         cost,
@@ -469,7 +492,14 @@ fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool) -> Evaluation {
     };
     // Limits: the cost grows by 100x the relative violation.
     let violation = |v: f64, lim: Option<f64>| lim.map_or(0.0, |l| (v / l - 1.0).max(0.0));
-    let viol = violation(rms_u_dot, p.effort_limit) + violation(sensor, p.sensor_u_limit);
+    let worst_ms = if stable && (p.ms_max.is_some() || always_simulate) {
+        worst_ms(&c, &p.sim_points, settings.ts)
+    } else {
+        f64::NAN
+    };
+    let viol = violation(rms_u_dot, p.effort_limit)
+        + violation(sensor, p.sensor_u_limit)
+        + violation(worst_ms, p.ms_max);
     if viol > 0.0 && diverged == 0 {
         cost = worst * (1.0 + 100.0 * viol.min(1e6));
     }
@@ -481,6 +511,7 @@ fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool) -> Evaluation {
         total_variation_u: fold(|r| r.3),
         sensor_u_rms: sensor,
         worst_radius: radius,
+        worst_ms,
         robustly_stable: stable,
         diverged,
         cost: if stable { cost } else { unstable_cost },
@@ -728,6 +759,8 @@ pub struct FairOptions {
     pub effort_limit: Option<f64>,
     /// Limit on the sensor-induced rms of u [V].
     pub sensor_u_limit: Option<f64>,
+    /// Limit on Ms at every vertex and the nominal plant [1].
+    pub ms_max: Option<f64>,
     /// Limits of the Pareto fronts (0 for none), common to all families ([`pareto_levels`]).
     pub pareto_points: usize,
     /// Monte Carlo runs of each tuned design (0 for none).
@@ -875,6 +908,7 @@ pub fn fair(
     let mut p = Problem::new(model, &bx, opts.horizon);
     p.effort_limit = opts.effort_limit;
     p.sensor_u_limit = opts.sensor_u_limit;
+    p.ms_max = opts.ms_max;
     let mut tuned = Vec::new();
     for f in Family::ALL {
         let label = f.label();

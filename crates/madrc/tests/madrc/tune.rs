@@ -239,3 +239,26 @@ fn pareto_levels_span_the_optima() {
     assert!((l[3] / (lo / 4.0) - 1.0).abs() < 1e-12, "{l:?} {lo}");
     assert!(tune::pareto_levels(&t, 0).is_empty());
 }
+
+/// An Ms limit below the unconstrained optimum's is met at every vertex (checked afresh by the
+/// margins of each vertex's loop), at a cost in tracking error.
+#[test]
+fn ms_limit_is_met_at_every_vertex() {
+    let (s, m) = chain(true, 1e-5);
+    let mut p = problem(&s, &m);
+    let free = tune::tune(&p, Family::Madrc, &OPTS, &|_| {}).unwrap();
+    let limit = 1.0 + 0.5 * (free.evaluation.worst_ms - 1.0);
+    assert!(
+        limit > 1.05,
+        "the free optimum has Ms = {}",
+        free.evaluation.worst_ms
+    );
+    p.ms_max = Some(limit);
+    let held = tune::tune_from(&p, &free.design, &OPTS, &|_| {}).unwrap();
+    let c = held.design.build(&m).unwrap();
+    for v in &p.sim_points {
+        let ms = madrc::analysis::margins::controller_margins(&v.a, v.b, &c, m.settings.ts).ms[0];
+        assert!(ms <= limit * 1.0001, "Ms {ms} above {limit} at b = {}", v.b);
+    }
+    assert!(held.evaluation.worst_rms_error >= free.evaluation.worst_rms_error);
+}
