@@ -587,6 +587,7 @@ fn compare_tune_writes_the_fair_comparison() {
         ("--horizon", "-1", "a finite number > 0"),
         ("--effort-limit", "inf", "a finite number > 0"),
         ("--pareto", "21", "0 ..= 20"),
+        ("--ms-max", "1", "a finite number > 1"),
     ] {
         let o = madrc(
             &["compare", "f.toml", "--tune", flag, value, "--out", "bad"],

@@ -509,6 +509,59 @@ mod tests {
         assert!(it.stats.steps >= 2000);
     }
 
+    /// Dormand-Prince over one long interval, where it picks its own steps: the oscillator
+    /// y'' = -9 y over 2 s to 1e-8 in at most 500 accepted steps (319 measured) (fifth order: h ~ tol^(1/5); a
+    /// wrong tableau entry drops the order, and its embedded error estimate, built on the same
+    /// stages, does not notice: the error or the step count does), and a time-dependent
+    /// y' = -y + cos(t) (the nodes c_i matter only there) to its closed form. RK4's work is counted
+    /// exactly: 4 evaluations per substep.
+    #[test]
+    fn dopri5_order_nodes_and_work() {
+        let p = NthOrderPlant::new(&[9.0, 0.0], GainLaw::Constant(0.0));
+        let mut it = Integrator::new(Method::Dopri5 {
+            rtol: 1e-11,
+            atol: 1e-13,
+        });
+        let mut x = [1.0, 0.0];
+        it.advance(&p, 0.0, 2.0, &mut x, 0.0).unwrap();
+        assert!(
+            (x[0] - 6.0f64.cos()).abs() < 1e-8,
+            "{}",
+            x[0] - 6.0f64.cos()
+        );
+        assert!((x[1] + 3.0 * 6.0f64.sin()).abs() < 3e-8);
+        assert!(it.stats.steps <= 500, "{} steps", it.stats.steps);
+        assert!(it.stats.rhs_evals >= 6 * it.stats.steps);
+        // y' = -y + cos t from 0: y(t) = (cos t + sin t) / 2 - e^(-t) / 2.
+        let g = NthOrderPlant::new(&[1.0], GainLaw::Constant(0.0)).with_disturbance(vec![
+            crate::signal::Signal::Sine {
+                amplitude: 1.0,
+                frequency: 1.0,
+                phase: std::f64::consts::FRAC_PI_2,
+            },
+        ]);
+        let mut it = Integrator::new(Method::Dopri5 {
+            rtol: 1e-11,
+            atol: 1e-13,
+        });
+        let mut y = [0.0];
+        it.advance(&g, 0.0, 3.0, &mut y, 0.0).unwrap();
+        let exact = (3.0f64.cos() + 3.0f64.sin()) / 2.0 - (-3.0f64).exp() / 2.0;
+        assert!((y[0] - exact).abs() < 1e-9, "{}", y[0] - exact);
+        // 138 measured; a wrong node c_2 keeps the error small at 1 539 steps.
+        assert!(it.stats.steps <= 300, "{} steps", it.stats.steps);
+        let mut it = Integrator::new(Method::Rk4 { substeps: 7 });
+        let mut x = [1.0, 0.0];
+        for k in 0..5 {
+            it.advance(&p, k as f64, (k + 1) as f64, &mut x, 0.0)
+                .unwrap();
+        }
+        assert_eq!(
+            (it.stats.steps, it.stats.rhs_evals, it.stats.rejected),
+            (35, 140, 0)
+        );
+    }
+
     /// The valve-flow EHA with its form hidden, so that the generic kernel integrates it.
     struct Generic<'a>(&'a NthOrderPlant);
 
