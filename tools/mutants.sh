@@ -10,7 +10,7 @@
 #   FILE ..       only these files (default: the whole scope above)
 #   --core-tests  run only the mutated package's tests (faster, weaker: madrc's integration tests
 #                 also guard madrc-core)
-#   --shard K/N   every N-th mutant, starting at the K-th (a systematic sample of the scope)
+#   --shard K/N   every N-th mutant, starting at the K-th (round-robin: a systematic sample)
 #   --iterate     retry only the mutants missed last time (after adding tests)
 #
 # Without --core-tests the tests run are madrc-core's and madrc's (unit, integration; no doc
@@ -27,7 +27,7 @@ files=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --core-tests) tests=(--test-workspace=false) ;;
-    --shard) extra+=(--shard "$2"); shift ;;
+    --shard) extra+=(--shard "$2" --sharding round-robin); shift ;;
     --iterate) extra+=(--iterate) ;;
     *) files+=("$1") ;;
   esac
