@@ -166,11 +166,21 @@ fn fair_table(name: &str, f: &madrc::tune::Fair) -> String {
             )),
         );
     }
+    if f.tuned.iter().any(|t| !t.start_evaluation.robustly_stable) {
+        let _ = writeln!(
+            s,
+            "(U): the untuned design is not stable over the whole box (its worst rms is still simulated)"
+        );
+    }
     let _ = writeln!(
         s,
-        "(U): the untuned design is not stable over the whole box (its worst rms is still simulated)\n\
-         MC: {} runs of {} s each over the scenario's [uncertainty]\n\ntuned gains:",
-        f.monte_carlo.iter().flatten().map(|m| m.runs).next().unwrap_or(0),
+        "MC: {} runs of {} s each over the scenario's [uncertainty]\n\ntuned gains:",
+        f.monte_carlo
+            .iter()
+            .flatten()
+            .map(|m| m.runs)
+            .next()
+            .unwrap_or(0),
         madrc::human::sig(f.full_duration, 4)
     );
     for t in &f.tuned {

@@ -267,9 +267,10 @@ impl Design {
 pub struct Problem {
     /// The scenario (its duration possibly shortened to the tuning horizon).
     pub model: Model,
-    /// Plants simulated for the cost: the box's vertices, then the nominal plant.
+    /// Plants simulated for the cost: the box's distinct vertices, then the nominal plant.
     pub sim_points: Vec<PlantPoint>,
-    /// Plants whose linearised loop must be stable: the vertices and a 3-point grid per axis.
+    /// Plants whose linearised loop must be stable: the distinct vertices and points of a 3-point
+    /// grid per axis.
     pub stability_points: Vec<PlantPoint>,
     /// Limit on the rms of u_dot over every simulated plant [V/s].
     pub effort_limit: Option<f64>,
@@ -287,16 +288,28 @@ impl Problem {
         if let Some(h) = horizon {
             model.settings.duration = h.min(model.settings.duration);
         }
-        let mut sim_points = robust::box_points(bx, 0);
-        sim_points.dedup();
-        sim_points.push(PlantPoint {
+        // A point interval repeats a plant: each distinct plant once.
+        let unique = |pts: Vec<PlantPoint>| {
+            let mut out: Vec<PlantPoint> = Vec::new();
+            for p in pts {
+                if !out.contains(&p) {
+                    out.push(p);
+                }
+            }
+            out
+        };
+        let mut sim_points = unique(robust::box_points(bx, 0));
+        let nominal = PlantPoint {
             a: model.plant.a().to_vec(),
             b: model.plant.b_nominal(),
-        });
+        };
+        // The nominal plant last (the sensor-induced command is measured on it).
+        sim_points.retain(|p| *p != nominal);
+        sim_points.push(nominal);
         Problem {
             model,
             sim_points,
-            stability_points: robust::box_points(bx, 3),
+            stability_points: unique(robust::box_points(bx, 3)),
             effort_limit: None,
             sensor_u_limit: None,
             ms_max: None,

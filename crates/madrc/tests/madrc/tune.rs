@@ -177,7 +177,7 @@ fn untuned_designs_follow_the_rules() {
 
 /// On the paper's box the untuned modified ADRC and Ziegler-Nichols PID are unstable at some
 /// plant; detuning finds the first power-of-two reduction of the loop gain that is stable at all
-/// 97 plants, and the next smaller reduction is not.
+/// 81 plants of the box, and the next smaller reduction is not.
 #[test]
 fn detuning_finds_the_first_stable_reduction() {
     let mut s = Scenario::paper_uncertain();
