@@ -262,3 +262,44 @@ fn ms_limit_is_met_at_every_vertex() {
     }
     assert!(held.evaluation.worst_rms_error >= free.evaluation.worst_rms_error);
 }
+
+/// The same on the paper's four-dimensional box (a0, a1, a2 within +-20 %, b in [50, 200]) with
+/// its valve-flow EHA and dead-zone, for the tuned PID and modified ADRC: 30 random plants of the
+/// box (drawn as the Monte Carlo draws them) simulate bounded, and their largest rms stays within
+/// 2 % of the reported worst over the vertices and the nominal plant.
+#[test]
+fn robust_verdict_holds_on_the_paper_box() {
+    let mut s = Scenario::paper_uncertain();
+    s.simulation.duration = 1.0;
+    s.measurement.noise_std = 2e-6;
+    let m = s.build().unwrap();
+    let p = problem(&s, &m);
+    let sampler = madrc::montecarlo::Sampler::new(&s, &m, 17);
+    for f in [Family::Pid, Family::Madrc] {
+        let t = tune::tune(
+            &p,
+            f,
+            &TuneOptions {
+                iterations: 15,
+                ..OPTS
+            },
+            &|_| {},
+        )
+        .unwrap();
+        assert!(t.evaluation.robustly_stable, "{f:?}");
+        let c = t.design.build(&m).unwrap();
+        let mut mc_max: f64 = 0.0;
+        for i in 0..30 {
+            let d = sampler.draw(i);
+            let plant = sampler.plant(&d);
+            let o = madrc::sim::simulate(&plant, &c, &m.reference, &m.settings, &m.x0, |_| {})
+                .unwrap_or_else(|e| panic!("{f:?}, draw {i}: {e}"));
+            mc_max = mc_max.max(o.metrics.rms_error);
+        }
+        let w = t.evaluation.worst_rms_error;
+        assert!(
+            mc_max <= 1.02 * w,
+            "{f:?}: MC max {mc_max} above the reported worst {w}"
+        );
+    }
+}
