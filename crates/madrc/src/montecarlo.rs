@@ -583,6 +583,11 @@ mod tests {
         let v: Vec<f64> = (1..=101).map(|x| x as f64).collect();
         let p = percentiles(&v);
         assert_eq!((p.p5, p.p50, p.p95, p.max), (6.0, 51.0, 96.0, 101.0));
+        // Between samples: numpy.percentile([0, 10, 20, 40], [5, 50, 95]) = 1.5, 15, 37.
+        let p = percentiles(&[40.0, 0.0, 20.0, 10.0]);
+        for (g, w) in [(p.p5, 1.5), (p.p50, 15.0), (p.p95, 37.0), (p.max, 40.0)] {
+            assert!((g - w).abs() < 1e-12, "{g} vs {w}");
+        }
     }
 
     /// The histogram envelope reproduces quantiles to within its bin ratio.

@@ -468,6 +468,15 @@ impl Plant for NthOrderPlant {
 mod tests {
     use super::*;
 
+    /// Every physical parameter's unit by name, as the CSV headers print them; none for others.
+    #[test]
+    fn physical_units_by_name() {
+        assert_eq!(EhaPhysical::unit("bulk_modulus"), Some("Pa"));
+        assert_eq!(EhaPhysical::unit("valve_gain"), Some("m^3/(s V sqrt(Pa))"));
+        assert_eq!(EhaPhysical::unit("mass"), Some("kg"));
+        assert_eq!(EhaPhysical::unit("gamma"), None);
+    }
+
     /// The default physical set gives a = [28, 16838, 93.73] to four significant figures,
     /// and b(0, v) of about 99.9.
     #[test]

@@ -94,3 +94,42 @@ pub struct PlantPoint {
     /// b.
     pub b: f64,
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// `normal` on [10, 30]: mean 20, sd (hi - lo)/4 = 5 truncated at +-2 sd, whose standard
+    /// deviation is 5 sqrt(1 - 4 phi(2) / (2 Phi(2) - 1)) = 4.398; 40 000 draws give both to
+    /// within 1 %. Uniform and log-uniform map u to the interval and its logarithm.
+    #[test]
+    fn normal_draws_have_the_stated_moments() {
+        let iv = Interval {
+            lo: 10.0,
+            hi: 30.0,
+            distribution: Distribution::Normal,
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let x: Vec<f64> = (0..40_000).map(|_| iv.sample(&mut rng)).collect();
+        let mean = x.iter().sum::<f64>() / x.len() as f64;
+        let sd = (x.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / x.len() as f64).sqrt();
+        assert!((mean - 20.0).abs() < 0.1, "{mean}");
+        assert!((sd / 4.398 - 1.0).abs() < 0.01, "{sd}");
+        assert!(x.iter().all(|v| (10.0..=30.0).contains(v)));
+        let lu = Interval {
+            lo: 1.0,
+            hi: 100.0,
+            distribution: Distribution::LogUniform,
+        };
+        assert!((lu.at(0.5) - 10.0).abs() < 1e-12);
+        assert_eq!(
+            Interval {
+                distribution: Distribution::Uniform,
+                ..lu
+            }
+            .at(0.25),
+            25.75
+        );
+    }
+}

@@ -182,3 +182,22 @@ fn every_controller_has_consistent_margins() {
         radius(&al + &bl * cl.transpose()) < 1.0
     });
 }
+
+/// A conditionally stable loop, L(s) = (s + 1)^2 / s^3: the phase crosses -180 deg where
+/// 2 atan(w) = 90 deg, w = 1, with |L(j)| = 2, so the gain may fall by half (lower margin 0.5)
+/// and rise without bound (no upper margin).
+#[test]
+fn lower_gain_margin_of_a_conditionally_stable_loop() {
+    use nalgebra::Complex;
+    let l = |w: f64| {
+        let s = Complex::new(0.0, w);
+        (s + 1.0) * (s + 1.0) / (s * s * s)
+    };
+    let m = margins::margins_of(l, 1e-3, 1e3, None);
+    let [g, w] = m.gain_margin_lower.expect("a lower gain margin");
+    assert!(
+        (g - 0.5).abs() < 1e-9 && (w - 1.0).abs() < 1e-9,
+        "{g} at {w}"
+    );
+    assert!(m.gain_margin.is_none(), "{:?}", m.gain_margin);
+}

@@ -158,3 +158,22 @@ fn observer_poles_at_minus_w0_across_scales() {
         }
     }
 }
+
+/// The error estimate is of the size of the perturbation, not more: for a diagonal matrix an
+/// eigenvalue moves by the perturbation's diagonal entry, at most its Frobenius norm
+/// PERTURBATION ||A||_F, plus the eigensolver's own backward error on the perturbed matrix (a
+/// few eps ||A||): ten times their sum bounds every estimate.
+#[test]
+fn error_estimates_are_of_the_perturbation_size() {
+    let a = nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![
+        -1.0, -3.0, -10.0, -30.0, -100.0, -300.0,
+    ]));
+    let sp = madrc::spectrum::spectrum(&a).unwrap();
+    let bound = 10.0 * (madrc::spectrum::PERTURBATION + 8.0 * f64::EPSILON) * a.norm();
+    for (z, u) in sp.values.iter().zip(&sp.uncertainty) {
+        assert!(
+            *u <= bound && *u > 0.0,
+            "{z}: estimate {u:e} vs bound {bound:e}"
+        );
+    }
+}

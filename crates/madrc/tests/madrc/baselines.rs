@@ -137,3 +137,38 @@ mod comparison {
         assert_eq!((l.b0, l.w_c, l.w_o), (2.0 * b, 15.0, 150.0));
     }
 }
+
+/// An order-8 LADRC (the largest order) runs in the simulator: it reads the reference's eighth
+/// derivative, the last slot of the simulator's reference buffer.
+#[test]
+fn ladrc_of_the_largest_order_runs() {
+    use madrc::controller::AnyLadrc;
+    use madrc::plant::{GainLaw, NthOrderPlant};
+    use madrc_core::baseline::LadrcConfig;
+    // An order-8 discrete model is observable to working precision only with a long Ts
+    // (ts^8 / 8! against 1): 0.5 s.
+    let plant = NthOrderPlant::new(&[0.0; 8], GainLaw::Constant(1.0));
+    let cfg = LadrcConfig {
+        b0: 1.0,
+        w_c: 0.1,
+        w_o: 0.3,
+        feedforward: true,
+        limits: madrc_core::Limits::default(),
+    };
+    let c = AnyLadrc::build(8, &cfg, 0.5).unwrap();
+    let r = madrc::reference::Reference::Sine {
+        amplitude: 0.01,
+        frequency: 0.01,
+        phase: 0.0,
+        offset: 0.0,
+    };
+    let o = madrc::sim::simulate(
+        &plant,
+        &c,
+        &r,
+        &crate::settings(0.5, 2.0, 4),
+        &[0.0; 8],
+        |_| {},
+    );
+    assert!(o.is_ok(), "{o:?}");
+}
