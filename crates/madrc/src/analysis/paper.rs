@@ -410,6 +410,13 @@ mod tests {
         let mut bad = b.clone();
         bad.gamma = Some(2.0);
         assert_eq!(bad.algorithm1().unwrap_err().field, "gamma");
+        // L0 > 1 strictly (eq. 31): 1 is refused, just above 1 is taken as given.
+        let mut edge = b.clone();
+        edge.l0 = Some(1.0);
+        assert_eq!(edge.algorithm1().unwrap_err().field, "l0");
+        edge.l0 = Some(1.0 + 1e-12);
+        let d = edge.algorithm1().unwrap();
+        assert!((d.k0 - (1.0 + 1e-12) * 17000.0 / 50.0).abs() < 1e-9);
     }
 
     /// Lemma 1's approximation improves as B0 grows, but only as B0^(-1/n): eq. (38) minus

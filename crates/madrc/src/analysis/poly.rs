@@ -33,13 +33,6 @@ pub fn add(a: &[f64], b: &[f64]) -> Vec<f64> {
     c
 }
 
-/// Value at complex `s`.
-pub fn eval(c: &[f64], s: Complex<f64>) -> Complex<f64> {
-    c.iter()
-        .rev()
-        .fold(Complex::new(0.0, 0.0), |acc, &x| acc * s + x)
-}
-
 /// Roots, as eigenvalues of the companion matrix (leading coefficient must be non-zero).
 pub fn roots(c: &[f64]) -> Vec<Complex<f64>> {
     let n = c.len() - 1;
