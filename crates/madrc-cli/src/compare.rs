@@ -7,6 +7,19 @@ use madrc::output::Staged;
 use std::fmt::Write as _;
 use std::path::Path;
 
+/// Gain margin [x], phase margin [deg], delay margin [samples], disk margin, Ms, as printed.
+fn margin_cells(m: &madrc::analysis::margins::Margins) -> [String; 5] {
+    let first = |v: Option<[f64; 2]>| v.map_or("-".to_string(), |x| madrc::human::sig(x[0], 4));
+    [
+        first(m.gain_margin),
+        first(m.phase_margin_deg),
+        m.delay_margin_samples
+            .map_or("-".to_string(), |d| madrc::human::sig(d, 4)),
+        madrc::human::sig(m.disk_margin[0], 3),
+        madrc::human::sig(m.ms[0], 3),
+    ]
+}
+
 fn table(name: &str, rows: &[Row]) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "{name}");
@@ -45,17 +58,16 @@ fn table(name: &str, rows: &[Row]) -> String {
     );
     for r in rows {
         let Some(m) = &r.margins else { continue };
-        let first = |v: Option<[f64; 2]>| v.map_or("-".to_string(), |x| madrc::human::sig(x[0], 4));
+        let [gm, pm, dm, disk, ms] = margin_cells(m);
         let _ = writeln!(
             s,
             "{:<24}{:>12}{:>12}{:>14}{:>10}{:>9}{:>9}  {}",
             r.controller,
-            first(m.gain_margin),
-            first(m.phase_margin_deg),
-            m.delay_margin_samples
-                .map_or("-".to_string(), |d| madrc::human::sig(d, 4)),
-            madrc::human::sig(m.disk_margin[0], 3),
-            madrc::human::sig(m.ms[0], 3),
+            gm,
+            pm,
+            dm,
+            disk,
+            ms,
             madrc::human::sig(m.mt[0], 3),
             match m.closed_loop_stable {
                 Some(true) => "stable",
@@ -87,15 +99,36 @@ pub(crate) fn run(path: Option<&Path>, json: bool, out: &Path) -> Result<(), Fai
 }
 
 /// `madrc compare --tune`'s options.
+#[derive(clap::Args)]
 pub(crate) struct TuneArgs {
+    /// Seed of the tuner's restarts (--tune).
+    #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Nelder-Mead iterations per start (--tune; 1 ..= 100000).
+    #[arg(long, default_value_t = 60)]
     pub iterations: u64,
+    /// Restarts besides the untuned design (--tune; 0 ..= 100).
+    #[arg(long, default_value_t = 1)]
     pub restarts: usize,
+    /// Simulated horizon while tuning [s] (--tune; default: the scenario's duration).
+    #[arg(long, allow_hyphen_values = true)]
     pub horizon: Option<f64>,
+    /// Limit on the rms of u_dot [V/s] (--tune).
+    #[arg(long, allow_hyphen_values = true)]
     pub effort_limit: Option<f64>,
+    /// Limit on the sensor-induced rms of u [V] (--tune).
+    #[arg(long, allow_hyphen_values = true)]
     pub sensor_u_limit: Option<f64>,
+    /// Limit on the peak sensitivity Ms at every vertex of the box and the nominal plant
+    /// (--tune; > 1).
+    #[arg(long, allow_hyphen_values = true)]
     pub ms_max: Option<f64>,
+    /// Limits on the sensor-induced u for the Pareto fronts, log-spaced and common to all
+    /// families, from the loudest optimum to a quarter of the quietest (--tune; 0 ..= 20).
+    #[arg(long, default_value_t = 5)]
     pub pareto: usize,
+    /// Monte Carlo runs of each tuned design (--tune; 0 ..= 100000).
+    #[arg(long, default_value_t = 100)]
     pub runs: usize,
 }
 
@@ -211,17 +244,11 @@ fn fair_table(name: &str, f: &madrc::tune::Fair) -> String {
     );
     for (t, m) in f.tuned.iter().zip(&f.margins) {
         let Some(m) = m else { continue };
-        let first = |v: Option<[f64; 2]>| v.map_or("-".to_string(), |x| madrc::human::sig(x[0], 4));
+        let [gm, pm, dm, disk, ms] = margin_cells(m);
         let _ = writeln!(
             s,
-            "{:<15}{:>12}{:>12}{:>14}{:>10}{:>9}",
+            "{:<15}{gm:>12}{pm:>12}{dm:>14}{disk:>10}{ms:>9}",
             t.family.label(),
-            first(m.gain_margin),
-            first(m.phase_margin_deg),
-            m.delay_margin_samples
-                .map_or("-".to_string(), |d| madrc::human::sig(d, 4)),
-            madrc::human::sig(m.disk_margin[0], 3),
-            madrc::human::sig(m.ms[0], 3),
         );
     }
     s

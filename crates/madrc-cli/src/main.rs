@@ -96,35 +96,8 @@ enum Command {
         /// Tune every family alike before comparing.
         #[arg(long)]
         tune: bool,
-        /// Seed of the tuner's restarts (--tune).
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Nelder-Mead iterations per start (--tune; 1 ..= 100000).
-        #[arg(long, default_value_t = 60)]
-        iterations: u64,
-        /// Restarts besides the untuned design (--tune; 0 ..= 100).
-        #[arg(long, default_value_t = 1)]
-        restarts: usize,
-        /// Simulated horizon while tuning [s] (--tune; default: the scenario's duration).
-        #[arg(long, allow_hyphen_values = true)]
-        horizon: Option<f64>,
-        /// Limit on the rms of u_dot [V/s] (--tune).
-        #[arg(long, allow_hyphen_values = true)]
-        effort_limit: Option<f64>,
-        /// Limit on the sensor-induced rms of u [V] (--tune).
-        #[arg(long, allow_hyphen_values = true)]
-        sensor_u_limit: Option<f64>,
-        /// Limit on the peak sensitivity Ms at every vertex of the box and the nominal plant
-        /// (--tune; > 1).
-        #[arg(long, allow_hyphen_values = true)]
-        ms_max: Option<f64>,
-        /// Limits on the sensor-induced u for the Pareto fronts, log-spaced and common to all
-        /// families, from the loudest optimum to a quarter of the quietest (--tune; 0 ..= 20).
-        #[arg(long, default_value_t = 5)]
-        pareto: usize,
-        /// Monte Carlo runs of each tuned design (--tune; 0 ..= 100000).
-        #[arg(long, default_value_t = 100)]
-        runs: usize,
+        #[command(flatten)]
+        tuning: compare::TuneArgs,
     },
     /// Monte Carlo over the scenario's `[uncertainty]` section, in parallel.
     Montecarlo {
@@ -286,39 +259,15 @@ fn main() -> ExitCode {
             scenario,
             json,
             out,
-            tune: false,
-            ..
-        } => compare::run(scenario.as_deref(), json, &out),
-        Command::Compare {
-            scenario,
-            json,
-            out,
-            tune: true,
-            seed,
-            iterations,
-            restarts,
-            horizon,
-            effort_limit,
-            sensor_u_limit,
-            ms_max,
-            pareto,
-            runs,
-        } => compare::run_tuned(
-            scenario.as_deref(),
-            json,
-            &out,
-            &compare::TuneArgs {
-                seed,
-                iterations,
-                restarts,
-                horizon,
-                effort_limit,
-                sensor_u_limit,
-                ms_max,
-                pareto,
-                runs,
-            },
-        ),
+            tune,
+            tuning,
+        } => {
+            if tune {
+                compare::run_tuned(scenario.as_deref(), json, &out, &tuning)
+            } else {
+                compare::run(scenario.as_deref(), json, &out)
+            }
+        }
         Command::Montecarlo {
             scenario,
             runs,

@@ -77,24 +77,7 @@ pub fn compare_files(
         );
     }
     st.write("compare.csv", csv.as_bytes())?;
-    // b in the units of y^(n) per V; every other column is that controller's rms_error [m].
-    let mut sc = String::from("b [m/(s^n V)]");
-    for c in &sweep.controllers {
-        let _ = write!(sc, ",{c} rms_error [m]");
-    }
-    sc.push('\n');
-    for (i, b) in sweep.b.iter().enumerate() {
-        let _ = write!(sc, "{b:e}");
-        for c in &sweep.rms_error {
-            let _ = write!(
-                sc,
-                ",{}",
-                c[i].map(|v| format!("{v:e}")).unwrap_or_default()
-            );
-        }
-        sc.push('\n');
-    }
-    st.write("b_sweep.csv", sc.as_bytes())?;
+    st.write("b_sweep.csv", b_sweep_csv(sweep).as_bytes())?;
 
     let stable: Vec<&Row> = rows.iter().filter(|r| r.metrics.is_some()).collect();
     let fig = Figure {
@@ -142,6 +125,28 @@ pub fn compare_files(
     };
     st.figure("b_sweep", &fig)?;
     Ok(())
+}
+
+/// A b sweep as CSV: b in the units of y^(n) per V, then each controller's rms_error [m] (empty
+/// where the run diverged).
+fn b_sweep_csv(sweep: &compare::BSweep) -> String {
+    let mut sc = String::from("b [m/(s^n V)]");
+    for c in &sweep.controllers {
+        let _ = write!(sc, ",{c} rms_error [m]");
+    }
+    sc.push('\n');
+    for (i, b) in sweep.b.iter().enumerate() {
+        let _ = write!(sc, "{b:e}");
+        for c in &sweep.rms_error {
+            let _ = write!(
+                sc,
+                ",{}",
+                c[i].map(|v| format!("{v:e}")).unwrap_or_default()
+            );
+        }
+        sc.push('\n');
+    }
+    sc
 }
 
 /// `madrc montecarlo`'s files: `runs.csv` (every run's draw, metrics and status, each column
@@ -540,23 +545,7 @@ pub fn fair_files(st: &mut Staged, fair: &crate::tune::Fair) -> Result<(), Outpu
     }
     st.write("fair.csv", csv.as_bytes())?;
     let s = &fair.b_sweep;
-    let mut sc = String::from("b [m/(s^n V)]");
-    for c in &s.controllers {
-        let _ = write!(sc, ",{c} rms_error [m]");
-    }
-    sc.push('\n');
-    for (i, b) in s.b.iter().enumerate() {
-        let _ = write!(sc, "{b:e}");
-        for c in &s.rms_error {
-            let _ = write!(
-                sc,
-                ",{}",
-                c[i].map(|v| format!("{v:e}")).unwrap_or_default()
-            );
-        }
-        sc.push('\n');
-    }
-    st.write("fair_b_sweep.csv", sc.as_bytes())?;
+    st.write("fair_b_sweep.csv", b_sweep_csv(s).as_bytes())?;
     let mut pc =
         String::from("family,sensor_u_limit [V],sensor_u_rms [V],worst_rms_error [m],gains\n");
     for (t, front) in fair.tuned.iter().zip(&fair.pareto) {
