@@ -605,4 +605,40 @@ mod tests {
             "only the (h, l, l, h) polynomial fails"
         );
     }
+
+    /// Independent of the Routh test inside `kharitonov`: the four patterns by hand on six
+    /// coefficients, 500 seeded members of a robustly stable box all with roots in the open left
+    /// half-plane (by the companion matrix's eigenvalues), and the failing corner of an unstable
+    /// box with a root in the right half-plane.
+    #[test]
+    fn kharitonov_patterns_and_members() {
+        let (l, h) = (
+            [1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
+            [10.0, 20.0, 30.0, 40.0, 50.0, 60.0],
+        );
+        let k = kharitonov(&l, &h);
+        assert_eq!(k.polynomials[0], vec![1.0, 2.0, 30.0, 40.0, 5.0, 6.0]);
+        assert_eq!(k.polynomials[1], vec![10.0, 20.0, 3.0, 4.0, 50.0, 60.0]);
+        assert_eq!(k.polynomials[2], vec![1.0, 20.0, 30.0, 4.0, 5.0, 60.0]);
+        assert_eq!(k.polynomials[3], vec![10.0, 2.0, 3.0, 40.0, 50.0, 6.0]);
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let (lo, hi) = ([1.0, 2.0, 3.0, 1.0], [5.0, 3.0, 4.0, 1.0]);
+        assert!(kharitonov(&lo, &hi).robustly_stable);
+        for _ in 0..500 {
+            let c: Vec<f64> = (0..4).map(|i| rng.gen_range(lo[i]..=hi[i])).collect();
+            let max_re = poly::roots(&c)
+                .iter()
+                .map(|z| z.re)
+                .fold(f64::MIN, f64::max);
+            assert!(max_re < 0.0, "{c:?}: max Re {max_re}");
+        }
+        let bad = kharitonov(&lo, &[7.0, 3.0, 4.0, 1.0]);
+        let corner = &bad.polynomials[bad.hurwitz.iter().position(|h| !h).unwrap()];
+        let max_re = poly::roots(corner)
+            .iter()
+            .map(|z| z.re)
+            .fold(f64::MIN, f64::max);
+        assert!(max_re > 0.0, "{corner:?}: max Re {max_re}");
+    }
 }

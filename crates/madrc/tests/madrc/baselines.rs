@@ -172,3 +172,67 @@ fn ladrc_of_the_largest_order_runs() {
     );
     assert!(o.is_ok(), "{o:?}");
 }
+
+/// LADRC's sign: with b -> -b and b0 -> -b0 the loop is the mirror image (u -> -u, y unchanged),
+/// sample for sample, to rounding; with b0 of the wrong sign it diverges.
+#[test]
+fn ladrc_sign_mirror() {
+    use madrc::controller::AnyLadrc;
+    use madrc::plant::{GainLaw, NthOrderPlant};
+    use madrc_core::baseline::LadrcConfig;
+    let r = madrc::reference::Reference::Sine {
+        amplitude: 0.01,
+        frequency: 2.0,
+        phase: 0.0,
+        offset: 0.0,
+    };
+    let s = crate::settings(1e-3, 2.0, 2);
+    let run = |b: f64, b0: f64| {
+        let plant = NthOrderPlant::new(&[5.0, 3.0], GainLaw::Constant(b));
+        let cfg = LadrcConfig {
+            b0,
+            w_c: 20.0,
+            w_o: 80.0,
+            feedforward: true,
+            limits: madrc_core::Limits::default(),
+        };
+        let c = AnyLadrc::build(2, &cfg, 1e-3).unwrap();
+        let mut out = Vec::new();
+        let res = madrc::sim::simulate(&plant, &c, &r, &s, &[0.0; 8], |x| out.push((x.y, x.u)));
+        (res, out)
+    };
+    let (ok_pos, pos) = run(40.0, 40.0);
+    let (ok_neg, neg) = run(-40.0, -40.0);
+    assert!(ok_pos.is_ok() && ok_neg.is_ok());
+    for ((y1, u1), (y2, u2)) in pos.iter().zip(&neg) {
+        assert!((y1 - y2).abs() <= 1e-12 && (u1 + u2).abs() <= 1e-9 * (1.0 + u1.abs()));
+    }
+    let (wrong, _) = run(-40.0, 40.0);
+    assert!(wrong.is_err(), "b0 of the wrong sign must not track");
+}
+
+/// The rms error of a simulated run is sqrt(mean(e^2)) over its samples, recomputed from the
+/// trajectory the simulator reports (independent of the metrics accumulator).
+#[test]
+fn rms_error_is_that_of_the_trajectory() {
+    let plant = madrc::models::linear_paper_plant();
+    let spec = madrc::models::paper_controller();
+    let s = crate::settings(1e-3, 3.0, 4);
+    let r = madrc::reference::Reference::Paper {
+        amplitude: 0.005,
+        w1: 0.2,
+        w2: 0.5,
+    };
+    let c = madrc::controller::AnyMadrc::<f64>::build(&spec, s.ts).unwrap();
+    let mut es = Vec::new();
+    let o = madrc::sim::simulate(&plant, &c, &r, &s, &[0.0; 8], |x| es.push(x.e)).unwrap();
+    let rms = (es.iter().map(|e| e * e).sum::<f64>() / es.len() as f64).sqrt();
+    assert_eq!(es.len(), 3000);
+    assert!(
+        (o.metrics.rms_error - rms).abs() <= 1e-12 * rms,
+        "{} vs {rms}",
+        o.metrics.rms_error
+    );
+    let max = es.iter().fold(0.0f64, |m, e| m.max(e.abs()));
+    assert_eq!(o.metrics.max_abs_error, max);
+}
