@@ -351,6 +351,9 @@ pub struct Evaluation {
     pub cost: f64,
 }
 
+/// rms error [m], max |u| [V], rms u_dot [V/s], TV(u) [V] of one run.
+type RunFigures = (f64, f64, f64, f64);
+
 /// rms error, max |u|, rms u_dot, TV(u) of one run, or `None` when it diverged.
 fn run_figures(
     c: &Built,
@@ -358,7 +361,7 @@ fn run_figures(
     model: &Model,
     settings: &Settings,
     u_out: Option<&mut Vec<f64>>,
-) -> Option<(f64, f64, f64, f64)> {
+) -> Option<RunFigures> {
     let mut sum_du2 = 0.0;
     let mut n = 0usize;
     let mut us = u_out;
@@ -455,28 +458,41 @@ fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool) -> Evaluation {
         return bad(radius, unstable_cost);
     }
     let settings = p.model.settings;
-    let runs: Vec<Option<(f64, f64, f64, f64)>> = p
-        .sim_points
-        .par_iter()
-        .map(|pt| run_figures(&c, &p.plant_at(pt), &p.model, &settings, None))
+    let sensor_on = settings.measurement.noise_std > 0.0 || settings.measurement.quantization > 0.0;
+    let last = p.sim_points.len() - 1;
+    // Every plant with the real sensor; on the nominal plant (last) u is kept, and with a sensor
+    // the nominal plant runs once more with an ideal one: their difference is the
+    // sensor-induced command.
+    let jobs: Vec<(usize, bool)> = (0..p.sim_points.len())
+        .map(|i| (i, false))
+        .chain(sensor_on.then_some((last, true)))
         .collect();
-    // Sensor-induced command on the nominal plant: the same run with an ideal sensor.
-    let nominal = p.plant_at(
-        p.sim_points
-            .last()
-            .expect("the nominal plant is always there"),
-    );
-    let sensor = if settings.measurement.noise_std > 0.0 || settings.measurement.quantization > 0.0
-    {
-        let mut ideal = settings;
-        ideal.measurement.noise_std = 0.0;
-        ideal.measurement.quantization = 0.0;
-        let (mut u0, mut u1) = (Vec::new(), Vec::new());
-        let a = run_figures(&c, &nominal, &p.model, &ideal, Some(&mut u0));
-        let b = run_figures(&c, &nominal, &p.model, &settings, Some(&mut u1));
-        match (a, b) {
+    let mut results: Vec<(Option<RunFigures>, Vec<f64>)> = jobs
+        .par_iter()
+        .map(|&(i, ideal)| {
+            let mut st = settings;
+            if ideal {
+                st.measurement.noise_std = 0.0;
+                st.measurement.quantization = 0.0;
+            }
+            let mut u = Vec::new();
+            let keep = sensor_on && i == last;
+            let r = run_figures(
+                &c,
+                &p.plant_at(&p.sim_points[i]),
+                &p.model,
+                &st,
+                keep.then_some(&mut u),
+            );
+            (r, u)
+        })
+        .collect();
+    let sensor = if sensor_on {
+        let (ideal, u0) = results.pop().expect("the ideal-sensor run");
+        let (real, u1) = &results[last];
+        match (ideal, real) {
             (Some(_), Some(_)) => {
-                let s: f64 = u0.iter().zip(&u1).map(|(x, y)| (x - y) * (x - y)).sum();
+                let s: f64 = u0.iter().zip(u1).map(|(x, y)| (x - y) * (x - y)).sum();
                 (s / u0.len().max(1) as f64).sqrt()
             }
             _ => f64::INFINITY,
@@ -484,9 +500,10 @@ fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool) -> Evaluation {
     } else {
         0.0
     };
+    let runs: Vec<Option<RunFigures>> = results.into_iter().map(|(r, _)| r).collect();
     let diverged = runs.iter().filter(|r| r.is_none()).count();
-    let ok: Vec<(f64, f64, f64, f64)> = runs.iter().flatten().copied().collect();
-    let fold = |f: fn(&(f64, f64, f64, f64)) -> f64| ok.iter().map(f).fold(0.0, f64::max);
+    let ok: Vec<RunFigures> = runs.iter().flatten().copied().collect();
+    let fold = |f: fn(&RunFigures) -> f64| ok.iter().map(f).fold(0.0, f64::max);
     let worst = if diverged > 0 {
         f64::INFINITY
     } else {
