@@ -99,9 +99,21 @@ pub fn compare_files(
             .collect(),
     };
     st.figure("errors", &fig)?;
-    let fig = Figure {
-        title: "RMS error against the true b, designs fixed (jumps: loss of stability, clipped by the valve limit)".into(),
-        x_label: "log10(b [m/(s^3 V)])".into(),
+    let fig = b_sweep_figure(
+        sweep,
+        "RMS error against the true b, designs fixed (jumps: loss of stability, clipped by the valve limit)",
+        "log10(b [m/(s^3 V)])",
+    );
+    st.figure("b_sweep", &fig)?;
+    Ok(())
+}
+
+/// A b sweep's plot: log10 of each controller's rms error against log10 b (gaps where a run
+/// diverged).
+fn b_sweep_figure(sweep: &compare::BSweep, title: &str, x_label: &str) -> Figure {
+    Figure {
+        title: title.into(),
+        x_label: x_label.into(),
         panels: vec![Panel {
             y_label: "log10(rms_error [m])".into(),
             y_range: None,
@@ -116,15 +128,16 @@ pub fn compare_files(
                         .b
                         .iter()
                         .zip(v)
-                        .map(|(b, r)| (b.log10(), r.filter(|x| *x > 0.0).map_or(f64::NAN, |x| x.log10())))
+                        .map(|(b, r)| {
+                            let y = r.filter(|x| *x > 0.0).map_or(f64::NAN, f64::log10);
+                            (b.log10(), y)
+                        })
                         .collect(),
                     color: PALETTE[k % PALETTE.len()],
                 })
                 .collect(),
         }],
-    };
-    st.figure("b_sweep", &fig)?;
-    Ok(())
+    }
 }
 
 /// A b sweep as CSV: b in the units of y^(n) per V, then each controller's rms_error [m] (empty
@@ -592,30 +605,11 @@ pub fn fair_files(st: &mut Staged, fair: &crate::tune::Fair) -> Result<(), Outpu
         }],
     };
     st.figure("pareto", &fig)?;
-    let fig = Figure {
-        title: "tuned designs: rms error against the true b (nominal a, full run)".into(),
-        x_label: "log10(|b| [m/(s^n V)])".into(),
-        panels: vec![Panel {
-            y_label: "log10(rms_error [m])".into(),
-            y_range: None,
-            series: s
-                .controllers
-                .iter()
-                .zip(&s.rms_error)
-                .enumerate()
-                .map(|(k, (c, v))| Series {
-                    label: c.clone(),
-                    points: s
-                        .b
-                        .iter()
-                        .zip(v)
-                        .map(|(b, r)| (b.log10(), r.map_or(f64::NAN, log)))
-                        .collect(),
-                    color: PALETTE[k % PALETTE.len()],
-                })
-                .collect(),
-        }],
-    };
+    let fig = b_sweep_figure(
+        s,
+        "tuned designs: rms error against the true b (nominal a, full run)",
+        "log10(|b| [m/(s^n V)])",
+    );
     st.figure("fair_b_sweep", &fig)?;
     Ok(())
 }

@@ -254,26 +254,34 @@ pub struct BSweep {
     pub rms_error: Vec<Vec<Option<f64>>>,
 }
 
+impl BSweep {
+    /// `rms(c, b)` for every controller index `c < labels.len()` and every b of `bs`, in
+    /// parallel (`None` where the run diverged).
+    pub fn over(
+        labels: Vec<String>,
+        bs: &[f64],
+        rms: impl Fn(usize, f64) -> Option<f64> + Sync,
+    ) -> BSweep {
+        let cells: Vec<(usize, usize)> = (0..labels.len())
+            .flat_map(|c| (0..bs.len()).map(move |i| (c, i)))
+            .collect();
+        let vals: Vec<Option<f64>> = cells.par_iter().map(|&(c, i)| rms(c, bs[i])).collect();
+        BSweep {
+            b: bs.to_vec(),
+            controllers: labels,
+            rms_error: vals.chunks(bs.len()).map(|c| c.to_vec()).collect(),
+        }
+    }
+}
+
 /// Sweeps the true b over `bs` (log-spaced, say 10 to 1000), designs fixed.
 pub fn b_sweep(model: &Model, bs: &[f64]) -> BSweep {
     let cands = Candidate::all();
-    let cells: Vec<(usize, usize)> = (0..cands.len())
-        .flat_map(|c| (0..bs.len()).map(move |i| (c, i)))
-        .collect();
-    let vals: Vec<Option<f64>> = cells
-        .par_iter()
-        .map(|&(c, i)| {
-            let plant = model.plant.with_b(bs[i]);
-            run_candidate(model, &plant, &cands[c], false)
-                .metrics
-                .map(|m| m.rms_error)
-        })
-        .collect();
-    BSweep {
-        b: bs.to_vec(),
-        controllers: cands.iter().map(|c| c.label()).collect(),
-        rms_error: vals.chunks(bs.len()).map(|c| c.to_vec()).collect(),
-    }
+    BSweep::over(cands.iter().map(|c| c.label()).collect(), bs, |c, b| {
+        run_candidate(model, &model.plant.with_b(b), &cands[c], false)
+            .metrics
+            .map(|m| m.rms_error)
+    })
 }
 
 #[cfg(test)]

@@ -849,33 +849,25 @@ pub struct Fair {
     pub margins: Vec<Option<crate::analysis::margins::Margins>>,
 }
 
-/// rms error of `d` on the scenario's plant with b replaced by each of `bs` (full duration).
+/// rms error of each design on the scenario's plant with |b| replaced by each of `bs` (full
+/// duration); each design is built once.
 pub fn b_sweep(model: &Model, designs: &[Design], bs: &[f64]) -> compare::BSweep {
-    let cells: Vec<(usize, usize)> = (0..designs.len())
-        .flat_map(|c| (0..bs.len()).map(move |i| (c, i)))
-        .collect();
-    let vals: Vec<Option<f64>> = cells
-        .par_iter()
-        .map(|&(c, i)| {
-            let ctrl = designs[c].build(model).ok()?;
-            let plant = model.plant.with_b(bs[i] * model.plant.b_nominal().signum());
-            sim::simulate(
-                &plant,
-                &ctrl,
-                &model.reference,
-                &model.settings,
-                &model.x0,
-                |_| {},
-            )
-            .ok()
-            .map(|o| o.metrics.rms_error)
-        })
-        .collect();
-    compare::BSweep {
-        b: bs.to_vec(),
-        controllers: designs.iter().map(|d| d.family.label().into()).collect(),
-        rms_error: vals.chunks(bs.len()).map(|c| c.to_vec()).collect(),
-    }
+    let built: Vec<Option<Built>> = designs.iter().map(|d| d.build(model).ok()).collect();
+    let labels = designs.iter().map(|d| d.family.label().into()).collect();
+    compare::BSweep::over(labels, bs, |c, b| {
+        let ctrl = built[c].as_ref()?;
+        let plant = model.plant.with_b(b * model.plant.b_nominal().signum());
+        sim::simulate(
+            &plant,
+            ctrl,
+            &model.reference,
+            &model.settings,
+            &model.x0,
+            |_| {},
+        )
+        .ok()
+        .map(|o| o.metrics.rms_error)
+    })
 }
 
 /// Monte Carlo of `d` over the scenario's uncertainty (full duration; runs seeded per index).
