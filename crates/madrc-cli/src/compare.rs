@@ -81,19 +81,15 @@ fn table(name: &str, rows: &[Row]) -> String {
 
 pub(crate) fn run(path: Option<&Path>, json: bool, out: &Path) -> Result<(), Failure> {
     let (name, _, model) = load(path)?;
-    let rows = compare::compare(&model);
-    let bs = madrc::analysis::paper::logspace(10.0, 1000.0, 21);
-    let sweep = compare::b_sweep(&model, &bs);
+    let c = compare::comparison(&model);
     let mut st = Staged::new(out).map_err(|e| Failure::Run(e.into()))?;
-    artifacts::compare_files(&mut st, &rows, &sweep)
+    artifacts::compare_files(&mut st, &c.rows, &c.b_sweep)
         .and_then(|()| st.commit().map(|_| ()))
         .map_err(|e| Failure::Run(e.into()))?;
     let text = if json {
-        serde_json::to_string_pretty(&serde_json::json!({ "rows": rows, "b_sweep": sweep }))
-            .map_err(|e| Failure::Run(e.into()))?
-            + "\n"
+        serde_json::to_string_pretty(&c).map_err(|e| Failure::Run(e.into()))? + "\n"
     } else {
-        table(&name, &rows) + &format!("outputs in {}\n", out.display())
+        table(&name, &c.rows) + &format!("outputs in {}\n", out.display())
     };
     print(&text).map_err(|e| Failure::Run(e.into()))
 }

@@ -376,7 +376,7 @@ pub fn sweep_files(
 }
 
 /// The header of `runs.csv`: every column with its unit.
-fn run_columns(o: &montecarlo::Outcome) -> Vec<String> {
+pub fn run_columns(o: &montecarlo::Outcome) -> Vec<String> {
     let first = o.runs.first();
     let n = first.map_or(0, |r| r.draw.a.len());
     let mut cols = vec!["run [-]".to_string()];
@@ -418,7 +418,7 @@ fn run_columns(o: &montecarlo::Outcome) -> Vec<String> {
 }
 
 /// One row of `runs.csv`, in the order of [`run_columns`].
-fn run_row(r: &montecarlo::Run) -> Vec<String> {
+pub fn run_row(r: &montecarlo::Run) -> Vec<String> {
     let d = &r.draw;
     let num = |v: f64| format!("{v:e}");
     let mut row = vec![r.index.to_string()];
@@ -472,12 +472,30 @@ pub fn simulate_files(
     outcome: &Outcome,
     wall: f64,
 ) -> Result<(), OutputError> {
+    let summary = simulate_summary(name, model, outcome, wall);
+    staged.write(
+        "summary.json",
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )?;
+    let fig = crate::output::tracking_figure(samples, &format!("madrc: tracking, {name}"));
+    staged.figure("tracking", &fig)?;
+    Ok(())
+}
+
+/// `summary.json` of `madrc simulate`: every metric, the integrator's work, the gains and the
+/// units, for the scenario `name` run in `wall` seconds.
+pub fn simulate_summary(
+    name: &str,
+    model: &Model,
+    outcome: &Outcome,
+    wall: f64,
+) -> serde_json::Value {
     let m = &outcome.metrics;
     let units: serde_json::Map<String, serde_json::Value> = TRAJECTORY_COLUMNS
         .iter()
         .map(|(c, u)| (c.to_string(), serde_json::Value::from(*u)))
         .collect();
-    let summary = serde_json::json!({
+    serde_json::json!({
         "scenario": name,
         "rms_error": m.rms_error,
         "max_abs_error": m.max_abs_error,
@@ -499,14 +517,7 @@ pub fn simulate_files(
             "total_variation_u": "V", "ts": "s", "duration": "s", "wall_time_s": "s",
             "trajectory_columns": units,
         },
-    });
-    staged.write(
-        "summary.json",
-        serde_json::to_string_pretty(&summary)?.as_bytes(),
-    )?;
-    let fig = crate::output::tracking_figure(samples, &format!("madrc: tracking, {name}"));
-    staged.figure("tracking", &fig)?;
-    Ok(())
+    })
 }
 
 fn model_gains(model: &Model) -> Vec<f64> {

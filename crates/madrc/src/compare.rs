@@ -274,6 +274,29 @@ impl BSweep {
     }
 }
 
+/// The true b of the standard sweep: 21 log-spaced values from 10 to 1000 [m/(s^n V)].
+pub fn default_b_values() -> Vec<f64> {
+    crate::numeric::logspace(10.0, 1000.0, 21)
+}
+
+/// `madrc compare`'s result (its `--json`): every candidate on the scenario's plant and the b
+/// sweep over [`default_b_values`].
+#[derive(Clone, Debug, Serialize)]
+pub struct Comparison {
+    /// One row per candidate.
+    pub rows: Vec<Row>,
+    /// RMS error against the true b.
+    pub b_sweep: BSweep,
+}
+
+/// Runs [`compare`] and the b sweep over [`default_b_values`].
+pub fn comparison(model: &Model) -> Comparison {
+    Comparison {
+        rows: compare(model),
+        b_sweep: b_sweep(model, &default_b_values()),
+    }
+}
+
 /// Sweeps the true b over `bs` (log-spaced, say 10 to 1000), designs fixed.
 pub fn b_sweep(model: &Model, bs: &[f64]) -> BSweep {
     let cands = Candidate::all();

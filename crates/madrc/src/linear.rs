@@ -320,6 +320,28 @@ pub fn identify<C: crate::controller::Controller>(
     (a, b, c, u / h)
 }
 
+/// [`identify`] with the reference as a second input: `x(k+1) = A x(k) + B [y(k), y*(k)]`,
+/// `u(k) = C x(k) + D [y(k), y*(k)]`; `B` is `dim x 2`, `D` is `1 x 2`. Higher reference
+/// derivatives (feed-forward of other controllers) are held at zero.
+pub fn identify_with_reference<C: crate::controller::Controller>(
+    ctrl: &C,
+) -> (DMatrix<f64>, DMatrix<f64>, DVector<f64>, [f64; 2]) {
+    let (a, by, c, dy) = identify(ctrl);
+    let h = 1e-9;
+    let dim = by.len();
+    let mut s = ctrl.new_state();
+    let mut r = vec![0.0; ctrl.reference_order() + 1];
+    r[0] = h;
+    let u = ctrl.step(&mut s, 0.0, &r).u;
+    let x1 = ctrl.state_vector(&s);
+    let mut b = DMatrix::zeros(dim, 2);
+    for i in 0..dim {
+        b[(i, 0)] = by[i];
+        b[(i, 1)] = x1[i] / h;
+    }
+    (a, b, c, [dy, u / h])
+}
+
 /// The loop of any controller ([`identify`]) with the plant `a`, b (exact ZOH at `ts`), broken at
 /// the plant input: `(A, B, C)` with `L(z) = -C (zI - A)^-1 B` (the controller's feedthrough D
 /// enters C through y = x_p[0]).

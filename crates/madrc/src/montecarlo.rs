@@ -510,8 +510,24 @@ pub fn run(
     seed: u64,
     chunk: usize,
     stop: &AtomicBool,
+    progress: impl FnMut(usize),
+) -> Outcome {
+    run_range(scenario, model, 0..runs, seed, chunk, stop, progress)
+}
+
+/// [`run`] over the runs with indices `range` only: run i is the same draw, noise and result
+/// as row i of the full study, so slices run anywhere (other processes, other machines) merge,
+/// in index order, into exactly the full run's rows. `progress(done)` counts runs of the slice.
+pub fn run_range(
+    scenario: &Scenario,
+    model: &Model,
+    range: std::ops::Range<usize>,
+    seed: u64,
+    chunk: usize,
+    stop: &AtomicBool,
     mut progress: impl FnMut(usize),
 ) -> Outcome {
+    let runs = range.end;
     let sampler = Sampler::new(scenario, model, seed);
     let ctrl = AnyMadrc::<f64>::build(&model.controller, model.settings.ts)
         .expect("the controller was validated when the model was built");
@@ -524,7 +540,8 @@ pub fn run(
     let mut envelope = Envelope::new(times.clone());
     let mut all = Vec::new();
     let mut interrupted = false;
-    let mut start = 0;
+    let first = range.start;
+    let mut start = range.start;
     let mut chunk = chunk.max(1);
     let min_chunk = LANES * rayon::current_num_threads();
     while start < runs {
@@ -564,7 +581,7 @@ pub fn run(
             chunk = ((CHUNK_SECONDS / per_run) as usize).clamp(min_chunk, 65_536);
         }
         start = end;
-        progress(start);
+        progress(start - first);
     }
     Outcome {
         runs: all,

@@ -186,6 +186,9 @@ pub fn metric_unit(name: &str) -> &'static str {
 /// Metric names accepted by [`metric`].
 pub const METRICS: &str = "rms_error, max_abs_error, rms_error_second_half, max_abs_error_second_half, iae, itae, max_abs_u, total_variation_u";
 
+/// The failure of a grid point skipped because the sweep was stopped.
+pub const NOT_RUN: &str = "not run: the sweep was interrupted";
+
 /// One grid point.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Point {
@@ -205,6 +208,24 @@ pub fn run(
     params: &[Param],
     metric_name: &str,
     progress: &(dyn Fn(usize) + Sync),
+) -> Result<Vec<Point>, String> {
+    run_until(
+        scenario,
+        params,
+        metric_name,
+        progress,
+        &std::sync::atomic::AtomicBool::new(false),
+    )
+}
+
+/// [`run`], stopping early once `stop` is set: points not yet started are kept with the
+/// failure [`NOT_RUN`] and a NaN metric; finished points are kept as they are.
+pub fn run_until(
+    scenario: &Scenario,
+    params: &[Param],
+    metric_name: &str,
+    progress: &(dyn Fn(usize) + Sync),
+    stop: &std::sync::atomic::AtomicBool,
 ) -> Result<Vec<Point>, String> {
     if metric(&Metrics::default(), metric_name).is_none() {
         return Err(format!("--metric `{metric_name}`: allowed {METRICS}"));
@@ -247,6 +268,13 @@ pub fn run(
         .into_par_iter()
         .map(|idx| {
             let vals = values_at(idx);
+            if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                return Point {
+                    values: vals,
+                    metric: f64::NAN,
+                    failure: Some(NOT_RUN.into()),
+                };
+            }
             let res = build_point(scenario, params, &vals)
                 .and_then(|m| m.run(|_| {}).map_err(|e| e.to_string()));
             progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);

@@ -965,7 +965,7 @@ pub fn fair(
         pareto.push(front);
     }
     let designs: Vec<Design> = tuned.iter().map(|t| t.design.clone()).collect();
-    let bs = crate::numeric::logspace(10.0, 1000.0, 21);
+    let bs = crate::compare::default_b_values();
     let sweep = b_sweep(model, &designs, &bs);
     let mc = designs
         .iter()

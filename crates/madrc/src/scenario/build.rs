@@ -147,101 +147,7 @@ impl Scenario {
             }
         };
 
-        let c = &self.controller;
-        positive("controller.gamma", c.gamma)?;
-        positive("controller.k0", c.k0)?;
-        if c.b_sign != 1.0 && c.b_sign != -1.0 {
-            return Err(invalid("controller.b_sign", c.b_sign, "1 or -1"));
-        }
-        let observer = match (&c.w0, &c.observer_gains) {
-            (Some(w0), None) => {
-                positive("controller.w0", *w0)?;
-                Observer::Bandwidth(*w0)
-            }
-            (None, Some(l)) => {
-                if l.len() != n + 1 {
-                    return Err(invalid(
-                        "controller.observer_gains",
-                        format!("{l:?}"),
-                        format!("exactly n + 1 = {} numbers", n + 1),
-                    ));
-                }
-                if let Some(i) = l.iter().position(|v| !v.is_finite()) {
-                    return Err(invalid(
-                        format!("controller.observer_gains[{i}]"),
-                        l[i],
-                        "a finite number",
-                    ));
-                }
-                Observer::Explicit(l.clone())
-            }
-            (Some(_), Some(_)) => {
-                return Err(invalid(
-                    "controller.w0",
-                    "(given)",
-                    "absent when controller.observer_gains is given",
-                ))
-            }
-            (None, None) => {
-                return Err(invalid(
-                    "controller.w0",
-                    "(missing)",
-                    "w0 [rad/s] or observer_gains is required",
-                ))
-            }
-        };
-        let u_max = c.u_max.unwrap_or(f64::INFINITY);
-        let u_min = c.u_min.unwrap_or(-u_max);
-        if u_max.is_nan() || u_max <= 0.0 && c.u_min.is_none() {
-            return Err(invalid("controller.u_max", u_max, "> 0 (inf allowed)"));
-        }
-        // u starts at 0 (eq. 21 integrates u_dot from rest): 0 must be a command the valve
-        // may hold.
-        if u_max < 0.0 {
-            return Err(invalid(
-                "controller.u_max",
-                u_max,
-                ">= 0 (u starts at 0, which must lie in [u_min, u_max])",
-            ));
-        }
-        if u_min > 0.0 {
-            return Err(invalid(
-                "controller.u_min",
-                u_min,
-                "<= 0 (u starts at 0, which must lie in [u_min, u_max])",
-            ));
-        }
-        if u_min.is_nan() || u_min >= u_max {
-            return Err(invalid(
-                "controller.u_min",
-                u_min,
-                format!("< controller.u_max = {u_max}"),
-            ));
-        }
-        let rate_max = c.rate_max.unwrap_or(f64::INFINITY);
-        if rate_max.is_nan() || rate_max <= 0.0 {
-            return Err(invalid(
-                "controller.rate_max",
-                rate_max,
-                "> 0 [V/s] (inf allowed)",
-            ));
-        }
-        let spec = ControllerSpec {
-            order: n,
-            gamma: c.gamma,
-            k0: c.k0,
-            b_sign: c.b_sign,
-            observer,
-            limits: Limits {
-                u_min,
-                u_max,
-                rate_max,
-            },
-            discretization: match c.discretization {
-                DiscretizationName::Zoh => Discretization::ZeroOrderHold,
-                DiscretizationName::Euler => Discretization::ForwardEuler,
-            },
-        };
+        let spec = self.controller.spec(n)?;
 
         validate_reference(&self.reference)?;
 
@@ -479,4 +385,106 @@ fn build_faults(
         },
         after,
     ))
+}
+
+impl ControllerSection {
+    /// Validates the section for a plant of order `n` (the messages name `controller.FIELD`) and
+    /// gives the run-time controller spec.
+    pub fn spec(&self, n: usize) -> Result<ControllerSpec, FieldError> {
+        let c = self;
+        positive("controller.gamma", c.gamma)?;
+        positive("controller.k0", c.k0)?;
+        if c.b_sign != 1.0 && c.b_sign != -1.0 {
+            return Err(invalid("controller.b_sign", c.b_sign, "1 or -1"));
+        }
+        let observer = match (&c.w0, &c.observer_gains) {
+            (Some(w0), None) => {
+                positive("controller.w0", *w0)?;
+                Observer::Bandwidth(*w0)
+            }
+            (None, Some(l)) => {
+                if l.len() != n + 1 {
+                    return Err(invalid(
+                        "controller.observer_gains",
+                        format!("{l:?}"),
+                        format!("exactly n + 1 = {} numbers", n + 1),
+                    ));
+                }
+                if let Some(i) = l.iter().position(|v| !v.is_finite()) {
+                    return Err(invalid(
+                        format!("controller.observer_gains[{i}]"),
+                        l[i],
+                        "a finite number",
+                    ));
+                }
+                Observer::Explicit(l.clone())
+            }
+            (Some(_), Some(_)) => {
+                return Err(invalid(
+                    "controller.w0",
+                    "(given)",
+                    "absent when controller.observer_gains is given",
+                ))
+            }
+            (None, None) => {
+                return Err(invalid(
+                    "controller.w0",
+                    "(missing)",
+                    "w0 [rad/s] or observer_gains is required",
+                ))
+            }
+        };
+        let u_max = c.u_max.unwrap_or(f64::INFINITY);
+        let u_min = c.u_min.unwrap_or(-u_max);
+        if u_max.is_nan() || u_max <= 0.0 && c.u_min.is_none() {
+            return Err(invalid("controller.u_max", u_max, "> 0 (inf allowed)"));
+        }
+        // u starts at 0 (eq. 21 integrates u_dot from rest): 0 must be a command the valve
+        // may hold.
+        if u_max < 0.0 {
+            return Err(invalid(
+                "controller.u_max",
+                u_max,
+                ">= 0 (u starts at 0, which must lie in [u_min, u_max])",
+            ));
+        }
+        if u_min > 0.0 {
+            return Err(invalid(
+                "controller.u_min",
+                u_min,
+                "<= 0 (u starts at 0, which must lie in [u_min, u_max])",
+            ));
+        }
+        if u_min.is_nan() || u_min >= u_max {
+            return Err(invalid(
+                "controller.u_min",
+                u_min,
+                format!("< controller.u_max = {u_max}"),
+            ));
+        }
+        let rate_max = c.rate_max.unwrap_or(f64::INFINITY);
+        if rate_max.is_nan() || rate_max <= 0.0 {
+            return Err(invalid(
+                "controller.rate_max",
+                rate_max,
+                "> 0 [V/s] (inf allowed)",
+            ));
+        }
+        Ok(ControllerSpec {
+            order: n,
+            gamma: c.gamma,
+            k0: c.k0,
+            b_sign: c.b_sign,
+            observer,
+            limits: Limits {
+                u_min,
+                u_max,
+                rate_max,
+            },
+            discretization: match c.discretization {
+                DiscretizationName::Zoh => Discretization::ZeroOrderHold,
+                DiscretizationName::Euler => Discretization::ForwardEuler,
+            },
+        })
+    }
 }

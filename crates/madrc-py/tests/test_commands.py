@@ -1,0 +1,167 @@
+"""analyze, design, compare, sweep, montecarlo: the command line's --json and CSV files, value
+for value; Ctrl-C; no panic across the boundary."""
+import csv
+import doctest
+import json
+import math
+import os
+import signal
+import threading
+
+import numpy as np
+import pytest
+
+import madrc
+from madrc import _madrc
+
+ROOT = os.path.normpath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
+
+
+def _plain(x):
+    """A Record with numpy arrays back as JSON values (NaN as None)."""
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, np.ndarray):
+        return _plain(x.tolist())
+    if isinstance(x, list):
+        return [_plain(v) for v in x]
+    if isinstance(x, float) and math.isnan(x):
+        return None
+    return x
+
+
+def test_analyze_equals_the_command_lines_json(cli, tmp_path):
+    want = json.loads(cli("analyze", "--json", "--out", tmp_path).stdout)
+    got = madrc.analyze()
+    assert _plain(got) == want
+    assert isinstance(got.closed_loop_poles_sampled, np.ndarray)
+    assert got.closed_loop_poles_sampled.shape == (11, 2)
+    assert got.stable_sampled is True
+
+
+def test_compare_equals_the_command_lines_json(cli, tmp_path):
+    want = json.loads(cli("compare", "--json", "--out", tmp_path).stdout)
+    assert _plain(madrc.compare()) == want
+
+
+def test_design_equals_the_command_lines_json(cli):
+    bounds = os.path.join(ROOT, "scenarios", "bounds", "paper-eha.toml")
+    want = json.loads(cli("design", "--bounds", bounds, "--json").stdout)
+    with open(bounds) as f:
+        text = f.read()
+    assert _plain(madrc.design(text)) == want
+    assert madrc.design(text).algorithm1.w0 == 750.0
+    with pytest.raises(madrc.ScenarioError, match="bounds"):
+        madrc.design({"order": 3})
+
+
+def test_sweep_equals_the_command_lines_csv(cli, tmp_path):
+    s = madrc.Scenario.paper()
+    s.simulation.duration = 2.0
+    p = tmp_path / "s.toml"
+    p.write_text(s.to_toml())
+    cli("sweep", p, "--param", "k0=1:4:4", "--param", "w0=100:400:3:log", "--out", tmp_path / "o")
+    with open(tmp_path / "o" / "sweep.csv") as f:
+        rows = list(csv.reader(f))
+    metric_col = [i for i, c in enumerate(rows[0]) if c.startswith("rms_error")][0]
+    want = np.array([float(r[metric_col]) for r in rows[1:]]).reshape(4, 3)
+    got = madrc.sweep(s, ["k0=1:4:4", "w0=100:400:3:log"])
+    assert got.grid.shape == (4, 3)
+    assert np.array_equal(got.grid, want)
+    # (NAME, values) pairs give the same grid.
+    pairs = madrc.sweep(s, [("k0", [1.0, 2.0, 3.0, 4.0]), ("w0", got.params[1]["values"])])
+    assert np.array_equal(pairs.grid, want)
+    with pytest.raises(madrc.ScenarioError, match="metric"):
+        madrc.sweep(s, ["k0=1:4:4"], metric="speed")
+
+
+def _short_uncertain(duration=2.0):
+    s = madrc.Scenario.paper_uncertain()
+    s.simulation.duration = duration
+    return s
+
+
+def _read_runs_csv(path):
+    with open(path) as f:
+        rows = list(csv.reader(f))
+    return rows[0], rows[1:]
+
+
+def _assert_equals_csv(res, header, rows):
+    assert res.columns == [c for c in header if c not in ("status", "reason")]
+    assert len(res) == len(rows)
+    for j, col in enumerate(header):
+        name = col.split(" [")[0]
+        cells = [r[j] for r in rows]
+        if name == "status":
+            assert res.status == cells
+        elif name == "reason":
+            assert res.reason == cells
+        else:
+            want = np.array([float(c) if c else np.nan for c in cells])
+            np.testing.assert_array_equal(res.runs[name], want, err_msg=name)
+
+
+def test_montecarlo_equals_runs_csv_and_slices_equal_rows(cli, tmp_path):
+    s = _short_uncertain()
+    p = tmp_path / "u.toml"
+    p.write_text(s.to_toml())
+    cli("montecarlo", p, "--runs", 40, "--seed", 5, "--out", tmp_path / "o")
+    header, rows = _read_runs_csv(tmp_path / "o" / "runs.csv")
+    full = madrc.montecarlo(s, runs=40, seed=5)
+    _assert_equals_csv(full, header, rows)
+    want = json.load(open(tmp_path / "o" / "summary.json"))
+    for k in ["runs", "diverged", "seed", "rms_error", "max_abs_error", "max_abs_u"]:
+        assert _plain(full.summary[k]) == want[k], k
+    # Any slice gives the same rows, on any number of threads.
+    part = madrc.montecarlo(s, runs=range(13, 29), seed=5, jobs=1)
+    assert list(part.runs["run"]) == list(range(13, 29))
+    for k in part.runs:
+        np.testing.assert_array_equal(part.runs[k], full.runs[k][13:29], err_msg=k)
+    with pytest.raises(madrc.ScenarioError, match="runs"):
+        madrc.montecarlo(s, runs=range(5, 5))
+
+
+def test_montecarlo_ctrl_c_keeps_the_runs_that_finished():
+    s = madrc.Scenario.paper_uncertain()  # 60 s runs: 2000 take far longer than the interrupt
+    timer = threading.Timer(0.8, lambda: os.kill(os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(madrc.Interrupted) as e:
+            madrc.montecarlo(s, runs=2000, seed=2)
+    finally:
+        timer.cancel()
+    part = e.value.result
+    assert isinstance(e.value, KeyboardInterrupt)
+    assert part.interrupted and 0 < len(part) < 2000
+    assert list(part.runs["run"]) == list(range(len(part)))
+    again = madrc.montecarlo(s, runs=3, seed=2)
+    for k in again.runs:
+        np.testing.assert_array_equal(again.runs[k], part.runs[k][:3], err_msg=k)
+
+
+def test_progress_callback_counts_to_the_end():
+    seen = []
+    madrc.montecarlo(_short_uncertain(1.0), runs=50, seed=1, progress=seen.append)
+    assert seen and seen[-1] == 50 and seen == sorted(seen)
+
+
+def test_an_exception_in_the_progress_callback_stops_the_study():
+    def boom(done):
+        raise ValueError("stop here")
+
+    with pytest.raises(ValueError, match="stop here") as e:
+        madrc.montecarlo(_short_uncertain(60.0), runs=2000, seed=1, progress=boom)
+    assert len(e.value.result) < 2000
+
+
+def test_no_panic_crosses_the_boundary():
+    with pytest.raises(madrc.InternalError, match="deliberate panic"):
+        _madrc._panic_for_test()
+    assert issubclass(madrc.InternalError, RuntimeError)
+    assert issubclass(madrc.ScenarioError, ValueError)
+
+
+def test_module_examples_run():
+    failed, tried = doctest.testmod(madrc)
+    assert tried >= 3 and failed == 0

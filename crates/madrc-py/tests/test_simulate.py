@@ -1,0 +1,97 @@
+"""simulate: the command line's numbers, to the last digit."""
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import madrc
+from conftest import read_json
+
+METRICS = [
+    "rms_error", "max_abs_error", "rms_error_second_half", "max_abs_error_second_half", "iae",
+    "itae", "max_abs_u", "total_variation_u", "steps", "ts", "duration", "integrator",
+    "observer_gains", "units",
+]
+
+
+@pytest.fixture(scope="module")
+def paper_cli(cli, tmp_path_factory):
+    out = tmp_path_factory.mktemp("paper")
+    cli("simulate", "--out", out)
+    return out
+
+
+def test_summary_equals_the_command_lines(paper_cli):
+    want = read_json(paper_cli / "summary.json")
+    got = madrc.simulate(madrc.Scenario.paper()).summary
+    for k in METRICS:
+        assert got[k] == want[k], k
+    assert got["scenario"] == want["scenario"] == "built-in paper scenario"
+
+
+def test_trajectory_equals_the_command_lines_csv(paper_cli):
+    want = np.loadtxt(paper_cli / "trajectory.csv", delimiter=",", skiprows=1)
+    r = madrc.simulate(madrc.Scenario.paper())
+    for j, name in enumerate(madrc.SimulationResult.units):
+        assert np.array_equal(getattr(r, name), want[:, j]), name
+    assert len(r.t) == 60000
+
+
+def test_record_false_gives_the_same_summary():
+    s = madrc.Scenario.paper()
+    s.simulation.duration = 3.0
+    a, b = madrc.simulate(s), madrc.simulate(s, record=False)
+    assert len(b.t) == 0 and len(a.t) == 3000
+    assert a.summary["rms_error"] == b.summary["rms_error"]
+
+
+def test_divergence_raises_with_time_state_and_partial():
+    s = madrc.Scenario.paper()
+    s.controller.b_sign = -1.0  # the wrong sign of b: the loop runs away
+    with pytest.raises(madrc.SimulationError, match="diverged at t =") as e:
+        madrc.simulate(s)
+    err = e.value
+    assert 0 < err.time < 60
+    assert len(err.state) == 3
+    assert len(err.partial.t) > 0
+    assert err.partial.t[-1] <= err.time
+    assert isinstance(err, RuntimeError)
+
+
+def test_to_pandas():
+    pd = pytest.importorskip("pandas")
+    s = madrc.Scenario.paper()
+    s.simulation.duration = 0.5
+    df = madrc.simulate(s).to_pandas()
+    assert isinstance(df, pd.DataFrame)
+    assert list(df.columns) == ["y", "y_ref", "e", "u", "u_dot", "z", "z_hat", "omega_hat", "y_meas"]
+    assert len(df) == 500
+
+
+def _count_for(seconds):
+    n, end = 0, time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        n += 1
+    return n
+
+
+def test_simulate_releases_the_gil():
+    """A Python thread keeps its pace while simulations run in another: with the GIL held
+    through each 20 ms run it would get only the 5 ms switch intervals between runs."""
+    baseline = _count_for(0.3) / 0.3
+    done = threading.Event()
+
+    def work():
+        while not done.is_set():
+            madrc.simulate(madrc.Scenario.paper(), record=False)
+
+    t = threading.Thread(target=work)
+    t.start()
+    try:
+        time.sleep(0.05)
+        during = _count_for(0.3) / 0.3
+    finally:
+        done.set()
+        t.join()
+    assert during > 0.5 * baseline, (during, baseline)

@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# Every test of the project: the Rust workspace, then the Python package (crates/madrc-py) built
+# with maturin into a venv of pinned packages under target/py-venv (created once, reused) and
+# tested with pytest against the release command line.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+cargo test --workspace
+
+venv=target/py-venv
+req=crates/madrc-py/requirements-test.txt
+if [ ! -x "$venv/bin/python" ] || ! cmp -s "$req" "$venv/requirements-test.txt"; then
+    rm -rf "$venv"
+    python3 -m venv "$venv"
+    "$venv/bin/python" -m pip install --quiet --upgrade pip
+    "$venv/bin/python" -m pip install --quiet -r "$req"
+    cp "$req" "$venv/requirements-test.txt"
+fi
+cargo build --release -p madrc-cli
+VIRTUAL_ENV="$PWD/$venv" PATH="$PWD/$venv/bin:$PATH" \
+    "$venv/bin/maturin" develop --release --quiet --manifest-path crates/madrc-py/Cargo.toml
+MADRC_BIN="$PWD/target/release/madrc" "$venv/bin/python" -m pytest -q crates/madrc-py/tests
