@@ -132,13 +132,6 @@ fn bad(flag: &str, value: impl std::fmt::Display, allowed: &str) -> Failure {
     Failure::Input(anyhow::anyhow!("--{flag} = {value}: allowed {allowed}"))
 }
 
-fn positive(flag: &str, v: Option<f64>) -> Result<(), Failure> {
-    match v {
-        Some(x) if !(x.is_finite() && x > 0.0) => Err(bad(flag, x, "a finite number > 0")),
-        _ => Ok(()),
-    }
-}
-
 fn fair_table(name: &str, f: &madrc::tune::Fair) -> String {
     use madrc::human::num;
     let mut s = String::new();
@@ -256,36 +249,7 @@ pub(crate) fn run_tuned(
     out: &Path,
     a: &TuneArgs,
 ) -> Result<(), Failure> {
-    if !(1..=100_000).contains(&a.iterations) {
-        return Err(bad("iterations", a.iterations, "1 ..= 100000"));
-    }
-    if a.restarts > 100 {
-        return Err(bad("restarts", a.restarts, "0 ..= 100"));
-    }
-    if a.pareto > 20 {
-        return Err(bad("pareto", a.pareto, "0 ..= 20"));
-    }
-    if a.runs > 100_000 {
-        return Err(bad("runs", a.runs, "0 ..= 100000"));
-    }
-    positive("horizon", a.horizon)?;
-    positive("effort-limit", a.effort_limit)?;
-    positive("sensor-u-limit", a.sensor_u_limit)?;
-    if let Some(m) = a.ms_max {
-        if !(m.is_finite() && m > 1.0) {
-            return Err(bad(
-                "ms-max",
-                m,
-                "a finite number > 1 (Ms >= 1 for every loop)",
-            ));
-        }
-    }
     let (name, scenario, model) = load(path)?;
-    if let Some(h) = a.horizon {
-        if h < 10.0 * model.settings.ts {
-            return Err(bad("horizon", h, "at least 10 sample times"));
-        }
-    }
     let opts = madrc::tune::FairOptions {
         tune: madrc::tune::TuneOptions {
             seed: a.seed,
@@ -300,6 +264,8 @@ pub(crate) fn run_tuned(
         monte_carlo_runs: a.runs,
         monte_carlo_seed: a.seed,
     };
+    opts.check(model.settings.ts)
+        .map_err(|(field, value, allowed)| bad(&field.replace('_', "-"), value, &allowed))?;
     let bar = crate::montecarlo::spinner("designs evaluated");
     let fair = madrc::tune::fair(&scenario, &model, &opts, &|what, k| {
         bar.set_message(what.to_string());

@@ -179,6 +179,67 @@ pub fn compare(py: Python<'_>, scenario: &RawScenario) -> PyResult<String> {
     })
 }
 
+/// `madrc compare --tune --json`: every family tuned alike, then compared; `opts` are the
+/// command line's flags by their Python names. Returns `(fair_json, error)`; after Ctrl-C the
+/// JSON is None and the error the KeyboardInterrupt.
+#[pyfunction]
+#[pyo3(signature = (scenario, seed = 1, iterations = 60, restarts = 1, horizon = None,
+    effort_limit = None, sensor_u_limit = None, ms_max = None, pareto = 5, runs = 100,
+    progress = None))]
+#[allow(clippy::too_many_arguments)]
+pub fn compare_tuned<'py>(
+    py: Python<'py>,
+    scenario: &RawScenario,
+    seed: u64,
+    iterations: u64,
+    restarts: usize,
+    horizon: Option<f64>,
+    effort_limit: Option<f64>,
+    sensor_u_limit: Option<f64>,
+    ms_max: Option<f64>,
+    pareto: usize,
+    runs: usize,
+    progress: Option<&Bound<'py, PyAny>>,
+) -> PyResult<(Option<String>, Option<Py<PyAny>>)> {
+    let model = scenario.model()?;
+    let opts = madrc::tune::FairOptions {
+        tune: madrc::tune::TuneOptions {
+            seed,
+            iterations,
+            restarts,
+        },
+        horizon,
+        effort_limit,
+        sensor_u_limit,
+        ms_max,
+        pareto_points: pareto,
+        monte_carlo_runs: runs,
+        monte_carlo_seed: seed,
+    };
+    opts.check(model.settings.ts)
+        .map_err(|(f, v, a)| scenario_error(format!("{f} = {v}: allowed {a}")))?;
+    let (fair, raised) = long_call(py, progress, |halt, done| {
+        madrc::tune::fair_until(
+            &scenario.scenario,
+            &model,
+            &opts,
+            &|_, _| {
+                done.fetch_add(1, Ordering::Relaxed);
+            },
+            halt,
+        )
+    })?;
+    let raised = raised.map(|e| e.into_value(py).into_any());
+    match fair {
+        Ok(f) => Ok((
+            Some(serde_json::to_string(&f).map_err(|e| PyValueError::new_err(e.to_string()))?),
+            raised,
+        )),
+        Err(_) if raised.is_some() => Ok((None, raised)),
+        Err(e) => Err(PyValueError::new_err(format!("{}: {e}", scenario.name))),
+    }
+}
+
 /// Runs `work` on a worker thread with the GIL released; the calling thread wakes every 50 ms
 /// to run Python's signal handlers and report `done` to `progress`. A KeyboardInterrupt (or any
 /// exception from a handler or from `progress`) sets `stop`; the work then ends early and the

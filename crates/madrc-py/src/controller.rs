@@ -9,6 +9,8 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+// One per Controller object: boxing the larger variant would add an indirection to every step.
+#[allow(clippy::large_enum_variant)]
 enum Inner {
     F64(AnyMadrc<f64>, AnyMadrcState<f64>),
     F32(AnyMadrc<f32>, AnyMadrcState<f32>),

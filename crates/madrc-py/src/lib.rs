@@ -3,7 +3,7 @@
 //! The Python layer (`python/madrc/`) adds the classes users see; this module only translates.
 //!
 //! No Rust panic crosses into Python as a panic: every entry point runs under
-//! [`errors::guard`], which raises `madrc.InternalError` instead.
+//! `errors::guard`, which raises `madrc.InternalError` instead.
 
 use pyo3::prelude::*;
 
@@ -25,6 +25,7 @@ fn _madrc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(commands::analyze, m)?)?;
     m.add_function(wrap_pyfunction!(commands::design, m)?)?;
     m.add_function(wrap_pyfunction!(commands::compare, m)?)?;
+    m.add_function(wrap_pyfunction!(commands::compare_tuned, m)?)?;
     m.add_function(wrap_pyfunction!(commands::montecarlo, m)?)?;
     m.add_function(wrap_pyfunction!(commands::sweep, m)?)?;
     m.add_function(wrap_pyfunction!(commands::percentiles, m)?)?;

@@ -44,6 +44,22 @@ def test_compare_equals_the_command_lines_json(cli, tmp_path):
     assert _plain(madrc.compare()) == want
 
 
+def test_compare_tune_equals_the_command_lines_json(cli, tmp_path):
+    path = os.path.join(ROOT, "scenarios", "paper-fair.toml")
+    s = madrc.Scenario.load(path)
+    s.simulation.duration = 2.0
+    p = tmp_path / "fair.toml"
+    p.write_text(s.to_toml())
+    flags = dict(horizon=0.5, iterations=3, restarts=0, pareto=1, runs=3, seed=4)
+    args = [a for k, v in flags.items() for a in (f"--{k}", v)]
+    want = json.loads(cli("compare", "--tune", p, "--json", "--out", tmp_path / "o", *args).stdout)
+    got = madrc.compare(s, tune=True, **flags)
+    assert _plain(got) == want
+    assert len(got.tuned) == 3 and got.horizon == 0.5
+    with pytest.raises(madrc.ScenarioError, match=r"ms_max = 0.5: allowed a finite number > 1"):
+        madrc.compare(s, tune=True, ms_max=0.5)
+
+
 def test_design_equals_the_command_lines_json(cli):
     bounds = os.path.join(ROOT, "scenarios", "bounds", "paper-eha.toml")
     want = json.loads(cli("design", "--bounds", bounds, "--json").stdout)
@@ -165,3 +181,21 @@ def test_no_panic_crosses_the_boundary():
 def test_module_examples_run():
     failed, tried = doctest.testmod(madrc)
     assert tried >= 3 and failed == 0
+
+
+def test_sweep_ctrl_c_keeps_the_points_that_finished():
+    s = madrc.Scenario.paper()  # 60 s runs, 20 ms each: 400 points take about 4 s on 2 cores
+    timer = threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(madrc.Interrupted) as e:
+            madrc.sweep(s, ["k0=1:4:20", "w0=100:400:20"])
+    finally:
+        timer.cancel()
+    r = e.value.result
+    done = np.isfinite(r.grid)
+    assert 0 < done.sum() < 400
+    skipped = [p for p in r.points if p["failure"] is not None]
+    assert skipped and all(p["failure"] == "not run: the sweep was interrupted" for p in skipped)
+    one = madrc.sweep(s, [("k0", [r.points[0]["values"][0]]), ("w0", [r.points[0]["values"][1]])])
+    assert one.grid[0, 0] == r.grid[0, 0] or not done[0, 0]

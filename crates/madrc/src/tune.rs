@@ -40,7 +40,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 /// A controller family of the comparison.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -593,7 +593,14 @@ struct Cost<'a> {
     family: Family,
     count: &'a AtomicUsize,
     progress: &'a (dyn Fn(usize) + Sync),
+    stop: &'a AtomicBool,
 }
+
+/// A stop flag that is never set (the tuner without interruption).
+static NEVER: AtomicBool = AtomicBool::new(false);
+
+/// What a stopped tuning returns as its error.
+pub const INTERRUPTED: &str = "interrupted";
 
 /// Gains from log10 coordinates; N of the PID kept in [1, 1000].
 fn design_of(family: Family, x: &[f64]) -> Design {
@@ -608,6 +615,9 @@ impl CostFunction for Cost<'_> {
     type Param = Vec<f64>;
     type Output = f64;
     fn cost(&self, x: &Vec<f64>) -> Result<f64, ArgminError> {
+        if self.stop.load(Ordering::Relaxed) {
+            return Err(ArgminError::msg(INTERRUPTED));
+        }
         let e = evaluate(self.problem, &design_of(self.family, x));
         let k = self.count.fetch_add(1, Ordering::Relaxed) + 1;
         (self.progress)(k);
@@ -637,7 +647,13 @@ pub fn tune(
     opts: &TuneOptions,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<Tuned, String> {
-    tune_inner(p, Design::untuned(&p.model, family)?, opts, progress)
+    tune_inner(
+        p,
+        Design::untuned(&p.model, family)?,
+        opts,
+        progress,
+        &NEVER,
+    )
 }
 
 fn tune_inner(
@@ -645,6 +661,7 @@ fn tune_inner(
     start: Design,
     opts: &TuneOptions,
     progress: &(dyn Fn(usize) + Sync),
+    stop: &AtomicBool,
 ) -> Result<Tuned, String> {
     let family = start.family;
     let start_evaluation = evaluate_all(p, &start);
@@ -687,6 +704,7 @@ fn tune_inner(
             family,
             count: &count,
             progress,
+            stop,
         };
         let solver = NelderMead::new(simplex)
             // A spread of 1e-4 in ln(cost): the simplex's costs agree to 0.01 %.
@@ -695,7 +713,13 @@ fn tune_inner(
         let res = Executor::new(cost, solver)
             .configure(|s| s.max_iters(opts.iterations))
             .run()
-            .map_err(|e| format!("Nelder-Mead: {e}"))?;
+            .map_err(|e| {
+                if stop.load(Ordering::Relaxed) {
+                    INTERRUPTED.to_string()
+                } else {
+                    format!("Nelder-Mead: {e}")
+                }
+            })?;
         let state = res.state();
         if let Some(x) = state.get_best_param() {
             if state.get_best_cost().exp() < best.0 {
@@ -775,7 +799,7 @@ pub fn tune_from(
     opts: &TuneOptions,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<Tuned, String> {
-    tune_inner(p, start.clone(), opts, progress)
+    tune_inner(p, start.clone(), opts, progress, &NEVER)
 }
 
 /// What `madrc compare --tune` does besides tuning.
@@ -797,6 +821,50 @@ pub struct FairOptions {
     pub monte_carlo_runs: usize,
     /// Monte Carlo seed.
     pub monte_carlo_seed: u64,
+}
+
+impl FairOptions {
+    /// Checks every setting for a scenario sampled at `ts` [s]; an error is `(field, value,
+    /// allowed)`, for each front end to name the field its own way.
+    pub fn check(&self, ts: f64) -> Result<(), (&'static str, String, String)> {
+        let bad = |f: &'static str, v: &dyn std::fmt::Display, a: &str| {
+            Err((f, v.to_string(), a.to_string()))
+        };
+        if !(1..=100_000).contains(&self.tune.iterations) {
+            return bad("iterations", &self.tune.iterations, "1 ..= 100000");
+        }
+        if self.tune.restarts > 100 {
+            return bad("restarts", &self.tune.restarts, "0 ..= 100");
+        }
+        if self.pareto_points > 20 {
+            return bad("pareto", &self.pareto_points, "0 ..= 20");
+        }
+        if self.monte_carlo_runs > 100_000 {
+            return bad("runs", &self.monte_carlo_runs, "0 ..= 100000");
+        }
+        for (f, v) in [
+            ("horizon", self.horizon),
+            ("effort_limit", self.effort_limit),
+            ("sensor_u_limit", self.sensor_u_limit),
+        ] {
+            if let Some(x) = v {
+                if !(x.is_finite() && x > 0.0) {
+                    return bad(f, &x, "a finite number > 0");
+                }
+            }
+        }
+        if let Some(m) = self.ms_max {
+            if !(m.is_finite() && m > 1.0) {
+                return bad("ms_max", &m, "a finite number > 1 (Ms >= 1 for every loop)");
+            }
+        }
+        if let Some(h) = self.horizon {
+            if h < 10.0 * ts {
+                return bad("horizon", &h, "at least 10 sample times");
+            }
+        }
+        Ok(())
+    }
 }
 
 /// One point of a Pareto front.
@@ -926,6 +994,20 @@ pub fn fair(
     opts: &FairOptions,
     progress: &(dyn Fn(&str, usize) + Sync),
 ) -> Result<Fair, String> {
+    fair_until(scenario, model, opts, progress, &NEVER)
+}
+
+/// [`fair`], stopping with the error [`INTERRUPTED`] at the next design evaluated once `stop`
+/// is set.
+pub fn fair_until(
+    scenario: &crate::scenario::Scenario,
+    model: &Model,
+    opts: &FairOptions,
+    progress: &(dyn Fn(&str, usize) + Sync),
+    stop: &AtomicBool,
+) -> Result<Fair, String> {
+    opts.check(model.settings.ts)
+        .map_err(|(field, value, allowed)| format!("{field} = {value}: allowed {allowed}"))?;
     let bx = model.parameter_box(scenario.uncertainty.as_ref());
     let mut p = Problem::new(model, &bx, opts.horizon);
     p.effort_limit = opts.effort_limit;
@@ -934,7 +1016,14 @@ pub fn fair(
     let mut tuned = Vec::new();
     for f in Family::ALL {
         let label = f.label();
-        tuned.push(tune(&p, f, &opts.tune, &|k| progress(label, k))?);
+        let start = Design::untuned(&p.model, f)?;
+        tuned.push(tune_inner(
+            &p,
+            start,
+            &opts.tune,
+            &|k| progress(label, k),
+            stop,
+        )?);
     }
     let levels = pareto_levels(&tuned, opts.pareto_points);
     let mut pareto = Vec::new();
@@ -951,7 +1040,13 @@ pub fn fair(
         for &limit in levels.iter().filter(|&&l| l < t.evaluation.sensor_u_rms) {
             let mut q = p.clone();
             q.sensor_u_limit = Some(limit);
-            let r = tune_from(&q, &start, &opts.tune, &|n| progress(&label, n))?;
+            let r = tune_inner(
+                &q,
+                start.clone(),
+                &opts.tune,
+                &|n| progress(&label, n),
+                stop,
+            )?;
             if r.evaluation.sensor_u_rms <= limit * 1.001 && r.evaluation.robustly_stable {
                 front.push(ParetoPoint {
                     sensor_u_limit: Some(limit),

@@ -334,10 +334,33 @@ def design(bounds, scenario=None, practical=False):
     return _from_json(_madrc.design(bounds, raw))
 
 
-def compare(scenario=None):
+def compare(scenario=None, tune=False, *, seed=1, iterations=60, restarts=1, horizon=None,
+            effort_limit=None, sensor_u_limit=None, ms_max=None, pareto=5, runs=100,
+            progress=None):
     """``madrc compare --json``: the modified ADRC beside LADRC and Ziegler-Nichols PID
-    (``rows``) and the rms error against the true b from 10 to 1000 (``b_sweep``)."""
-    return _from_json(_madrc.compare(_scenario(scenario)._raw))
+    (``rows``) and the rms error against the true b from 10 to 1000 (``b_sweep``).
+
+    With ``tune=True``, ``madrc compare --tune --json``: every family (modified ADRC, LADRC,
+    PID) tuned alike on the worst rms error over the ``[uncertainty]`` box's vertices, subject to
+    sampled-data stability over the box, then compared (docs/COMPARISON.md). The keywords are
+    the command line's flags: ``horizon`` [s], ``effort_limit`` [V/s], ``sensor_u_limit`` [V],
+    ``ms_max`` [-], ``pareto`` limits, ``runs`` Monte Carlo runs. Ctrl-C stops at the next
+    design evaluated and raises :class:`Interrupted` (nothing partial to keep)."""
+    s = _scenario(scenario)
+    if not tune:
+        return _from_json(_madrc.compare(s._raw))
+    cb, bar = _progress_callback(progress, None, "designs")
+    try:
+        text, err = _madrc.compare_tuned(
+            s._raw, seed, iterations, restarts, horizon, effort_limit, sensor_u_limit, ms_max,
+            pareto, runs, cb,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    result = None if text is None else _from_json(text)
+    _raise_if_stopped(err, result, "compare --tune", "no design kept")
+    return result
 
 
 def _progress_callback(progress, total, what):
