@@ -34,6 +34,8 @@
 //! assert_eq!(unsafe { madrc_controller_free(c) }, MadrcStatus::Ok);
 //! ```
 #![warn(missing_docs)]
+// Units are written in square brackets, as in `[V]` or `[m/s]`; they are not links.
+#![allow(rustdoc::broken_intra_doc_links)]
 
 use core::ffi::{c_char, c_void};
 use madrc_core::{

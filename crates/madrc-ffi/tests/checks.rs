@@ -39,7 +39,8 @@ fn new(cfg: &MadrcConfig) -> (MadrcStatus, *mut MadrcController) {
 
 #[test]
 fn bad_configurations_name_their_field() {
-    let cases: Vec<(fn(&mut MadrcConfig), &str)> = vec![
+    type Change = fn(&mut MadrcConfig);
+    let cases: Vec<(Change, &str)> = vec![
         (|c| c.order = 0, "order"),
         (|c| c.order = 9, "order"),
         (|c| c.gamma = -1.0, "gamma"),
