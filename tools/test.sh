@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Every test of the project: the Rust workspace, then the Python package (crates/madrc-py) built
 # with maturin into a venv of pinned packages under target/py-venv (created once, reused) and
-# tested with pytest against the release command line.
+# tested with pytest against the release command line; the FMUs under FMPy (crates/madrc-fmu/tests).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -16,7 +16,7 @@ if [ ! -x "$venv/bin/python" ] || ! cmp -s "$req" "$venv/requirements-test.txt";
     "$venv/bin/python" -m pip install --quiet -r "$req"
     cp "$req" "$venv/requirements-test.txt"
 fi
-cargo build --release -p madrc-cli
+cargo build --release -p madrc-cli -p madrc-fmu
 VIRTUAL_ENV="$PWD/$venv" PATH="$PWD/$venv/bin:$PATH" \
     "$venv/bin/maturin" develop --release --quiet --manifest-path crates/madrc-py/Cargo.toml
-MADRC_BIN="$PWD/target/release/madrc" "$venv/bin/python" -m pytest -q crates/madrc-py/tests
+MADRC_BIN="$PWD/target/release/madrc" "$venv/bin/python" -m pytest -q crates/madrc-py/tests crates/madrc-fmu/tests

@@ -139,6 +139,25 @@ enum Command {
         #[arg(long, default_value = "madrc-out")]
         out: PathBuf,
     },
+    /// The scenario's controller (or with --plant its plant) as an FMI 2.0 co-simulation FMU for
+    /// Simulink, OpenModelica, Dymola or any FMI master (linux64).
+    ///
+    /// Controller: inputs y, y_ref [m]; outputs u [V], z, z_hat [V], omega_hat; the design
+    /// (gamma, k0, b_sign, ts, limits, the ESO gains L1..) as parameters, tunable before
+    /// initialisation. Its doStep from t_k computes u(k) from the inputs set at t_k and holds
+    /// it; communication steps must be multiples of Ts. Plant: input u [V]; outputs y [m] and
+    /// the state; doStep integrates with u held, as `madrc simulate`. The FMU's binary is
+    /// `libmadrc_fmu.so`, built beside `madrc` by `cargo build --release`.
+    Fmu {
+        /// Scenario TOML file; without it, the built-in paper scenario.
+        scenario: Option<PathBuf>,
+        /// Export the plant instead of the controller.
+        #[arg(long)]
+        plant: bool,
+        /// The FMU file to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Work with scenario files.
     Scenario {
         #[command(subcommand)]
@@ -160,6 +179,7 @@ enum ScenarioAction {
 mod analyze;
 mod compare;
 mod design;
+mod fmu;
 mod montecarlo;
 
 /// Failures, by exit code.
@@ -212,7 +232,7 @@ fn main() -> ExitCode {
         | Command::Compare { out, .. }
         | Command::Montecarlo { out, .. }
         | Command::Sweep { out, .. } => Some(out.clone()),
-        Command::Design { out: Some(f), .. } => {
+        Command::Design { out: Some(f), .. } | Command::Fmu { out: f, .. } => {
             if f.is_dir() {
                 eprintln!(
                     "error: --out `{}`: is a directory: allowed a file path",
@@ -282,6 +302,11 @@ fn main() -> ExitCode {
             jobs,
             out,
         } => montecarlo::sweep(scenario.as_deref(), &params, &metric, jobs, &out),
+        Command::Fmu {
+            scenario,
+            plant,
+            out,
+        } => fmu::run(scenario.as_deref(), plant, &out),
         Command::Scenario {
             action: ScenarioAction::Show { name },
         } => match name.as_str() {
