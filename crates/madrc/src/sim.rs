@@ -218,6 +218,79 @@ pub struct Outcome {
     pub integrator: Stats,
 }
 
+/// A plant the loop advances one sample interval at a time with the command held: an ODE plant
+/// under an [`Integrator`] ([`Integrated`]), or a plant that steps itself (an imported FMU).
+pub trait Stepper {
+    /// Number of meaningful entries of [`Stepper::state`].
+    fn dim(&self) -> usize;
+    /// Output y [m] now.
+    fn output(&self) -> f64;
+    /// The state now, `[y, y', ..]` where known (unused entries zero).
+    fn state(&self) -> [f64; MAX_ORDER];
+    /// Advances from `t0` to `t1` [s] with the command `u` [V] held.
+    fn advance(&mut self, t0: f64, t1: f64, u: f64) -> Result<(), SimError>;
+    /// The divergence test after an interval ending at `t1` [s].
+    fn check(&self, t1: f64, bound: f64) -> Option<SimError>;
+    /// Integrator work so far.
+    fn stats(&self) -> Stats;
+}
+
+/// An ODE plant under an integrator: the [`Stepper`] of [`simulate`].
+pub struct Integrated<'a, P: Plant + ?Sized> {
+    plant: &'a P,
+    integrator: Integrator,
+    n: usize,
+    x: [f64; MAX_ORDER],
+}
+
+impl<'a, P: Plant + ?Sized> Integrated<'a, P> {
+    /// `plant` from state `x0` under `method`.
+    pub fn new(plant: &'a P, method: crate::integrate::Method, x0: &[f64]) -> Self {
+        let n = plant.dim();
+        let mut x = [0.0; MAX_ORDER];
+        x[..n].copy_from_slice(&x0[..n]);
+        Integrated {
+            plant,
+            integrator: Integrator::new(method),
+            n,
+            x,
+        }
+    }
+}
+
+impl<P: Plant + ?Sized> Stepper for Integrated<'_, P> {
+    fn dim(&self) -> usize {
+        self.n
+    }
+    #[inline]
+    fn output(&self) -> f64 {
+        self.plant.output(&self.x[..self.n])
+    }
+    #[inline]
+    fn state(&self) -> [f64; MAX_ORDER] {
+        self.x
+    }
+    #[inline]
+    fn advance(&mut self, t0: f64, t1: f64, u: f64) -> Result<(), SimError> {
+        let n = self.n;
+        self.integrator
+            .advance(self.plant, t0, t1, &mut self.x[..n], u)
+            .map_err(
+                |IntegrationError::StepSizeTooSmall { time }| SimError::StepSizeTooSmall {
+                    time,
+                    state: self.x[..n].to_vec(),
+                },
+            )
+    }
+    #[inline]
+    fn check(&self, t1: f64, bound: f64) -> Option<SimError> {
+        check_state(self.plant, &self.x[..self.n], t1, bound)
+    }
+    fn stats(&self) -> Stats {
+        self.integrator.stats
+    }
+}
+
 /// Runs the closed loop from plant state `x0` and a zero controller state, calling `sink` with
 /// every sample. Allocation-free inside the loop (the sink decides what to keep).
 pub fn simulate<C: Controller, P: Plant + ?Sized>(
@@ -226,13 +299,22 @@ pub fn simulate<C: Controller, P: Plant + ?Sized>(
     reference: &Reference,
     settings: &Settings,
     x0: &[f64],
+    sink: impl FnMut(&Sample),
+) -> Result<Outcome, SimError> {
+    let mut stepper = Integrated::new(plant, settings.method, x0);
+    simulate_stepped(&mut stepper, controller, reference, settings, sink)
+}
+
+/// [`simulate`] with any [`Stepper`]: at each sample the measurement, faults, the controller,
+/// the metrics, then the plant advanced over the interval with the command held.
+pub fn simulate_stepped<C: Controller, S: Stepper + ?Sized>(
+    plant: &mut S,
+    controller: &C,
+    reference: &Reference,
+    settings: &Settings,
     mut sink: impl FnMut(&Sample),
 ) -> Result<Outcome, SimError> {
-    let n = plant.dim();
-    let mut x = [0.0; MAX_ORDER];
-    x[..n].copy_from_slice(&x0[..n]);
     let mut state = controller.new_state();
-    let mut integrator = Integrator::new(settings.method);
     let mut acc = MetricsAccumulator::new(settings.ts, settings.duration, 0.0);
     let meas = settings.measurement;
     let mut sensor = Sensor::new(meas.seed, meas.noise_std, meas.quantization);
@@ -251,11 +333,11 @@ pub fn simulate<C: Controller, P: Plant + ?Sized>(
     drop_rng.set_stream(1);
     let mut delay = [0.0; MAX_DELAY + 1];
     let d = f.delay_samples.min(MAX_DELAY);
-    let mut held = plant.output(&x[..n]);
+    let mut held = plant.output();
     let mut stuck_u: Option<f64> = None;
     for k in 0..settings.steps() {
         let t = k as f64 * ts;
-        let y = plant.output(&x[..n]);
+        let y = plant.output();
         let mut y_meas = sensor.measure(y);
         if faulty {
             if t >= f.sensor_bias_time {
@@ -279,10 +361,15 @@ pub fn simulate<C: Controller, P: Plant + ?Sized>(
         let r = controller.step(&mut state, y_meas, &rbuf[..=order]);
         let u = r.u;
         if !u.is_finite() {
-            return Err(diverged(t, format!("controller output u = {u}"), &x[..n]));
+            let x = plant.state();
+            return Err(diverged(
+                t,
+                format!("controller output u = {u}"),
+                &x[..plant.dim()],
+            ));
         }
         acc.push(t, y - y_ref, u);
-        sink(&Sample::new(t, y, y_meas, y_ref, &r, x));
+        sink(&Sample::new(t, y, y_meas, y_ref, &r, plant.state()));
         let t1 = (k + 1) as f64 * ts;
         let mut u_valve = u;
         if faulty {
@@ -297,21 +384,14 @@ pub fn simulate<C: Controller, P: Plant + ?Sized>(
                 }
             }
         }
-        integrator
-            .advance(plant, t, t1, &mut x[..n], u_valve)
-            .map_err(
-                |IntegrationError::StepSizeTooSmall { time }| SimError::StepSizeTooSmall {
-                    time,
-                    state: x[..n].to_vec(),
-                },
-            )?;
-        if let Some(e) = check_state(plant, &x[..n], t1, settings.divergence_bound) {
+        plant.advance(t, t1, u_valve)?;
+        if let Some(e) = plant.check(t1, settings.divergence_bound) {
             return Err(e);
         }
     }
     Ok(Outcome {
         metrics: acc.finish(),
-        integrator: integrator.stats,
+        integrator: plant.stats(),
     })
 }
 
