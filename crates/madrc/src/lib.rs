@@ -15,7 +15,7 @@
 //! | file format and figures | [`scenario`], [`plot`] |
 //! | analysis | [`analysis`] (the paper's formulas, the real loop's poles, robust checks) |
 //! | exact linear loops | [`linear`] |
-//! | simulation | [`sim`] |
+//! | simulation | [`sim`], [`fmu_plant`] (a plant given as an FMU, stepped by the loop) |
 //! | controllers and integrators | [`controller`], [`integrate`] |
 //! | plants and metrics | [`plant`], [`metrics`] |
 //! | foundations | [`uncertainty`], [`numeric`], [`spectrum`], [`signal`], [`reference`], [`human`] |
@@ -30,6 +30,7 @@ pub mod artifacts;
 pub mod compare;
 pub mod controller;
 pub mod design;
+pub mod fmu_plant;
 pub mod human;
 pub mod integrate;
 pub mod linear;

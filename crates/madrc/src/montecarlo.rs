@@ -471,7 +471,9 @@ fn finish(
                 reason: "integrator step size too small".into(),
             },
         ),
-        Err(SimError::Design(reason)) => (None, Status::Diverged { time: 0.0, reason }),
+        Err(SimError::Design(reason) | SimError::Plant(reason)) => {
+            (None, Status::Diverged { time: 0.0, reason })
+        }
     };
     let used = env.times.len();
     for e in es[..used].iter_mut() {

@@ -199,6 +199,9 @@ pub enum SimError {
     /// The controller cannot be built in the requested arithmetic.
     #[error("the controller cannot be built: {0}")]
     Design(String),
+    /// The plant cannot be run (an FMU that does not load or initialise).
+    #[error("the plant cannot be run: {0}")]
+    Plant(String),
     /// The adaptive integrator could not proceed.
     #[error("integration failed at t = {} s: step size below 1e-14 s; plant state {}", crate::human::sig(*.time, 10), crate::human::list(.state, 6))]
     StepSizeTooSmall {

@@ -16,7 +16,7 @@ const LAYERS: &[&[&str]] = &[
     ],
     &["plant", "metrics"],
     &["integrate", "controller"],
-    &["sim"],
+    &["sim", "fmu_plant"],
     &["linear"],
     &["analysis"],
     &["scenario", "plot"],

@@ -254,7 +254,38 @@ impl Scenario {
                 f
             })?;
         }
+        let plant_fmu = match &self.plant.fmu {
+            None => None,
+            Some(f) => {
+                if plant_after.is_some() {
+                    return Err(invalid(
+                        "faults.parameter_step",
+                        "(given)",
+                        "absent with [plant.fmu] (the FMU's parameters are its own)",
+                    ));
+                }
+                let spec = crate::fmu_plant::FmuPlantSpec {
+                    path: f.path.clone().into(),
+                    input: f.input.clone(),
+                    output: f.output.clone(),
+                    state: f.state.clone(),
+                    start: f.start.iter().map(|(k, v)| (k.clone(), *v)).collect(),
+                };
+                if let Some((k, v)) = spec.start.iter().find(|(_, v)| !v.is_finite()) {
+                    return Err(invalid(format!("plant.fmu.start.{k}"), v, "a finite number"));
+                }
+                spec.check().map_err(|e| {
+                    invalid(
+                        "plant.fmu",
+                        format!("\"{}\"", f.path),
+                        format!("an FMI 2.0 co-simulation plant FMU: {}", e.message),
+                    )
+                })?;
+                Some(spec)
+            }
+        };
         Ok(Model {
+            plant_fmu,
             plant,
             controller: spec,
             reference: self.reference.clone(),

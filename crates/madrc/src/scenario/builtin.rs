@@ -17,6 +17,7 @@ impl Scenario {
                 dead_zone: Some(DeadZone::paper()),
                 eha: Some(EhaPhysical::default()),
                 disturbance: Vec::new(),
+                fmu: None,
             },
             controller: ControllerSection {
                 gamma: 15.0,

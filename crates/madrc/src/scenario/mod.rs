@@ -130,6 +130,8 @@ pub struct Model {
     pub plant_after: Option<(NthOrderPlant, f64)>,
     /// The physical parameters the plant was derived from, when `[plant.eha]` gave them.
     pub physical: Option<EhaPhysical>,
+    /// The simulated plant as an FMU (`[plant.fmu]`), in place of `plant` in every run.
+    pub plant_fmu: Option<crate::fmu_plant::FmuPlantSpec>,
 }
 
 impl Scenario {
@@ -148,7 +150,16 @@ impl Scenario {
             path: p.clone(),
             cause,
         })?;
-        let s = Self::from_toml(&text, &p)?;
+        let mut s = Self::from_toml(&text, &p)?;
+        // A plant FMU's path is relative to the scenario file.
+        if let Some(f) = s.plant.fmu.as_mut() {
+            let fp = Path::new(&f.path);
+            if fp.is_relative() {
+                if let Some(dir) = path.parent() {
+                    f.path = dir.join(fp).display().to_string();
+                }
+            }
+        }
         let m = s
             .build()
             .map_err(|error| ScenarioError::Invalid { path: p, error })?;

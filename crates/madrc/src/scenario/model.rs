@@ -100,6 +100,13 @@ impl Model {
     ) -> Result<Outcome, SimError> {
         let ctrl = AnyMadrc::<T>::build(&self.controller, self.settings.ts)
             .map_err(|e| SimError::Design(e.to_string()))?;
+        if let Some(fmu) = &self.plant_fmu {
+            return fmu
+                .with_instance(|inst| {
+                    sim::simulate_stepped(inst, &ctrl, &self.reference, &self.settings, sink)
+                })
+                .map_err(|e| SimError::Plant(e.to_string()))?;
+        }
         if let Some((after, time)) = &self.plant_after {
             let sw = SwitchedPlant {
                 before: &self.plant,

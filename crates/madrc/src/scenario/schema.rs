@@ -208,6 +208,38 @@ pub struct PlantSection {
     /// Disturbance g(t) of eq. (3), the sum of these terms [units of y^(n)].
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub disturbance: Vec<Signal>,
+    /// The simulated plant given as an FMI 2.0 co-simulation FMU instead of eq. (1) / (3); `a`
+    /// and `b` (or `[plant.eha]`) stay the nominal model the controller's analysis reads.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fmu: Option<FmuSection>,
+}
+
+/// `[plant.fmu]`: a plant FMU and the names of its variables.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FmuSection {
+    /// The FMU file, relative to the scenario file.
+    pub path: String,
+    /// The Real input that receives the valve command u [V] (default `"u"`).
+    #[serde(default = "default_fmu_input")]
+    pub input: String,
+    /// The Real output that is the position y [m] (default `"y"`).
+    #[serde(default = "default_fmu_output")]
+    pub output: String,
+    /// Real variables recorded as the state `[y, y', ..]` (optional).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub state: Vec<String>,
+    /// Start values of Real parameters or inputs, by name, set before initialisation.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub start: std::collections::BTreeMap<String, f64>,
+}
+
+fn default_fmu_input() -> String {
+    "u".into()
+}
+
+fn default_fmu_output() -> String {
+    "y".into()
 }
 
 /// Name of a gain law in a scenario.
