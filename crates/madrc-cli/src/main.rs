@@ -406,9 +406,34 @@ fn simulate(path: Option<&Path>, out: &Path) -> Result<(), Failure> {
             }
             k += 1;
         })
-        .with_context(|| name.clone())
-        .map_err(Failure::Run)?;
+        .with_context(|| name.clone());
     bar.finish_and_clear();
+    let outcome = match outcome {
+        Ok(o) => o,
+        // A plant FMU that fails during a step: what was simulated until then is kept.
+        Err(e) if model.plant_fmu.is_some() => {
+            if !stream {
+                samples.iter().for_each(|s| writer.push(s));
+            }
+            let kept = writer
+                .finish()
+                .and_then(|()| {
+                    let js = serde_json::json!({"scenario": name, "error": format!("{e:#}"), "samples": k});
+                    staged.write("failure.json", js.to_string().as_bytes())
+                })
+                .and_then(|()| staged.commit().map(|_| ()));
+            return Err(Failure::Run(match kept {
+                Ok(()) => e.context(format!(
+                    "the {k} samples simulated until then are in {}",
+                    out.join("trajectory.csv").display()
+                )),
+                Err(w) => e.context(format!(
+                    "and the samples simulated could not be written: {w}"
+                )),
+            }));
+        }
+        Err(e) => return Err(Failure::Run(e)),
+    };
     let wall = start.elapsed().as_secs_f64();
     if !stream {
         samples.iter().for_each(|s| writer.push(s));

@@ -402,6 +402,10 @@ pub fn run_columns(o: &montecarlo::Outcome) -> Vec<String> {
     for i in 0..first.map_or(0, |r| r.draw.x0.len()) {
         cols.push(format!("x0_{i} [{}]", state_unit(i)));
     }
+    // Parameters of a plant FMU, in the FMU's own units.
+    for (name, _) in first.map_or(&[][..], |r| &r.draw.fmu[..]) {
+        cols.push(format!("fmu.{name} [FMU units]"));
+    }
     for c in [
         "rms_error [m]",
         "max_abs_error [m]",
@@ -434,6 +438,7 @@ pub fn run_row(r: &montecarlo::Run) -> Vec<String> {
     row.push(num(d.disturbance_scale));
     row.push(num(d.noise_std));
     row.extend(d.x0.iter().map(|&x| num(x)));
+    row.extend(d.fmu.iter().map(|(_, x)| num(*x)));
     let metric = |v: f64| {
         if r.metrics.is_some() {
             num(v)

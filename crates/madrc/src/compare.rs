@@ -162,22 +162,24 @@ fn run_with<C: Controller>(
     let lim = model.controller.limits;
     let half = 0.5 * model.settings.duration;
     let mut at_limit = 0usize;
-    let r = sim::simulate(
-        plant,
-        c,
-        &model.reference,
-        &model.settings,
-        &model.x0,
-        |s| {
-            if trace && k % stride == 0 {
-                tr.push((s.t, s.e));
-            }
-            if s.t >= half && (s.u >= lim.u_max || s.u <= lim.u_min) {
-                at_limit += 1;
-            }
-            k += 1;
-        },
-    );
+    let sink = |s: &sim::Sample| {
+        if trace && k % stride == 0 {
+            tr.push((s.t, s.e));
+        }
+        if s.t >= half && (s.u >= lim.u_max || s.u <= lim.u_min) {
+            at_limit += 1;
+        }
+        k += 1;
+    };
+    // The scenario's own plant is its FMU when `[plant.fmu]` gives one.
+    let r = match &model.plant_fmu {
+        Some(fmu) if std::ptr::eq(plant, &model.plant) => fmu
+            .with_instance(|inst| {
+                sim::simulate_stepped(inst, c, &model.reference, &model.settings, sink)
+            })
+            .unwrap_or_else(|e| Err(sim::SimError::Plant(e.to_string()))),
+        _ => sim::simulate(plant, c, &model.reference, &model.settings, &model.x0, sink),
+    };
     match r {
         Ok(o) if at_limit > 0 => (
             Some(o.metrics),

@@ -46,7 +46,14 @@ type Status = c_int;
 /// `fmi2CallbackFunctions`.
 #[repr(C)]
 struct Callbacks {
-    logger: unsafe extern "C" fn(*mut c_void, *const c_char, Status, *const c_char, *const c_char, *const c_char),
+    logger: unsafe extern "C" fn(
+        *mut c_void,
+        *const c_char,
+        Status,
+        *const c_char,
+        *const c_char,
+        *const c_char,
+    ),
     allocate: unsafe extern "C" fn(usize, usize) -> *mut c_void,
     free: unsafe extern "C" fn(*mut c_void),
     step_finished: *const c_void,
@@ -75,10 +82,14 @@ unsafe extern "C" fn logger(
         return;
     }
     // SAFETY: message is NUL-terminated (FMI contract).
-    let mut text = unsafe { CStr::from_ptr(message) }.to_string_lossy().into_owned();
+    let mut text = unsafe { CStr::from_ptr(message) }
+        .to_string_lossy()
+        .into_owned();
     if text == "%s" && !first_arg.is_null() {
         // SAFETY: with a "%s" format the caller passed one string argument.
-        text = unsafe { CStr::from_ptr(first_arg) }.to_string_lossy().into_owned();
+        text = unsafe { CStr::from_ptr(first_arg) }
+            .to_string_lossy()
+            .into_owned();
     }
     // SAFETY: env is the run's Log, alive for the instance's life (see Instance).
     let log = unsafe { &*(env as *const Log) };
@@ -113,7 +124,15 @@ fn status_name(s: Status) -> &'static str {
     }
 }
 
-type Instantiate = unsafe extern "C" fn(*const c_char, c_int, *const c_char, *const c_char, *const Callbacks, c_int, c_int) -> Component;
+type Instantiate = unsafe extern "C" fn(
+    *const c_char,
+    c_int,
+    *const c_char,
+    *const c_char,
+    *const Callbacks,
+    c_int,
+    c_int,
+) -> Component;
 type Free = unsafe extern "C" fn(Component);
 type Setup = unsafe extern "C" fn(Component, c_int, f64, f64, c_int, f64) -> Status;
 type Phase = unsafe extern "C" fn(Component) -> Status;
@@ -164,9 +183,12 @@ fn open(path: &Path) -> Result<Opened, FmuError> {
     let mut zip = zip::ZipArchive::new(file)
         .map_err(|e| err(path, format!("not an FMU (a zip archive): {e}")))?;
     let xml = {
-        let mut f = zip
-            .by_name("modelDescription.xml")
-            .map_err(|_| err(path, "no modelDescription.xml at the archive's root: not an FMU"))?;
+        let mut f = zip.by_name("modelDescription.xml").map_err(|_| {
+            err(
+                path,
+                "no modelDescription.xml at the archive's root: not an FMU",
+            )
+        })?;
         let mut s = String::new();
         std::io::Read::read_to_string(&mut f, &mut s)
             .map_err(|e| err(path, format!("modelDescription.xml: {e}")))?;
@@ -203,7 +225,8 @@ fn open(path: &Path) -> Result<Opened, FmuError> {
             if let (true, Some(name), Some(vr)) = (
                 is_real,
                 v.attribute("name"),
-                v.attribute("valueReference").and_then(|r| r.parse::<u32>().ok()),
+                v.attribute("valueReference")
+                    .and_then(|r| r.parse::<u32>().ok()),
             ) {
                 let causality = v.attribute("causality").unwrap_or("local").to_string();
                 reals.insert(name.to_string(), (vr, causality));
@@ -214,7 +237,9 @@ fn open(path: &Path) -> Result<Opened, FmuError> {
     if zip.by_name(&binary).is_err() {
         let platforms: Vec<String> = (0..zip.len())
             .filter_map(|i| zip.name_for_index(i).map(str::to_string))
-            .filter(|n| n.starts_with("binaries/") && n.ends_with('/') && n.matches('/').count() == 2)
+            .filter(|n| {
+                n.starts_with("binaries/") && n.ends_with('/') && n.matches('/').count() == 2
+            })
             .collect();
         return Err(err(
             path,
@@ -286,6 +311,14 @@ fn opened(path: &Path) -> Result<Arc<Opened>, FmuError> {
     Ok(o)
 }
 
+/// The value references a spec names: input, output, state, start values.
+struct Refs {
+    input: u32,
+    output: u32,
+    state: Vec<u32>,
+    start: Vec<(u32, f64)>,
+}
+
 impl FmuPlantSpec {
     /// Opens the FMU and checks that its variables exist: the input, the output and the state
     /// as Real inputs / outputs / any, the start values as Real parameters or inputs.
@@ -294,7 +327,7 @@ impl FmuPlantSpec {
         self.refs(&o).map(|_| ())
     }
 
-    fn refs(&self, o: &Opened) -> Result<(u32, u32, Vec<u32>, Vec<(u32, f64)>), FmuError> {
+    fn refs(&self, o: &Opened) -> Result<Refs, FmuError> {
         let list = |want: &[&str]| {
             let mut v: Vec<&String> = o
                 .reals
@@ -332,9 +365,28 @@ impl FmuPlantSpec {
         let start = self
             .start
             .iter()
-            .map(|(n, v)| find(&format!("start.{n}"), n, &["parameter", "input"]).map(|vr| (vr, *v)))
+            .map(|(n, v)| {
+                find(&format!("start.{n}"), n, &["parameter", "input"]).map(|vr| (vr, *v))
+            })
             .collect::<Result<Vec<_>, _>>()?;
-        Ok((input, output, state, start))
+        Ok(Refs {
+            input,
+            output,
+            state,
+            start,
+        })
+    }
+
+    /// This spec with `extra` start values (overriding those of the same name).
+    pub fn with_starts(&self, extra: &[(String, f64)]) -> FmuPlantSpec {
+        let mut s = self.clone();
+        for (name, v) in extra {
+            match s.start.iter_mut().find(|(n, _)| n == name) {
+                Some(e) => e.1 = *v,
+                None => s.start.push((name.clone(), *v)),
+            }
+        }
+        s
     }
 
     /// Runs `f` on a fresh instance, initialised with the start values set; runs of one FMU
@@ -347,7 +399,12 @@ impl FmuPlantSpec {
     }
 
     fn instantiate(&self, o: &Arc<Opened>) -> Result<Instance, FmuError> {
-        let (input, output, state, start) = self.refs(o)?;
+        let Refs {
+            input,
+            output,
+            state,
+            start,
+        } = self.refs(o)?;
         let log = Box::new(Log(Mutex::new(Vec::new())));
         let callbacks = Box::new(Callbacks {
             logger,
@@ -367,7 +424,9 @@ impl FmuPlantSpec {
                 o.resources.as_ptr(),
                 &*callbacks,
                 0,
-                0,
+                // Logging on: the messages are kept (the first 100) for the error of a failed
+                // step.
+                1,
             )
         };
         let mut inst = Instance {
@@ -390,16 +449,27 @@ impl FmuPlantSpec {
         }
         let call = |inst: &Instance, what: &str, s: Status| -> Result<(), FmuError> {
             if s > 1 {
-                Err(err(&self.path, format!("{what} returned {}{}", status_name(s), inst.messages())))
+                Err(err(
+                    &self.path,
+                    format!("{what} returned {}{}", status_name(s), inst.messages()),
+                ))
             } else {
                 Ok(())
             }
         };
         // SAFETY: c is a live instance of this library; arrays have the lengths passed.
         unsafe {
-            call(&inst, "fmi2SetupExperiment", (f.setup)(c, 0, 0.0, 0.0, 0, 0.0))?;
+            call(
+                &inst,
+                "fmi2SetupExperiment",
+                (f.setup)(c, 0, 0.0, 0.0, 0, 0.0),
+            )?;
             for (vr, v) in &start {
-                call(&inst, "fmi2SetReal (start values)", (f.set_real)(c, vr, 1, v))?;
+                call(
+                    &inst,
+                    "fmi2SetReal (start values)",
+                    (f.set_real)(c, vr, 1, v),
+                )?;
             }
             call(&inst, "fmi2EnterInitializationMode", (f.enter_init)(c))?;
             call(&inst, "fmi2ExitInitializationMode", (f.exit_init)(c))?;
@@ -497,12 +567,18 @@ impl Stepper for Instance {
         // SAFETY: live instance; one value reference, one value.
         let s = unsafe { (f.set_real)(self.c, &self.input, 1, &u) };
         if s > 1 {
-            return Err(fail(self, format!("refused the input u = {u} V ({})", status_name(s))));
+            return Err(fail(
+                self,
+                format!("refused the input u = {u} V ({})", status_name(s)),
+            ));
         }
         // SAFETY: live instance.
         let s = unsafe { (f.do_step)(self.c, t0, t1 - t0, 1) };
         if s > 1 {
-            return Err(fail(self, format!("returned {} from fmi2DoStep at t = {t0} s", status_name(s))));
+            return Err(fail(
+                self,
+                format!("returned {} from fmi2DoStep at t = {t0} s", status_name(s)),
+            ));
         }
         self.steps += 1;
         self.read()

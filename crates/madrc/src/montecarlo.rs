@@ -48,6 +48,8 @@ pub struct Draw {
     pub noise_std: f64,
     /// Initial state `[y, y', ..]` [m, m/s, ..].
     pub x0: Vec<f64>,
+    /// Parameters of a plant FMU, by name (`[uncertainty.fmu]`; the FMU's units).
+    pub fmu: Vec<(String, f64)>,
 }
 
 /// How a run ended.
@@ -333,6 +335,13 @@ impl Sampler {
                 *x = pick(Some(iv), *x);
             }
         }
+        // Drawn last, in name order: the draws of the other quantities do not change.
+        let fmu = self
+            .u
+            .fmu
+            .iter()
+            .map(|(name, iv)| (name.clone(), iv.sample(&mut rng)))
+            .collect();
         Draw {
             eha,
             a,
@@ -341,7 +350,62 @@ impl Sampler {
             disturbance_scale,
             noise_std,
             x0,
+            fmu,
         }
+    }
+
+    /// Simulates run `i` on the scenario's plant FMU with the run's `[uncertainty.fmu]` draws
+    /// as start values (runs of one FMU take turns).
+    pub fn run_fmu<C: crate::controller::Controller>(
+        &self,
+        i: usize,
+        fmu: &crate::fmu_plant::FmuPlantSpec,
+        ctrl: &C,
+        env: &mut Envelope,
+        stride: usize,
+    ) -> Run {
+        let draw = self.draw(i);
+        let mut settings = self.model.settings;
+        settings.measurement.seed = self.noise_seed(i);
+        settings.measurement.noise_std = draw.noise_std;
+        let mut es = [f64::NAN; ENVELOPE_POINTS];
+        let mut k = 0usize;
+        let spec = fmu.with_starts(&draw.fmu);
+        let res = spec
+            .with_instance(|inst| {
+                sim::simulate_stepped(inst, ctrl, &self.model.reference, &settings, |s| {
+                    if k % stride == 0 && k / stride < ENVELOPE_POINTS {
+                        es[k / stride] = s.e;
+                    }
+                    k += 1;
+                })
+            })
+            .unwrap_or_else(|e| Err(SimError::Plant(e.to_string())));
+        finish(i, draw, res, &mut es, env)
+    }
+
+    /// Why this Monte Carlo cannot run on the scenario's plant FMU, if it cannot: only
+    /// `[uncertainty.fmu]`, `noise_std` and `disturbance_scale`-free sections apply to an FMU.
+    pub fn fmu_conflict(&self) -> Option<String> {
+        let u = &self.u;
+        let named = [
+            ("a", u.a.is_some()),
+            ("b", u.b.is_some()),
+            ("eha", u.eha.is_some()),
+            ("dead_zone_left", u.dead_zone_left.is_some()),
+            ("dead_zone_right", u.dead_zone_right.is_some()),
+            ("dead_zone_slope", u.dead_zone_slope.is_some()),
+            ("dead_zone_slope_left", u.dead_zone_slope_left.is_some()),
+            ("dead_zone_slope_right", u.dead_zone_slope_right.is_some()),
+            ("disturbance_scale", u.disturbance_scale.is_some()),
+            ("initial_position", u.initial_position.is_some()),
+            ("initial_state", u.initial_state.is_some()),
+        ];
+        named.iter().find(|(_, set)| *set).map(|(n, _)| {
+            format!(
+                "uncertainty.{n}: not with [plant.fmu] (the FMU is sampled through [uncertainty.fmu], its parameters by name; noise_std applies as usual)"
+            )
+        })
     }
 
     /// The plant of a draw: for a valve-flow EHA the valve gain is scaled so that b(0, v) = b.
@@ -562,7 +626,13 @@ pub fn run_range(
             .fold(
                 || (Vec::new(), Envelope::new(times.clone())),
                 |(mut rows, mut env), g| {
-                    rows.extend(sampler.run_group(&g, &ctrl, &mut env, stride));
+                    match &model.plant_fmu {
+                        Some(fmu) => rows.extend(
+                            g.iter()
+                                .map(|&i| sampler.run_fmu(i, fmu, &ctrl, &mut env, stride)),
+                        ),
+                        None => rows.extend(sampler.run_group(&g, &ctrl, &mut env, stride)),
+                    }
                     (rows, env)
                 },
             )

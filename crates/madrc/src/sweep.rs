@@ -20,7 +20,8 @@ pub struct Param {
 
 /// Names accepted by [`Param::parse`].
 pub const NAMES: &str = "k0, gamma, w0, b, a0 .. a(n-1), dead_zone, noise_std, eha.FIELD \
-     (bulk_modulus, volume, leakage, mass, spring, damper, area, supply_pressure, valve_gain)";
+     (bulk_modulus, volume, leakage, mass, spring, damper, area, supply_pressure, valve_gain), \
+     fmu.NAME (a Real parameter of a plant FMU)";
 
 impl Param {
     /// Parses `NAME=LO:HI:N[:log]`.
@@ -78,6 +79,7 @@ impl Param {
             "dead_zone" => "V".into(),
             "noise_std" => "m".into(),
             f if f.starts_with("eha.") => EhaPhysical::unit(&f[4..]).unwrap_or("-").into(),
+            f if f.starts_with("fmu.") => "FMU's".into(),
             a => a[1..].parse().map_or_else(|_| "-".into(), |i| a_unit(n, i)),
         }
     }
@@ -90,7 +92,23 @@ impl Param {
     /// sweep `eha.FIELD`).
     pub fn apply(&self, s: &mut Scenario, v: f64) -> Result<(), String> {
         let n = s.plant.order;
+        let plant_param = matches!(self.name.as_str(), "b" | "dead_zone")
+            || self.name.starts_with("eha.")
+            || (self.name.starts_with('a') && self.name[1..].parse::<usize>().is_ok());
+        if plant_param && s.plant.fmu.is_some() {
+            return Err(format!(
+                "--param `{}`: the scenario's plant is an FMU ([plant.fmu]): sweep its parameters as fmu.NAME",
+                self.name
+            ));
+        }
         match self.name.as_str() {
+            field if field.starts_with("fmu.") => {
+                let f =
+                    s.plant.fmu.as_mut().ok_or_else(|| {
+                        format!("--param `{field}`: the scenario has no [plant.fmu]")
+                    })?;
+                f.start.insert(field[4..].to_string(), v);
+            }
             "k0" => s.controller.k0 = v,
             "gamma" => s.controller.gamma = v,
             "w0" => {

@@ -272,7 +272,11 @@ impl Scenario {
                     start: f.start.iter().map(|(k, v)| (k.clone(), *v)).collect(),
                 };
                 if let Some((k, v)) = spec.start.iter().find(|(_, v)| !v.is_finite()) {
-                    return Err(invalid(format!("plant.fmu.start.{k}"), v, "a finite number"));
+                    return Err(invalid(
+                        format!("plant.fmu.start.{k}"),
+                        v,
+                        "a finite number",
+                    ));
                 }
                 spec.check().map_err(|e| {
                     invalid(
@@ -284,6 +288,29 @@ impl Scenario {
                 Some(spec)
             }
         };
+        if let Some(u) = &self.uncertainty {
+            if !u.fmu.is_empty() {
+                let Some(spec) = &plant_fmu else {
+                    return Err(invalid(
+                        "uncertainty.fmu",
+                        "(given)",
+                        "only with [plant.fmu] (parameters of the plant FMU)",
+                    ));
+                };
+                let mut starts = Vec::new();
+                for (name, iv) in &u.fmu {
+                    validate_interval(&format!("uncertainty.fmu.{name}"), iv)?;
+                    starts.push((name.clone(), iv.lo));
+                }
+                spec.with_starts(&starts).check().map_err(|e| {
+                    invalid(
+                        "uncertainty.fmu",
+                        "(the names given)",
+                        format!("parameters of the plant FMU: {}", e.message),
+                    )
+                })?;
+            }
+        }
         Ok(Model {
             plant_fmu,
             plant,

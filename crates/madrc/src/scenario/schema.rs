@@ -106,6 +106,10 @@ pub struct UncertaintySection {
     /// (needs `[plant.eha]`; not with `a` or `b`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub eha: Option<EhaUncertainty>,
+    /// `[uncertainty.fmu]`: Real parameters of the plant FMU by name (needs `[plant.fmu]`),
+    /// drawn per run and set as start values (their units are the FMU's).
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub fmu: std::collections::BTreeMap<String, Interval>,
 }
 
 /// `[uncertainty.eha]`: intervals of the physical parameters (SI, as in `[plant.eha]`); absent

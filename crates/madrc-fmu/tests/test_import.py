@@ -1,0 +1,153 @@
+"""Plants given as FMUs ([plant.fmu]): madrc's own exported plant round-trips exactly; a plant
+written in Python and packaged with pythonfmu (an FMU madrc did not write) gives the built-in
+plant's loop; simulate, compare, sweep and montecarlo run on it; every failure class has its
+message."""
+import csv
+import json
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import zipfile
+
+import numpy as np
+import pytest
+
+from test_fmu import madrc_bin, run
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+pytest.importorskip("pythonfmu")
+
+
+def libpython():
+    """pythonfmu's binary calls into libpython without linking it: a host that is not Python
+    preloads it (as an FMI tool does for pythonfmu FMUs)."""
+    return os.path.join(sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("INSTSONAME"))
+
+
+def madrc(*args, preload=False, check=True):
+    env = dict(os.environ)
+    if preload:
+        env["LD_PRELOAD"] = libpython()
+    p = subprocess.run([madrc_bin(), *map(str, args)], capture_output=True, text=True, env=env)
+    if check:
+        assert p.returncode == 0, p.stderr
+    return p
+
+
+def traj(d):
+    return np.loadtxt(os.path.join(d, "trajectory.csv"), delimiter=",", skiprows=1)
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory):
+    d = tmp_path_factory.mktemp("import")
+    shown = run("scenario", "show", "paper").stdout.replace("duration = 60.0", "duration = 2.0")
+    (d / "builtin.toml").write_text(shown)
+    run("fmu", d / "builtin.toml", "--plant", "--out", d / "madrc-plant.fmu")
+    subprocess.run(
+        [sys.executable, "-m", "pythonfmu", "build", "-f", os.path.join(HERE, "eha_plant.py"),
+         "-d", str(d)], check=True, capture_output=True,
+    )
+    assert (d / "EhaPlant.fmu").exists()
+
+    def with_fmu(name, path, extra="", state='["x0", "x1", "x2"]'):
+        text = shown.replace(
+            "[plant.dead_zone]",
+            f'[plant.fmu]\npath = "{path}"\nstate = {state}\n{extra}\n[plant.dead_zone]',
+        )
+        (d / name).write_text(text)
+        return d / name
+
+    with_fmu("own.toml", "madrc-plant.fmu")
+    with_fmu("python.toml", "EhaPlant.fmu", state='["y", "v", "a"]')
+    madrc("simulate", d / "builtin.toml", "--out", d / "builtin")
+    return d, with_fmu
+
+
+def test_madrcs_own_plant_fmu_round_trips(work):
+    d, _ = work
+    madrc("simulate", d / "own.toml", "--out", d / "own")
+    a, b = traj(d / "builtin"), traj(d / "own")
+    assert np.max(np.abs(a[:, 1] - b[:, 1])) <= 1e-9  # [m]; measured: 0 (the same code)
+    assert np.array_equal(a, b)
+
+
+def test_a_pythonfmu_plant_gives_the_built_in_loop(work):
+    """The same equations and RK4 (10 substeps per 1 ms) written in Python: the difference is
+    floating-point order only, measured 5e-17 m, far inside the 1e-9 m asked for."""
+    d, _ = work
+    madrc("simulate", d / "python.toml", "--out", d / "python", preload=True)
+    a, b = traj(d / "builtin"), traj(d / "python")
+    assert np.max(np.abs(a[:, 1] - b[:, 1])) < 1e-9
+    assert np.max(np.abs(a[:, 4] - b[:, 4])) < 1e-9
+    assert np.max(np.abs(b[:, 1])) > 1e-3
+
+
+def test_compare_sweep_and_montecarlo_run_on_the_fmu(work):
+    d, with_fmu = work
+    want = json.loads(madrc("compare", d / "builtin.toml", "--json", "--out", d / "c0").stdout)
+    got = json.loads(madrc("compare", d / "own.toml", "--json", "--out", d / "c1").stdout)
+    assert [r["metrics"] for r in got["rows"]] == [r["metrics"] for r in want["rows"]]
+    # A sweep over a parameter of the FMU, and one over the controller.
+    madrc("sweep", d / "python.toml", "--param", "fmu.mass=200:300:3", "--out", d / "s",
+          preload=True)
+    rows = list(csv.reader(open(d / "s" / "sweep.csv")))
+    assert len(rows) == 4 and len({r[1] for r in rows[1:]}) == 3
+    # Monte Carlo over the FMU's mass: the draws are in runs.csv and move the error.
+    mc = with_fmu("python-mc.toml", "EhaPlant.fmu", state='["y", "v", "a"]')
+    mc.write_text(mc.read_text() + "\n[uncertainty.fmu]\nmass = { lo = 150.0, hi = 400.0 }\n")
+    madrc("montecarlo", mc, "--runs", 3, "--seed", 2, "--out", d / "mc", preload=True)
+    rows = list(csv.reader(open(d / "mc" / "runs.csv")))
+    col = rows[0].index("fmu.mass [FMU units]")
+    masses = [float(r[col]) for r in rows[1:]]
+    assert len(masses) == 3 and all(150 <= m <= 400 for m in masses)
+    rms = [float(r[rows[0].index("rms_error [m]")]) for r in rows[1:]]
+    assert len(set(rms)) == 3
+
+
+def _rezip(src, dst, drop=(), replace=None):
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            if any(item.filename.startswith(p) for p in drop):
+                continue
+            data = zin.read(item.filename)
+            if replace and item.filename == "modelDescription.xml":
+                data = replace(data.decode()).encode()
+            zout.writestr(item, data)
+
+
+def test_every_failure_has_its_message(work):
+    d, with_fmu = work
+    cases = []
+    cases.append((with_fmu("missing.toml", "nowhere.fmu"), "nowhere.fmu", "cannot read"))
+    _rezip(d / "madrc-plant.fmu", d / "me.fmu", replace=lambda x: x.replace(
+        "<CoSimulation modelIdentifier", "<ModelExchange modelIdentifier"))
+    cases.append((with_fmu("me.toml", "me.fmu"), "me.fmu", "model-exchange FMU"))
+    _rezip(d / "madrc-plant.fmu", d / "nobin.fmu", drop=("binaries/linux64/",))
+    cases.append((with_fmu("nobin.toml", "nobin.fmu"), "nobin.fmu",
+                  "binaries/linux64/madrc_plant.so is not in the FMU"))
+    cases.append((with_fmu("badvar.toml", "madrc-plant.fmu", state='["x0", "speed"]'),
+                  "madrc-plant.fmu", 'plant.fmu.state = "speed": no such Real variable'))
+    bad_input = with_fmu("badin.toml", "madrc-plant.fmu", extra='input = "valve"')
+    cases.append((bad_input, "madrc-plant.fmu", 'plant.fmu.input = "valve"'))
+    for path, name, msg in cases:
+        p = madrc("simulate", path, "--out", d / "x", check=False)
+        assert p.returncode == 2, (path, p.stderr)
+        assert name in p.stderr and msg in p.stderr, p.stderr
+        assert "field `plant.fmu`" in p.stderr
+        assert "panicked" not in p.stderr
+
+
+def test_an_fmu_that_fails_during_a_step_keeps_what_was_simulated(work):
+    d, with_fmu = work
+    path = with_fmu("fails.toml", "EhaPlant.fmu", extra="start = { fail_at = 0.5 }",
+                    state='["y", "v", "a"]')
+    p = madrc("simulate", path, "--out", d / "fails", preload=True, check=False)
+    assert p.returncode == 1, p.stderr
+    assert "diverged at t = 0.5 s" in p.stderr and "fmi2DoStep" in p.stderr, p.stderr
+    assert "deliberate failure" in p.stderr, p.stderr
+    kept = traj(d / "fails")
+    assert len(kept) == 501 and kept[-1, 0] == pytest.approx(0.5)
+    assert json.load(open(d / "fails" / "failure.json"))["samples"] == 501
