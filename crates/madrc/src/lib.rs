@@ -15,7 +15,8 @@
 //! | file format and figures | [`scenario`], [`plot`] |
 //! | analysis | [`analysis`] (the paper's formulas, the real loop's poles, robust checks) |
 //! | exact linear loops | [`linear`] |
-//! | simulation | [`sim`], [`fmu_plant`] (a plant given as an FMU, stepped by the loop) |
+//! | plants given as FMUs | [`fmu_plant`] (loaded at run time, stepped by the loop) |
+//! | simulation | [`sim`] |
 //! | controllers and integrators | [`controller`], [`integrate`] |
 //! | plants and metrics | [`plant`], [`metrics`] |
 //! | foundations | [`uncertainty`], [`numeric`], [`spectrum`], [`signal`], [`reference`], [`human`] |
