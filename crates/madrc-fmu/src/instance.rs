@@ -29,6 +29,9 @@ pub fn check_supported(model: &Model, scenario: &Scenario) -> Result<(), String>
             "simulation.precision = \"f32\": the FMUs run the controller in f64 only".into(),
         );
     }
+    if model.plant_fmu.is_some() {
+        return Err("[plant.fmu]: the scenario's plant is already an FMU; export the controller from a scenario with a built-in plant".into());
+    }
     if scenario.faults.is_some() {
         return Err("[faults]: faults are injected by the master around an FMU, not inside it; remove the section".into());
     }
