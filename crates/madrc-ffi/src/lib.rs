@@ -362,6 +362,26 @@ unsafe fn handle<'a>(c: *mut MadrcController) -> Result<&'a mut MadrcController,
     Ok(unsafe { &mut *c })
 }
 
+/// The checks of a caller's buffer of `len` doubles where `want` are needed (`what` says what
+/// they hold).
+fn check_buffer(null: bool, len: usize, want: usize, what: &str) -> Result<(), MadrcStatus> {
+    if null {
+        return Err(fail(
+            MadrcStatus::NullPointer,
+            "buf",
+            format_args!("buf is NULL"),
+        ));
+    }
+    if len != want {
+        return Err(fail(
+            MadrcStatus::BadLength,
+            "len",
+            format_args!("len = {len}: {what} has {want} values"),
+        ));
+    }
+    Ok(())
+}
+
 /// A configuration with every field at its neutral value: order 0 (to be set), `b_sign` 1,
 /// `w0` 0 with zero gains (to be set), no limits, zero-order hold.
 #[no_mangle]
@@ -612,19 +632,9 @@ pub unsafe extern "C" fn madrc_controller_get_state(
             Ok(h) => h,
             Err(s) => return s,
         };
-        let want = 2 * h.inner.order() + 2;
-        if buf.is_null() {
-            return fail(MadrcStatus::NullPointer, "buf", format_args!("buf is NULL"));
-        }
-        if len != want {
-            return fail(
-                MadrcStatus::BadLength,
-                "len",
-                format_args!(
-                    "len = {len}: the state of order {} has 2 n + 2 = {want} values",
-                    h.inner.order()
-                ),
-            );
+        let what = "the state [sigma_u (n), zeta_hat (n + 1), u] (2 n + 2)";
+        if let Err(st) = check_buffer(buf.is_null(), len, 2 * h.inner.order() + 2, what) {
+            return st;
         }
         // SAFETY: buf is non-null with len writable doubles by the caller's contract.
         let s = unsafe { core::slice::from_raw_parts_mut(buf, len) };
@@ -650,19 +660,9 @@ pub unsafe extern "C" fn madrc_controller_set_state(
             Ok(h) => h,
             Err(s) => return s,
         };
-        let want = 2 * h.inner.order() + 2;
-        if buf.is_null() {
-            return fail(MadrcStatus::NullPointer, "buf", format_args!("buf is NULL"));
-        }
-        if len != want {
-            return fail(
-                MadrcStatus::BadLength,
-                "len",
-                format_args!(
-                    "len = {len}: the state of order {} has 2 n + 2 = {want} values",
-                    h.inner.order()
-                ),
-            );
+        let what = "the state [sigma_u (n), zeta_hat (n + 1), u] (2 n + 2)";
+        if let Err(st) = check_buffer(buf.is_null(), len, 2 * h.inner.order() + 2, what) {
+            return st;
         }
         // SAFETY: buf is non-null with len readable doubles by the caller's contract.
         let s = unsafe { core::slice::from_raw_parts(buf, len) };
@@ -694,19 +694,9 @@ pub unsafe extern "C" fn madrc_controller_observer_gains(
             Ok(h) => h,
             Err(s) => return s,
         };
-        let want = h.inner.order() + 1;
-        if buf.is_null() {
-            return fail(MadrcStatus::NullPointer, "buf", format_args!("buf is NULL"));
-        }
-        if len != want {
-            return fail(
-                MadrcStatus::BadLength,
-                "len",
-                format_args!(
-                    "len = {len}: order {} has n + 1 = {want} observer gains",
-                    h.inner.order()
-                ),
-            );
+        let what = "the ESO gains [L1, .., L(n+1)] (n + 1)";
+        if let Err(st) = check_buffer(buf.is_null(), len, h.inner.order() + 1, what) {
+            return st;
         }
         // SAFETY: buf is non-null with len writable doubles by the caller's contract.
         h.inner
