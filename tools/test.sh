@@ -20,3 +20,14 @@ cargo build --release -p madrc-cli -p madrc-fmu
 VIRTUAL_ENV="$PWD/$venv" PATH="$PWD/$venv/bin:$PATH" \
     "$venv/bin/maturin" develop --release --quiet --manifest-path crates/madrc-py/Cargo.toml
 MADRC_BIN="$PWD/target/release/madrc" "$venv/bin/python" -m pytest -q crates/madrc-py/tests crates/madrc-fmu/tests
+
+# The tuning page in a real browser: Debian's Chromium (apt) driven by Playwright (npm, pinned in
+# web/package-lock.json; no browser download).
+if ! command -v chromium >/dev/null 2>&1; then
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+fi
+if ! cmp -s web/package-lock.json web/node_modules/.madrc-lock.json 2>/dev/null; then
+    (cd web && npm ci --no-audit --no-fund --silent && cp package-lock.json node_modules/.madrc-lock.json)
+fi
+MADRC_BIN="$PWD/target/release/madrc" node web/tune.test.mjs

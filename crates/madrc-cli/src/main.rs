@@ -158,6 +158,18 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// A local tuning page: move a gain, see the loop (y and y*, e, u, the poles, the stable
+    /// range of b, the metrics), download the scenario that reproduces the view.
+    ///
+    /// Serves http://127.0.0.1:PORT/ on loopback only (port 0 picks a free port and prints it);
+    /// requests through another host name are refused.
+    Tune {
+        /// Scenario TOML file; without it, the built-in paper scenario.
+        scenario: Option<PathBuf>,
+        /// Port to listen on (0: a free one).
+        #[arg(long, default_value_t = 8765)]
+        port: u16,
+    },
     /// Work with scenario files.
     Scenario {
         #[command(subcommand)]
@@ -181,6 +193,7 @@ mod compare;
 mod design;
 mod fmu;
 mod montecarlo;
+mod web;
 
 /// Failures, by exit code.
 pub(crate) enum Failure {
@@ -307,6 +320,7 @@ fn main() -> ExitCode {
             plant,
             out,
         } => fmu::run(scenario.as_deref(), plant, &out),
+        Command::Tune { scenario, port } => web::run(scenario.as_deref(), port),
         Command::Scenario {
             action: ScenarioAction::Show { name },
         } => match name.as_str() {

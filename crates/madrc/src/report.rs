@@ -434,6 +434,43 @@ pub fn analyze(scenario: &Scenario, model: &Model) -> (Report, Figures) {
     analyze_with_progress(scenario, model, &|_, _| {})
 }
 
+/// The loop at a glance (what the tuning page shows beside a simulation): the poles and the
+/// stable range of b, without the robust grid, the maps or the figures of [`analyze`].
+#[derive(Clone, Debug, Serialize)]
+pub struct LoopView {
+    /// The plant's nominal b [m/(s^n V)] (the valve-flow b at rest).
+    pub b: f64,
+    /// Observer poles [rad/s], as [re, im].
+    pub observer_poles: Vec<[f64; 2]>,
+    /// Closed-loop poles of the sampled loop (z-plane), as [re, im].
+    pub closed_loop_poles_sampled: Vec<[f64; 2]>,
+    /// Largest |z| of the sampled loop.
+    pub max_abs_sampled: f64,
+    /// The sampled loop is stable.
+    pub stable_sampled: bool,
+    /// The range of b over which the sampled loop is stable (bisection to 1e-6).
+    pub stable_b_range_sampled: Option<[f64; 2]>,
+}
+
+/// [`LoopView`] of a built scenario (the linearised loop, as [`analyze`] says).
+pub fn loop_view(model: &Model) -> LoopView {
+    let spec = &model.controller;
+    let ts = model.settings.ts;
+    let a = model.plant.a().to_vec();
+    let b = model.plant.b_nominal();
+    let poles = robust::loop_poles(&a, b, spec, ts);
+    LoopView {
+        b,
+        observer_poles: robust::observer_poles(spec),
+        closed_loop_poles_sampled: poles.sampled.clone(),
+        max_abs_sampled: poles.max_abs_sampled,
+        stable_sampled: poles.max_abs_sampled < 1.0,
+        stable_b_range_sampled: robust::stable_range_signed(b, 1e-6, |bb| {
+            robust::sampled_margin(&a, bb, spec, ts) < 1.0
+        }),
+    }
+}
+
 /// [`analyze`], calling `progress(done, total)` while the robust check walks its points.
 pub fn analyze_with_progress(
     scenario: &Scenario,
