@@ -24,8 +24,10 @@ MADRC_BIN="$PWD/target/release/madrc" "$venv/bin/python" -m pytest -q crates/mad
 # The tuning page in a real browser: Debian's Chromium (apt) driven by Playwright (npm, pinned in
 # web/package-lock.json; no browser download).
 if ! command -v chromium >/dev/null 2>&1; then
-    apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+    sudo=""
+    if [ "$(id -u)" -ne 0 ]; then sudo="sudo"; fi
+    $sudo apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq chromium >/dev/null
 fi
 if ! cmp -s web/package-lock.json web/node_modules/.madrc-lock.json 2>/dev/null; then
     (cd web && npm ci --no-audit --no-fund --silent && cp package-lock.json node_modules/.madrc-lock.json)
