@@ -599,9 +599,8 @@ impl Stepper for Instance {
     }
     fn stats(&self) -> Stats {
         Stats {
-            rhs_evals: 0,
             steps: self.steps,
-            rejected: 0,
+            ..Stats::default()
         }
     }
 }

@@ -16,6 +16,19 @@ pub enum Method {
         /// Steps per sample interval (>= 1).
         substeps: usize,
     },
+    /// RK4 with the substeps chosen to meet a position accuracy: every [`CHECK_EVERY`]-th interval
+    /// is also integrated with twice the substeps from the same start, and the Richardson
+    /// estimate `16/15 |y_n - y_2n|` of the interval's position error is held below
+    /// `tolerance / intervals` (so that the errors of all intervals, added up, stay below
+    /// `tolerance`); the substeps double when it is exceeded (that interval then keeps the finer
+    /// result) and halve when it is 64 times smaller. With the substeps unchanged the result is
+    /// bit-identical to `Rk4` with the same substeps.
+    Rk4Tolerance {
+        /// Position accuracy of the whole run [m].
+        tolerance: f64,
+        /// Intervals in the run.
+        intervals: u64,
+    },
     /// Adaptive Dormand-Prince 5(4), local error `<= atol + rtol |x|` per component, step clipped to
     /// land exactly on each sample instant.
     Dopri5 {
@@ -27,7 +40,7 @@ pub enum Method {
 }
 
 /// Work counters.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct Stats {
     /// Right-hand-side evaluations.
     pub rhs_evals: u64,
@@ -35,7 +48,19 @@ pub struct Stats {
     pub steps: u64,
     /// Rejected steps (adaptive only).
     pub rejected: u64,
+    /// With a tolerance: the estimated global position error, the sum of the checked
+    /// intervals' estimates, each counted for the [`CHECK_EVERY`] intervals it stands for [m].
+    /// Zero for fixed schemes.
+    pub error_estimate: f64,
+    /// With a tolerance: the substeps per interval in use at the end.
+    pub substeps: usize,
 }
+
+/// `Method::Rk4Tolerance` checks one interval in this many.
+pub const CHECK_EVERY: u64 = 64;
+
+/// Most substeps `Method::Rk4Tolerance` takes per interval.
+pub const MAX_SUBSTEPS: usize = 4096;
 
 /// Why an interval could not be integrated.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -54,6 +79,10 @@ type V = [f64; MAX_ORDER];
 pub struct Integrator {
     method: Method,
     h: f64,
+    /// Substeps in use (`Rk4Tolerance`).
+    n: usize,
+    /// Intervals advanced so far.
+    k: u64,
     /// Work done so far.
     pub stats: Stats,
 }
@@ -64,6 +93,8 @@ impl Integrator {
         Integrator {
             method,
             h: 0.0,
+            n: 1,
+            k: 0,
             stats: Stats::default(),
         }
     }
@@ -94,6 +125,59 @@ impl Integrator {
                 fixed!(1 2 3 4 5 6 7 8);
                 self.stats.rhs_evals += 4 * substeps as u64;
                 self.stats.steps += substeps as u64;
+                Ok(())
+            }
+            Method::Rk4Tolerance {
+                tolerance,
+                intervals,
+            } => {
+                let n = self.n;
+                let check = self.k % CHECK_EVERY == 0;
+                self.k += 1;
+                let mut fine = [0.0; MAX_ORDER];
+                fine[..x.len()].copy_from_slice(x);
+                macro_rules! fixed {
+                    ($n:expr, $x:expr) => {
+                        match $x.len() {
+                            1 => rk4_fixed::<P, 1>(plant, t0, t1, $n, $x, u),
+                            2 => rk4_fixed::<P, 2>(plant, t0, t1, $n, $x, u),
+                            3 => rk4_fixed::<P, 3>(plant, t0, t1, $n, $x, u),
+                            4 => rk4_fixed::<P, 4>(plant, t0, t1, $n, $x, u),
+                            5 => rk4_fixed::<P, 5>(plant, t0, t1, $n, $x, u),
+                            6 => rk4_fixed::<P, 6>(plant, t0, t1, $n, $x, u),
+                            7 => rk4_fixed::<P, 7>(plant, t0, t1, $n, $x, u),
+                            8 => rk4_fixed::<P, 8>(plant, t0, t1, $n, $x, u),
+                            // Every caller integrates a state held in a MAX_ORDER buffer.
+                            m => unreachable!("plant state of length {m}: 1 ..= MAX_ORDER"),
+                        }
+                    };
+                }
+                fixed!(n, x);
+                self.stats.rhs_evals += 4 * n as u64;
+                self.stats.steps += n as u64;
+                if check {
+                    let len = x.len();
+                    fixed!(2 * n, &mut fine[..len]);
+                    self.stats.rhs_evals += 8 * n as u64;
+                    let est = (plant.output(x) - plant.output(&fine[..len])).abs() * 16.0 / 15.0;
+                    let local = tolerance / intervals.max(1) as f64;
+                    let span = CHECK_EVERY.min(intervals.max(1)) as f64;
+                    // Below a few ulps of the position the estimate is rounding, not error.
+                    let roundoff = 64.0 * f64::EPSILON * plant.output(&fine[..len]).abs();
+                    if est > local && est > roundoff && 2 * n <= MAX_SUBSTEPS {
+                        // This interval keeps the finer result (its error about est / 16).
+                        x.copy_from_slice(&fine[..len]);
+                        self.stats.error_estimate += est / 16.0 * span;
+                        self.stats.rejected += 1;
+                        self.n = 2 * n;
+                    } else {
+                        self.stats.error_estimate += est * span;
+                        if est < local / 64.0 && n > 1 {
+                            self.n = n / 2;
+                        }
+                    }
+                }
+                self.stats.substeps = self.n;
                 Ok(())
             }
             Method::Dopri5 { rtol, atol } => self.dopri5(plant, t0, t1, x, u, rtol, atol),

@@ -178,11 +178,33 @@ impl Scenario {
                         "an integer in 1 ..= 10000",
                     ));
                 }
-                Method::Rk4 {
-                    substeps: s.substeps,
+                match s.tolerance {
+                    None => Method::Rk4 {
+                        substeps: s.substeps,
+                    },
+                    Some(tol) => {
+                        if !(tol.is_finite() && (1e-15..1.0).contains(&tol)) {
+                            return Err(invalid(
+                                "simulation.tolerance",
+                                tol,
+                                "a position accuracy in [1e-15, 1) [m] (below, rounding dominates)",
+                            ));
+                        }
+                        Method::Rk4Tolerance {
+                            tolerance: tol,
+                            intervals: (s.duration / s.ts).round() as u64,
+                        }
+                    }
                 }
             }
             IntegratorName::Dopri5 => {
+                if let Some(tol) = s.tolerance {
+                    return Err(invalid(
+                        "simulation.tolerance",
+                        tol,
+                        "absent with integrator = \"dopri5\" (its accuracy is rtol and atol)",
+                    ));
+                }
                 if !(s.rtol.is_finite() && s.rtol >= 1e-14 && s.rtol < 1.0) {
                     return Err(invalid("simulation.rtol", s.rtol, "in [1e-14, 1)"));
                 }

@@ -36,6 +36,7 @@ impl Scenario {
                 duration: 60.0,
                 integrator: IntegratorName::Rk4,
                 substeps: 10,
+                tolerance: None,
                 rtol: default_rtol(),
                 atol: default_atol(),
                 divergence_bound: default_bound(),

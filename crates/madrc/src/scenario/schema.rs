@@ -331,9 +331,14 @@ pub struct SimulationSection {
     /// `"rk4"` (fixed step, default) or `"dopri5"` (adaptive).
     #[serde(default)]
     pub integrator: IntegratorName,
-    /// RK4 steps per sample (default 10).
+    /// RK4 steps per sample (default 10), when no `tolerance` is given.
     #[serde(default = "default_substeps")]
     pub substeps: usize,
+    /// Position accuracy of the whole run [m] (RK4 only): the substeps are chosen to meet it
+    /// (a step-doubling estimate on every 64th interval) instead of fixed, and summary.json
+    /// reports the estimated global error.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tolerance: Option<f64>,
     /// Dopri5 relative tolerance (default 1e-8).
     #[serde(default = "default_rtol")]
     pub rtol: f64,

@@ -54,4 +54,5 @@ mod measurement_faults;
 mod montecarlo;
 mod scenario_files;
 mod simulation;
+mod tolerance;
 mod tune;

@@ -1,0 +1,91 @@
+//! `[simulation] tolerance`: RK4 with its substeps chosen to meet a position accuracy.
+
+use madrc::scenario::Scenario;
+use madrc::sim::Sample;
+
+fn run(s: &Scenario) -> (Vec<Sample>, madrc::integrate::Stats) {
+    let m = s.build().expect("valid");
+    let mut v = Vec::new();
+    let o = m.run(|x| v.push(*x)).expect("runs");
+    (v, o.integrator)
+}
+
+fn max_dy(a: &[Sample], b: &[Sample]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (p.y - q.y).abs())
+        .fold(0.0, f64::max)
+}
+
+/// The paper scenario at 1e-9 m: within 1e-9 m of RK4 x 10 everywhere, with far less work, and
+/// an estimate that covers the error it reports.
+#[test]
+fn paper_scenario_meets_the_tolerance_against_rk4_x10() {
+    let reference = Scenario::paper();
+    let (want, w) = run(&reference);
+    let mut s = Scenario::paper();
+    s.simulation.tolerance = Some(1e-9);
+    let (got, st) = run(&s);
+    assert_eq!(got.len(), want.len());
+    let d = max_dy(&got, &want);
+    assert!(d <= 1e-9, "max |y - y_rk4x10| = {d:e} m");
+    assert!(st.error_estimate <= 1e-9, "{}", st.error_estimate);
+    assert!(st.error_estimate > 0.0);
+    assert!(
+        st.rhs_evals * 3 < w.rhs_evals,
+        "{} vs {}",
+        st.rhs_evals,
+        w.rhs_evals
+    );
+    assert_eq!(w.error_estimate, 0.0);
+}
+
+/// While the substeps stay at their start (1), the result is RK4 x 1's, bit for bit: the check
+/// intervals' finer results are discarded.
+#[test]
+fn a_loose_tolerance_is_rk4_x1_bit_for_bit() {
+    let mut one = Scenario::paper();
+    one.simulation.substeps = 1;
+    one.simulation.duration = 5.0;
+    let (want, _) = run(&one);
+    let mut s = one.clone();
+    s.simulation.tolerance = Some(1e-3);
+    let (got, st) = run(&s);
+    assert_eq!(st.rejected, 0);
+    assert_eq!(st.substeps, 1);
+    assert!(got.iter().zip(&want).all(|(a, b)| a == b));
+    // 5000 intervals of 1 step, plus the finer pair on every 64th.
+    assert_eq!(st.rhs_evals, 4 * 5000 + 8 * 5000u64.div_ceil(64));
+}
+
+/// A tight tolerance raises the substeps, and the run converges: halving the tolerance moves y
+/// by less than the tolerance.
+#[test]
+fn tight_tolerances_raise_the_substeps_and_converge() {
+    let mut s = Scenario::paper();
+    s.simulation.duration = 5.0;
+    s.simulation.tolerance = Some(1e-14);
+    let (a, sa) = run(&s);
+    s.simulation.tolerance = Some(5e-15);
+    let (b, _) = run(&s);
+    assert!(sa.substeps >= 2 || sa.rejected > 0, "{sa:?}");
+    let d = max_dy(&a, &b);
+    assert!(d < 1e-14, "{d:e}");
+}
+
+#[test]
+fn tolerance_is_validated() {
+    for bad in [0.0, -1e-9, 1e-20, 2.0, f64::NAN] {
+        let mut s = Scenario::paper();
+        s.simulation.tolerance = Some(bad);
+        let e = s.build().expect_err("refused");
+        assert_eq!(e.field, "simulation.tolerance", "{bad}");
+    }
+    let mut s = Scenario::paper();
+    s.simulation.integrator = madrc::scenario::IntegratorName::Dopri5;
+    s.simulation.tolerance = Some(1e-9);
+    assert_eq!(
+        s.build().expect_err("refused").field,
+        "simulation.tolerance"
+    );
+}
