@@ -5,7 +5,7 @@ controller call (bench/.venv-peers, as bench/peers.py installs it) and python-co
 simulation of the same discrete controller (forced_response), with a check that python-control's
 u equals madrc's.
 
-Run with the test venv after tools/test.sh (it builds and installs madrc there):
+Run with the test venv after tools/test-py-web.sh (it builds and installs madrc there):
     target/py-venv/bin/python bench/python.py
 """
 import json

@@ -1,4 +1,4 @@
-"""Shared fixtures: the release command line (MADRC_BIN, set by tools/test.sh) and the
+"""Shared fixtures: the release command line (MADRC_BIN, set by tools/test-py-web.sh) and the
 scenarios the tests run on."""
 import json
 import os

@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
-# Every test of the project: the Rust workspace, then the Python package (crates/madrc-py) built
-# with maturin into a venv of pinned packages under target/py-venv (created once, reused) and
-# tested with pytest against the release command line; the FMUs under FMPy (crates/madrc-fmu/tests).
+# The tests beside `cargo test --workspace` (README: `cargo test --workspace && bash
+# tools/test-py-web.sh` runs them all): the Python package (crates/madrc-py) built with maturin into
+# a venv of pinned packages under target/py-venv (created once, reused) and tested with pytest
+# against the release command line; the FMUs under FMPy and pythonfmu (crates/madrc-fmu/tests); the
+# tuning page in Debian's Chromium through Playwright (web/).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-
-cargo test --workspace
 
 venv=target/py-venv
 req=crates/madrc-py/requirements-test.txt
