@@ -362,6 +362,26 @@ unsafe fn handle<'a>(c: *mut MadrcController) -> Result<&'a mut MadrcController,
     Ok(unsafe { &mut *c })
 }
 
+/// Runs `f` on the controller behind `c` under [`guard`], after [`handle`]'s checks.
+///
+/// # Safety
+/// As [`handle`].
+unsafe fn with_controller(
+    c: *mut MadrcController,
+    f: impl FnOnce(&mut MadrcController) -> MadrcStatus,
+) -> MadrcStatus {
+    guard(|| {
+        // SAFETY: the caller's contract on c.
+        match unsafe { handle(c) } {
+            Ok(h) => f(h),
+            Err(s) => s,
+        }
+    })
+}
+
+/// What a state buffer holds, for messages.
+const STATE: &str = "the state [sigma_u (n), zeta_hat (n + 1), u] (2 n + 2)";
+
 /// The checks of a caller's buffer of `len` doubles where `want` are needed (`what` says what
 /// they hold).
 fn check_buffer(null: bool, len: usize, want: usize, what: &str) -> Result<(), MadrcStatus> {
@@ -558,12 +578,7 @@ pub unsafe extern "C" fn madrc_controller_step(
     y_ref: f64,
     out: *mut MadrcOutput,
 ) -> MadrcStatus {
-    guard(|| {
-        // SAFETY: the caller's contract on c.
-        let h = match unsafe { handle(c) } {
-            Ok(h) => h,
-            Err(s) => return s,
-        };
+    let work = |h: &mut MadrcController| {
         if out.is_null() {
             return fail(MadrcStatus::NullPointer, "out", format_args!("out is NULL"));
         }
@@ -571,7 +586,9 @@ pub unsafe extern "C" fn madrc_controller_step(
         // SAFETY: out is non-null and valid by the caller's contract.
         unsafe { out.write(o) };
         MadrcStatus::Ok
-    })
+    };
+    // SAFETY: the caller's contract on c.
+    unsafe { with_controller(c, work) }
 }
 
 /// Back to the zero state (the paper's initial condition).
@@ -580,16 +597,12 @@ pub unsafe extern "C" fn madrc_controller_step(
 /// `c` is null or a controller pointer.
 #[no_mangle]
 pub unsafe extern "C" fn madrc_controller_reset(c: *mut MadrcController) -> MadrcStatus {
-    guard(|| {
-        // SAFETY: the caller's contract on c.
-        match unsafe { handle(c) } {
-            Ok(h) => {
-                h.inner.reset();
-                MadrcStatus::Ok
-            }
-            Err(s) => s,
-        }
-    })
+    let work = |h: &mut MadrcController| {
+        h.inner.reset();
+        MadrcStatus::Ok
+    };
+    // SAFETY: the caller's contract on c.
+    unsafe { with_controller(c, work) }
 }
 
 /// Length of the state vector, `2 n + 2`: `[sigma_u (n), zeta_hat (n + 1), u]`.
@@ -601,19 +614,16 @@ pub unsafe extern "C" fn madrc_controller_state_len(
     c: *mut MadrcController,
     len: *mut usize,
 ) -> MadrcStatus {
-    guard(|| {
-        // SAFETY: the caller's contract on c.
-        let h = match unsafe { handle(c) } {
-            Ok(h) => h,
-            Err(s) => return s,
-        };
+    let work = |h: &mut MadrcController| {
         if len.is_null() {
             return fail(MadrcStatus::NullPointer, "len", format_args!("len is NULL"));
         }
         // SAFETY: len is non-null and valid by the caller's contract.
         unsafe { len.write(2 * h.inner.order() + 2) };
         MadrcStatus::Ok
-    })
+    };
+    // SAFETY: the caller's contract on c.
+    unsafe { with_controller(c, work) }
 }
 
 /// Copies the state into `buf` of `len` values (`len` must be `madrc_controller_state_len`).
@@ -626,21 +636,17 @@ pub unsafe extern "C" fn madrc_controller_get_state(
     buf: *mut f64,
     len: usize,
 ) -> MadrcStatus {
-    guard(|| {
-        // SAFETY: the caller's contract on c.
-        let h = match unsafe { handle(c) } {
-            Ok(h) => h,
-            Err(s) => return s,
-        };
-        let what = "the state [sigma_u (n), zeta_hat (n + 1), u] (2 n + 2)";
-        if let Err(st) = check_buffer(buf.is_null(), len, 2 * h.inner.order() + 2, what) {
+    let work = |h: &mut MadrcController| {
+        if let Err(st) = check_buffer(buf.is_null(), len, 2 * h.inner.order() + 2, STATE) {
             return st;
         }
         // SAFETY: buf is non-null with len writable doubles by the caller's contract.
         let s = unsafe { core::slice::from_raw_parts_mut(buf, len) };
         h.inner.get_state(s);
         MadrcStatus::Ok
-    })
+    };
+    // SAFETY: the caller's contract on c.
+    unsafe { with_controller(c, work) }
 }
 
 /// Sets the state from `buf` of `len` finite values in `madrc_controller_get_state`'s layout
@@ -654,14 +660,8 @@ pub unsafe extern "C" fn madrc_controller_set_state(
     buf: *const f64,
     len: usize,
 ) -> MadrcStatus {
-    guard(|| {
-        // SAFETY: the caller's contract on c.
-        let h = match unsafe { handle(c) } {
-            Ok(h) => h,
-            Err(s) => return s,
-        };
-        let what = "the state [sigma_u (n), zeta_hat (n + 1), u] (2 n + 2)";
-        if let Err(st) = check_buffer(buf.is_null(), len, 2 * h.inner.order() + 2, what) {
+    let work = |h: &mut MadrcController| {
+        if let Err(st) = check_buffer(buf.is_null(), len, 2 * h.inner.order() + 2, STATE) {
             return st;
         }
         // SAFETY: buf is non-null with len readable doubles by the caller's contract.
@@ -675,7 +675,9 @@ pub unsafe extern "C" fn madrc_controller_set_state(
         }
         h.inner.set_state(s);
         MadrcStatus::Ok
-    })
+    };
+    // SAFETY: the caller's contract on c.
+    unsafe { with_controller(c, work) }
 }
 
 /// The ESO gains in use [L1, .., L(n+1)] into `buf` of `len = n + 1` values.
@@ -688,12 +690,7 @@ pub unsafe extern "C" fn madrc_controller_observer_gains(
     buf: *mut f64,
     len: usize,
 ) -> MadrcStatus {
-    guard(|| {
-        // SAFETY: the caller's contract on c.
-        let h = match unsafe { handle(c) } {
-            Ok(h) => h,
-            Err(s) => return s,
-        };
+    let work = |h: &mut MadrcController| {
         let what = "the ESO gains [L1, .., L(n+1)] (n + 1)";
         if let Err(st) = check_buffer(buf.is_null(), len, h.inner.order() + 1, what) {
             return st;
@@ -702,7 +699,9 @@ pub unsafe extern "C" fn madrc_controller_observer_gains(
         h.inner
             .observer_gains(unsafe { core::slice::from_raw_parts_mut(buf, len) });
         MadrcStatus::Ok
-    })
+    };
+    // SAFETY: the caller's contract on c.
+    unsafe { with_controller(c, work) }
 }
 
 /// The message of the last error on this thread ("" after a success); valid until the next

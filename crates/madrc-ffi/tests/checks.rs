@@ -118,9 +118,7 @@ fn pointers_sizes_and_handles_are_checked() {
             MadrcStatus::Ok
         );
         assert_eq!(madrc_controller_free(c), MadrcStatus::BadHandle);
-        // A freed heap controller is refused (its tag is cleared before the memory is
-        // released; the check below reads memory the allocator may reuse, as a C caller
-        // would, so it only shows the tag is gone).
+        // Freeing NULL does nothing, as free(3).
         assert_eq!(madrc_controller_free(ptr::null_mut()), MadrcStatus::Ok);
     }
     assert_eq!(madrc_controller_align() % 8, 0);
