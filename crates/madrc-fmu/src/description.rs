@@ -143,8 +143,11 @@ fn state_unit(i: usize) -> &'static str {
     }
 }
 
-/// The variables of `kind` for the built scenario `model`, in value-reference order.
+/// The variables of `kind` for the built scenario `model`, in value-reference order (a value
+/// reference is the variable's index, which the instance relies on; a test checks it).
 pub fn variables(kind: Kind, model: &Model) -> Vec<Var> {
+    use controller_vr as cv;
+    use plant_vr as pv;
     use Causality::*;
     match kind {
         Kind::Controller => {
@@ -156,11 +159,11 @@ pub fn variables(kind: Kind, model: &Model) -> Vec<Var> {
                     .unwrap_or_default(),
             };
             let mut v = vec![
-                var("y", 0, Input, "m", 0.0, "measured output y(t_k)"),
-                var("y_ref", 1, Input, "m", 0.0, "reference y*(t_k)"),
+                var("y", cv::Y, Input, "m", 0.0, "measured output y(t_k)"),
+                var("y_ref", cv::Y_REF, Input, "m", 0.0, "reference y*(t_k)"),
                 var(
                     "u",
-                    2,
+                    cv::U,
                     Output,
                     "V",
                     0.0,
@@ -168,16 +171,23 @@ pub fn variables(kind: Kind, model: &Model) -> Vec<Var> {
                 ),
                 var(
                     "z",
-                    3,
+                    cv::Z,
                     Output,
                     "V",
                     0.0,
                     "new output z = beta e + u_f (eq. 7)",
                 ),
-                var("z_hat", 4, Output, "V", 0.0, "ESO estimate of z (eq. 18)"),
+                var(
+                    "z_hat",
+                    cv::Z_HAT,
+                    Output,
+                    "V",
+                    0.0,
+                    "ESO estimate of z (eq. 18)",
+                ),
                 var(
                     "omega_hat",
-                    5,
+                    cv::OMEGA_HAT,
                     Output,
                     "1",
                     0.0,
@@ -185,7 +195,7 @@ pub fn variables(kind: Kind, model: &Model) -> Vec<Var> {
                 ),
                 var(
                     "gamma",
-                    6,
+                    cv::GAMMA,
                     Parameter,
                     "rad/s",
                     c.gamma,
@@ -193,7 +203,7 @@ pub fn variables(kind: Kind, model: &Model) -> Vec<Var> {
                 ),
                 var(
                     "k0",
-                    7,
+                    cv::K0,
                     Parameter,
                     "1",
                     c.k0,
@@ -201,16 +211,23 @@ pub fn variables(kind: Kind, model: &Model) -> Vec<Var> {
                 ),
                 var(
                     "b_sign",
-                    8,
+                    cv::B_SIGN,
                     Parameter,
                     "1",
                     c.b_sign,
                     "sign of the control gain b, 1 or -1",
                 ),
-                var("ts", 9, Parameter, "s", model.settings.ts, "sample time Ts"),
+                var(
+                    "ts",
+                    cv::TS,
+                    Parameter,
+                    "s",
+                    model.settings.ts,
+                    "sample time Ts",
+                ),
                 var(
                     "u_min",
-                    10,
+                    cv::U_MIN,
                     Parameter,
                     "V",
                     finite(c.limits.u_min),
@@ -218,7 +235,7 @@ pub fn variables(kind: Kind, model: &Model) -> Vec<Var> {
                 ),
                 var(
                     "u_max",
-                    11,
+                    cv::U_MAX,
                     Parameter,
                     "V",
                     finite(c.limits.u_max),
@@ -226,7 +243,7 @@ pub fn variables(kind: Kind, model: &Model) -> Vec<Var> {
                 ),
                 var(
                     "rate_max",
-                    12,
+                    cv::RATE_MAX,
                     Parameter,
                     "V/s",
                     finite(c.limits.rate_max),
@@ -236,7 +253,7 @@ pub fn variables(kind: Kind, model: &Model) -> Vec<Var> {
             for (i, l) in gains.iter().enumerate() {
                 v.push(var(
                     &format!("L{}", i + 1),
-                    controller_vr::L1 + i as u32,
+                    cv::L1 + i as u32,
                     Parameter,
                     "1",
                     *l,
@@ -250,16 +267,16 @@ pub fn variables(kind: Kind, model: &Model) -> Vec<Var> {
             let mut v = vec![
                 var(
                     "u",
-                    0,
+                    pv::U,
                     Input,
                     "V",
                     0.0,
                     "valve command, held over each step",
                 ),
-                var("y", 1, Output, "m", model.x0[0], "position y"),
+                var("y", pv::Y, Output, "m", model.x0[0], "position y"),
                 var(
                     "ts",
-                    2,
+                    pv::TS,
                     Parameter,
                     "s",
                     model.settings.ts,
@@ -269,7 +286,7 @@ pub fn variables(kind: Kind, model: &Model) -> Vec<Var> {
             for i in 0..n {
                 v.push(var(
                     &format!("x{i}"),
-                    plant_vr::X0 + i as u32,
+                    pv::X0 + i as u32,
                     Output,
                     state_unit(i),
                     model.x0[i],
@@ -392,4 +409,39 @@ pub fn model_description(kind: Kind, name: &str, model: &Model, guid: &str) -> S
     }
     x += "    </Outputs>\n  </ModelStructure>\n</fmiModelDescription>\n";
     x
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Value references are the variables' indices, for both kinds and every order.
+    #[test]
+    fn value_references_are_indices() {
+        for n in [1usize, 3, 8] {
+            let mut s = madrc::scenario::Scenario::paper();
+            s.plant.eha = None;
+            s.plant.dead_zone = None;
+            s.plant.b_law = None;
+            s.plant.order = n;
+            s.plant.a = Some(vec![1.0; n]);
+            s.plant.b = Some(1.0);
+            s.plant.initial_state = None;
+            s.controller.observer_gains = None;
+            s.controller.w0 = Some(50.0);
+            let m = s.build().expect("valid");
+            for kind in [Kind::Controller, Kind::Plant] {
+                let v = variables(kind, &m);
+                assert!(
+                    v.iter().enumerate().all(|(i, x)| x.vr as usize == i),
+                    "{kind:?} {n}"
+                );
+            }
+            assert_eq!(
+                variables(Kind::Controller, &m).len(),
+                controller_vr::L1 as usize + n + 1
+            );
+            assert_eq!(variables(Kind::Plant, &m).len(), plant_vr::X0 as usize + n);
+        }
+    }
 }
