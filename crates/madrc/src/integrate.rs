@@ -113,16 +113,7 @@ impl Integrator {
         let u = plant.actuator(u);
         match self.method {
             Method::Rk4 { substeps } => {
-                macro_rules! fixed {
-                    ($($n:literal)*) => {
-                        match x.len() {
-                            $($n => rk4_fixed::<P, $n>(plant, t0, t1, substeps, x, u),)*
-                            // Every caller integrates a state held in a MAX_ORDER buffer.
-                            n => unreachable!("plant state of length {n}: 1 ..= MAX_ORDER"),
-                        }
-                    };
-                }
-                fixed!(1 2 3 4 5 6 7 8);
+                rk4(plant, t0, t1, substeps, x, u);
                 self.stats.rhs_evals += 4 * substeps as u64;
                 self.stats.steps += substeps as u64;
                 Ok(())
@@ -136,28 +127,12 @@ impl Integrator {
                 self.k += 1;
                 let mut fine = [0.0; MAX_ORDER];
                 fine[..x.len()].copy_from_slice(x);
-                macro_rules! fixed {
-                    ($n:expr, $x:expr) => {
-                        match $x.len() {
-                            1 => rk4_fixed::<P, 1>(plant, t0, t1, $n, $x, u),
-                            2 => rk4_fixed::<P, 2>(plant, t0, t1, $n, $x, u),
-                            3 => rk4_fixed::<P, 3>(plant, t0, t1, $n, $x, u),
-                            4 => rk4_fixed::<P, 4>(plant, t0, t1, $n, $x, u),
-                            5 => rk4_fixed::<P, 5>(plant, t0, t1, $n, $x, u),
-                            6 => rk4_fixed::<P, 6>(plant, t0, t1, $n, $x, u),
-                            7 => rk4_fixed::<P, 7>(plant, t0, t1, $n, $x, u),
-                            8 => rk4_fixed::<P, 8>(plant, t0, t1, $n, $x, u),
-                            // Every caller integrates a state held in a MAX_ORDER buffer.
-                            m => unreachable!("plant state of length {m}: 1 ..= MAX_ORDER"),
-                        }
-                    };
-                }
-                fixed!(n, x);
+                rk4(plant, t0, t1, n, x, u);
                 self.stats.rhs_evals += 4 * n as u64;
                 self.stats.steps += n as u64;
                 if check {
                     let len = x.len();
-                    fixed!(2 * n, &mut fine[..len]);
+                    rk4(plant, t0, t1, 2 * n, &mut fine[..len], u);
                     self.stats.rhs_evals += 8 * n as u64;
                     let est = (plant.output(x) - plant.output(&fine[..len])).abs() * 16.0 / 15.0;
                     let local = tolerance / intervals.max(1) as f64;
@@ -303,6 +278,21 @@ impl Integrator {
         }
         Ok(())
     }
+}
+
+/// [`rk4_fixed`] for a state of run-time length (1 ..= MAX_ORDER).
+#[inline]
+fn rk4<P: Plant + ?Sized>(plant: &P, t0: f64, t1: f64, substeps: usize, x: &mut [f64], u: f64) {
+    macro_rules! fixed {
+        ($($n:literal)*) => {
+            match x.len() {
+                $($n => rk4_fixed::<P, $n>(plant, t0, t1, substeps, x, u),)*
+                // Every caller integrates a state held in a MAX_ORDER buffer.
+                n => unreachable!("plant state of length {n}: 1 ..= MAX_ORDER"),
+            }
+        };
+    }
+    fixed!(1 2 3 4 5 6 7 8);
 }
 
 /// `substeps` RK4 steps over `[t0, t1]` for a state of compile-time length `N`: the lane kernel
