@@ -96,11 +96,8 @@ pub(crate) fn run(
         }
     }
     let (name, scenario, model) = load(path)?;
-    if model.plant_fmu.is_some() {
-        if let Some(e) = montecarlo::Sampler::new(&scenario, &model, seed).fmu_conflict() {
-            return Err(Failure::Input(anyhow::anyhow!("{name}: {e}")));
-        }
-    }
+    montecarlo::check(&scenario, &model)
+        .map_err(|e| Failure::Input(anyhow::anyhow!("{name}: {e}")))?;
     let pool = pool(jobs)?;
     // Ctrl-C: stop after the runs in flight (chunks last about half a second), then write what
     // is done; a second Ctrl-C exits at once without writing.

@@ -97,7 +97,7 @@ fn body(req: &mut Request) -> Result<String, Reply> {
 /// on the server's scenario.
 fn scenario_of(text: &str, base: &Scenario) -> Result<(Scenario, Model), Reply> {
     let trimmed = text.trim_start();
-    let mut s = if trimmed.starts_with('{') {
+    let s = if trimmed.starts_with('{') {
         let v: serde_json::Value =
             serde_json::from_str(text).map_err(|e| error(400, format!("request JSON: {e}")))?;
         let mut s = match v.get("toml") {
@@ -134,9 +134,8 @@ fn scenario_of(text: &str, base: &Scenario) -> Result<(Scenario, Model), Reply> 
     } else {
         Scenario::from_toml(text, "the page's scenario").map_err(|e| error(400, e))?
     };
+    // The page accepts no file paths.
     if s.plant.fmu.is_some() {
-        // The page accepts no file paths.
-        s.plant.fmu = None;
         return Err(error(
             400,
             "[plant.fmu]: the tuning page accepts no file paths",

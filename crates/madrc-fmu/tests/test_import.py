@@ -151,3 +151,16 @@ def test_an_fmu_that_fails_during_a_step_keeps_what_was_simulated(work):
     kept = traj(d / "fails")
     assert len(kept) == 501 and kept[-1, 0] == pytest.approx(0.5)
     assert json.load(open(d / "fails" / "failure.json"))["samples"] == 501
+
+
+def test_uncertainty_that_would_not_reach_the_fmu_is_refused(work):
+    """An interval of b cannot reach an FMU: the Monte Carlo refuses it, from the command line
+    and from Python alike (one check in the library)."""
+    d, with_fmu = work
+    path = with_fmu("mc-b.toml", "madrc-plant.fmu")
+    path.write_text(path.read_text() + "\n[uncertainty]\nb = { lo = 50.0, hi = 150.0 }\n")
+    p = madrc("montecarlo", path, "--runs", 2, "--out", d / "mcb", check=False)
+    assert p.returncode == 2 and "uncertainty.b: not with [plant.fmu]" in p.stderr, p.stderr
+    madrc_py = pytest.importorskip("madrc")
+    with pytest.raises(madrc_py.ScenarioError, match=r"uncertainty\.b: not with \[plant\.fmu\]"):
+        madrc_py.montecarlo(madrc_py.Scenario.load(path), runs=2)

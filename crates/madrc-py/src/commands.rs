@@ -67,7 +67,7 @@ pub fn simulate<'py>(
     scenario: &RawScenario,
     record: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let model = scenario.model()?;
+    let model = &scenario.model;
     let (samples, res, wall) = py.detach(|| {
         guard(|| {
             let cap = if record {
@@ -88,8 +88,7 @@ pub fn simulate<'py>(
     match res {
         Ok(outcome) => {
             let d = arrays(py, &samples)?;
-            let summary =
-                madrc::artifacts::simulate_summary(&scenario.name, &model, &outcome, wall);
+            let summary = madrc::artifacts::simulate_summary(&scenario.name, model, &outcome, wall);
             d.set_item("summary", summary.to_string())?;
             Ok(d)
         }
@@ -119,10 +118,10 @@ pub fn simulate<'py>(
 /// `madrc analyze --json`: the report as JSON text, and whether the sampled loop is stable.
 #[pyfunction]
 pub fn analyze(py: Python<'_>, scenario: &RawScenario) -> PyResult<(String, bool)> {
-    let model = scenario.model()?;
+    let model = &scenario.model;
     py.detach(|| {
         guard(|| {
-            let (r, _) = madrc::report::analyze(&scenario.scenario, &model);
+            let (r, _) = madrc::report::analyze(&scenario.scenario, model);
             let js = madrc::artifacts::report_json(&r)
                 .map_err(|e| PyValueError::new_err(e.to_string()))?;
             Ok((js, r.stable_sampled))
@@ -154,13 +153,10 @@ pub fn design(
             crate::scenario::one_line(&e.to_string())
         ))
     })?;
-    let practical = match scenario {
-        Some(s) => Some((s.scenario.clone(), s.model()?)),
-        None => None,
-    };
+    let practical = scenario.map(|s| (&s.scenario, &s.model));
     py.detach(|| {
         guard(|| {
-            let rep = madrc::design::design(&b, practical.as_ref().map(|(s, m)| (s, m)))
+            let rep = madrc::design::design(&b, practical)
                 .map_err(|e| scenario_error(format!("bounds: {e}")))?;
             serde_json::to_string(&rep).map_err(|e| PyValueError::new_err(e.to_string()))
         })
@@ -170,10 +166,10 @@ pub fn design(
 /// `madrc compare --json`: every candidate on the scenario's plant and the b sweep.
 #[pyfunction]
 pub fn compare(py: Python<'_>, scenario: &RawScenario) -> PyResult<String> {
-    let model = scenario.model()?;
+    let model = &scenario.model;
     py.detach(|| {
         guard(|| {
-            let c = madrc::compare::comparison(&model);
+            let c = madrc::compare::comparison(model);
             serde_json::to_string(&c).map_err(|e| PyValueError::new_err(e.to_string()))
         })
     })
@@ -201,7 +197,7 @@ pub fn compare_tuned<'py>(
     runs: usize,
     progress: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<(Option<String>, Option<Py<PyAny>>)> {
-    let model = scenario.model()?;
+    let model = &scenario.model;
     let opts = madrc::tune::FairOptions {
         tune: madrc::tune::TuneOptions {
             seed,
@@ -221,7 +217,7 @@ pub fn compare_tuned<'py>(
     let (fair, raised) = long_call(py, progress, |halt, done| {
         madrc::tune::fair_until(
             &scenario.scenario,
-            &model,
+            model,
             &opts,
             &|_, _| {
                 done.fetch_add(1, Ordering::Relaxed);
@@ -339,7 +335,9 @@ pub fn montecarlo<'py>(
             mc::MAX_RUNS
         )));
     }
-    let model = scenario.model()?;
+    let model = &scenario.model;
+    mc::check(&scenario.scenario, model)
+        .map_err(|e| scenario_error(format!("{}: {e}", scenario.name)))?;
     let pool = pool(jobs)?;
     let began = Instant::now();
     let (outcome, raised) = long_call(py, progress, |halt, done| {
@@ -347,7 +345,7 @@ pub fn montecarlo<'py>(
         pool.install(|| {
             mc::run_range(
                 &scenario.scenario,
-                &model,
+                model,
                 start..stop,
                 seed,
                 chunk,

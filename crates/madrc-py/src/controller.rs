@@ -179,7 +179,7 @@ impl Controller {
     fn from_scenario(scenario: &Bound<'_, PyAny>) -> PyResult<Self> {
         let scenario = raw_of(scenario)?;
         guard(|| {
-            let m = scenario.model()?;
+            let m = scenario.model.clone();
             Self::build(m.controller, m.settings.ts, m.precision)
         })
     }

@@ -17,22 +17,21 @@ pub struct RawScenario {
     pub scenario: Scenario,
     /// What errors and summaries call it (a file name or "built-in paper scenario").
     pub name: String,
+    /// The scenario built (validated once, when the RawScenario was made).
+    pub model: Model,
 }
 
 impl RawScenario {
     /// Validates `scenario`; an invalid one is a `ScenarioError` naming `name` and the field.
     pub fn new(scenario: Scenario, name: String) -> PyResult<Self> {
-        scenario
+        let model = scenario
             .build()
             .map_err(|e| scenario_error(format!("{name}: {e}")))?;
-        Ok(RawScenario { scenario, name })
-    }
-
-    /// The built model (cannot fail: [`RawScenario::new`] checked it).
-    pub fn model(&self) -> PyResult<Model> {
-        self.scenario
-            .build()
-            .map_err(|e| scenario_error(format!("{}: {e}", self.name)))
+        Ok(RawScenario {
+            scenario,
+            name,
+            model,
+        })
     }
 
     fn insert(
@@ -200,10 +199,11 @@ impl RawScenario {
     #[staticmethod]
     fn load(path: std::path::PathBuf) -> PyResult<Self> {
         guard(|| {
-            let (s, _) = Scenario::load(&path).map_err(scenario_error)?;
+            let (scenario, model) = Scenario::load(&path).map_err(scenario_error)?;
             Ok(RawScenario {
-                scenario: s,
+                scenario,
                 name: path.display().to_string(),
+                model,
             })
         })
     }

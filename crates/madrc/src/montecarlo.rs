@@ -384,30 +384,6 @@ impl Sampler {
         finish(i, draw, res, &mut es, env)
     }
 
-    /// Why this Monte Carlo cannot run on the scenario's plant FMU, if it cannot: only
-    /// `[uncertainty.fmu]`, `noise_std` and `disturbance_scale`-free sections apply to an FMU.
-    pub fn fmu_conflict(&self) -> Option<String> {
-        let u = &self.u;
-        let named = [
-            ("a", u.a.is_some()),
-            ("b", u.b.is_some()),
-            ("eha", u.eha.is_some()),
-            ("dead_zone_left", u.dead_zone_left.is_some()),
-            ("dead_zone_right", u.dead_zone_right.is_some()),
-            ("dead_zone_slope", u.dead_zone_slope.is_some()),
-            ("dead_zone_slope_left", u.dead_zone_slope_left.is_some()),
-            ("dead_zone_slope_right", u.dead_zone_slope_right.is_some()),
-            ("disturbance_scale", u.disturbance_scale.is_some()),
-            ("initial_position", u.initial_position.is_some()),
-            ("initial_state", u.initial_state.is_some()),
-        ];
-        named.iter().find(|(_, set)| *set).map(|(n, _)| {
-            format!(
-                "uncertainty.{n}: not with [plant.fmu] (the FMU is sampled through [uncertainty.fmu], its parameters by name; noise_std applies as usual)"
-            )
-        })
-    }
-
     /// The plant of a draw: for a valve-flow EHA the valve gain is scaled so that b(0, v) = b.
     pub fn plant(&self, d: &Draw) -> NthOrderPlant {
         let base = &self.model.plant;
@@ -565,6 +541,35 @@ pub const BYTES_PER_RUN: u64 = 1024;
 
 /// Wall time one chunk aims at [s]: how soon a stop request is honoured.
 const CHUNK_SECONDS: f64 = 0.5;
+
+/// Why the scenario's Monte Carlo cannot run, if it cannot: with a plant FMU, only
+/// `[uncertainty.fmu]` and `noise_std` reach the plant, so intervals of a, b, the physical
+/// parameters, the dead-zone, the disturbance or the initial state are refused rather than
+/// silently ignored. Every front end calls this before [`run`].
+pub fn check(scenario: &Scenario, model: &Model) -> Result<(), String> {
+    let (Some(u), Some(_)) = (&scenario.uncertainty, &model.plant_fmu) else {
+        return Ok(());
+    };
+    let named = [
+        ("a", u.a.is_some()),
+        ("b", u.b.is_some()),
+        ("eha", u.eha.is_some()),
+        ("dead_zone_left", u.dead_zone_left.is_some()),
+        ("dead_zone_right", u.dead_zone_right.is_some()),
+        ("dead_zone_slope", u.dead_zone_slope.is_some()),
+        ("dead_zone_slope_left", u.dead_zone_slope_left.is_some()),
+        ("dead_zone_slope_right", u.dead_zone_slope_right.is_some()),
+        ("disturbance_scale", u.disturbance_scale.is_some()),
+        ("initial_position", u.initial_position.is_some()),
+        ("initial_state", u.initial_state.is_some()),
+    ];
+    match named.iter().find(|(_, set)| *set) {
+        Some((n, _)) => Err(format!(
+            "uncertainty.{n}: not with [plant.fmu] (the FMU is sampled through [uncertainty.fmu], its parameters by name; noise_std applies as usual)"
+        )),
+        None => Ok(()),
+    }
+}
 
 /// Runs `runs` samples in parallel on the current rayon pool, in chunks of `chunk` at first, then
 /// sized to take about half a second each, calling `progress(done)` after each chunk and stopping
