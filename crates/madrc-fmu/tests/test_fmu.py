@@ -70,16 +70,37 @@ def test_simulate_fmu_runs_the_controller(fmus):
     assert r["u"][-1] < 0 and np.all(np.isfinite(r["u"]))
 
 
-def _instantiate(path, name):
+def _slave(path, name, guid=None, messages=None):
+    """An FMPy slave of the FMU at `path`, instantiated (not initialised); with `messages`, the
+    FMU's log goes there as (status, text)."""
     md = fmpy.read_model_description(path)
     unzipped = fmpy.extract(path)
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
+    fmu = FMU2Slave(guid=guid or md.guid, unzipDirectory=unzipped,
                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-    fmu.instantiate()
+    callbacks = None
+    if messages is not None:
+        def logger(env, name, status, category, message):
+            messages.append((status, message.decode()))
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.allocateMemory = defaultCallbacks.allocateMemory
+        callbacks.freeMemory = defaultCallbacks.freeMemory
+        fmu._madrc_callbacks = callbacks  # kept alive as long as the slave
+    try:
+        fmu.instantiate(loggingOn=messages is not None, callbacks=callbacks)
+    except Exception:
+        shutil.rmtree(unzipped, ignore_errors=True)
+        raise
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    return fmu, vr, unzipped
+
+
+def _instantiate(path, name, messages=None):
+    fmu, vr, unzipped = _slave(path, name, messages=messages)
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
-    vr = {v.name: v.valueReference for v in md.modelVariables}
     return fmu, vr, unzipped
 
 
@@ -114,14 +135,16 @@ def test_closed_loop_of_the_two_fmus_reproduces_madrc_simulate(fmus):
 
 def test_a_step_that_is_not_a_multiple_of_ts_is_an_error(fmus):
     d, _ = fmus
-    ctrl, cv, u = _instantiate(str(d / "controller.fmu"), "c")
+    messages = []
+    ctrl, cv, u = _instantiate(str(d / "controller.fmu"), "c", messages=messages)
     try:
         with pytest.raises(FMICallException):
             ctrl.doStep(0.0, 1.5e-3)
-        # Two samples at once are fine.
+        assert any(st == 3 and "multiple of Ts" in m for st, m in messages), messages
     finally:
         ctrl.freeInstance()
         shutil.rmtree(u, ignore_errors=True)
+    # Two samples at once are fine.
     ctrl, cv, u = _instantiate(str(d / "controller.fmu"), "c2")
     try:
         ctrl.doStep(0.0, 2e-3)
@@ -133,22 +156,8 @@ def test_a_step_that_is_not_a_multiple_of_ts_is_an_error(fmus):
 
 def test_an_invalid_parameter_is_refused_at_initialisation(fmus):
     d, _ = fmus
-    path = str(d / "controller.fmu")
-    md = fmpy.read_model_description(path)
-    unzipped = fmpy.extract(path)
     messages = []
-
-    def logger(env, name, status, category, message):
-        messages.append((status, message.decode()))
-
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-    callbacks.allocateMemory = defaultCallbacks.allocateMemory
-    callbacks.freeMemory = defaultCallbacks.freeMemory
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bad")
-    fmu.instantiate(loggingOn=True, callbacks=callbacks)
-    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu, vr, unzipped = _slave(str(d / "controller.fmu"), "bad", messages=messages)
     fmu.setReal([vr["gamma"]], [-1.0])
     fmu.enterInitializationMode()
     with pytest.raises(FMICallException):
@@ -160,11 +169,8 @@ def test_an_invalid_parameter_is_refused_at_initialisation(fmus):
 
 def test_wrong_guid_is_refused(fmus):
     d, _ = fmus
-    path = str(d / "controller.fmu")
-    md = fmpy.read_model_description(path)
-    unzipped = fmpy.extract(path)
-    fmu = FMU2Slave(guid="{00000000-0000-0000-0000-000000000000}", unzipDirectory=unzipped,
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="g")
-    with pytest.raises(Exception):
-        fmu.instantiate()
-    shutil.rmtree(unzipped, ignore_errors=True)
+    messages = []
+    with pytest.raises(Exception, match="(?i)instantiate"):
+        _slave(str(d / "controller.fmu"), "g", guid="{00000000-0000-0000-0000-000000000000}",
+               messages=messages)
+    assert any("fmuGUID" in m for _, m in messages), messages

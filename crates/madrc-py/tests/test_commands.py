@@ -197,5 +197,8 @@ def test_sweep_ctrl_c_keeps_the_points_that_finished():
     assert 0 < done.sum() < 400
     skipped = [p for p in r.points if p["failure"] is not None]
     assert skipped and all(p["failure"] == "not run: the sweep was interrupted" for p in skipped)
-    one = madrc.sweep(s, [("k0", [r.points[0]["values"][0]]), ("w0", [r.points[0]["values"][1]])])
-    assert one.grid[0, 0] == r.grid[0, 0] or not done[0, 0]
+    # A point that finished is the point as a sweep of it alone gives it.
+    k = next(i for i, p in enumerate(r.points) if p["failure"] is None)
+    at = r.points[k]["values"]
+    one = madrc.sweep(s, [("k0", [at[0]]), ("w0", [at[1]])])
+    assert one.grid[0, 0] == r.grid.flat[k]
