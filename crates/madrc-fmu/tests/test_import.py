@@ -164,3 +164,21 @@ def test_uncertainty_that_would_not_reach_the_fmu_is_refused(work):
     madrc_py = pytest.importorskip("madrc")
     with pytest.raises(madrc_py.ScenarioError, match=r"uncertainty\.b: not with \[plant\.fmu\]"):
         madrc_py.montecarlo(madrc_py.Scenario.load(path), runs=2)
+
+
+def test_extracted_fmus_are_removed_at_exit(work, tmp_path):
+    """The folders an FMU is extracted to go when the process does: the command line's and a
+    Python interpreter's."""
+    d, _ = work
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = dict(os.environ, TMPDIR=str(tmp))
+    p = subprocess.run([madrc_bin(), "simulate", d / "own.toml", "--out", d / "own-tmp"],
+                       capture_output=True, text=True, env=env)
+    assert p.returncode == 0, p.stderr
+    code = ("import madrc, os, glob; s = madrc.Scenario.load(%r); madrc.simulate(s, record=False);"
+            "print(len(glob.glob(os.path.join(%r, 'madrc-fmu-*'))))" % (str(d / "own.toml"), str(tmp)))
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip() == "1"  # extracted while it runs
+    assert list(tmp.iterdir()) == []

@@ -464,6 +464,12 @@ pub fn percentiles(values: Vec<f64>) -> (f64, f64, f64, f64) {
     (p.p5, p.p50, p.p95, p.max)
 }
 
+/// Removes the folders of the plant FMUs this process extracted (called at interpreter exit).
+#[pyfunction]
+pub fn _remove_extracted_fmus() {
+    madrc::fmu_plant::remove_extracted();
+}
+
 /// Raises a Rust panic inside the guard: the test that no panic crosses the boundary.
 #[pyfunction]
 pub fn _panic_for_test() -> PyResult<()> {

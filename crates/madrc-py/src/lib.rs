@@ -30,6 +30,7 @@ fn _madrc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(commands::sweep, m)?)?;
     m.add_function(wrap_pyfunction!(commands::percentiles, m)?)?;
     m.add_function(wrap_pyfunction!(commands::_panic_for_test, m)?)?;
+    m.add_function(wrap_pyfunction!(commands::_remove_extracted_fmus, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

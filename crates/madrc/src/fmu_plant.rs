@@ -152,7 +152,8 @@ struct Functions {
     do_step: DoStep,
 }
 
-/// An opened FMU: the extracted folder, the loaded library, what its description says.
+/// An opened FMU: the extracted folder (removed at exit), the loaded library, what its
+/// description says.
 struct Opened {
     dir: PathBuf,
     guid: CString,
@@ -163,12 +164,6 @@ struct Opened {
     busy: Mutex<()>,
     // Kept last: the library is unloaded after the function pointers above are dropped.
     _library: libloading::Library,
-}
-
-impl Drop for Opened {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.dir);
-    }
 }
 
 fn err(path: &Path, message: impl Into<String>) -> FmuError {
@@ -259,9 +254,25 @@ fn open(path: &Path) -> Result<Opened, FmuError> {
         std::process::id(),
         COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
     ));
-    zip.extract(&dir)
-        .map_err(|e| err(path, format!("cannot extract to {}: {e}", dir.display())))?;
-    let so = dir.join(&binary);
+    let loaded = zip
+        .extract(&dir)
+        .map_err(|e| err(path, format!("cannot extract to {}: {e}", dir.display())))
+        .and_then(|()| load(path, dir.clone(), &binary, guid, reals));
+    if loaded.is_err() {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    loaded
+}
+
+/// Loads the extracted FMU's binary and its functions.
+fn load(
+    path: &Path,
+    dir: PathBuf,
+    binary: &str,
+    guid: String,
+    reals: HashMap<String, (u32, String)>,
+) -> Result<Opened, FmuError> {
+    let so = dir.join(binary);
     // SAFETY: loading a shared library runs its initialisers; the FMU's binary is code the
     // user chose to run, as any FMI master does.
     let library = unsafe { libloading::Library::new(&so) }
@@ -298,8 +309,36 @@ fn open(path: &Path) -> Result<Opened, FmuError> {
 }
 
 /// Every FMU this process opened, by path.
+static OPEN: OnceLock<Mutex<HashMap<PathBuf, Arc<Opened>>>> = OnceLock::new();
+
+extern "C" {
+    fn atexit(f: extern "C" fn()) -> c_int;
+}
+
+/// Removes the folders the opened FMUs were extracted to (their libraries stay loaded: statics
+/// are never dropped). Registered with libc's `atexit` when the first FMU is opened; a host
+/// that leaves by other means (the Python interpreter) calls it itself.
+pub fn remove_extracted() {
+    if let Some(map) = OPEN.get() {
+        if let Ok(m) = map.try_lock() {
+            for o in m.values() {
+                let _ = std::fs::remove_dir_all(&o.dir);
+            }
+        }
+    }
+}
+
+extern "C" fn remove_extracted_at_exit() {
+    remove_extracted();
+}
+
 fn opened(path: &Path) -> Result<Arc<Opened>, FmuError> {
-    static OPEN: OnceLock<Mutex<HashMap<PathBuf, Arc<Opened>>>> = OnceLock::new();
+    static CLEANUP: std::sync::Once = std::sync::Once::new();
+    // SAFETY: libc's atexit with a function that takes and returns nothing and does not panic
+    // (it only removes folders, ignoring errors).
+    CLEANUP.call_once(|| unsafe {
+        atexit(remove_extracted_at_exit);
+    });
     let map = OPEN.get_or_init(Default::default);
     let key = path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
     let mut m = map.lock().unwrap_or_else(|e| e.into_inner());

@@ -25,6 +25,7 @@ the plant state and what was simulated until then; Ctrl-C during a long call rai
 an :class:`InternalError`, never a crash of the interpreter.
 """
 
+import atexit
 import json
 import sys
 
@@ -34,6 +35,9 @@ from . import _madrc
 from ._madrc import Controller, InternalError, ScenarioError, SimulationError
 
 __version__ = _madrc.__version__
+
+# Plant FMUs ([plant.fmu]) are extracted to temporary folders; they go when the interpreter does.
+atexit.register(_madrc._remove_extracted_fmus)
 
 __all__ = [
     "Controller",
