@@ -202,3 +202,15 @@ def test_sweep_ctrl_c_keeps_the_points_that_finished():
     at = r.points[k]["values"]
     one = madrc.sweep(s, [("k0", [at[0]]), ("w0", [at[1]])])
     assert one.grid[0, 0] == r.grid.flat[k]
+
+
+def test_progress_true_shows_a_tqdm_bar(capsys):
+    pytest.importorskip("tqdm")
+    s = _short_uncertain(0.5)
+    r = madrc.montecarlo(s, runs=20, seed=3, progress=True)
+    err = capsys.readouterr().err
+    assert "20/20" in err and "runs" in err, err
+    assert len(r) == 20
+    # Off by default when stderr is not a terminal (as under pytest).
+    madrc.montecarlo(s, runs=5, seed=3)
+    assert "runs" not in capsys.readouterr().err
