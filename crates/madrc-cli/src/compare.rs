@@ -194,9 +194,34 @@ fn fair_table(name: &str, f: &madrc::tune::Fair) -> String {
             "(U): the untuned design is not stable over the whole box (its worst rms is still simulated)"
         );
     }
+    if !f.own_plant.is_empty() {
+        let _ = writeln!(
+            s,
+            "on the scenario's own plant (designs tuned on its eq. (1) model above, run on the plant itself, {} s):\n{:<15}{:>14}{:>14}{:>12}  outcome",
+            madrc::human::sig(f.full_duration, 4),
+            "family",
+            "rms [m]",
+            "max|e| [m]",
+            "max|u| [V]"
+        );
+        for (t, r) in f.tuned.iter().zip(&f.own_plant) {
+            let cell = |g: fn(&madrc::metrics::Metrics) -> f64| {
+                r.metrics.as_ref().map_or("-".into(), |m| num(g(m)))
+            };
+            let _ = writeln!(
+                s,
+                "{:<15}{:>14}{:>14}{:>12}  {}",
+                t.family.label(),
+                cell(|m| m.rms_error),
+                cell(|m| m.max_abs_error),
+                cell(|m| m.max_abs_u),
+                r.outcome
+            );
+        }
+    }
     let _ = writeln!(
         s,
-        "MC: {} runs of {} s each over the scenario's [uncertainty]\n\ntuned gains:",
+        "MC: {} runs of {} s each over the scenario's [uncertainty] (on the plant the scenario simulates)\n\ntuned gains:",
         f.monte_carlo
             .iter()
             .flatten()

@@ -171,14 +171,13 @@ fn run_with<C: Controller>(
         }
         k += 1;
     };
-    // The scenario's own plant is its FMU when `[plant.fmu]` gives one.
-    let r = match &model.plant_fmu {
-        Some(fmu) if std::ptr::eq(plant, &model.plant) => fmu
-            .with_instance(|inst| {
-                sim::simulate_stepped(inst, c, &model.reference, &model.settings, sink)
-            })
-            .unwrap_or_else(|e| Err(sim::SimError::Plant(e.to_string()))),
-        _ => sim::simulate(plant, c, &model.reference, &model.settings, &model.x0, sink),
+    // The scenario's own plant is its FMU or its valve-cylinder when the scenario gives one (the
+    // other plants of the table, with another b, are eq. (1)).
+    let own = model.plant_fmu.is_some() || model.valve.is_some();
+    let r = if own && std::ptr::eq(plant, &model.plant) {
+        model.simulate(c, &model.settings, sink)
+    } else {
+        sim::simulate(plant, c, &model.reference, &model.settings, &model.x0, sink)
     };
     match r {
         Ok(o) if at_limit > 0 => (

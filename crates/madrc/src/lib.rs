@@ -48,8 +48,10 @@ pub mod scenario;
 pub mod signal;
 pub mod sim;
 pub mod spectrum;
+pub mod stiff;
 pub mod sweep;
 pub mod tune;
 pub mod uncertainty;
+pub mod valve_cylinder;
 
 pub use madrc_core as core;

@@ -50,6 +50,8 @@ pub struct Draw {
     pub x0: Vec<f64>,
     /// Parameters of a plant FMU, by name (`[uncertainty.fmu]`; the FMU's units).
     pub fmu: Vec<(String, f64)>,
+    /// Parameters of a valve-cylinder, by field name (`[uncertainty.valve_cylinder]`; SI).
+    pub valve_cylinder: Vec<(String, f64)>,
 }
 
 /// How a run ended.
@@ -342,7 +344,14 @@ impl Sampler {
             .iter()
             .map(|(name, iv)| (name.clone(), iv.sample(&mut rng)))
             .collect();
+        let valve_cylinder = self
+            .u
+            .valve_cylinder
+            .iter()
+            .map(|(name, iv)| (name.clone(), iv.sample(&mut rng)))
+            .collect();
         Draw {
+            valve_cylinder,
             eha,
             a,
             b,
@@ -381,6 +390,41 @@ impl Sampler {
                 })
             })
             .unwrap_or_else(|e| Err(SimError::Plant(e.to_string())));
+        finish(i, draw, res, &mut es, env)
+    }
+
+    /// Simulates run `i` on the scenario's valve-cylinder with the run's
+    /// `[uncertainty.valve_cylinder]` draws, initial position and noise.
+    pub fn run_valve<C: crate::controller::Controller>(
+        &self,
+        i: usize,
+        valve: &crate::scenario::ValveModel,
+        ctrl: &C,
+        env: &mut Envelope,
+        stride: usize,
+    ) -> Run {
+        let draw = self.draw(i);
+        let mut settings = self.model.settings;
+        settings.measurement.seed = self.noise_seed(i);
+        settings.measurement.noise_std = draw.noise_std;
+        let mut params = valve.plant.params;
+        for (name, v) in &draw.valve_cylinder {
+            if let Some(f) = params.field_mut(name) {
+                *f = *v;
+            }
+        }
+        let vm = crate::scenario::ValveModel::new(params, draw.x0[0], valve.tolerance);
+        let mut es = [f64::NAN; ENVELOPE_POINTS];
+        let mut k = 0usize;
+        let res = crate::stiff::with_stepper(&vm.plant, vm.stiff, vm.x0, |st| {
+            sim::simulate_stepped(st, ctrl, &self.model.reference, &settings, |s| {
+                if k % stride == 0 && k / stride < ENVELOPE_POINTS {
+                    es[k / stride] = s.e;
+                }
+                k += 1;
+            })
+        })
+        .unwrap_or_else(Err);
         finish(i, draw, res, &mut es, env)
     }
 
@@ -547,9 +591,32 @@ const CHUNK_SECONDS: f64 = 0.5;
 /// parameters, the dead-zone, the disturbance or the initial state are refused rather than
 /// silently ignored. Every front end calls this before [`run`].
 pub fn check(scenario: &Scenario, model: &Model) -> Result<(), String> {
-    let (Some(u), Some(_)) = (&scenario.uncertainty, &model.plant_fmu) else {
+    let Some(u) = &scenario.uncertainty else {
         return Ok(());
     };
+    if model.valve.is_some() {
+        let named = [
+            ("a", u.a.is_some()),
+            ("b", u.b.is_some()),
+            ("eha", u.eha.is_some()),
+            ("dead_zone_left", u.dead_zone_left.is_some()),
+            ("dead_zone_right", u.dead_zone_right.is_some()),
+            ("dead_zone_slope", u.dead_zone_slope.is_some()),
+            ("dead_zone_slope_left", u.dead_zone_slope_left.is_some()),
+            ("dead_zone_slope_right", u.dead_zone_slope_right.is_some()),
+            ("disturbance_scale", u.disturbance_scale.is_some()),
+            ("initial_state", u.initial_state.is_some()),
+        ];
+        return match named.iter().find(|(_, set)| *set) {
+            Some((n, _)) => Err(format!(
+                "uncertainty.{n}: not with [plant.valve_cylinder] (sample its physical parameters through [uncertainty.valve_cylinder], by field name; initial_position and noise_std apply as usual)"
+            )),
+            None => Ok(()),
+        };
+    }
+    if model.plant_fmu.is_none() {
+        return Ok(());
+    }
     let named = [
         ("a", u.a.is_some()),
         ("b", u.b.is_some()),
@@ -631,12 +698,16 @@ pub fn run_range(
             .fold(
                 || (Vec::new(), Envelope::new(times.clone())),
                 |(mut rows, mut env), g| {
-                    match &model.plant_fmu {
-                        Some(fmu) => rows.extend(
+                    match (&model.plant_fmu, &model.valve) {
+                        (Some(fmu), _) => rows.extend(
                             g.iter()
                                 .map(|&i| sampler.run_fmu(i, fmu, &ctrl, &mut env, stride)),
                         ),
-                        None => rows.extend(sampler.run_group(&g, &ctrl, &mut env, stride)),
+                        (None, Some(v)) => rows.extend(
+                            g.iter()
+                                .map(|&i| sampler.run_valve(i, v, &ctrl, &mut env, stride)),
+                        ),
+                        (None, None) => rows.extend(sampler.run_group(&g, &ctrl, &mut env, stride)),
                     }
                     (rows, env)
                 },

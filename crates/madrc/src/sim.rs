@@ -125,7 +125,12 @@ impl Faults {
 }
 
 /// The divergence test after each sample interval: a non-finite state, or |y| beyond the bound.
-fn check_state<P: Plant + ?Sized>(plant: &P, x: &[f64], t1: f64, bound: f64) -> Option<SimError> {
+pub(crate) fn check_state<P: Plant + ?Sized>(
+    plant: &P,
+    x: &[f64],
+    t1: f64,
+    bound: f64,
+) -> Option<SimError> {
     let reason = if let Some(i) = x.iter().position(|v| !v.is_finite()) {
         format!("plant state x[{i}] is not finite")
     } else {

@@ -3,6 +3,7 @@
 use crate::metrics::Metrics;
 use crate::plant::{a_unit, b_unit, DeadZone, EhaPhysical};
 use crate::scenario::{Model, Scenario};
+use crate::valve_cylinder::ValveCylinderParams;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -21,7 +22,8 @@ pub struct Param {
 /// Names accepted by [`Param::parse`].
 pub const NAMES: &str = "k0, gamma, w0, b, a0 .. a(n-1), dead_zone, noise_std, eha.FIELD \
      (bulk_modulus, volume, leakage, mass, spring, damper, area, supply_pressure, valve_gain), \
-     fmu.NAME (a Real parameter of a plant FMU)";
+     fmu.NAME (a Real parameter of a plant FMU), valve_cylinder.FIELD (a parameter of \
+     [plant.valve_cylinder], SI)";
 
 impl Param {
     /// Parses `NAME=LO:HI:N[:log]`.
@@ -80,6 +82,9 @@ impl Param {
             "noise_std" => "m".into(),
             f if f.starts_with("eha.") => EhaPhysical::unit(&f[4..]).unwrap_or("-").into(),
             f if f.starts_with("fmu.") => "FMU's".into(),
+            f if f.starts_with("valve_cylinder.") => {
+                ValveCylinderParams::unit(&f[15..]).unwrap_or("-").into()
+            }
             a => a[1..].parse().map_or_else(|_| "-".into(), |i| a_unit(n, i)),
         }
     }
@@ -101,7 +106,29 @@ impl Param {
                 self.name
             ));
         }
+        if plant_param && s.plant.valve_cylinder.is_some() {
+            return Err(format!(
+                "--param `{}`: the scenario's plant is a valve-cylinder ([plant.valve_cylinder]): sweep its parameters as valve_cylinder.FIELD",
+                self.name
+            ));
+        }
         match self.name.as_str() {
+            field if field.starts_with("valve_cylinder.") => {
+                let vc = s.plant.valve_cylinder.as_mut().ok_or_else(|| {
+                    format!("--param `{field}`: the scenario has no [plant.valve_cylinder]")
+                })?;
+                let slot = vc.field_mut(&field[15..]).ok_or_else(|| {
+                    format!(
+                        "--param `{field}`: not a field of [plant.valve_cylinder] ({})",
+                        ValveCylinderParams::FIELDS
+                            .iter()
+                            .map(|f| f.0)
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    )
+                })?;
+                *slot = v;
+            }
             field if field.starts_with("fmu.") => {
                 let f =
                     s.plant.fmu.as_mut().ok_or_else(|| {

@@ -915,6 +915,45 @@ pub struct Fair {
     /// Per family, the margins of the tuned design's sampled loop with the nominal plant
     /// linearised, broken at the plant input.
     pub margins: Vec<Option<crate::analysis::margins::Margins>>,
+    /// When the scenario simulates a plant other than its eq. (1) model (`[plant.fmu]`,
+    /// `[plant.valve_cylinder]`), per family the tuned design run on that plant (full duration):
+    /// the designs are tuned on eq. (1), this is how they fare on the plant itself.
+    pub own_plant: Vec<OwnPlantRun>,
+}
+
+/// A tuned design run on the scenario's own simulated plant.
+#[derive(Clone, Debug, Serialize)]
+pub struct OwnPlantRun {
+    /// Tracking metrics when the run completed.
+    pub metrics: Option<crate::metrics::Metrics>,
+    /// `"completed"`, or why the run stopped.
+    pub outcome: String,
+}
+
+/// Runs each design on the scenario's own simulated plant (empty when it is eq. (1)).
+pub fn own_plant_runs(model: &Model, designs: &[Design]) -> Vec<OwnPlantRun> {
+    if model.valve.is_none() && model.plant_fmu.is_none() {
+        return Vec::new();
+    }
+    designs
+        .par_iter()
+        .map(|d| match d.build(model) {
+            Err(e) => OwnPlantRun {
+                metrics: None,
+                outcome: format!("not built: {e}"),
+            },
+            Ok(c) => match model.simulate(&c, &model.settings, |_| {}) {
+                Ok(o) => OwnPlantRun {
+                    metrics: Some(o.metrics),
+                    outcome: "completed".into(),
+                },
+                Err(e) => OwnPlantRun {
+                    metrics: None,
+                    outcome: e.to_string(),
+                },
+            },
+        })
+        .collect()
 }
 
 /// rms error of each design on the scenario's plant with |b| replaced by each of `bs` (full
@@ -952,7 +991,12 @@ pub fn monte_carlo(
         .into_par_iter()
         .map(|i| {
             let mut env = crate::montecarlo::Envelope::over(Vec::new());
-            sampler.run(i, &ctrl, &mut env, 1)
+            // On the plant the scenario simulates.
+            match (&model.plant_fmu, &model.valve) {
+                (Some(fmu), _) => sampler.run_fmu(i, fmu, &ctrl, &mut env, 1),
+                (None, Some(v)) => sampler.run_valve(i, v, &ctrl, &mut env, 1),
+                (None, None) => sampler.run(i, &ctrl, &mut env, 1),
+            }
         })
         .collect();
     let done: Vec<crate::metrics::Metrics> = results.iter().filter_map(|r| r.metrics).collect();
@@ -1087,7 +1131,9 @@ pub fn fair_until(
                 .map(|c| crate::analysis::margins::controller_margins(a, b, &c, ts))
         })
         .collect();
+    let own_plant = own_plant_runs(model, &designs);
     Ok(Fair {
+        own_plant,
         full_duration: model.settings.duration,
         margins,
         horizon: p.model.settings.duration,

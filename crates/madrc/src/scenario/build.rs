@@ -16,7 +16,14 @@ impl Scenario {
                 format!("an integer in 1 ..= {MAX_ORDER}"),
             ));
         }
-        let plant = if let Some(eha) = &p.eha {
+        let valve_params = match &p.valve_cylinder {
+            None => None,
+            Some(vc) => Some(build_valve(p, vc)?),
+        };
+        let plant = if let Some(r) = &valve_params {
+            let red = crate::valve_cylinder::ValveCylinder::new(*r).reduce(0.0);
+            NthOrderPlant::eha(red.eha).with_dead_zone(red.dead_zone)
+        } else if let Some(eha) = &p.eha {
             if n != 3 {
                 return Err(invalid("plant.order", n, "3 when [plant.eha] is given"));
             }
@@ -83,7 +90,7 @@ impl Scenario {
             NthOrderPlant::new(a, GainLaw::Constant(b))
         };
         let mut plant = plant;
-        if let Some(dz) = p.dead_zone {
+        if let (Some(dz), None) = (p.dead_zone, &valve_params) {
             for (name, v) in [("left", dz.left), ("right", dz.right)] {
                 if !v.is_finite() {
                     return Err(invalid(
@@ -197,6 +204,21 @@ impl Scenario {
                     }
                 }
             }
+            IntegratorName::Esdirk34 => {
+                if valve_params.is_none() {
+                    return Err(invalid(
+                        "simulation.integrator",
+                        "\"esdirk34\"",
+                        "\"rk4\" or \"dopri5\" unless [plant.valve_cylinder] is given",
+                    ));
+                }
+                // The valve-cylinder's stepper integrates it; this is for its eq. (1) reduction
+                // (the tuner's and the b sweep's plant), to the same position accuracy.
+                Method::Rk4Tolerance {
+                    tolerance: s.tolerance.unwrap_or(1e-8).clamp(1e-15, 0.5),
+                    intervals: (s.duration / s.ts).round() as u64,
+                }
+            }
             IntegratorName::Dopri5 => {
                 if let Some(tol) = s.tolerance {
                     return Err(invalid(
@@ -215,6 +237,23 @@ impl Scenario {
                 }
             }
         };
+        if valve_params.is_some() && s.integrator != IntegratorName::Esdirk34 {
+            return Err(invalid(
+                "simulation.integrator",
+                format!("{:?}", s.integrator).to_lowercase(),
+                "\"esdirk34\" with [plant.valve_cylinder] (its pressure dynamics are stiff)",
+            ));
+        }
+        let valve_tolerance = s.tolerance.unwrap_or(1e-8);
+        if valve_params.is_some()
+            && !(valve_tolerance.is_finite() && (1e-12..1e-3).contains(&valve_tolerance))
+        {
+            return Err(invalid(
+                "simulation.tolerance",
+                valve_tolerance,
+                "a position accuracy in [1e-12, 1e-3) [m] with [plant.valve_cylinder]",
+            ));
+        }
         let m = &self.measurement;
         if !(m.noise_std.is_finite() && m.noise_std >= 0.0) {
             return Err(invalid(
@@ -333,7 +372,78 @@ impl Scenario {
                 })?;
             }
         }
+        let valve = match valve_params {
+            None => None,
+            Some(params) => {
+                if plant_after.is_some() {
+                    return Err(invalid(
+                        "faults.parameter_step",
+                        "(given)",
+                        "absent with [plant.valve_cylinder] (sweep or sample its parameters instead)",
+                    ));
+                }
+                if x0[1..].iter().any(|v| *v != 0.0) {
+                    return Err(invalid(
+                        "plant.initial_state",
+                        format!("{x0:?}"),
+                        "[y0, 0, 0] with [plant.valve_cylinder] (it starts at rest at y0)",
+                    ));
+                }
+                let half = params
+                    .operating_position
+                    .min(params.stroke - params.operating_position);
+                if x0[0].abs() >= half {
+                    return Err(invalid(
+                        "plant.initial_state[0]",
+                        x0[0],
+                        format!("|y0| < {half} m (inside the stroke about the operating position)"),
+                    ));
+                }
+                Some(ValveModel::new(params, x0[0], valve_tolerance))
+            }
+        };
+        if let Some(u) = &self.uncertainty {
+            if !u.valve_cylinder.is_empty() {
+                let Some(vm) = &valve else {
+                    return Err(invalid(
+                        "uncertainty.valve_cylinder",
+                        "(given)",
+                        "only with [plant.valve_cylinder]",
+                    ));
+                };
+                for (name, iv) in &u.valve_cylinder {
+                    let field = format!("uncertainty.valve_cylinder.{name}");
+                    validate_interval(&field, iv)?;
+                    for end in [iv.lo, iv.hi] {
+                        let mut q = vm.plant.params;
+                        let Some(f) = q.field_mut(name) else {
+                            return Err(invalid(
+                                field,
+                                "(given)",
+                                format!(
+                                    "a field of [plant.valve_cylinder]: {}",
+                                    crate::valve_cylinder::ValveCylinderParams::FIELDS
+                                        .iter()
+                                        .map(|f| f.0)
+                                        .collect::<Vec<_>>()
+                                        .join(", ")
+                                ),
+                            ));
+                        };
+                        *f = end;
+                        if let Some((what, v, allowed)) = q.check() {
+                            return Err(invalid(
+                                field,
+                                end,
+                                format!("an interval whose ends keep plant.valve_cylinder valid (there, {what} = {v}: {allowed})"),
+                            ));
+                        }
+                    }
+                }
+            }
+        }
         Ok(Model {
+            valve,
             plant_fmu,
             plant,
             controller: spec,
@@ -567,4 +677,38 @@ impl ControllerSection {
             },
         })
     }
+}
+
+/// Checks `[plant.valve_cylinder]` and what may not come with it.
+fn build_valve(
+    p: &PlantSection,
+    vc: &crate::valve_cylinder::ValveCylinderParams,
+) -> Result<crate::valve_cylinder::ValveCylinderParams, FieldError> {
+    if p.order != 3 {
+        return Err(invalid(
+            "plant.order",
+            p.order,
+            "3 when [plant.valve_cylinder] is given (its reduction is eq. 1)",
+        ));
+    }
+    let absent = [
+        ("plant.a", p.a.is_some()),
+        ("plant.b", p.b.is_some()),
+        ("plant.b_law", p.b_law.is_some()),
+        ("plant.eha", p.eha.is_some()),
+        ("plant.dead_zone", p.dead_zone.is_some()),
+        ("plant.disturbance", !p.disturbance.is_empty()),
+        ("plant.fmu", p.fmu.is_some()),
+    ];
+    if let Some((name, _)) = absent.iter().find(|(_, given)| *given) {
+        return Err(invalid(
+            *name,
+            "(given)",
+            "absent when [plant.valve_cylinder] is given (the valve-cylinder's own parameters, and its reduction, take its place)",
+        ));
+    }
+    if let Some((name, v, allowed)) = vc.check() {
+        return Err(invalid(format!("plant.valve_cylinder.{name}"), v, allowed));
+    }
+    Ok(*vc)
 }

@@ -18,6 +18,7 @@ impl Scenario {
                 eha: Some(EhaPhysical::default()),
                 disturbance: Vec::new(),
                 fmu: None,
+                valve_cylinder: None,
             },
             controller: ControllerSection {
                 gamma: 15.0,

@@ -132,6 +132,39 @@ pub struct Model {
     pub physical: Option<EhaPhysical>,
     /// The simulated plant as an FMU (`[plant.fmu]`), in place of `plant` in every run.
     pub plant_fmu: Option<crate::fmu_plant::FmuPlantSpec>,
+    /// The simulated plant as a valve-cylinder (`[plant.valve_cylinder]`), in place of `plant`
+    /// (then its eq. (1) reduction) in every run.
+    pub valve: Option<ValveModel>,
+}
+
+/// A valve-cylinder plant as a scenario runs it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ValveModel {
+    /// The plant.
+    pub plant: crate::valve_cylinder::ValveCylinder,
+    /// The stiff integrator's tolerances.
+    pub stiff: crate::stiff::StiffSettings,
+    /// The position accuracy they were derived from [m].
+    pub tolerance: f64,
+    /// Initial state `[y, v, p1, p2, x_v, v_v]`: at rest at the initial position.
+    pub x0: [f64; crate::valve_cylinder::DIM],
+}
+
+impl ValveModel {
+    /// The model of `params` (valid), started at rest at `y0` [m], integrated to `tolerance` [m].
+    pub fn new(
+        params: crate::valve_cylinder::ValveCylinderParams,
+        y0: f64,
+        tolerance: f64,
+    ) -> Self {
+        let plant = crate::valve_cylinder::ValveCylinder::new(params);
+        ValveModel {
+            stiff: crate::stiff::StiffSettings::for_position(&plant, tolerance),
+            x0: plant.rest_state(y0),
+            tolerance,
+            plant,
+        }
+    }
 }
 
 impl Scenario {

@@ -100,10 +100,27 @@ impl Model {
     ) -> Result<Outcome, SimError> {
         let ctrl = AnyMadrc::<T>::build(&self.controller, self.settings.ts)
             .map_err(|e| SimError::Design(e.to_string()))?;
+        self.simulate(&ctrl, &self.settings, sink)
+    }
+
+    /// Runs `ctrl` on the scenario's simulated plant (its FMU, its valve-cylinder, its plant with a
+    /// parameter jump, or its eq. (1) / (3) plant) under `settings`.
+    pub fn simulate<C: crate::controller::Controller>(
+        &self,
+        ctrl: &C,
+        settings: &Settings,
+        sink: impl FnMut(&Sample),
+    ) -> Result<Outcome, SimError> {
+        let ctrl = ctrl;
+        if let Some(v) = &self.valve {
+            return crate::stiff::with_stepper(&v.plant, v.stiff, v.x0, |st| {
+                sim::simulate_stepped(st, ctrl, &self.reference, settings, sink)
+            })?;
+        }
         if let Some(fmu) = &self.plant_fmu {
             return fmu
                 .with_instance(|inst| {
-                    sim::simulate_stepped(inst, &ctrl, &self.reference, &self.settings, sink)
+                    sim::simulate_stepped(inst, ctrl, &self.reference, settings, sink)
                 })
                 .map_err(|e| SimError::Plant(e.to_string()))?;
         }
@@ -113,15 +130,29 @@ impl Model {
                 after,
                 time: *time,
             };
-            return sim::simulate(&sw, &ctrl, &self.reference, &self.settings, &self.x0, sink);
+            return sim::simulate(&sw, ctrl, &self.reference, settings, &self.x0, sink);
         }
-        sim::simulate(
-            &self.plant,
-            &ctrl,
-            &self.reference,
-            &self.settings,
-            &self.x0,
-            sink,
-        )
+        sim::simulate(&self.plant, ctrl, &self.reference, settings, &self.x0, sink)
+    }
+}
+
+impl Model {
+    /// Largest |y*(t)| of the reference over the run [m] (sampled at every controller sample).
+    pub fn reference_amplitude(&self) -> f64 {
+        let mut buf = [0.0];
+        (0..=self.settings.steps())
+            .map(|k| {
+                self.reference
+                    .derivatives(k as f64 * self.settings.ts, &mut buf);
+                buf[0].abs()
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// With `[plant.valve_cylinder]`: its reduction to eq. (1) at the operating point, the
+    /// assumptions judged for this scenario's reference.
+    pub fn reduction(&self) -> Option<crate::valve_cylinder::Reduction> {
+        let v = self.valve.as_ref()?;
+        Some(v.plant.reduce(self.reference_amplitude()))
     }
 }

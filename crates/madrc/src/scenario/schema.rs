@@ -110,6 +110,10 @@ pub struct UncertaintySection {
     /// drawn per run and set as start values (their units are the FMU's).
     #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub fmu: std::collections::BTreeMap<String, Interval>,
+    /// `[uncertainty.valve_cylinder]`: parameters of `[plant.valve_cylinder]` by field name
+    /// (SI, as there), drawn per run.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub valve_cylinder: std::collections::BTreeMap<String, Interval>,
 }
 
 /// `[uncertainty.eha]`: intervals of the physical parameters (SI, as in `[plant.eha]`); absent
@@ -216,6 +220,13 @@ pub struct PlantSection {
     /// and `b` (or `[plant.eha]`) stay the nominal model the controller's analysis reads.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fmu: Option<FmuSection>,
+    /// The simulated plant is the valve-controlled cylinder of these physical parameters
+    /// (every field optional, defaults in `docs/VALVE-CYLINDER.md`); the controller's analysis
+    /// and design read its eq. (1) reduction at the operating point. Needs `order = 3` and
+    /// `[simulation] integrator = "esdirk34"`; not with `a`, `b`, `eha`, `dead_zone` (the
+    /// overlap is the valve's own), `disturbance` (the load force is) or `fmu`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub valve_cylinder: Option<crate::valve_cylinder::ValveCylinderParams>,
 }
 
 /// `[plant.fmu]`: a plant FMU and the names of its variables.
@@ -328,15 +339,17 @@ pub struct SimulationSection {
     pub ts: f64,
     /// Duration [s].
     pub duration: f64,
-    /// `"rk4"` (fixed step, default) or `"dopri5"` (adaptive).
+    /// `"rk4"` (fixed step, default), `"dopri5"` (adaptive) or `"esdirk34"` (stiff, for
+    /// `[plant.valve_cylinder]`).
     #[serde(default)]
     pub integrator: IntegratorName,
     /// RK4 steps per sample (default 10), when no `tolerance` is given.
     #[serde(default = "default_substeps")]
     pub substeps: usize,
-    /// Position accuracy of the whole run [m] (RK4 only): the substeps are chosen to meet it
-    /// (a step-doubling estimate on every 64th interval) instead of fixed, and summary.json
-    /// reports the estimated global error.
+    /// Position accuracy of the whole run [m] (RK4 and ESDIRK34): for RK4 the substeps are
+    /// chosen to meet it (a step-doubling estimate on every 64th interval) instead of fixed, and
+    /// summary.json reports the estimated global error; for ESDIRK34 it sets the per-state
+    /// error tolerances (`stiff::StiffSettings::for_position`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tolerance: Option<f64>,
     /// Dopri5 relative tolerance (default 1e-8).
@@ -375,6 +388,9 @@ pub enum IntegratorName {
     Rk4,
     /// Adaptive Dormand-Prince 5(4).
     Dopri5,
+    /// diffsol's L-stable ESDIRK34 with error control, for the stiff `[plant.valve_cylinder]`
+    /// (to `tolerance`, default 1e-8 m).
+    Esdirk34,
 }
 
 /// Controller arithmetic.

@@ -1,0 +1,194 @@
+//! The valve-cylinder under a stiff integrator: diffsol's ESDIRK34 (an L-stable singly diagonally
+//! implicit Runge-Kutta method of order 3 with an embedded error estimate, Jørgensen et al. 2018)
+//! with per-state absolute tolerances, as a [`Stepper`] of the sampled-data loop.
+//!
+//! The chamber pressures make the right-hand side stiff (the laminar orifice region and the bulk
+//! modulus put eigenvalues far beyond the loop's bandwidth), which an explicit method pays for with
+//! tiny steps; an implicit method with error control steps over them. The held command enters the
+//! spool equation additively, so the Jacobian does not change with it: at each sample only the
+//! stored derivative (the first, explicit stage) is refreshed.
+
+use crate::integrate::Stats;
+use crate::plant::{Plant, MAX_ORDER};
+use crate::sim::{SimError, Stepper};
+use crate::valve_cylinder::{ValveCylinder, DIM};
+use diffsol::{NalgebraLU, NalgebraMat, OdeBuilder, OdeSolverMethod, OdeSolverStopReason, Vector};
+use std::cell::Cell;
+
+type Mat = NalgebraMat<f64>;
+
+/// The integration accuracy asked of the valve-cylinder: a position tolerance [m] turned into an
+/// absolute tolerance per state by the plant's own scales.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StiffSettings {
+    /// Absolute tolerance of `[y, v, p1, p2, x_v, v_v]` in their units.
+    pub atol: [f64; DIM],
+    /// Relative tolerance [-].
+    pub rtol: f64,
+}
+
+impl StiffSettings {
+    /// Tolerances for a position accuracy `tolerance` [m]: a pressure error that the hydraulic
+    /// stiffness turns into that displacement, a velocity error of `tolerance w_h`, and a spool
+    /// error whose extra flow over `1/w_h` moves the piston by `tolerance`.
+    pub fn for_position(plant: &ValveCylinder, tolerance: f64) -> Self {
+        let p = &plant.params;
+        let wh = p.hydraulic_frequency();
+        let (v1, v2) = p.volumes(p.operating_position);
+        let pa = p.bulk_modulus * (p.piston_area.powi(2) / v1 + p.annulus_area.powi(2) / v2)
+            / p.piston_area;
+        let flow = p.orifice_coefficient() * (0.5 * (p.supply_pressure - p.tank_pressure)).sqrt();
+        let xv = p.piston_area * wh / flow;
+        StiffSettings {
+            atol: [
+                tolerance,
+                tolerance * wh,
+                tolerance * pa,
+                tolerance * pa,
+                tolerance * xv,
+                tolerance * xv * p.spool_frequency,
+            ],
+            rtol: tolerance,
+        }
+    }
+}
+
+/// The stiff integrator's view of the plant during one run (see [`with_stepper`]): the state
+/// at the last sample and the closure that advances the solver over one interval.
+struct Run<'p, F> {
+    plant: &'p ValveCylinder,
+    y: [f64; DIM],
+    step: F,
+    stats: Stats,
+}
+
+/// Runs `f` with a [`Stepper`] of `plant` from state `x0` under `settings`. The solver borrows the
+/// problem it was built from, so both live in this call's frame.
+pub fn with_stepper<R>(
+    plant: &ValveCylinder,
+    settings: StiffSettings,
+    x0: [f64; DIM],
+    f: impl FnOnce(&mut dyn Stepper) -> R,
+) -> Result<R, SimError> {
+    let u = Cell::new(0.0);
+    let evals = Cell::new(0u64);
+    let rhs = |x: &[f64], _p: &[f64], t: f64, dx: &mut [f64]| {
+        evals.set(evals.get() + 1);
+        plant.deriv(t, x, u.get(), dx);
+    };
+    // Jacobian-vector products by forward differences along v: the Newton iterations only need
+    // an approximate Jacobian (the embedded error estimate, not the Jacobian, sets the accuracy).
+    let jac = |x: &[f64], _p: &[f64], t: f64, v: &[f64], jv: &mut [f64]| {
+        let norm: f64 = v.iter().map(|a| a.abs()).sum();
+        if norm == 0.0 {
+            jv.fill(0.0);
+            return;
+        }
+        let scale: f64 = x.iter().zip(v).map(|(a, b)| a.abs() * b.abs()).sum::<f64>() / norm;
+        let h = f64::EPSILON.sqrt() * (1.0 + scale) / norm;
+        let mut xp = [0.0; DIM];
+        for i in 0..DIM {
+            xp[i] = x[i] + h * v[i];
+        }
+        let (mut f0, mut f1) = ([0.0; DIM], [0.0; DIM]);
+        evals.set(evals.get() + 2);
+        plant.deriv(t, x, u.get(), &mut f0);
+        plant.deriv(t, &xp, u.get(), &mut f1);
+        for i in 0..DIM {
+            jv[i] = (f1[i] - f0[i]) / h;
+        }
+    };
+    let problem = OdeBuilder::<Mat>::new()
+        .rtol(settings.rtol)
+        .atol(settings.atol)
+        .h0(1e-6)
+        .rhs_implicit(rhs, jac)
+        .init(move |_p, _t, y| y.copy_from_slice(&x0), DIM)
+        .build()
+        .map_err(|e| SimError::Plant(format!("the stiff integrator cannot be set up: {e}")))?;
+    let mut solver = problem
+        .esdirk34::<NalgebraLU<f64>>()
+        .map_err(|e| SimError::Plant(format!("the stiff integrator cannot start: {e}")))?;
+    // The run's length, not a step budget, bounds the work; a step size below 1e-14 s stops it.
+    solver.config_mut().maximum_number_timesteps = usize::MAX;
+    solver.config_mut().minimum_timestep = 1e-14;
+    let (u_ref, evals_ref) = (&u, &evals);
+    let step = move |t1: f64, uval: f64, y: &mut [f64; DIM]| -> Result<Stats, String> {
+        u_ref.set(uval);
+        // The command changed: the stored derivative (the first, explicit stage) with it.
+        {
+            let st = solver.state_mut();
+            let mut x = [0.0; DIM];
+            for (i, xi) in x.iter_mut().enumerate() {
+                *xi = st.y.get_index(i);
+            }
+            let mut d = [0.0; DIM];
+            plant.deriv(*st.t, &x, uval, &mut d);
+            for (i, di) in d.iter().enumerate() {
+                st.dy.set_index(i, *di);
+            }
+        }
+        solver.set_stop_time(t1).map_err(|e| e.to_string())?;
+        loop {
+            match solver.step().map_err(|e| e.to_string())? {
+                OdeSolverStopReason::TstopReached => break,
+                _ => continue,
+            }
+        }
+        let st = solver.state();
+        for (i, yi) in y.iter_mut().enumerate() {
+            *yi = st.y.get_index(i);
+        }
+        let s = solver.get_statistics();
+        Ok(Stats {
+            steps: s.number_of_steps as u64,
+            rejected: (s.number_of_error_test_failures + s.number_of_nonlinear_solver_fails) as u64,
+            rhs_evals: evals_ref.get(),
+            ..Stats::default()
+        })
+    };
+    let mut run = Run {
+        plant,
+        y: x0,
+        step,
+        stats: Stats::default(),
+    };
+    Ok(f(&mut run))
+}
+
+impl<F> Stepper for Run<'_, F>
+where
+    F: FnMut(f64, f64, &mut [f64; DIM]) -> Result<Stats, String>,
+{
+    fn dim(&self) -> usize {
+        DIM
+    }
+    fn output(&self) -> f64 {
+        self.plant.output(&self.y)
+    }
+    fn state(&self) -> [f64; MAX_ORDER] {
+        let mut s = [0.0; MAX_ORDER];
+        s[..DIM].copy_from_slice(&self.y);
+        s
+    }
+    fn advance(&mut self, t0: f64, t1: f64, u: f64) -> Result<(), SimError> {
+        let before = self.y;
+        match (self.step)(t1, u, &mut self.y) {
+            Ok(stats) => {
+                self.stats = stats;
+                Ok(())
+            }
+            Err(e) => Err(SimError::Diverged {
+                time: t0,
+                reason: format!("the stiff integrator failed: {e}"),
+                state: before.to_vec(),
+            }),
+        }
+    }
+    fn check(&self, t1: f64, bound: f64) -> Option<SimError> {
+        crate::sim::check_state(self.plant, &self.y, t1, bound)
+    }
+    fn stats(&self) -> Stats {
+        self.stats
+    }
+}
