@@ -179,6 +179,17 @@ enum Command {
 
 #[derive(Subcommand)]
 enum ScenarioAction {
+    /// The eq. (1) reduction of a scenario's `[plant.valve_cylinder]` at its operating point: the
+    /// parameters, the assumptions it makes and whether the plant meets them, then the scenario on
+    /// the reduced plant as TOML (`[plant.eha]` and `[plant.dead_zone]` in place of the
+    /// valve-cylinder) that `madrc simulate` accepts.
+    Reduce {
+        /// Scenario TOML file with a `[plant.valve_cylinder]` section.
+        scenario: PathBuf,
+        /// Print the reduction as JSON (parameters and assumptions) instead.
+        #[arg(long)]
+        json: bool,
+    },
     /// Print a built-in scenario as TOML that `madrc simulate` accepts unchanged.
     Show {
         /// `paper` (the built-in paper scenario) or `paper-uncertain` (the same with a_i +-20 % and
@@ -322,6 +333,9 @@ fn main() -> ExitCode {
         } => fmu::run(scenario.as_deref(), plant, &out),
         Command::Tune { scenario, port } => web::run(scenario.as_deref(), port),
         Command::Scenario {
+            action: ScenarioAction::Reduce { scenario, json },
+        } => reduce(&scenario, json),
+        Command::Scenario {
             action: ScenarioAction::Show { name },
         } => match name.as_str() {
             "paper" => print(&Scenario::paper().to_toml()).map_err(|e| Failure::Run(e.into())),
@@ -356,6 +370,27 @@ pub(crate) fn print(s: &str) -> io::Result<()> {
     let mut out = io::stdout().lock();
     out.write_all(s.as_bytes())?;
     out.flush()
+}
+
+/// `madrc scenario reduce`.
+fn reduce(path: &Path, json: bool) -> Result<(), Failure> {
+    let (name, s, m) = load(Some(path))?;
+    let (Some(r), Some(reduced)) = (m.reduction(), s.reduced()) else {
+        return Err(Failure::Input(anyhow::anyhow!(
+            "{name}: plant: no [plant.valve_cylinder] section: allowed a scenario whose plant is a valve-cylinder"
+        )));
+    };
+    let text = if json {
+        serde_json::to_string_pretty(&r).map_err(|e| Failure::Run(e.into()))? + "\n"
+    } else {
+        format!(
+            "{name}: reference amplitude {} m\n{}\n# The scenario on the reduced plant:\n{}",
+            madrc::human::sig(m.reference_amplitude(), 4),
+            r.report(),
+            reduced.to_toml()
+        )
+    };
+    print(&text).map_err(|e| Failure::Run(e.into()))
 }
 
 pub(crate) fn load(path: Option<&Path>) -> Result<(String, Scenario, Model), Failure> {

@@ -15,9 +15,9 @@
 //! | file format and figures | [`scenario`], [`plot`] |
 //! | analysis | [`analysis`] (the paper's formulas, the real loop's poles, robust checks) |
 //! | exact linear loops | [`linear`] |
-//! | plants given as FMUs | [`fmu_plant`] (loaded at run time, stepped by the loop) |
+//! | plants that step themselves | [`fmu_plant`] (FMUs loaded at run time), [`stiff`] (the valve-cylinder under diffsol) |
 //! | simulation | [`sim`] |
-//! | controllers and integrators | [`controller`], [`integrate`] |
+//! | controllers, integrators, the valve-cylinder | [`controller`], [`integrate`], [`valve_cylinder`] |
 //! | plants and metrics | [`plant`], [`metrics`] |
 //! | foundations | [`uncertainty`], [`numeric`], [`spectrum`], [`signal`], [`reference`], [`human`] |
 #![warn(missing_docs)]

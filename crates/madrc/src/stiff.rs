@@ -17,6 +17,13 @@ use std::cell::Cell;
 
 type Mat = NalgebraMat<f64>;
 
+/// Local (per-step) tolerance per unit of the asked global position accuracy. Measured on the
+/// shipped scenario: the closed loop through stick-slip friction (the steep smooth sign at
+/// v = 0) and the overlap carries the steps' errors into a global position error 200 to 400
+/// times the local tolerance (without dry friction, 2 to 5 times); 1/1000 makes halving the
+/// tolerance change y by less than the tolerance (`tests/madrc/valve_cylinder.rs`).
+pub const LOCAL_PER_GLOBAL: f64 = 1e-3;
+
 /// The integration accuracy asked of the valve-cylinder: a position tolerance [m] turned into an
 /// absolute tolerance per state by the plant's own scales.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -28,10 +35,12 @@ pub struct StiffSettings {
 }
 
 impl StiffSettings {
-    /// Tolerances for a position accuracy `tolerance` [m]: a pressure error that the hydraulic
+    /// Tolerances for a global position accuracy `tolerance` [m], as local tolerances
+    /// [`LOCAL_PER_GLOBAL`] times smaller: for position that, a pressure error that the hydraulic
     /// stiffness turns into that displacement, a velocity error of `tolerance w_h`, and a spool
     /// error whose extra flow over `1/w_h` moves the piston by `tolerance`.
     pub fn for_position(plant: &ValveCylinder, tolerance: f64) -> Self {
+        let tolerance = tolerance * LOCAL_PER_GLOBAL;
         let p = &plant.params;
         let wh = p.hydraulic_frequency();
         let (v1, v2) = p.volumes(p.operating_position);

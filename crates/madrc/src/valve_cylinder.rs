@@ -361,6 +361,43 @@ pub struct Reduction {
     pub assumptions: Vec<Assumption>,
 }
 
+impl Reduction {
+    /// The reduction as text: the eq. (1) parameters with units, then each assumption, its
+    /// measure and whether it holds.
+    pub fn report(&self) -> String {
+        use std::fmt::Write;
+        let mut s = String::from("eq. (1) parameters of the reduction (Merritt's symmetric model at the operating point):\n");
+        for ((name, unit), v) in EhaPhysical::FIELDS.iter().zip(self.eha.values()) {
+            let _ = writeln!(s, "  {name:<18}{:>14}  [{unit}]", crate::human::sig(v, 6));
+        }
+        let a = self.eha.coefficients();
+        let _ = writeln!(
+            s,
+            "  a = [{}, {}, {}] [1/s^3, 1/s^2, 1/s], b(0, v) = {} [m/(s^3 V)], dead-zone [{}, {}] [V]",
+            crate::human::sig(a[0], 6),
+            crate::human::sig(a[1], 6),
+            crate::human::sig(a[2], 6),
+            crate::human::sig(self.eha.gain_at_rest(), 6),
+            crate::human::sig(self.dead_zone.left, 6),
+            crate::human::sig(self.dead_zone.right, 6)
+        );
+        s.push_str("assumptions:\n");
+        for a in &self.assumptions {
+            let _ = writeln!(
+                s,
+                "  {:<22}{:<8}{} = {} (holds when {} {})",
+                a.name,
+                if a.holds { "holds" } else { "FAILS" },
+                a.measure,
+                crate::human::sig(a.value, 3),
+                if a.at_least { ">=" } else { "<=" },
+                a.threshold
+            );
+        }
+        s
+    }
+}
+
 /// The valve-cylinder plant: [`ValveCylinderParams`] with the constants the right-hand side uses.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ValveCylinder {

@@ -42,8 +42,16 @@ impl Scenario {
                 ));
             }
             for ((name, _), v) in EhaPhysical::FIELDS.iter().zip(eha.values()) {
-                if !(v.is_finite() && v > 0.0) {
-                    return Err(invalid(format!("plant.eha.{name}"), v, "finite and > 0"));
+                // A free mass (no spring), no leakage or no damper is a plant too (the spring-free
+                // case is the valve-cylinder's reduction); the rest must be positive.
+                let may_be_zero = matches!(*name, "spring" | "leakage" | "damper");
+                if !(v.is_finite() && (v > 0.0 || (may_be_zero && v == 0.0))) {
+                    let allowed = if may_be_zero {
+                        "finite and >= 0"
+                    } else {
+                        "finite and > 0"
+                    };
+                    return Err(invalid(format!("plant.eha.{name}"), v, allowed));
                 }
             }
             match p.b_law.unwrap_or(GainLawName::ValveFlow) {

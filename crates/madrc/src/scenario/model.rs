@@ -156,3 +156,25 @@ impl Model {
         Some(v.plant.reduce(self.reference_amplitude()))
     }
 }
+
+impl Scenario {
+    /// With `[plant.valve_cylinder]`, the same scenario on the plant's eq. (1) reduction
+    /// ([`crate::valve_cylinder::ValveCylinder::reduce`]): `[plant.eha]` with the valve-flow law and
+    /// `[plant.dead_zone]` in its place, RK4 to the same position tolerance, and the valve-cylinder's
+    /// uncertainty dropped. `None` for any other plant.
+    pub fn reduced(&self) -> Option<Scenario> {
+        let vc = self.plant.valve_cylinder?;
+        let r = crate::valve_cylinder::ValveCylinder::new(vc).reduce(0.0);
+        let mut s = self.clone();
+        s.plant.valve_cylinder = None;
+        s.plant.eha = Some(r.eha);
+        s.plant.b_law = Some(GainLawName::ValveFlow);
+        s.plant.dead_zone = Some(r.dead_zone);
+        s.simulation.integrator = IntegratorName::Rk4;
+        s.simulation.tolerance = Some(self.simulation.tolerance.unwrap_or(1e-8));
+        if let Some(u) = s.uncertainty.as_mut() {
+            u.valve_cylinder.clear();
+        }
+        Some(s)
+    }
+}

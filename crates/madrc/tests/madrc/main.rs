@@ -56,3 +56,4 @@ mod scenario_files;
 mod simulation;
 mod tolerance;
 mod tune;
+mod valve_cylinder;
