@@ -301,35 +301,3 @@ fn sweep_of_supply_pressure() {
         .unwrap_err()
         .contains("valve_cylinder.FIELD"));
 }
-
-#[test]
-#[ignore]
-fn probe_convergence() {
-    let mut s = shipped();
-    let v = std::env::var("PROBE").unwrap_or_default();
-    let p = s.plant.valve_cylinder.as_mut().unwrap();
-    if v.contains("nofric") {
-        p.coulomb_friction = 0.0;
-        p.static_friction = 0.0;
-    }
-    if v.contains("nodz") {
-        p.overlap_positive = 0.0;
-        p.overlap_negative = 0.0;
-    }
-    if v.contains("smooth") {
-        p.friction_smoothing = 1e-3;
-    }
-    let reference = run(&with_tolerance(&s, 1e-10, 10.0).build().unwrap());
-    for tol in [1e-6, 1e-7, 1e-8, 1e-9] {
-        let t = std::time::Instant::now();
-        let a = run(&with_tolerance(&s, tol, 10.0).build().unwrap());
-        let el = t.elapsed();
-        let b = run(&with_tolerance(&s, tol / 2.0, 10.0).build().unwrap());
-        eprintln!(
-            "tol {tol:e}: half {:e} ref {:e} {:?}",
-            max_dy(&a, &b),
-            max_dy(&a, &reference),
-            el
-        );
-    }
-}
