@@ -54,6 +54,9 @@ fn text(name: &str, r: &Report) -> String {
         sig(r.beta, 6),
         sig(r.ts, 6)
     );
+    if let Some(note) = &r.analysed_plant {
+        let _ = writeln!(s, "  analysed plant: {note}");
+    }
     let _ = writeln!(
         s,
         "observer poles (A_m - L C, eq. 20) [rad/s]: {}",

@@ -24,9 +24,9 @@ fn binary() -> Result<(PathBuf, Vec<u8>), Failure> {
 
 pub(crate) fn run(path: Option<&Path>, plant: bool, out: &Path) -> Result<(), Failure> {
     let (name, scenario, model) = load(path)?;
-    madrc_fmu::instance::check_supported(&model, &scenario)
-        .map_err(|e| Failure::Input(anyhow::anyhow!("{name}: {e}")))?;
     let kind = if plant { Kind::Plant } else { Kind::Controller };
+    madrc_fmu::instance::check_supported(kind, &model, &scenario)
+        .map_err(|e| Failure::Input(anyhow::anyhow!("{name}: {e}")))?;
     let (_, so) = binary()?;
     let bytes = madrc_fmu::package::fmu_bytes(kind, &scenario, &name, &model, &so)
         .map_err(|e| Failure::Run(e.into()))?;

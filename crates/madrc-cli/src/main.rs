@@ -125,7 +125,8 @@ enum Command {
         /// scenario file). NAME: k0, gamma, w0, b, a0 .. a(n-1) (a plant given by `a`),
         /// dead_zone (half-width [V]), noise_std [m], or eha.FIELD for a plant given by
         /// [plant.eha], FIELD one of bulk_modulus, volume, leakage, mass, spring, damper, area,
-        /// supply_pressure, valve_gain.
+        /// supply_pressure, valve_gain; fmu.NAME, a Real parameter of a plant FMU; or
+        /// valve_cylinder.FIELD, any field of [plant.valve_cylinder] (SI, as there).
         #[arg(long = "param", required = true)]
         params: Vec<String>,
         /// Metric to report: rms_error, max_abs_error, rms_error_second_half,

@@ -675,3 +675,145 @@ fn compare_tune_writes_the_fair_comparison() {
         assert!(tmp.path().join("out").join(f).exists(), "{f}");
     }
 }
+
+/// The shipped valve-cylinder scenario, shortened to `seconds`, written into `dir`.
+fn short_valve(dir: &Path, seconds: f64) -> String {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/valve-cylinder.toml");
+    let text = fs::read_to_string(p)
+        .unwrap()
+        .replace("duration = 60.0", &format!("duration = {seconds:?}"));
+    let f = dir.join("valve.toml");
+    fs::write(&f, text).unwrap();
+    f.display().to_string()
+}
+
+/// Every command runs on the valve-cylinder: simulate, analyze (of the reduction), compare,
+/// sweep over a physical field, Monte Carlo over physical fields; `scenario reduce` prints a
+/// scenario on the reduced plant that simulates; the plant FMU export is refused, naming why.
+#[test]
+fn commands_run_on_the_valve_cylinder() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = short_valve(tmp.path(), 2.0);
+    let o = madrc(&["simulate", &s, "--out", "sim"], tmp.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let sm = summary(&tmp.path().join("sim"));
+    assert_eq!(sm["steps"], 2000);
+    let rms = sm["rms_error"].as_f64().unwrap();
+    assert!(rms > 0.0 && rms < 1e-4, "{rms}");
+
+    let o = madrc(&["analyze", &s, "--out", "an"], tmp.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("analysed plant: the eq. (1) reduction"),
+        "{text}"
+    );
+
+    let o = madrc(&["scenario", "reduce", &s], tmp.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    for want in [
+        "symmetric cylinder",
+        "FAILS",
+        "fast valve",
+        "holds",
+        "[plant.eha]",
+    ] {
+        assert!(text.contains(want), "missing {want}: {text}");
+    }
+    let toml = &text[text.find("[plant]").unwrap()..];
+    fs::write(tmp.path().join("reduced.toml"), toml).unwrap();
+    let o = madrc(&["simulate", "reduced.toml", "--out", "red"], tmp.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let red = summary(&tmp.path().join("red"))["rms_error"]
+        .as_f64()
+        .unwrap();
+    // The same task on another plant: close, not equal.
+    assert!(red != rms && (red / rms).ln().abs() < 2.0, "{red} vs {rms}");
+    let o = madrc(&["scenario", "reduce", "reduced.toml"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("no [plant.valve_cylinder]"),
+        "{}",
+        stderr(&o)
+    );
+
+    let o = madrc(&["compare", &s, "--out", "cmp"], tmp.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    let o = madrc(
+        &[
+            "sweep",
+            &s,
+            "--param",
+            "valve_cylinder.spool_frequency=250:2000:2",
+            "--out",
+            "sw",
+        ],
+        tmp.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = fs::read_to_string(tmp.path().join("sw/sweep.csv")).unwrap();
+    assert!(
+        csv.starts_with("valve_cylinder.spool_frequency [rad/s],rms_error [m]"),
+        "{csv}"
+    );
+    let vals: Vec<f64> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+        .collect();
+    // A slower valve tracks worse.
+    assert!(vals[0] > vals[1], "{vals:?}");
+
+    let mc = fs::read_to_string(&s).unwrap()
+        + "\n[uncertainty.valve_cylinder]\nmass = { lo = 80.0, hi = 150.0 }\n";
+    fs::write(tmp.path().join("mc.toml"), mc).unwrap();
+    let o = madrc(
+        &["montecarlo", "mc.toml", "--runs", "4", "--out", "mc"],
+        tmp.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let runs = fs::read_to_string(tmp.path().join("mc/runs.csv")).unwrap();
+    assert_eq!(runs.lines().count(), 5, "{runs}");
+
+    let o = madrc(&["fmu", &s, "--plant", "--out", "p.fmu"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("[plant.valve_cylinder]"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!tmp.path().join("p.fmu").exists());
+}
+
+/// Bad valve-cylinder input is one message naming the file, the field, the value and the range.
+#[test]
+fn valve_cylinder_bad_input() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = short_valve(tmp.path(), 1.0);
+    let text = fs::read_to_string(&s).unwrap();
+    for (from, to, field) in [
+        (
+            "supply_pressure = 20.0e6",
+            "supply_pressure = -1.0",
+            "plant.valve_cylinder.supply_pressure",
+        ),
+        (
+            "integrator = \"esdirk34\"",
+            "integrator = \"rk4\"",
+            "simulation.integrator",
+        ),
+        ("load_force = 0.0", "load_forse = 0.0", "load_forse"),
+    ] {
+        fs::write(tmp.path().join("bad.toml"), text.replace(from, to)).unwrap();
+        let o = madrc(&["simulate", "bad.toml", "--out", "o"], tmp.path());
+        assert_eq!(o.status.code(), Some(2), "{from}");
+        let e = stderr(&o);
+        assert!(e.contains("bad.toml") && e.contains(field), "{e}");
+        // A value out of range is one line (a parse error shows the line it points at).
+        if field != "load_forse" {
+            assert_eq!(e.trim().lines().count(), 1, "{e}");
+        }
+    }
+}

@@ -22,8 +22,11 @@ pub enum Phase {
     Failed,
 }
 
-/// Why a scenario cannot be an FMU, if it cannot.
-pub fn check_supported(model: &Model, scenario: &Scenario) -> Result<(), String> {
+/// Why a scenario cannot be an FMU of `kind`, if it cannot.
+pub fn check_supported(kind: Kind, model: &Model, scenario: &Scenario) -> Result<(), String> {
+    if kind == Kind::Plant && model.valve.is_some() {
+        return Err("[plant.valve_cylinder]: the plant FMU runs eq. (1) only; export the controller, or the eq. (1) reduction (`madrc scenario reduce` prints it as a scenario)".into());
+    }
     if model.precision == Precision::F32 {
         return Err(
             "simulation.precision = \"f32\": the FMUs run the controller in f64 only".into(),
@@ -67,7 +70,7 @@ impl Instance {
         let model = scenario
             .build()
             .map_err(|e| format!("resources/scenario.toml: {e}"))?;
-        check_supported(&model, &scenario)?;
+        check_supported(kind, &model, &scenario)?;
         let vars = variables(kind, &model);
         let values = vars.iter().map(|v| v.start).collect();
         let mut inst = Instance {

@@ -16,6 +16,10 @@ pub struct Report {
     pub plant_a: Vec<f64>,
     /// Nominal b [m/(s^3 V)].
     pub plant_b: f64,
+    /// What the linear analysis's plant is when the scenario simulates another one: with
+    /// `[plant.valve_cylinder]`, its eq. (1) reduction (the simulated figures are of the
+    /// valve-cylinder itself); with `[plant.fmu]`, the nominal eq. (1) model. `None` otherwise.
+    pub analysed_plant: Option<String>,
     /// Filter coefficients alpha (eq. 10).
     pub alpha: Vec<f64>,
     /// ESO gains in use.
@@ -741,6 +745,16 @@ pub fn analyze_with_progress(
         ts,
         plant_a: a.clone(),
         plant_b: b,
+        analysed_plant: if model.valve.is_some() {
+            Some("the eq. (1) reduction of [plant.valve_cylinder] at its operating point (its assumptions: `madrc scenario reduce`); simulated figures are of the valve-cylinder itself".into())
+        } else if model.plant_fmu.is_some() {
+            Some(
+                "the nominal eq. (1) model of the scenario; simulated figures are of the plant FMU"
+                    .into(),
+            )
+        } else {
+            None
+        },
         alpha,
         observer_gains: l,
         beta,

@@ -184,7 +184,8 @@ pub struct Sample {
     pub z_hat: f64,
     /// Estimated total disturbance Omega_hat (eq. 14) [V/s^n].
     pub omega_hat: f64,
-    /// Plant state at t, `[y, y', .., y^(n-1)]` (unused entries zero).
+    /// Plant state at t, `[y, y', .., y^(n-1)]` (unused entries zero); for the valve-cylinder
+    /// under its stiff stepper `[y, y', y'', p1, p2, x_v, v_v]` [m, m/s, m/s^2, Pa, Pa, m, m/s].
     pub state: [f64; MAX_ORDER],
 }
 

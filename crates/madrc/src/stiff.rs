@@ -67,6 +67,9 @@ impl StiffSettings {
 struct Run<'p, F> {
     plant: &'p ValveCylinder,
     y: [f64; DIM],
+    /// Time [s] and held command [V] of the state `y`.
+    t: f64,
+    u: f64,
     step: F,
     stats: Stats,
 }
@@ -159,6 +162,8 @@ pub fn with_stepper<R>(
     let mut run = Run {
         plant,
         y: x0,
+        t: 0.0,
+        u: 0.0,
         step,
         stats: Stats::default(),
     };
@@ -175,9 +180,16 @@ where
     fn output(&self) -> f64 {
         self.plant.output(&self.y)
     }
+    /// `[y, y', y'', p1, p2, x_v, v_v]`: the first three as for eq. (1) (y'' from the right-hand
+    /// side), then the pressures [Pa] and the spool [m, m/s].
     fn state(&self) -> [f64; MAX_ORDER] {
+        let mut d = [0.0; DIM];
+        self.plant.deriv(self.t, &self.y, self.u, &mut d);
         let mut s = [0.0; MAX_ORDER];
-        s[..DIM].copy_from_slice(&self.y);
+        s[0] = self.y[0];
+        s[1] = self.y[1];
+        s[2] = d[1];
+        s[3..DIM + 1].copy_from_slice(&self.y[2..]);
         s
     }
     fn advance(&mut self, t0: f64, t1: f64, u: f64) -> Result<(), SimError> {
@@ -185,6 +197,7 @@ where
         match (self.step)(t1, u, &mut self.y) {
             Ok(stats) => {
                 self.stats = stats;
+                (self.t, self.u) = (t1, u);
                 Ok(())
             }
             Err(e) => Err(SimError::Diverged {

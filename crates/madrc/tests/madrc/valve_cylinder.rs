@@ -78,14 +78,15 @@ fn stiff_integrator_agrees_with_fine_step_rk4() {
     .unwrap();
     let d = max_dy(&stiff, &fine);
     assert!(d < 1e-8, "max |y_esdirk - y_rk4| = {d:e} m");
-    // Pressures too (state entries 2 and 3) [Pa].
+    // Pressures too (the stiff stepper reports [y, y', y'', p1, p2, ..], the plain integrator
+    // the raw state [y, v, p1, p2, ..]) [Pa].
     let dp = stiff
         .iter()
         .zip(&fine)
         .map(|(a, b)| {
-            (a.state[2] - b.state[2])
+            (a.state[3] - b.state[2])
                 .abs()
-                .max((a.state[3] - b.state[3]).abs())
+                .max((a.state[4] - b.state[3]).abs())
         })
         .fold(0.0, f64::max);
     assert!(dp < 100.0, "max |dp| = {dp} Pa");
@@ -166,10 +167,10 @@ fn load_step_transient_and_physical_pressures() {
         .fold(0.0, f64::max);
     assert!(after > 3.0 * before, "{after:e} vs {before:e}");
     assert!(end < after / 3.0, "{end:e} vs {after:e}");
-    assert!(v.iter().all(|x| x.state[2] >= 0.0 && x.state[3] >= 0.0));
+    assert!(v.iter().all(|x| x.state[3] >= 0.0 && x.state[4] >= 0.0));
     // The load is carried by a pressure difference: A1 p1 - A2 p2 ~ F_L at the end.
     let last = v.last().unwrap().state;
-    let force = p.piston_area * last[2] - p.annulus_area * last[3];
+    let force = p.piston_area * last[3] - p.annulus_area * last[4];
     assert!((force - 10_000.0).abs() < 1_000.0, "{force} N");
 }
 
