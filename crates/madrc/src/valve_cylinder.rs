@@ -635,10 +635,12 @@ mod tests {
     /// At rest the pressures balance the load: v' = 0, and with the spool centred no flow.
     #[test]
     fn rest_state_is_an_equilibrium() {
-        let mut p = ValveCylinderParams::default();
-        p.load_force = 5000.0;
-        p.spring = 1.0e5;
-        p.internal_leakage = 0.0;
+        let p = ValveCylinderParams {
+            load_force: 5000.0,
+            spring: 1.0e5,
+            internal_leakage: 0.0,
+            ..Default::default()
+        };
         let plant = ValveCylinder::new(p);
         let s = plant.rest_state(2e-3);
         let mut ds = [0.0; DIM];
@@ -670,9 +672,11 @@ mod tests {
     /// The overlap is a dead-zone of the spool position with separate widths.
     #[test]
     fn overlap_dead_zone() {
-        let mut p = ValveCylinderParams::default();
-        p.overlap_positive = 1e-4;
-        p.overlap_negative = 3e-4;
+        let p = ValveCylinderParams {
+            overlap_positive: 1e-4,
+            overlap_negative: 3e-4,
+            ..Default::default()
+        };
         let plant = ValveCylinder::new(p);
         assert_eq!(plant.opening(0.5e-4), 0.0);
         assert_eq!(plant.opening(-2.5e-4), 0.0);

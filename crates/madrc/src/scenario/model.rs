@@ -111,7 +111,6 @@ impl Model {
         settings: &Settings,
         sink: impl FnMut(&Sample),
     ) -> Result<Outcome, SimError> {
-        let ctrl = ctrl;
         if let Some(v) = &self.valve {
             return crate::stiff::with_stepper(&v.plant, v.stiff, v.x0, |st| {
                 sim::simulate_stepped(st, ctrl, &self.reference, settings, sink)
