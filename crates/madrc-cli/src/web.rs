@@ -195,9 +195,40 @@ fn controls(s: &Scenario, m: &Model) -> serde_json::Value {
         serde_json::json!({"name": "k0", "label": "K0", "unit": "V/m (eq. 31)", "value": c.k0, "min": c.k0 / 100.0, "max": c.k0 * 100.0, "log": true}),
         serde_json::json!({"name": "gamma", "label": "gamma", "unit": "rad/s (eq. 10)", "value": c.gamma, "min": c.gamma / 20.0, "max": c.gamma * 20.0, "log": true}),
         serde_json::json!({"name": "w0", "label": "w0", "unit": "rad/s (eq. 18; moving it replaces explicit gains)", "value": w0, "min": w0 / 20.0, "max": w0 * 20.0, "log": true}),
-        serde_json::json!({"name": "b", "label": "true b", "unit": "m/(s^n V)", "value": b, "min": b / 20.0, "max": b * 20.0, "log": true}),
-        serde_json::json!({"name": "dead_zone", "label": "dead-zone half-width", "unit": "V", "value": dz, "min": 0.0, "max": 0.5, "log": false}),
     ];
+    if let Some(vc) = &s.plant.valve_cylinder {
+        // The valve-cylinder's physical fields in place of eq. (1)'s b and dead-zone.
+        for (name, label, value, lo, hi) in [
+            (
+                "supply_pressure",
+                "supply pressure",
+                vc.supply_pressure,
+                1e6,
+                3e7,
+            ),
+            (
+                "spool_frequency",
+                "valve bandwidth w_v",
+                vc.spool_frequency,
+                50.0,
+                1e4,
+            ),
+            (
+                "coulomb_friction",
+                "Coulomb friction",
+                vc.coulomb_friction,
+                0.0,
+                5000.0,
+            ),
+            ("load_force", "load force", vc.load_force, -3e4, 3e4),
+        ] {
+            let unit = madrc::valve_cylinder::ValveCylinderParams::unit(name).unwrap_or("-");
+            v.push(serde_json::json!({"name": format!("valve_cylinder.{name}"), "label": label, "unit": unit, "value": value, "min": lo, "max": hi, "log": name == "spool_frequency"}));
+        }
+    } else {
+        v.push(serde_json::json!({"name": "b", "label": "true b", "unit": "m/(s^n V)", "value": b, "min": b / 20.0, "max": b * 20.0, "log": true}));
+        v.push(serde_json::json!({"name": "dead_zone", "label": "dead-zone half-width", "unit": "V", "value": dz, "min": 0.0, "max": 0.5, "log": false}));
+    }
     if s.plant.a.is_some() {
         for (i, &a) in m.plant.a().iter().enumerate() {
             let mag = a.abs().max(1e-3);

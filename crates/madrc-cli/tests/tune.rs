@@ -19,8 +19,13 @@ impl Drop for Server {
 }
 
 fn start() -> Server {
+    start_with(&[])
+}
+
+fn start_with(extra: &[&str]) -> Server {
     let mut child = Command::new(env!("CARGO_BIN_EXE_madrc"))
         .args(["tune", "--port", "0"])
+        .args(extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
@@ -188,4 +193,45 @@ fn analyze_api_is_the_command_lines_json() {
 
 fn madrc_body_limit() -> usize {
     1 << 20
+}
+
+/// On a valve-cylinder scenario the page offers its physical fields in place of eq. (1)'s b and
+/// dead-zone, and moving one reaches the plant: the returned TOML carries it and the error grows
+/// when the valve is slowed.
+#[test]
+fn valve_cylinder_controls() {
+    let f = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenarios/valve-cylinder.toml");
+    let srv = start_with(&[f.to_str().unwrap()]);
+    let host = format!("127.0.0.1:{}", srv.port);
+    let (st, body) = get(srv.port, "/api/scenario", &host);
+    assert_eq!(st, 200, "{body}");
+    let js: serde_json::Value = serde_json::from_str(&body).unwrap();
+    let names: Vec<&str> = js["controls"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["name"].as_str().unwrap())
+        .collect();
+    assert!(
+        names.contains(&"valve_cylinder.spool_frequency"),
+        "{names:?}"
+    );
+    assert!(
+        !names.contains(&"b") && !names.contains(&"dead_zone"),
+        "{names:?}"
+    );
+    let rms = |set: &str| {
+        let (st, body) = post(srv.port, "/api/simulate", &host, set);
+        assert_eq!(st, 200, "{body}");
+        let js: serde_json::Value = serde_json::from_str(&body).unwrap();
+        (
+            js["summary"]["rms_error"].as_f64().unwrap(),
+            js["toml"].as_str().unwrap().to_string(),
+        )
+    };
+    let (fast, _) = rms(r#"{"set": {}}"#);
+    let (slow, toml) = rms(r#"{"set": {"valve_cylinder.spool_frequency": 200.0}}"#);
+    assert!(toml.contains("spool_frequency = 200.0"), "{toml}");
+    assert!(slow > 2.0 * fast, "{slow} vs {fast}");
 }
