@@ -587,36 +587,21 @@ pub const BYTES_PER_RUN: u64 = 1024;
 const CHUNK_SECONDS: f64 = 0.5;
 
 /// Why the scenario's Monte Carlo cannot run, if it cannot: with a plant FMU, only
-/// `[uncertainty.fmu]` and `noise_std` reach the plant, so intervals of a, b, the physical
-/// parameters, the dead-zone, the disturbance or the initial state are refused rather than
-/// silently ignored. Every front end calls this before [`run`].
+/// `[uncertainty.fmu]` and `noise_std` reach the plant; with a valve-cylinder, only
+/// `[uncertainty.valve_cylinder]`, `initial_position` and `noise_std`. Intervals of a, b, the
+/// physical eq. (1) parameters, the dead-zone, the disturbance or the initial state are then
+/// refused rather than silently ignored. Every front end calls this before [`run`].
 pub fn check(scenario: &Scenario, model: &Model) -> Result<(), String> {
     let Some(u) = &scenario.uncertainty else {
         return Ok(());
     };
-    if model.valve.is_some() {
-        let named = [
-            ("a", u.a.is_some()),
-            ("b", u.b.is_some()),
-            ("eha", u.eha.is_some()),
-            ("dead_zone_left", u.dead_zone_left.is_some()),
-            ("dead_zone_right", u.dead_zone_right.is_some()),
-            ("dead_zone_slope", u.dead_zone_slope.is_some()),
-            ("dead_zone_slope_left", u.dead_zone_slope_left.is_some()),
-            ("dead_zone_slope_right", u.dead_zone_slope_right.is_some()),
-            ("disturbance_scale", u.disturbance_scale.is_some()),
-            ("initial_state", u.initial_state.is_some()),
-        ];
-        return match named.iter().find(|(_, set)| *set) {
-            Some((n, _)) => Err(format!(
-                "uncertainty.{n}: not with [plant.valve_cylinder] (sample its physical parameters through [uncertainty.valve_cylinder], by field name; initial_position and noise_std apply as usual)"
-            )),
-            None => Ok(()),
-        };
-    }
-    if model.plant_fmu.is_none() {
+    let (why, position_reaches) = if model.valve.is_some() {
+        ("[plant.valve_cylinder] (sample its physical parameters through [uncertainty.valve_cylinder], by field name; initial_position and noise_std apply as usual)", true)
+    } else if model.plant_fmu.is_some() {
+        ("[plant.fmu] (the FMU is sampled through [uncertainty.fmu], its parameters by name; noise_std applies as usual)", false)
+    } else {
         return Ok(());
-    }
+    };
     let named = [
         ("a", u.a.is_some()),
         ("b", u.b.is_some()),
@@ -627,13 +612,14 @@ pub fn check(scenario: &Scenario, model: &Model) -> Result<(), String> {
         ("dead_zone_slope_left", u.dead_zone_slope_left.is_some()),
         ("dead_zone_slope_right", u.dead_zone_slope_right.is_some()),
         ("disturbance_scale", u.disturbance_scale.is_some()),
-        ("initial_position", u.initial_position.is_some()),
+        (
+            "initial_position",
+            u.initial_position.is_some() && !position_reaches,
+        ),
         ("initial_state", u.initial_state.is_some()),
     ];
     match named.iter().find(|(_, set)| *set) {
-        Some((n, _)) => Err(format!(
-            "uncertainty.{n}: not with [plant.fmu] (the FMU is sampled through [uncertainty.fmu], its parameters by name; noise_std applies as usual)"
-        )),
+        Some((n, _)) => Err(format!("uncertainty.{n}: not with {why}")),
         None => Ok(()),
     }
 }
