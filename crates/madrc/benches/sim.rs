@@ -76,6 +76,18 @@ fn paper_scenario(c: &mut Criterion) {
     g.bench_function("60s_at_1ms_rk4x10", |b| {
         b.iter(|| black_box(model.run(|_| {}).unwrap().metrics.rms_error))
     });
+    let mut tol = Scenario::paper();
+    tol.simulation.tolerance = Some(1e-9);
+    let tol = tol.build().unwrap();
+    g.bench_function("60s_at_1ms_tolerance_1e-9", |b| {
+        b.iter(|| black_box(tol.run(|_| {}).unwrap().metrics.rms_error))
+    });
+    let mut one = Scenario::paper();
+    one.simulation.substeps = 1;
+    let one = one.build().unwrap();
+    g.bench_function("60s_at_1ms_rk4x1", |b| {
+        b.iter(|| black_box(one.run(|_| {}).unwrap().metrics.rms_error))
+    });
     g.finish();
 }
 

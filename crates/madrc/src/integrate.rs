@@ -133,23 +133,16 @@ impl Integrator {
                 if check {
                     let len = x.len();
                     rk4(plant, t0, t1, 2 * n, &mut fine[..len], u);
-                    self.stats.rhs_evals += 8 * n as u64;
-                    let est = (plant.output(x) - plant.output(&fine[..len])).abs() * 16.0 / 15.0;
-                    let local = tolerance / intervals.max(1) as f64;
-                    let span = CHECK_EVERY.min(intervals.max(1)) as f64;
-                    // Below a few ulps of the position the estimate is rounding, not error.
-                    let roundoff = 64.0 * f64::EPSILON * plant.output(&fine[..len]).abs();
-                    if est > local && est > roundoff && 2 * n <= MAX_SUBSTEPS {
-                        // This interval keeps the finer result (its error about est / 16).
+                    let (coarse, fine_y) = (plant.output(x), plant.output(&fine[..len]));
+                    if tolerance_check(
+                        &mut self.stats,
+                        &mut self.n,
+                        coarse,
+                        fine_y,
+                        tolerance,
+                        intervals,
+                    ) {
                         x.copy_from_slice(&fine[..len]);
-                        self.stats.error_estimate += est / 16.0 * span;
-                        self.stats.rejected += 1;
-                        self.n = 2 * n;
-                    } else {
-                        self.stats.error_estimate += est * span;
-                        if est < local / 64.0 && n > 1 {
-                            self.n = n / 2;
-                        }
                     }
                 }
                 self.stats.substeps = self.n;
@@ -277,6 +270,41 @@ impl Integrator {
             }
         }
         Ok(())
+    }
+}
+
+/// The decision of `Method::Rk4Tolerance` on a checked interval integrated with `n` substeps
+/// (output `coarse` [m]) and with `2n` (output `fine` [m]): counts the `2n` run's work, adds the
+/// interval's error estimate (for the [`CHECK_EVERY`] intervals it stands for) and updates `n`.
+/// True when the interval keeps the finer result. Shared by the scalar integrator and the Monte
+/// Carlo lanes, so both decide alike.
+pub(crate) fn tolerance_check(
+    stats: &mut Stats,
+    n: &mut usize,
+    coarse: f64,
+    fine: f64,
+    tolerance: f64,
+    intervals: u64,
+) -> bool {
+    let m = *n;
+    stats.rhs_evals += 8 * m as u64;
+    let est = (coarse - fine).abs() * 16.0 / 15.0;
+    let local = tolerance / intervals.max(1) as f64;
+    let span = CHECK_EVERY.min(intervals.max(1)) as f64;
+    // Below a few ulps of the position the estimate is rounding, not error.
+    let roundoff = 64.0 * f64::EPSILON * fine.abs();
+    if est > local && est > roundoff && 2 * m <= MAX_SUBSTEPS {
+        // This interval keeps the finer result (its error about est / 16).
+        stats.error_estimate += est / 16.0 * span;
+        stats.rejected += 1;
+        *n = 2 * m;
+        true
+    } else {
+        stats.error_estimate += est * span;
+        if est < local / 64.0 && m > 1 {
+            *n = m / 2;
+        }
+        false
     }
 }
 

@@ -404,9 +404,11 @@ pub fn simulate_stepped<C: Controller, S: Stepper + ?Sized>(
     })
 }
 
-/// Runs `L` plants under copies of one controller design in lock-step (RK4 only), each with its
-/// own initial state and measurement seed, calling `sink(lane, sample)`. Results are bit-identical
-/// to `L` separate calls of [`simulate`] with the same arguments: the lanes share no arithmetic.
+/// Runs `L` plants under copies of one controller design in lock-step (RK4, fixed or to a
+/// tolerance), each with its own initial state and measurement seed, calling `sink(lane, sample)`.
+/// Results are bit-identical to `L` separate calls of [`simulate`] with the same arguments: the
+/// lanes share no arithmetic, and at a tolerance each lane chooses its substeps as its scalar run
+/// does (lanes that agree share one call).
 ///
 /// A lane that diverges stops being reported (its error is returned in its slot) and is frozen.
 #[allow(clippy::too_many_arguments)]
@@ -420,8 +422,14 @@ pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
     noise_std: [f64; L],
     mut sink: impl FnMut(usize, &Sample),
 ) -> [Result<Outcome, SimError>; L] {
-    let substeps = match settings.method {
-        Method::Rk4 { substeps } if settings.faults.is_none() => substeps,
+    // Fixed substeps, or per-lane substeps chosen to a tolerance exactly as the scalar integrator
+    // chooses them (lanes with equal substeps share a lock-step call).
+    let (fixed, tolerance) = match settings.method {
+        Method::Rk4 { substeps } if settings.faults.is_none() => (substeps, None),
+        Method::Rk4Tolerance {
+            tolerance,
+            intervals,
+        } if settings.faults.is_none() => (1, Some((tolerance, intervals))),
         _ => {
             return std::array::from_fn(|l| {
                 let mut s = *settings;
@@ -441,7 +449,8 @@ pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
     let mut done: [Option<SimError>; L] = std::array::from_fn(|_| None);
     let ts = settings.ts;
     let steps = settings.steps();
-    let mut stats = Stats::default();
+    let mut stats = [Stats::default(); L];
+    let mut subs = [fixed; L];
     let order = controller.reference_order().min(MAX_ORDER);
     let mut rbuf = [0.0; MAX_ORDER + 1];
     for k in 0..steps {
@@ -472,9 +481,57 @@ pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
             v[l] = plants[l].actuator(u);
         }
         let t1 = (k + 1) as f64 * ts;
-        crate::integrate::rk4_lanes::<P, N, L>(plants, t, t1, substeps, &mut x, v);
-        stats.rhs_evals += 4 * substeps as u64;
-        stats.steps += substeps as u64;
+        let start = x;
+        // Each distinct substep count once over all lanes; a lane keeps the result of its own.
+        let mut done_n = [0usize; L];
+        for l in 0..L {
+            let n = subs[l];
+            if done_n.contains(&n) {
+                continue;
+            }
+            done_n[l] = n;
+            let mut y = start;
+            crate::integrate::rk4_lanes::<P, N, L>(plants, t, t1, n, &mut y, v);
+            for j in 0..L {
+                if subs[j] == n {
+                    x[j] = y[j];
+                    stats[j].rhs_evals += 4 * n as u64;
+                    stats[j].steps += n as u64;
+                }
+            }
+        }
+        if let Some((tol, intervals)) = tolerance {
+            if k % crate::integrate::CHECK_EVERY == 0 {
+                let mut done_n = [0usize; L];
+                let before = subs;
+                for l in 0..L {
+                    let n = before[l];
+                    if done_n.contains(&n) {
+                        continue;
+                    }
+                    done_n[l] = n;
+                    let mut y = start;
+                    crate::integrate::rk4_lanes::<P, N, L>(plants, t, t1, 2 * n, &mut y, v);
+                    for j in 0..L {
+                        if before[j] == n
+                            && crate::integrate::tolerance_check(
+                                &mut stats[j],
+                                &mut subs[j],
+                                plants[j].output(&x[j]),
+                                plants[j].output(&y[j]),
+                                tol,
+                                intervals,
+                            )
+                        {
+                            x[j] = y[j];
+                        }
+                    }
+                }
+            }
+            for j in 0..L {
+                stats[j].substeps = subs[j];
+            }
+        }
         for l in 0..L {
             if done[l].is_some() {
                 x[l] = [0.0; N];
@@ -490,7 +547,7 @@ pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
         Some(e) => Err(e),
         None => Ok(Outcome {
             metrics: acc[l].finish(),
-            integrator: stats,
+            integrator: stats[l],
         }),
     })
 }

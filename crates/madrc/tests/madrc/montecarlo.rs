@@ -73,6 +73,72 @@ mod runs {
         );
     }
 
+    /// At a tolerance the lanes choose each run's substeps as its scalar run does: bit-identical
+    /// results, also when the lanes' substeps differ (1e-13 m drives them apart).
+    #[test]
+    fn lanes_equal_single_runs_at_a_tolerance() {
+        for tol in [1e-9, 1e-13] {
+            let (mut s, _) = short_uncertain();
+            s.simulation.tolerance = Some(tol);
+            let m = s.build().unwrap();
+            let sampler = Sampler::new(&s, &m, 5);
+            let ctrl = AnyMadrc::<f64>::build(&m.controller, m.settings.ts).unwrap();
+            let idx: Vec<usize> = (0..montecarlo::LANES).collect();
+            let mut env = Envelope::over(vec![0.0, 1.0]);
+            let group = sampler.run_group(&idx, &ctrl, &mut env, 1000);
+            for r in &group {
+                assert_eq!(&sampler.run(r.index, &ctrl, &mut env, 1000), r, "{tol:e}");
+            }
+        }
+        // At 1e-13 m the lanes' substeps do differ (so the sharing by substeps is exercised).
+        let (mut s, _) = short_uncertain();
+        s.simulation.tolerance = Some(1e-13);
+        let m = s.build().unwrap();
+        let sampler = Sampler::new(&s, &m, 5);
+        let ctrl = AnyMadrc::<f64>::build(&m.controller, m.settings.ts).unwrap();
+        let subs: std::collections::BTreeSet<usize> = (0..montecarlo::LANES)
+            .map(|i| {
+                let d = sampler.draw(i);
+                let plant = sampler.plant(&d);
+                let mut st = m.settings;
+                st.measurement.noise_std = d.noise_std;
+                madrc::sim::simulate(&plant, &ctrl, &m.reference, &st, &d.x0, |_| {})
+                    .unwrap()
+                    .integrator
+                    .substeps
+            })
+            .collect();
+        assert!(subs.len() > 1, "{subs:?}");
+    }
+
+    /// The paper's uncertain Monte Carlo at 1e-9 m: every run's metrics within 1e-6 relative of
+    /// the same run under RK4 x 10 (200 runs of 60 s).
+    #[test]
+    fn tolerance_runs_match_rk4_x10_runs() {
+        let s10 = Scenario::paper_uncertain();
+        let mut st = s10.clone();
+        st.simulation.tolerance = Some(1e-9);
+        let (m10, mt) = (s10.build().unwrap(), st.build().unwrap());
+        let stop = AtomicBool::new(false);
+        let a = montecarlo::run(&s10, &m10, 200, 3, 64, &stop, |_| {});
+        let b = montecarlo::run(&st, &mt, 200, 3, 64, &stop, |_| {});
+        let mut worst = 0.0f64;
+        for (x, y) in a.runs.iter().zip(&b.runs) {
+            assert_eq!(x.draw, y.draw);
+            let (p, q) = (x.metrics.unwrap(), y.metrics.unwrap());
+            for (u, v) in [
+                (p.rms_error, q.rms_error),
+                (p.max_abs_error, q.max_abs_error),
+                (p.rms_error_second_half, q.rms_error_second_half),
+                (p.max_abs_u, q.max_abs_u),
+                (p.iae, q.iae),
+            ] {
+                worst = worst.max((u - v).abs() / u.abs());
+            }
+        }
+        assert!(worst <= 1e-6, "worst relative difference {worst:e}");
+    }
+
     /// Draws stay in their intervals; log-uniform draws are uniform in log; normal draws centre.
     #[test]
     fn draws_follow_their_distributions() {
