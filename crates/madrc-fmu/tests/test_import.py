@@ -43,7 +43,15 @@ def traj(d):
 @pytest.fixture(scope="module")
 def work(tmp_path_factory):
     d = tmp_path_factory.mktemp("import")
-    shown = run("scenario", "show", "paper").stdout.replace("duration = 60.0", "duration = 2.0")
+    # RK4 x 10, the scheme the Python plant (eha_plant.py) integrates with.
+    shown = "".join(
+        line
+        for line in run("scenario", "show", "paper")
+        .stdout.replace("duration = 60.0", "duration = 2.0")
+        .splitlines(keepends=True)
+        if not line.startswith("tolerance = ")
+    )
+    assert "tolerance" not in shown
     (d / "builtin.toml").write_text(shown)
     run("fmu", d / "builtin.toml", "--plant", "--out", d / "madrc-plant.fmu")
     subprocess.run(

@@ -37,7 +37,7 @@ impl Scenario {
                 duration: 60.0,
                 integrator: IntegratorName::Rk4,
                 substeps: 10,
-                tolerance: None,
+                tolerance: Some(1e-9),
                 rtol: default_rtol(),
                 atol: default_atol(),
                 divergence_bound: default_bound(),

@@ -114,6 +114,7 @@ mod simulator {
         s.simulation.duration = 5.0;
         let rk4 = s.build().unwrap();
         s.simulation.integrator = madrc::scenario::IntegratorName::Dopri5;
+        s.simulation.tolerance = None;
         s.simulation.rtol = 1e-10;
         s.simulation.atol = 1e-14;
         let dp = s.build().unwrap();

@@ -21,7 +21,8 @@ fn max_dy(a: &[Sample], b: &[Sample]) -> f64 {
 /// an estimate that covers the error it reports.
 #[test]
 fn paper_scenario_meets_the_tolerance_against_rk4_x10() {
-    let reference = Scenario::paper();
+    let mut reference = Scenario::paper();
+    reference.simulation.tolerance = None;
     let (want, w) = run(&reference);
     let mut s = Scenario::paper();
     s.simulation.tolerance = Some(1e-9);
@@ -45,6 +46,7 @@ fn paper_scenario_meets_the_tolerance_against_rk4_x10() {
 #[test]
 fn a_loose_tolerance_is_rk4_x1_bit_for_bit() {
     let mut one = Scenario::paper();
+    one.simulation.tolerance = None;
     one.simulation.substeps = 1;
     one.simulation.duration = 5.0;
     let (want, _) = run(&one);
