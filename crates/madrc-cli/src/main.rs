@@ -463,7 +463,7 @@ fn simulate(path: Option<&Path>, out: &Path) -> Result<(), Failure> {
         // A plant FMU that fails during a step: what was simulated until then is kept.
         Err(e) if model.plant_fmu.is_some() => {
             if !stream {
-                samples.iter().for_each(|s| writer.push(s));
+                writer.push_all(&samples);
             }
             let kept = writer
                 .finish()
@@ -485,12 +485,19 @@ fn simulate(path: Option<&Path>, out: &Path) -> Result<(), Failure> {
         Err(e) => return Err(Failure::Run(e)),
     };
     let wall = start.elapsed().as_secs_f64();
-    if !stream {
-        samples.iter().for_each(|s| writer.push(s));
-    }
-    writer.finish().map_err(|e| Failure::Run(e.into()))?;
+    // The CSV (formatted in parallel chunks) beside the summary and the figures.
     let mut staged = staged;
-    madrc::artifacts::simulate_files(&mut staged, &name, &model, &samples, &outcome, wall)
+    let (csv_done, files_done) = rayon::join(
+        || {
+            if !stream {
+                writer.push_all(&samples);
+            }
+            writer.finish()
+        },
+        || madrc::artifacts::simulate_files(&mut staged, &name, &model, &samples, &outcome, wall),
+    );
+    csv_done
+        .and(files_done)
         .and_then(|()| staged.commit().map(|_| ()))
         .map_err(|e| Failure::Run(e.into()))?;
     let m = &outcome.metrics;

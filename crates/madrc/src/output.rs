@@ -205,22 +205,37 @@ impl TrajectoryWriter {
         if self.error.is_some() {
             return;
         }
-        let mut row = [0u8; 10 * 25];
-        let mut len = 0;
-        let mut num = ryu::Buffer::new();
-        let values = [
-            s.t, s.y, s.y_ref, s.e, s.u, s.u_dot, s.z, s.z_hat, s.omega_hat, s.y_meas,
-        ];
-        for (i, v) in values.iter().enumerate() {
-            let mut cell = [0u8; 24];
-            let text = lower_exp(*v, &mut num, &mut cell);
-            row[len..len + text.len()].copy_from_slice(text);
-            len += text.len();
-            row[len] = if i + 1 == values.len() { b'\n' } else { b',' };
-            len += 1;
-        }
+        let mut row = [0u8; ROW_BYTES];
+        let len = format_row(s, &mut row);
         if let Err(e) = self.w.write_all(&row[..len]) {
             self.error = Some(e);
+        }
+    }
+
+    /// Appends every sample's row, formatted in parallel chunks on the current rayon pool and
+    /// written in order: the same bytes as [`TrajectoryWriter::push`] one by one.
+    pub fn push_all(&mut self, samples: &[Sample]) {
+        use rayon::prelude::*;
+        if self.error.is_some() {
+            return;
+        }
+        let chunks: Vec<Vec<u8>> = samples
+            .par_chunks(4096)
+            .map(|c| {
+                let mut buf = Vec::with_capacity(c.len() * 120);
+                let mut row = [0u8; ROW_BYTES];
+                for s in c {
+                    let len = format_row(s, &mut row);
+                    buf.extend_from_slice(&row[..len]);
+                }
+                buf
+            })
+            .collect();
+        for c in &chunks {
+            if let Err(e) = self.w.write_all(c) {
+                self.error = Some(e);
+                return;
+            }
         }
     }
 
@@ -233,12 +248,43 @@ impl TrajectoryWriter {
     }
 }
 
+/// Longest row of `trajectory.csv` [bytes]: ten numbers of at most 24 bytes and their separators.
+const ROW_BYTES: usize = 10 * 25;
+
+/// One row of `trajectory.csv` into `row`; returns its length.
+fn format_row(s: &Sample, row: &mut [u8; ROW_BYTES]) -> usize {
+    let mut len = 0;
+    let mut num = zmij::Buffer::new();
+    let values = [
+        s.t,
+        s.y,
+        s.y_ref,
+        s.e,
+        s.u,
+        s.u_dot,
+        s.z,
+        s.z_hat,
+        s.omega_hat,
+        s.y_meas,
+    ];
+    for (i, v) in values.iter().enumerate() {
+        let mut cell = [0u8; 24];
+        let text = lower_exp(*v, &mut num, &mut cell);
+        row[len..len + text.len()].copy_from_slice(text);
+        len += text.len();
+        row[len] = if i + 1 == values.len() { b'\n' } else { b',' };
+        len += 1;
+    }
+    len
+}
+
 /// `x` exactly as Rust's `format!("{x:e}")` writes it (shortest round-trip digits, one before the
 /// point, exponent without sign for positive or zero powers), without allocating: the digits come
-/// from `ryu` (the shortest representation, as the standard library's), rearranged into `out`.
-/// Written by hand because the standard formatter is half the time of `madrc simulate` and ryu
-/// writes another layout (`0.001`, `1e16`); `tests` compare the two on a million values.
-pub fn lower_exp<'a>(x: f64, num: &mut ryu::Buffer, out: &'a mut [u8; 24]) -> &'a [u8] {
+/// from `zmij` (the shortest representation, as the standard library's, and the fastest
+/// conversion on crates.io), rearranged into `out`. Written by hand because the standard
+/// formatter was half the time of `madrc simulate` and zmij writes another layout (`0.001`,
+/// `1e16`); `format_tests` compare the two on a million values.
+pub fn lower_exp<'a>(x: f64, num: &mut zmij::Buffer, out: &'a mut [u8; 24]) -> &'a [u8] {
     if !x.is_finite() {
         let t: &[u8] = if x.is_nan() {
             b"NaN"
@@ -250,55 +296,55 @@ pub fn lower_exp<'a>(x: f64, num: &mut ryu::Buffer, out: &'a mut [u8; 24]) -> &'
         out[..t.len()].copy_from_slice(t);
         return &out[..t.len()];
     }
-    let text = num.format_finite(x).as_bytes();
-    let (neg, body) = match text.first() {
-        Some(b'-') => (true, &text[1..]),
-        _ => (false, text),
-    };
-    let (mant, exp) = match body.iter().position(|&c| c == b'e') {
-        Some(i) => (&body[..i], parse_exp(&body[i + 1..])),
-        None => (body, 0),
-    };
-    // The mantissa's digits without the point, and where the point stood.
-    let mut digits = [0u8; 32];
-    let mut nd = 0;
-    let mut point = mant.len();
-    for (i, &c) in mant.iter().enumerate() {
-        if c == b'.' {
-            point = i;
-        } else {
-            digits[nd] = c;
-            nd += 1;
-        }
-    }
-    // value = 0.d1 d2 .. * 10^(point + exp): drop leading zeros, then trailing ones.
-    let mut lead = 0;
-    while lead < nd && digits[lead] == b'0' {
-        lead += 1;
-    }
-    let mut len = 0;
-    if neg {
+    let t = num.format_finite(x).as_bytes();
+    // One pass over zmij's text (`-0.00123`, `123.45`, `1.5e-7`, `1e16`): the significant digits
+    // go straight to their place (the first at `at`, the others after a point), leading zeros
+    // are counted, the point's place kept.
+    let (mut len, mut j) = if t[0] == b'-' {
         out[0] = b'-';
-        len = 1;
-    }
-    if lead == nd {
-        out[len..len + 3].copy_from_slice(b"0e0");
-        return &out[..len + 3];
-    }
-    let mut end = nd;
-    while digits[end - 1] == b'0' {
-        end -= 1;
-    }
-    let power = point as i32 + exp - lead as i32 - 1;
-    out[len] = digits[lead];
-    len += 1;
-    if end - lead > 1 {
-        out[len] = b'.';
-        len += 1;
-        for &d in &digits[lead + 1..end] {
-            out[len] = d;
-            len += 1;
+        (1, 1)
+    } else {
+        (0, 0)
+    };
+    let at = len;
+    let (mut nsig, mut lead, mut ndig) = (0usize, 0i32, 0i32);
+    let mut before_point = -1i32;
+    let mut exp = 0;
+    while j < t.len() {
+        match t[j] {
+            b'.' => before_point = ndig,
+            b'e' => {
+                exp = parse_exp(&t[j + 1..]);
+                break;
+            }
+            b'0' if nsig == 0 => {
+                lead += 1;
+                ndig += 1;
+            }
+            c => {
+                out[if nsig == 0 { at } else { at + 1 + nsig }] = c;
+                nsig += 1;
+                ndig += 1;
+            }
         }
+        j += 1;
+    }
+    if nsig == 0 {
+        out[at..at + 3].copy_from_slice(b"0e0");
+        return &out[..at + 3];
+    }
+    if before_point < 0 {
+        before_point = ndig;
+    }
+    while nsig > 1 && out[at + nsig] == b'0' {
+        nsig -= 1;
+    }
+    let power = before_point + exp - lead - 1;
+    if nsig > 1 {
+        out[at + 1] = b'.';
+        len = at + 1 + nsig;
+    } else {
+        len += 1;
     }
     out[len] = b'e';
     len += 1;
@@ -308,26 +354,22 @@ pub fn lower_exp<'a>(x: f64, num: &mut ryu::Buffer, out: &'a mut [u8; 24]) -> &'
         len += 1;
         p = -p;
     }
-    let mut tmp = [0u8; 4];
-    let mut k = 0;
-    loop {
-        tmp[k] = b'0' + (p % 10) as u8;
-        k += 1;
-        p /= 10;
-        if p == 0 {
-            break;
-        }
-    }
-    for i in (0..k).rev() {
-        out[len] = tmp[i];
+    if p >= 100 {
+        out[len] = b'0' + (p / 100) as u8;
         len += 1;
     }
-    &out[..len]
+    if p >= 10 {
+        out[len] = b'0' + (p / 10 % 10) as u8;
+        len += 1;
+    }
+    out[len] = b'0' + (p % 10) as u8;
+    &out[..len + 1]
 }
 
 fn parse_exp(s: &[u8]) -> i32 {
     let (neg, d) = match s.first() {
         Some(b'-') => (true, &s[1..]),
+        Some(b'+') => (false, &s[1..]),
         _ => (false, s),
     };
     let v = d.iter().fold(0i32, |a, &c| a * 10 + (c - b'0') as i32);
@@ -341,7 +383,7 @@ fn parse_exp(s: &[u8]) -> i32 {
 /// Writes the samples as CSV ([`TrajectoryWriter`]'s layout).
 pub fn write_trajectory_csv(samples: &[Sample], path: &Path) -> Result<(), OutputError> {
     let mut w = TrajectoryWriter::create(path)?;
-    samples.iter().for_each(|s| w.push(s));
+    w.push_all(samples);
     w.finish()
 }
 
@@ -420,17 +462,23 @@ mod format_tests {
 
     /// Parses back to `x` bit for bit, has `{:e}`'s layout and exponent and as many digits (the
     /// shortest); the last digit may differ from the standard library's where two 17-digit
-    /// strings both round-trip (ryu and the standard library break that tie differently).
+    /// strings both round-trip (zmij and the standard library may break that tie differently).
     fn same(x: f64) -> bool {
-        let mut num = ryu::Buffer::new();
+        let mut num = zmij::Buffer::new();
         let mut out = [0u8; 24];
-        let got = std::str::from_utf8(lower_exp(x, &mut num, &mut out)).unwrap().to_string();
+        let got = std::str::from_utf8(lower_exp(x, &mut num, &mut out))
+            .unwrap()
+            .to_string();
         let want = format!("{x:e}");
         if !x.is_finite() {
             assert_eq!(got, want);
             return true;
         }
-        assert_eq!(got.parse::<f64>().unwrap().to_bits(), x.to_bits(), "{got} for {x:?}");
+        assert_eq!(
+            got.parse::<f64>().unwrap().to_bits(),
+            x.to_bits(),
+            "{got} for {x:?}"
+        );
         let (gm, ge) = got.split_once('e').unwrap();
         let (wm, we) = want.split_once('e').unwrap();
         assert_eq!((gm.len(), ge), (wm.len(), we), "{got} vs {want}");
