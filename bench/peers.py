@@ -11,7 +11,9 @@ Installs pinned peers into bench/.venv-peers, builds madrc (cargo build --releas
      user writes the controller in continuous time)
   5. pyadrc 0.6.1: the cost of one call of its order-2 StateSpace controller
 and prints one table of times, ratios and agreement. Usage: python3 bench/peers.py [--quick]
-(--quick skips python-control, the slowest peer).
+(--quick skips python-control, the slowest peer); python3 bench/peers.py --accuracy compares at
+one accuracy (1e-9 m): madrc at its tolerance, the NumPy loop with the same step, python-control
+with its tolerances tightened until converged.
 """
 import json
 import math
@@ -133,7 +135,7 @@ def pure_python(filt, eso):
     return ys
 
 
-def numpy_loop(filt, eso):
+def numpy_loop(filt, eso, sub=SUB):
     import numpy as np
 
     (pf, gf), (po, go) = filt, eso
@@ -146,7 +148,7 @@ def numpy_loop(filt, eso):
     zet = np.zeros(4)
     u = 0.0
     ys = np.empty(STEPS)
-    h = TS / SUB
+    h = TS / sub
 
     def rhs(x, v):
         bv = 0.0
@@ -168,7 +170,7 @@ def numpy_loop(filt, eso):
         zet = po @ zet + gu * udot + gz * z
         u = un
         v = dz(u)
-        for _ in range(SUB):
+        for _ in range(sub):
             k1 = rhs(x, v)
             k2 = rhs(x + 0.5 * h * k1, v)
             k3 = rhs(x + 0.5 * h * k2, v)
@@ -177,8 +179,9 @@ def numpy_loop(filt, eso):
     return ys.tolist()
 
 
-def python_control():
-    """The loop in continuous time as one nlsys: plant, filter, ESO and u' = -zeta4."""
+def python_control(rtol=None, atol=None):
+    """The loop in continuous time as one nlsys: plant, filter, ESO and u' = -zeta4; with rtol
+    and atol, solve_ivp (RK45) to those tolerances instead of its defaults."""
     import control as ct
     import numpy as np
 
@@ -201,7 +204,8 @@ def python_control():
 
     sys_ = ct.nlsys(upd, lambda t, s, u, p: s[0:1], states=11, inputs=1, outputs=1)
     T = np.arange(STEPS) * TS
-    r = ct.input_output_response(sys_, T, np.zeros_like(T), np.zeros(11))
+    kw = {} if rtol is None else {"solve_ivp_kwargs": {"rtol": rtol, "atol": atol}}
+    r = ct.input_output_response(sys_, T, np.zeros_like(T), np.zeros(11), **kw)
     return np.asarray(r.outputs).reshape(-1).tolist()
 
 
@@ -216,14 +220,24 @@ def pyadrc_per_step(n=20000):
     return (time.perf_counter() - t0) / n
 
 
-def madrc_run():
+def madrc_run(rk4x10=False):
+    """madrc simulate of the paper scenario (its default, RK4 to 1e-9 m; or with rk4x10 the
+    fixed RK4 x 10 of the same algorithm as the loops below): best simulation time of 3, and y."""
     subprocess.check_call(["cargo", "build", "--release", "-q"], cwd=ROOT)
     exe = os.path.join(ROOT, "target", "release", "madrc")
+    args = []
+    if rk4x10:
+        text = subprocess.check_output([exe, "scenario", "show", "paper"], text=True)
+        fixed = "".join(l for l in text.splitlines(True) if not l.startswith("tolerance = "))
+        f = tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False)
+        f.write(fixed)
+        f.close()
+        args = [f.name]
     best = None
     ys = None
     for _ in range(3):
         with tempfile.TemporaryDirectory() as d:
-            subprocess.check_call([exe, "simulate", "--out", d], stdout=subprocess.DEVNULL)
+            subprocess.check_call([exe, "simulate", *args, "--out", d], stdout=subprocess.DEVNULL)
             with open(os.path.join(d, "summary.json")) as f:
                 w = json.load(f)["wall_time_s"]
             if ys is None:
@@ -234,9 +248,39 @@ def madrc_run():
     return best, ys
 
 
-def main():
-    quick = "--quick" in sys.argv
+def accuracy():
+    """Side by side at one accuracy, 1e-9 m: madrc at its default (RK4 to tolerance = 1e-9 m,
+    about 1 step per sample), the NumPy loop of the same algorithm with the step madrc chose (1 per
+    sample; within 1e-9 m of madrc's), and python-control with solve_ivp's tolerances tightened
+    until halving them moves its y by less than 1e-9 m."""
     t_m, y_m = madrc_run()
+    filt, eso = zoh_matrices()
+    t0 = time.perf_counter()
+    y_np = numpy_loop(filt, eso, sub=1)
+    t_np = time.perf_counter() - t0
+    d_np = max(abs(a - b) for a, b in zip(y_np, y_m))
+    print(f"madrc (RK4 to 1e-9 m), simulation time: {t_m:.4f} s")
+    print(f"NumPy loop, RK4 x 1 (madrc's choice): {t_np:.3f} s, ratio {t_np / t_m:.0f}, max |y - y_madrc| = {d_np:.2e} m")
+    prev = None
+    for rtol in (1e-8, 1e-9, 1e-10, 1e-11):
+        t0 = time.perf_counter()
+        y = python_control(rtol, rtol * 1e-4)
+        t = time.perf_counter() - t0
+        step = None if prev is None else max(abs(a - b) for a, b in zip(y, prev[1]))
+        shown = "-" if step is None else f"{step:.2e}"
+        print(f"python-control, solve_ivp rtol {rtol:g}, atol {rtol * 1e-4:g}: {t:.2f} s, ratio {t / t_m:.0f}, max |y - y(previous rtol)| = {shown} m")
+        if step is not None and step <= 1e-9:
+            print(f"  converged to 1e-9 m at rtol {prev[0]:g}: {prev[2]:.2f} s, {prev[2] / t_m:.0f} times madrc")
+            break
+        prev = (rtol, y, t)
+
+
+def main():
+    if "--accuracy" in sys.argv:
+        accuracy()
+        return
+    quick = "--quick" in sys.argv
+    t_m, y_m = madrc_run(rk4x10=True)
     filt, eso = zoh_matrices()
     rows = [("madrc (Rust, sampled-data, RK4 x10)", t_m, 0.0, "reference")]
 
