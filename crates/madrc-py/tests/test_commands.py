@@ -139,17 +139,19 @@ def test_montecarlo_equals_runs_csv_and_slices_equal_rows(cli, tmp_path):
 
 
 def test_montecarlo_ctrl_c_keeps_the_runs_that_finished():
-    s = madrc.Scenario.paper_uncertain()  # 60 s runs: 2000 take far longer than the interrupt
+    # 60 s runs, about 2.4 ms each on 2 cores at the default tolerance: 20000 take far longer
+    # than the interrupt.
+    s = madrc.Scenario.paper_uncertain()
     timer = threading.Timer(0.8, lambda: os.kill(os.getpid(), signal.SIGINT))
     timer.start()
     try:
         with pytest.raises(madrc.Interrupted) as e:
-            madrc.montecarlo(s, runs=2000, seed=2)
+            madrc.montecarlo(s, runs=20000, seed=2)
     finally:
         timer.cancel()
     part = e.value.result
     assert isinstance(e.value, KeyboardInterrupt)
-    assert part.interrupted and 0 < len(part) < 2000
+    assert part.interrupted and 0 < len(part) < 20000
     assert list(part.runs["run"]) == list(range(len(part)))
     again = madrc.montecarlo(s, runs=3, seed=2)
     for k in again.runs:
@@ -184,17 +186,18 @@ def test_module_examples_run():
 
 
 def test_sweep_ctrl_c_keeps_the_points_that_finished():
-    s = madrc.Scenario.paper()  # 60 s runs, 20 ms each: 400 points take about 4 s on 2 cores
+    # 60 s runs, about 5 ms each at the default tolerance: 1600 points take about 4 s on 2 cores.
+    s = madrc.Scenario.paper()
     timer = threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT))
     timer.start()
     try:
         with pytest.raises(madrc.Interrupted) as e:
-            madrc.sweep(s, ["k0=1:4:20", "w0=100:400:20"])
+            madrc.sweep(s, ["k0=1:4:40", "w0=100:400:40"])
     finally:
         timer.cancel()
     r = e.value.result
     done = np.isfinite(r.grid)
-    assert 0 < done.sum() < 400
+    assert 0 < done.sum() < 1600
     skipped = [p for p in r.points if p["failure"] is not None]
     assert skipped and all(p["failure"] == "not run: the sweep was interrupted" for p in skipped)
     # A point that finished is the point as a sweep of it alone gives it.

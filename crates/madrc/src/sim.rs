@@ -482,21 +482,31 @@ pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
         }
         let t1 = (k + 1) as f64 * ts;
         let start = x;
-        // Each distinct substep count once over all lanes; a lane keeps the result of its own.
-        let mut done_n = [0usize; L];
-        for l in 0..L {
-            let n = subs[l];
-            if done_n.contains(&n) {
-                continue;
+        if subs.iter().all(|&n| n == subs[0]) {
+            // The usual case: one call over all lanes, in place.
+            let n = subs[0];
+            crate::integrate::rk4_lanes::<P, N, L>(plants, t, t1, n, &mut x, v);
+            for st in stats.iter_mut() {
+                st.rhs_evals += 4 * n as u64;
+                st.steps += n as u64;
             }
-            done_n[l] = n;
-            let mut y = start;
-            crate::integrate::rk4_lanes::<P, N, L>(plants, t, t1, n, &mut y, v);
-            for j in 0..L {
-                if subs[j] == n {
-                    x[j] = y[j];
-                    stats[j].rhs_evals += 4 * n as u64;
-                    stats[j].steps += n as u64;
+        } else {
+            // Each distinct substep count once over all lanes; a lane keeps its own's result.
+            let mut done_n = [0usize; L];
+            for l in 0..L {
+                let n = subs[l];
+                if done_n.contains(&n) {
+                    continue;
+                }
+                done_n[l] = n;
+                let mut y = start;
+                crate::integrate::rk4_lanes::<P, N, L>(plants, t, t1, n, &mut y, v);
+                for j in 0..L {
+                    if subs[j] == n {
+                        x[j] = y[j];
+                        stats[j].rhs_evals += 4 * n as u64;
+                        stats[j].steps += n as u64;
+                    }
                 }
             }
         }
