@@ -138,10 +138,18 @@ def test_montecarlo_equals_runs_csv_and_slices_equal_rows(cli, tmp_path):
         madrc.montecarlo(s, runs=range(5, 5))
 
 
+def _python_handles_sigint():
+    """Python's own Ctrl-C handler, whatever this process inherited: a test run started in the
+    background by a non-interactive shell starts with SIGINT ignored, and Python then installs
+    none (so no KeyboardInterrupt would ever be raised)."""
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def test_montecarlo_ctrl_c_keeps_the_runs_that_finished():
     # 60 s runs, about 2.4 ms each on 2 cores at the default tolerance: 20000 take far longer
     # than the interrupt.
     s = madrc.Scenario.paper_uncertain()
+    _python_handles_sigint()
     timer = threading.Timer(0.8, lambda: os.kill(os.getpid(), signal.SIGINT))
     timer.start()
     try:
@@ -188,6 +196,7 @@ def test_module_examples_run():
 def test_sweep_ctrl_c_keeps_the_points_that_finished():
     # 60 s runs, about 5 ms each at the default tolerance: 1600 points take about 4 s on 2 cores.
     s = madrc.Scenario.paper()
+    _python_handles_sigint()
     timer = threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT))
     timer.start()
     try:
