@@ -31,18 +31,7 @@ const COLUMNS: [&str; 10] = [
 fn columns_of(samples: &[Sample]) -> [Vec<f64>; 10] {
     let mut c: [Vec<f64>; 10] = std::array::from_fn(|_| Vec::with_capacity(samples.len()));
     for s in samples {
-        for (col, v) in c.iter_mut().zip([
-            s.t,
-            s.y,
-            s.y_ref,
-            s.e,
-            s.u,
-            s.u_dot,
-            s.z,
-            s.z_hat,
-            s.omega_hat,
-            s.y_meas,
-        ]) {
+        for (col, v) in c.iter_mut().zip(s.columns()) {
             col.push(v);
         }
     }

@@ -373,23 +373,40 @@ impl Sampler {
         env: &mut Envelope,
         stride: usize,
     ) -> Run {
+        self.run_stepped(i, env, stride, |draw, settings, sink| {
+            fmu.with_starts(&draw.fmu)
+                .with_instance(|inst| {
+                    sim::simulate_stepped(inst, ctrl, &self.model.reference, settings, sink)
+                })
+                .unwrap_or_else(|e| Err(SimError::Plant(e.to_string())))
+        })
+    }
+
+    /// Run `i` on a plant that `simulate` steps itself, given the run's draw, its settings (the
+    /// run's noise seed and level) and the sink that records e(t) for the envelope.
+    fn run_stepped(
+        &self,
+        i: usize,
+        env: &mut Envelope,
+        stride: usize,
+        simulate: impl FnOnce(
+            &Draw,
+            &crate::sim::Settings,
+            &mut dyn FnMut(&crate::sim::Sample),
+        ) -> Result<crate::sim::Outcome, SimError>,
+    ) -> Run {
         let draw = self.draw(i);
         let mut settings = self.model.settings;
         settings.measurement.seed = self.noise_seed(i);
         settings.measurement.noise_std = draw.noise_std;
         let mut es = [f64::NAN; ENVELOPE_POINTS];
         let mut k = 0usize;
-        let spec = fmu.with_starts(&draw.fmu);
-        let res = spec
-            .with_instance(|inst| {
-                sim::simulate_stepped(inst, ctrl, &self.model.reference, &settings, |s| {
-                    if k % stride == 0 && k / stride < ENVELOPE_POINTS {
-                        es[k / stride] = s.e;
-                    }
-                    k += 1;
-                })
-            })
-            .unwrap_or_else(|e| Err(SimError::Plant(e.to_string())));
+        let res = simulate(&draw, &settings, &mut |s| {
+            if k % stride == 0 && k / stride < ENVELOPE_POINTS {
+                es[k / stride] = s.e;
+            }
+            k += 1;
+        });
         finish(i, draw, res, &mut es, env)
     }
 
@@ -403,29 +420,19 @@ impl Sampler {
         env: &mut Envelope,
         stride: usize,
     ) -> Run {
-        let draw = self.draw(i);
-        let mut settings = self.model.settings;
-        settings.measurement.seed = self.noise_seed(i);
-        settings.measurement.noise_std = draw.noise_std;
-        let mut params = valve.plant.params;
-        for (name, v) in &draw.valve_cylinder {
-            if let Some(f) = params.field_mut(name) {
-                *f = *v;
-            }
-        }
-        let vm = crate::scenario::ValveModel::new(params, draw.x0[0], valve.tolerance);
-        let mut es = [f64::NAN; ENVELOPE_POINTS];
-        let mut k = 0usize;
-        let res = crate::stiff::with_stepper(&vm.plant, vm.stiff, vm.x0, |st| {
-            sim::simulate_stepped(st, ctrl, &self.model.reference, &settings, |s| {
-                if k % stride == 0 && k / stride < ENVELOPE_POINTS {
-                    es[k / stride] = s.e;
+        self.run_stepped(i, env, stride, |draw, settings, sink| {
+            let mut params = valve.plant.params;
+            for (name, v) in &draw.valve_cylinder {
+                if let Some(f) = params.field_mut(name) {
+                    *f = *v;
                 }
-                k += 1;
+            }
+            let vm = crate::scenario::ValveModel::new(params, draw.x0[0], valve.tolerance);
+            crate::stiff::with_stepper(&vm.plant, vm.stiff, vm.x0, |st| {
+                sim::simulate_stepped(st, ctrl, &self.model.reference, settings, sink)
             })
+            .unwrap_or_else(Err)
         })
-        .unwrap_or_else(Err);
-        finish(i, draw, res, &mut es, env)
     }
 
     /// The plant of a draw: for a valve-flow EHA the valve gain is scaled so that b(0, v) = b.

@@ -255,18 +255,7 @@ const ROW_BYTES: usize = 10 * 25;
 fn format_row(s: &Sample, row: &mut [u8; ROW_BYTES]) -> usize {
     let mut len = 0;
     let mut num = zmij::Buffer::new();
-    let values = [
-        s.t,
-        s.y,
-        s.y_ref,
-        s.e,
-        s.u,
-        s.u_dot,
-        s.z,
-        s.z_hat,
-        s.omega_hat,
-        s.y_meas,
-    ];
+    let values = s.columns();
     for (i, v) in values.iter().enumerate() {
         let mut cell = [0u8; 24];
         let text = lower_exp(*v, &mut num, &mut cell);

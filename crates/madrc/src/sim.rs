@@ -71,6 +71,23 @@ impl Sensor {
 }
 
 impl Sample {
+    /// The ten recorded quantities in the order of `trajectory.csv`
+    /// (`output::TRAJECTORY_COLUMNS`): t, y, y*, e, u, u_dot, z, z_hat, Omega_hat, y_meas.
+    pub fn columns(&self) -> [f64; 10] {
+        [
+            self.t,
+            self.y,
+            self.y_ref,
+            self.e,
+            self.u,
+            self.u_dot,
+            self.z,
+            self.z_hat,
+            self.omega_hat,
+            self.y_meas,
+        ]
+    }
+
     fn new(
         t: f64,
         y: f64,
