@@ -17,6 +17,9 @@ use std::cell::Cell;
 
 type Mat = NalgebraMat<f64>;
 
+/// Position accuracy of a valve-cylinder run when `[simulation] tolerance` is absent [m].
+pub const DEFAULT_TOLERANCE: f64 = 1e-8;
+
 /// Local (per-step) tolerance per unit of the asked global position accuracy. Measured on the
 /// shipped scenario: the closed loop through stick-slip friction (the steep smooth sign at
 /// v = 0) and the overlap carries the steps' errors into a global position error 200 to 400

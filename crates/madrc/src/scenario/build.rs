@@ -223,7 +223,10 @@ impl Scenario {
                 // The valve-cylinder's stepper integrates it; this is for its eq. (1) reduction
                 // (the tuner's and the b sweep's plant), to the same position accuracy.
                 Method::Rk4Tolerance {
-                    tolerance: s.tolerance.unwrap_or(1e-8).clamp(1e-15, 0.5),
+                    tolerance: s
+                        .tolerance
+                        .unwrap_or(crate::stiff::DEFAULT_TOLERANCE)
+                        .clamp(1e-15, 0.5),
                     intervals: (s.duration / s.ts).round() as u64,
                 }
             }
@@ -252,7 +255,7 @@ impl Scenario {
                 "\"esdirk34\" with [plant.valve_cylinder] (its pressure dynamics are stiff)",
             ));
         }
-        let valve_tolerance = s.tolerance.unwrap_or(1e-8);
+        let valve_tolerance = s.tolerance.unwrap_or(crate::stiff::DEFAULT_TOLERANCE);
         if valve_params.is_some()
             && !(valve_tolerance.is_finite() && (1e-12..1e-3).contains(&valve_tolerance))
         {

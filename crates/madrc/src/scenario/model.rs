@@ -170,7 +170,11 @@ impl Scenario {
         s.plant.b_law = Some(GainLawName::ValveFlow);
         s.plant.dead_zone = Some(r.dead_zone);
         s.simulation.integrator = IntegratorName::Rk4;
-        s.simulation.tolerance = Some(self.simulation.tolerance.unwrap_or(1e-8));
+        s.simulation.tolerance = Some(
+            self.simulation
+                .tolerance
+                .unwrap_or(crate::stiff::DEFAULT_TOLERANCE),
+        );
         if let Some(u) = s.uncertainty.as_mut() {
             u.valve_cylinder.clear();
         }
