@@ -70,7 +70,11 @@ fn latency_floor(c: &mut Criterion) {
 }
 
 fn paper_scenario(c: &mut Criterion) {
-    let model = Scenario::paper().build().unwrap();
+    // The paper scenario runs at `tolerance = 1e-9` by default; the fixed schemes drop it.
+    let mut ten = Scenario::paper();
+    ten.simulation.tolerance = None;
+    ten.simulation.substeps = 10;
+    let model = ten.build().unwrap();
     let mut g = c.benchmark_group("paper_scenario");
     g.sample_size(20);
     g.bench_function("60s_at_1ms_rk4x10", |b| {
@@ -83,6 +87,7 @@ fn paper_scenario(c: &mut Criterion) {
         b.iter(|| black_box(tol.run(|_| {}).unwrap().metrics.rms_error))
     });
     let mut one = Scenario::paper();
+    one.simulation.tolerance = None;
     one.simulation.substeps = 1;
     let one = one.build().unwrap();
     g.bench_function("60s_at_1ms_rk4x1", |b| {

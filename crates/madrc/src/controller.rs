@@ -41,7 +41,7 @@ impl<T: Float + Send + Sync> Controller for AnyMadrc<T> {
     fn new_state(&self) -> Self::State {
         AnyMadrc::new_state(self)
     }
-    #[inline]
+    #[inline(always)]
     fn step(&self, state: &mut Self::State, y: f64, r: &[f64]) -> StepReport<f64> {
         let o = AnyMadrc::step(self, state, cast(y), cast(r[0]));
         StepReport {
@@ -279,7 +279,7 @@ macro_rules! any_order {
             ///
             /// # Panics
             /// If `state` is of another order than `self` (a state must come from `new_state`).
-            #[inline]
+            #[inline(always)]
             pub fn step(&self, state: &mut AnyMadrcState<T>, y: T, y_ref: T) -> StepReport<T> {
                 match (self, state) {
                     $((AnyMadrc::$v(d), AnyMadrcState::$v(s)) => {

@@ -111,38 +111,26 @@ impl Reference {
     /// Fills `out[k] = d^k y*/dt^k (t)` for `k = 0..out.len()`.
     pub fn derivatives(&self, t: f64, out: &mut [f64]) {
         match self {
-            Reference::Paper { amplitude, w1, w2 } => {
-                // Leibniz: (f g)^(k) = sum_j C(k, j) f^(j) g^(k-j), with
-                // d^j sin(w t) = w^j sin(w t + j pi/2), d^j cos(w t) = w^j cos(w t + j pi/2).
-                let half_pi = core::f64::consts::FRAC_PI_2;
-                for (k, o) in out.iter_mut().enumerate() {
-                    let mut acc = 0.0;
-                    let mut binom = 1.0;
-                    for j in 0..=k {
-                        let f = w1.powi(j as i32) * (w1 * t + j as f64 * half_pi).sin();
-                        let g = w2.powi((k - j) as i32) * (w2 * t + (k - j) as f64 * half_pi).cos();
-                        acc += binom * f * g;
-                        binom = binom * (k - j) as f64 / (j + 1) as f64;
-                    }
-                    *o = amplitude * acc;
-                }
-            }
+            Reference::Paper { amplitude, w1, w2 } => paper_from(
+                *amplitude,
+                *w1,
+                *w2,
+                (w1 * t).sin_cos(),
+                (w2 * t).sin_cos(),
+                out,
+            ),
             Reference::Sine {
                 amplitude,
                 frequency,
                 phase,
                 offset,
-            } => {
-                let half_pi = core::f64::consts::FRAC_PI_2;
-                for (k, o) in out.iter_mut().enumerate() {
-                    *o = amplitude
-                        * frequency.powi(k as i32)
-                        * (frequency * t + phase + k as f64 * half_pi).sin();
-                }
-                if let Some(o) = out.first_mut() {
-                    *o += offset;
-                }
-            }
+            } => sine_from(
+                *amplitude,
+                *frequency,
+                *offset,
+                (frequency * t + phase).sin_cos(),
+                out,
+            ),
             Reference::SmoothStep {
                 start,
                 duration,
@@ -211,6 +199,148 @@ impl Reference {
                 }
                 best
             }
+        }
+    }
+}
+
+/// Eq. (57)'s derivatives from `(sin, cos)` of `w1 t` and of `w2 t`. Leibniz:
+/// `(f g)^(k) = sum_j C(k, j) f^(j) g^(k-j)`, with `d^j sin(w t) = w^j sin(w t + j pi/2)` and
+/// `d^j cos(w t) = w^j cos(w t + j pi/2)`; the shifted values cycle through `(s, c, -s, -c)`.
+#[inline]
+fn paper_from(amplitude: f64, w1: f64, w2: f64, sc1: (f64, f64), sc2: (f64, f64), out: &mut [f64]) {
+    let ((s1, c1), (s2, c2)) = (sc1, sc2);
+    let sin_shift = [s1, c1, -s1, -c1];
+    let cos_shift = [c2, -s2, -c2, s2];
+    for (k, o) in out.iter_mut().enumerate() {
+        let mut acc = 0.0;
+        let mut binom = 1.0;
+        for j in 0..=k {
+            let f = w1.powi(j as i32) * sin_shift[j % 4];
+            let g = w2.powi((k - j) as i32) * cos_shift[(k - j) % 4];
+            acc += binom * f * g;
+            binom = binom * (k - j) as f64 / (j + 1) as f64;
+        }
+        *o = amplitude * acc;
+    }
+}
+
+/// `offset + amplitude sin(x)` and its derivatives from `(sin x, cos x)`, `x = frequency t + phase`:
+/// `d^k sin(x) = frequency^k sin(x + k pi/2)`, cycling through `(s, c, -s, -c)`.
+#[inline]
+fn sine_from(amplitude: f64, frequency: f64, offset: f64, sc: (f64, f64), out: &mut [f64]) {
+    let (s, c) = sc;
+    let shift = [s, c, -s, -c];
+    for (k, o) in out.iter_mut().enumerate() {
+        *o = amplitude * frequency.powi(k as i32) * shift[k % 4];
+    }
+    if let Some(o) = out.first_mut() {
+        *o += offset;
+    }
+}
+
+/// Samples between two exact evaluations of a [`Sampler`]'s sines and cosines.
+pub const ANCHOR_EVERY: u64 = 128;
+
+/// `(sin, cos)` of `w t + phase` at `t = k ts`, advanced one sample by a rotation through
+/// `w ts`; exact (`sin_cos`) on every [`ANCHOR_EVERY`]-th sample and whenever `k` is not the
+/// next sample.
+#[derive(Clone, Copy, Debug)]
+struct Rotation {
+    w: f64,
+    phase: f64,
+    /// `(sin, cos)` of `w ts`.
+    step: (f64, f64),
+    /// `(sin, cos)` at the last sample, and that sample's index.
+    now: (f64, f64),
+    k: u64,
+}
+
+impl Rotation {
+    fn new(w: f64, phase: f64, ts: f64) -> Self {
+        Rotation {
+            w,
+            phase,
+            step: (w * ts).sin_cos(),
+            now: (0.0, 1.0),
+            k: u64::MAX,
+        }
+    }
+
+    #[inline]
+    fn at(&mut self, k: u64, t: f64) -> (f64, f64) {
+        self.now = if k % ANCHOR_EVERY == 0 || self.k.wrapping_add(1) != k {
+            (self.w * t + self.phase).sin_cos()
+        } else {
+            let ((s, c), (ds, dc)) = (self.now, self.step);
+            (s * dc + c * ds, c * dc - s * ds)
+        };
+        self.k = k;
+        self.now
+    }
+}
+
+/// A reference sampled at `t = k ts` for `k = 0, 1, 2, ..` in turn, as the simulation loop reads
+/// it: the values of [`Reference::derivatives`] to within `1e-13` of their scale, at a fraction of
+/// the cost for the periodic kinds, whose sines and cosines advance by a rotation through one
+/// sample (each rotation adds a few rounding errors; an exact evaluation every
+/// [`ANCHOR_EVERY`] samples keeps them from adding up). Any other order of `k` is evaluated
+/// exactly.
+///
+/// ```
+/// use madrc::reference::{Reference, Sampler};
+/// let r = Reference::paper();
+/// let mut s = Sampler::new(&r, 1e-3);
+/// let (mut a, mut b) = ([0.0; 4], [0.0; 4]);
+/// for k in 0..10_000 {
+///     let t = k as f64 * 1e-3;
+///     s.derivatives(k, t, &mut a);
+///     r.derivatives(t, &mut b);
+///     assert!((a[0] - b[0]).abs() < 1e-16, "y* [m]");
+/// }
+/// ```
+#[derive(Clone, Debug)]
+pub struct Sampler<'a> {
+    reference: &'a Reference,
+    rotations: [Rotation; 2],
+}
+
+impl<'a> Sampler<'a> {
+    /// Samples of `reference` every `ts` [s].
+    pub fn new(reference: &'a Reference, ts: f64) -> Self {
+        let rotations = match reference {
+            Reference::Paper { w1, w2, .. } => {
+                [Rotation::new(*w1, 0.0, ts), Rotation::new(*w2, 0.0, ts)]
+            }
+            Reference::Sine {
+                frequency, phase, ..
+            } => [Rotation::new(*frequency, *phase, ts); 2],
+            _ => [Rotation::new(0.0, 0.0, ts); 2],
+        };
+        Sampler {
+            reference,
+            rotations,
+        }
+    }
+
+    /// Fills `out[j] = d^j y*/dt^j` at sample `k`, time `t = k ts` [s].
+    #[inline]
+    pub fn derivatives(&mut self, k: u64, t: f64, out: &mut [f64]) {
+        match self.reference {
+            Reference::Paper { amplitude, w1, w2 } => {
+                let sc1 = self.rotations[0].at(k, t);
+                let sc2 = self.rotations[1].at(k, t);
+                paper_from(*amplitude, *w1, *w2, sc1, sc2, out)
+            }
+            Reference::Sine {
+                amplitude,
+                frequency,
+                offset,
+                ..
+            } => {
+                let sc = self.rotations[0].at(k, t);
+                sine_from(*amplitude, *frequency, *offset, sc, out)
+            }
+            r => r.derivatives(t, out),
         }
     }
 }
@@ -291,6 +421,63 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The sampler gives `derivatives`' values to 1e-13 of their scale over a long run (both
+    /// periodic kinds, every derivative up to the fourth, across many re-anchorings), and the
+    /// exact values when the samples come out of order.
+    #[test]
+    fn sampler_follows_the_exact_values() {
+        let refs = [
+            Reference::paper(),
+            Reference::Sine {
+                amplitude: 0.01,
+                frequency: 3.0,
+                phase: 0.2,
+                offset: 0.1,
+            },
+            Reference::SmoothStep {
+                start: 0.5,
+                duration: 2.0,
+                height: 0.02,
+                offset: 0.0,
+            },
+        ];
+        let ts = 1e-3;
+        for r in &refs {
+            let scale = r.derivative_bounds(4, 10.0);
+            let mut s = Sampler::new(r, ts);
+            let (mut a, mut b) = ([0.0; 5], [0.0; 5]);
+            let mut worst = 0.0f64;
+            for k in 0..20_000u64 {
+                let t = k as f64 * ts;
+                s.derivatives(k, t, &mut a);
+                r.derivatives(t, &mut b);
+                for j in 0..5 {
+                    worst = worst.max((a[j] - b[j]).abs() / scale[j].max(1e-300));
+                }
+            }
+            assert!(worst <= 1e-13, "{r:?}: {worst:e}");
+            // Out of order: exact.
+            for k in [7u64, 3, 3, 1000, 999] {
+                let t = k as f64 * ts;
+                s.derivatives(k, t, &mut a);
+                r.derivatives(t, &mut b);
+                assert_eq!(a, b, "{r:?} k = {k}");
+            }
+        }
+        // The rotation is what is used between anchors: without it (every sample exact) the
+        // values would be bit-identical; with it they differ somewhere in the last bits.
+        let r = Reference::paper();
+        let mut s = Sampler::new(&r, ts);
+        let mut differs = false;
+        for k in 0..ANCHOR_EVERY {
+            let (mut a, mut b) = ([0.0; 1], [0.0; 1]);
+            s.derivatives(k, k as f64 * ts, &mut a);
+            r.derivatives(k as f64 * ts, &mut b);
+            differs |= a != b;
+        }
+        assert!(differs);
     }
 
     /// Eq. (57) at a hand-computed instant, and the smoothstep's end levels.

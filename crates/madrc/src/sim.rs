@@ -148,6 +148,11 @@ pub(crate) fn check_state<P: Plant + ?Sized>(
     t1: f64,
     bound: f64,
 ) -> Option<SimError> {
+    // The usual case first, without a branch per component: v * 0 is 0 for every finite v and
+    // NaN otherwise.
+    if x.iter().fold(0.0, |a, v| a + v * 0.0) == 0.0 && plant.output(x).abs() <= bound {
+        return None;
+    }
     let reason = if let Some(i) = x.iter().position(|v| !v.is_finite()) {
         format!("plant state x[{i}] is not finite")
     } else {
@@ -347,6 +352,7 @@ pub fn simulate_stepped<C: Controller, S: Stepper + ?Sized>(
     let ts = settings.ts;
     let order = controller.reference_order().min(MAX_ORDER);
     let mut rbuf = [0.0; MAX_ORDER + 1];
+    let mut sampler = crate::reference::Sampler::new(reference, ts);
     let diverged = |time: f64, reason: String, x: &[f64]| SimError::Diverged {
         time,
         reason,
@@ -382,7 +388,7 @@ pub fn simulate_stepped<C: Controller, S: Stepper + ?Sized>(
             }
             held = y_meas;
         }
-        reference.derivatives(t, &mut rbuf[..=order]);
+        sampler.derivatives(k, t, &mut rbuf[..=order]);
         let y_ref = rbuf[0];
         let r = controller.step(&mut state, y_meas, &rbuf[..=order]);
         let u = r.u;
@@ -468,11 +474,14 @@ pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
     let steps = settings.steps();
     let mut stats = [Stats::default(); L];
     let mut subs = [fixed; L];
+    let mut controls = [crate::integrate::ToleranceControl::new(); L];
     let order = controller.reference_order().min(MAX_ORDER);
     let mut rbuf = [0.0; MAX_ORDER + 1];
+    let mut sampler = crate::reference::Sampler::new(reference, ts);
+    let mut cache = crate::integrate::ValveFlowCache::<L>::default();
     for k in 0..steps {
         let t = k as f64 * ts;
-        reference.derivatives(t, &mut rbuf[..=order]);
+        sampler.derivatives(k, t, &mut rbuf[..=order]);
         let y_ref = rbuf[0];
         let mut v = [0.0; L];
         for l in 0..L {
@@ -502,7 +511,7 @@ pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
         if subs.iter().all(|&n| n == subs[0]) {
             // The usual case: one call over all lanes, in place.
             let n = subs[0];
-            crate::integrate::rk4_lanes::<P, N, L>(plants, t, t1, n, &mut x, v);
+            crate::integrate::rk4_lanes_cached(&mut cache, 0, plants, t, t1, n, &mut x, v);
             for st in stats.iter_mut() {
                 st.rhs_evals += 4 * n as u64;
                 st.steps += n as u64;
@@ -517,7 +526,7 @@ pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
                 }
                 done_n[l] = n;
                 let mut y = start;
-                crate::integrate::rk4_lanes::<P, N, L>(plants, t, t1, n, &mut y, v);
+                crate::integrate::rk4_lanes_cached(&mut cache, 0, plants, t, t1, n, &mut y, v);
                 for j in 0..L {
                     if subs[j] == n {
                         x[j] = y[j];
@@ -528,34 +537,34 @@ pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
             }
         }
         if let Some((tol, intervals)) = tolerance {
-            if k % crate::integrate::CHECK_EVERY == 0 {
-                let mut done_n = [0usize; L];
-                let before = subs;
-                for l in 0..L {
-                    let n = before[l];
-                    if done_n.contains(&n) {
-                        continue;
-                    }
-                    done_n[l] = n;
-                    let mut y = start;
-                    crate::integrate::rk4_lanes::<P, N, L>(plants, t, t1, 2 * n, &mut y, v);
-                    for j in 0..L {
-                        if before[j] == n
-                            && crate::integrate::tolerance_check(
-                                &mut stats[j],
-                                &mut subs[j],
-                                plants[j].output(&x[j]),
-                                plants[j].output(&y[j]),
-                                tol,
-                                intervals,
-                            )
-                        {
-                            x[j] = y[j];
-                        }
+            // The lanes due for a check, each distinct substep count once over all lanes.
+            let mut done_n = [0usize; L];
+            for l in 0..L {
+                let n = subs[l];
+                if !controls[l].due(k) || done_n.contains(&n) {
+                    continue;
+                }
+                done_n[l] = n;
+                let mut y = start;
+                crate::integrate::rk4_lanes_cached(&mut cache, 1, plants, t, t1, 2 * n, &mut y, v);
+                for j in 0..L {
+                    if subs[j] == n
+                        && controls[j].due(k)
+                        && controls[j].decide(
+                            &mut stats[j],
+                            k,
+                            plants[j].output(&x[j]),
+                            plants[j].output(&y[j]),
+                            tol,
+                            intervals,
+                        )
+                    {
+                        x[j] = y[j];
                     }
                 }
             }
             for j in 0..L {
+                subs[j] = controls[j].n;
                 stats[j].substeps = subs[j];
             }
         }

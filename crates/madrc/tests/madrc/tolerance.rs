@@ -56,8 +56,16 @@ fn a_loose_tolerance_is_rk4_x1_bit_for_bit() {
     assert_eq!(st.rejected, 0);
     assert_eq!(st.substeps, 1);
     assert!(got.iter().zip(&want).all(|(a, b)| a == b));
-    // 5000 intervals of 1 step, plus the finer pair on every 64th.
-    assert_eq!(st.rhs_evals, 4 * 5000 + 8 * 5000u64.div_ceil(64));
+    // 5000 intervals of 1 step, plus the finer pair on each checked one: the first, then gaps
+    // of 2, 4, .., 64 (the substeps never change), i.e. at 0, 2, 6, 14, 30, 62, 126, 190, ..
+    let (mut checks, mut k, mut gap) = (0u64, 0u64, 1u64);
+    while k < 5000 {
+        checks += 1;
+        gap = (2 * gap).min(madrc::integrate::CHECK_EVERY);
+        k += gap;
+    }
+    assert_eq!(checks, 6 + (5000 - 126u64).div_ceil(64));
+    assert_eq!(st.rhs_evals, 4 * 5000 + 8 * checks);
 }
 
 /// A tight tolerance raises the substeps, and the run converges: halving the tolerance moves y

@@ -5,8 +5,12 @@
 //! must stop exactly at the sample instant; the ODE crates on crates.io allocate per solve and
 //! would restart their step-size control at every sample.
 
-use crate::plant::{Plant, ValveFlowRhs, MAX_ORDER};
+use crate::plant::{Plant, MAX_ORDER};
 use serde::Serialize;
+pub(crate) use valve_flow::ValveFlowCache;
+use valve_flow::ValveFlowRk4;
+
+mod valve_flow;
 
 /// Integration method between samples.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -16,13 +20,16 @@ pub enum Method {
         /// Steps per sample interval (>= 1).
         substeps: usize,
     },
-    /// RK4 with the substeps chosen to meet a position accuracy: every [`CHECK_EVERY`]-th interval
-    /// is also integrated with twice the substeps from the same start, and the Richardson
-    /// estimate `16/15 |y_n - y_2n|` of the interval's position error is held below
-    /// `tolerance / intervals` (so that the errors of all intervals, added up, stay below
-    /// `tolerance`); the substeps double when it is exceeded (that interval then keeps the finer
-    /// result) and halve when it is 64 times smaller. With the substeps unchanged the result is
-    /// bit-identical to `Rk4` with the same substeps.
+    /// RK4 with the substeps chosen to meet a position accuracy: checked intervals are also
+    /// integrated with twice the substeps from the same start, and the Richardson estimates
+    /// `16/15 |y_n - y_2n|` of the intervals' position errors, added up (each standing for the
+    /// intervals up to the next check), are held within `tolerance k / intervals` after `k`
+    /// intervals, so that the sum over the run stays below `tolerance`. The substeps double
+    /// when a check would exceed that budget (that interval then keeps the finer result) and
+    /// halve when 64 times its estimate would still fit. After a change the next interval is
+    /// checked, then the gap between checks doubles up to [`CHECK_EVERY`], so that a short
+    /// burst of error costs a few fine intervals, not [`CHECK_EVERY`]. With the substeps
+    /// unchanged the result is bit-identical to `Rk4` with the same substeps.
     Rk4Tolerance {
         /// Position accuracy of the whole run [m].
         tolerance: f64,
@@ -49,14 +56,14 @@ pub struct Stats {
     /// Rejected steps (adaptive only).
     pub rejected: u64,
     /// With a tolerance: the estimated global position error, the sum of the checked
-    /// intervals' estimates, each counted for the [`CHECK_EVERY`] intervals it stands for [m].
+    /// intervals' estimates, each counted for the intervals up to the next check [m].
     /// Zero for fixed schemes.
     pub error_estimate: f64,
     /// With a tolerance: the substeps per interval in use at the end.
     pub substeps: usize,
 }
 
-/// `Method::Rk4Tolerance` checks one interval in this many.
+/// Longest gap between two checked intervals of `Method::Rk4Tolerance`.
 pub const CHECK_EVERY: u64 = 64;
 
 /// Most substeps `Method::Rk4Tolerance` takes per interval.
@@ -79,12 +86,14 @@ type V = [f64; MAX_ORDER];
 pub struct Integrator {
     method: Method,
     h: f64,
-    /// Substeps in use (`Rk4Tolerance`).
-    n: usize,
+    /// Substeps in use and the check schedule (`Rk4Tolerance`).
+    control: ToleranceControl,
     /// Intervals advanced so far.
     k: u64,
     /// Work done so far.
     pub stats: Stats,
+    /// The valve-flow kernel's constants, kept between intervals.
+    valve: ValveFlowCache<1>,
 }
 
 impl Integrator {
@@ -93,10 +102,39 @@ impl Integrator {
         Integrator {
             method,
             h: 0.0,
-            n: 1,
+            control: ToleranceControl::new(),
             k: 0,
             stats: Stats::default(),
+            valve: ValveFlowCache::default(),
         }
+    }
+
+    /// `substeps` RK4 steps over `[t0, t1]` with the actuator's output `v` held: the valve-flow
+    /// kernel with its constants from `slot` of the cache (0 for the interval, 1 for its check),
+    /// the generic kernel for other plants.
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    fn rk4<P: Plant + ?Sized>(
+        &mut self,
+        plant: &P,
+        t0: f64,
+        t1: f64,
+        substeps: usize,
+        x: &mut [f64],
+        v: f64,
+        slot: usize,
+    ) {
+        if x.len() == 3 {
+            if let Some(rhs) = plant.valve_flow_rhs() {
+                let mut y = [[x[0], x[1], x[2]]];
+                self.valve
+                    .get(&[rhs], t1 - t0, substeps, slot)
+                    .run(&mut y, [v]);
+                x.copy_from_slice(&y[0]);
+                return;
+            }
+        }
+        rk4(plant, t0, t1, substeps, x, v);
     }
 
     /// Integrates `x` from `t0` to `t1` with the command `u` held (the plant's actuator map is
@@ -113,7 +151,7 @@ impl Integrator {
         let u = plant.actuator(u);
         match self.method {
             Method::Rk4 { substeps } => {
-                rk4(plant, t0, t1, substeps, x, u);
+                self.rk4(plant, t0, t1, substeps, x, u, 0);
                 self.stats.rhs_evals += 4 * substeps as u64;
                 self.stats.steps += substeps as u64;
                 Ok(())
@@ -122,30 +160,27 @@ impl Integrator {
                 tolerance,
                 intervals,
             } => {
-                let n = self.n;
-                let check = self.k % CHECK_EVERY == 0;
+                let n = self.control.n;
+                let k = self.k;
+                let check = self.control.due(k);
                 self.k += 1;
                 let mut fine = [0.0; MAX_ORDER];
                 fine[..x.len()].copy_from_slice(x);
-                rk4(plant, t0, t1, n, x, u);
+                self.rk4(plant, t0, t1, n, x, u, 0);
                 self.stats.rhs_evals += 4 * n as u64;
                 self.stats.steps += n as u64;
                 if check {
                     let len = x.len();
-                    rk4(plant, t0, t1, 2 * n, &mut fine[..len], u);
+                    self.rk4(plant, t0, t1, 2 * n, &mut fine[..len], u, 1);
                     let (coarse, fine_y) = (plant.output(x), plant.output(&fine[..len]));
-                    if tolerance_check(
-                        &mut self.stats,
-                        &mut self.n,
-                        coarse,
-                        fine_y,
-                        tolerance,
-                        intervals,
-                    ) {
+                    if self
+                        .control
+                        .decide(&mut self.stats, k, coarse, fine_y, tolerance, intervals)
+                    {
                         x.copy_from_slice(&fine[..len]);
                     }
                 }
-                self.stats.substeps = self.n;
+                self.stats.substeps = self.control.n;
                 Ok(())
             }
             Method::Dopri5 { rtol, atol } => self.dopri5(plant, t0, t1, x, u, rtol, atol),
@@ -273,38 +308,77 @@ impl Integrator {
     }
 }
 
-/// The decision of `Method::Rk4Tolerance` on a checked interval integrated with `n` substeps
-/// (output `coarse` [m]) and with `2n` (output `fine` [m]): counts the `2n` run's work, adds the
-/// interval's error estimate (for the [`CHECK_EVERY`] intervals it stands for) and updates `n`.
-/// True when the interval keeps the finer result. Shared by the scalar integrator and the Monte
-/// Carlo lanes, so both decide alike.
-pub(crate) fn tolerance_check(
-    stats: &mut Stats,
-    n: &mut usize,
-    coarse: f64,
-    fine: f64,
-    tolerance: f64,
-    intervals: u64,
-) -> bool {
-    let m = *n;
-    stats.rhs_evals += 8 * m as u64;
-    let est = (coarse - fine).abs() * 16.0 / 15.0;
-    let local = tolerance / intervals.max(1) as f64;
-    let span = CHECK_EVERY.min(intervals.max(1)) as f64;
-    // Below a few ulps of the position the estimate is rounding, not error.
-    let roundoff = 64.0 * f64::EPSILON * fine.abs();
-    if est > local && est > roundoff && 2 * m <= MAX_SUBSTEPS {
-        // This interval keeps the finer result (its error about est / 16).
-        stats.error_estimate += est / 16.0 * span;
-        stats.rejected += 1;
-        *n = 2 * m;
-        true
-    } else {
-        stats.error_estimate += est * span;
-        if est < local / 64.0 && m > 1 {
-            *n = m / 2;
+/// The substeps of `Method::Rk4Tolerance` and when to check them next. Shared by the scalar
+/// integrator and the Monte Carlo lanes (one per lane), so both decide alike.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct ToleranceControl {
+    /// Substeps in use.
+    pub(crate) n: usize,
+    /// The next interval to check, and the gap before the one after it.
+    next: u64,
+    gap: u64,
+}
+
+impl ToleranceControl {
+    /// One substep, the first interval checked.
+    pub(crate) fn new() -> Self {
+        ToleranceControl {
+            n: 1,
+            next: 0,
+            gap: 1,
         }
-        false
+    }
+
+    /// True when interval `k` is to be checked.
+    #[inline]
+    pub(crate) fn due(&self, k: u64) -> bool {
+        k >= self.next
+    }
+
+    /// The decision on checked interval `k`, integrated with `n` substeps (output `coarse` [m])
+    /// and with `2n` (output `fine` [m]): counts the `2n` run's work, adds the interval's error
+    /// estimate (for the intervals up to the next check), updates `n` and schedules the next
+    /// check. True when the interval keeps the finer result.
+    pub(crate) fn decide(
+        &mut self,
+        stats: &mut Stats,
+        k: u64,
+        coarse: f64,
+        fine: f64,
+        tolerance: f64,
+        intervals: u64,
+    ) -> bool {
+        let m = self.n;
+        stats.rhs_evals += 8 * m as u64;
+        let est = (coarse - fine).abs() * 16.0 / 15.0;
+        // Below a few ulps of the position the estimate is rounding, not error.
+        let roundoff = 64.0 * f64::EPSILON * fine.abs();
+        // The budget: the estimates added up so far, with this one for the intervals up to the
+        // next check, stay within the share of `tolerance` for the intervals run by then. A calm
+        // stretch leaves budget for a short burst, which then need not double the substeps.
+        let calm_gap = (2 * self.gap).min(CHECK_EVERY);
+        let allowed = tolerance * ((k + calm_gap) as f64 / intervals.max(1) as f64).min(1.0);
+        let projected = stats.error_estimate + est * calm_gap as f64;
+        let finer = projected > allowed && est > roundoff && 2 * m <= MAX_SUBSTEPS;
+        // Halving multiplies the error by about 16; a factor 4 to spare.
+        let coarser =
+            !finer && m > 1 && stats.error_estimate + 64.0 * est * calm_gap as f64 <= allowed;
+        // After a change look again at once; while nothing changes, less and less often.
+        self.gap = if finer || coarser { 1 } else { calm_gap };
+        self.next = k + self.gap;
+        // The checked interval itself, then the unchecked ones up to the next check (none after
+        // a change).
+        if finer {
+            stats.error_estimate += est / 16.0;
+            stats.rejected += 1;
+            self.n = 2 * m;
+        } else {
+            stats.error_estimate += est * self.gap as f64;
+            if coarser {
+                self.n = m / 2;
+            }
+        }
+        finer
     }
 }
 
@@ -344,7 +418,7 @@ fn rk4_fixed<P: Plant + ?Sized, const N: usize>(
 /// held input. The lanes share no data: interleaving them lets the processor overlap their
 /// dependency chains (the valve-flow square root), which one plant alone cannot. Plants that are
 /// the valve-flow EHA ([`Plant::valve_flow_rhs`]) go through a kernel written for that form
-/// (`rk4_valve_flow` in the source).
+/// (`integrate/valve_flow.rs` in the source), its constants prepared for this call.
 #[inline]
 pub fn rk4_lanes<P: Plant + ?Sized, const N: usize, const L: usize>(
     plants: [&P; L],
@@ -362,14 +436,7 @@ pub fn rk4_lanes<P: Plant + ?Sized, const N: usize, const L: usize>(
         }
         if rhs.iter().all(Option::is_some) {
             let rhs = rhs.map(|r| r.expect("checked just above"));
-            let mut y = [[0.0; 3]; L];
-            for l in 0..L {
-                y[l].copy_from_slice(&x[l][..3]);
-            }
-            rk4_valve_flow(&rhs, h, substeps, &mut y, v);
-            for l in 0..L {
-                x[l][..3].copy_from_slice(&y[l]);
-            }
+            valve_flow_lanes(&ValveFlowRk4::new(rhs, h, substeps), x, v);
             return;
         }
     }
@@ -415,150 +482,49 @@ pub fn rk4_lanes<P: Plant + ?Sized, const N: usize, const L: usize>(
     }
 }
 
-/// `sqrt(max(q, 0))`, with the comparison beside the root rather than in front of it.
-#[inline(always)]
-fn root(q: f64) -> f64 {
-    let r = q.sqrt();
-    if q > 0.0 {
-        r
-    } else {
-        0.0
+/// Runs prepared valve-flow steps on states held in `N`-long buffers (`N` = 3).
+#[inline]
+fn valve_flow_lanes<const N: usize, const L: usize>(
+    k: &ValveFlowRk4<L>,
+    x: &mut [[f64; N]; L],
+    v: [f64; L],
+) {
+    let mut y = [[0.0; 3]; L];
+    for l in 0..L {
+        y[l].copy_from_slice(&x[l][..3]);
+    }
+    k.run(&mut y, v);
+    for l in 0..L {
+        x[l][..3].copy_from_slice(&y[l]);
     }
 }
 
-/// `substeps` classic RK4 steps of length `h` [s] for the valve-flow EHA of eq. (1),
-/// `Y' = (y', y'', g(Y))`, `g = kv r - a . Y`, `r = sqrt(max(Ps - pp . Y, 0))`, `kv = k v` and
-/// `pp = sgn(v) pl`, for `L` plants side by side (each variable below holds one value per lane, so
-/// that the lanes' arithmetic can share vector instructions).
-///
-/// The same method as the generic kernel, arranged for a short critical path. For this chain of
-/// integrators the RK4 stage states are linear in the step's start `Y` and the earlier stages'
-/// `g_i` (`h2 = h/2`):
-///
-/// ```text
-/// stage 2: (Y0 + h2 Y1,            Y1 + h2 Y2,          Y2 + h2 g1)
-/// stage 3: (Y0 + h2 Y1 + h2^2 Y2,  Y1 + h2 Y2 + h2^2 g1, Y2 + h2 g2)
-/// stage 4: (Y0 + h Y1 + h h2 Y2 + h h2^2 g1,  Y1 + h Y2 + h h2 g2,  Y2 + h g3)
-/// Y' = (Y0 + h Y1 + h^2/2 Y2 + h^3/12 (g1 + g2),  Y1 + h Y2 + h^2/6 (g1 + g2 + g3),
-///       Y2 + h/6 (g1 + 2 g2 + 2 g3 + g4))
-/// ```
-///
-/// so each stage's pressure drop `q_j` and `lin_j = a . Y_j` are dot products with `Y`, formed at
-/// once, plus earlier stages' terms; only the previous stage's root enters last, through one
-/// multiply and one add (written naively, eight dependent operations lie between two roots). The
-/// time per step is then that of four roots in a chain (`latency_floor` in the benches). The
-/// results agree with the generic kernel to rounding (tested).
+/// RK4 over `[t0, t1]` for `L` plants as [`rk4_lanes`], with the valve-flow kernel's constants
+/// kept in `cache` between calls (its step `span / substeps` as described there).
 #[inline]
-fn rk4_valve_flow<const L: usize>(
-    rhs: &[ValveFlowRhs; L],
-    h: f64,
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn rk4_lanes_cached<P: Plant + ?Sized, const N: usize, const L: usize>(
+    cache: &mut ValveFlowCache<L>,
+    slot: usize,
+    plants: [&P; L],
+    t0: f64,
+    t1: f64,
     substeps: usize,
-    x: &mut [[f64; 3]; L],
+    x: &mut [[f64; N]; L],
     v: [f64; L],
 ) {
-    // One value per lane.
-    macro_rules! each {
-        (|$l:ident| $e:expr) => {
-            std::array::from_fn::<f64, L, _>(|$l| $e)
-        };
+    if N == 3 {
+        let mut rhs = [None; L];
+        for l in 0..L {
+            rhs[l] = plants[l].valve_flow_rhs();
+        }
+        if rhs.iter().all(Option::is_some) {
+            let rhs = rhs.map(|r| r.expect("checked just above"));
+            valve_flow_lanes(cache.get(&rhs, t1 - t0, substeps, slot), x, v);
+            return;
+        }
     }
-    let (h2, h6) = (0.5 * h, h / 6.0);
-    let (hh2, hh22) = (h * h2, h * h2 * h2);
-    // For v = 0, kv = 0 and the sign is moot.
-    let sign: [f64; L] = each!(|l| if v[l] > 0.0 { 1.0 } else { -1.0 });
-    let kv = each!(|l| rhs[l].k * v[l]);
-    let ps = each!(|l| rhs[l].ps);
-    let [p0, p1, p2] = [0, 1, 2].map(|i| each!(|l| sign[l] * rhs[l].pl[i]));
-    let [a0, a1, a2] = [0, 1, 2].map(|i| each!(|l| rhs[l].a[i]));
-    // Weights of Y in the stage states' dot products with c = pp and c = a: stage 2
-    // (c0, c0 h2 + c1, c1 h2 + c2), stage 3 (c0, c0 h2 + c1, c0 h2^2 + c1 h2 + c2), stage 4
-    // (c0, c0 h + c1, c0 h h2 + c1 h + c2); each as [component][lane].
-    let weights = |c: [[f64; L]; 3]| -> [[[f64; L]; 3]; 4] {
-        let w1 = each!(|l| c[0][l] * h2 + c[1][l]);
-        [
-            c,
-            [c[0], w1, each!(|l| c[1][l] * h2 + c[2][l])],
-            [c[0], w1, each!(|l| w1[l] * h2 + c[2][l])],
-            [
-                c[0],
-                each!(|l| c[0][l] * h + c[1][l]),
-                each!(|l| c[0][l] * hh2 + c[1][l] * h + c[2][l]),
-            ],
-        ]
-    };
-    let [wp1, wp2, wp3, wp4] = weights([p0, p1, p2]);
-    let [wa1, wa2, wa3, wa4] = weights([a0, a1, a2]);
-    // How the previous stage's lin (c2 s) and root (c2 s kv) enter, for the step fractions
-    // s = h/2, h and h/6; and earlier stages' g (c1 h2^2 g1 into stage 3, c0 h h2^2 g1 and
-    // c1 h h2 g2 into stage 4).
-    let (pl2, pl1) = (each!(|l| p2[l] * h2), each!(|l| p2[l] * h));
-    let (al2, al1) = (each!(|l| a2[l] * h2), each!(|l| a2[l] * h));
-    let [pk2, pk1, pk6] = [h2, h, h6].map(|s| each!(|l| p2[l] * s * kv[l]));
-    let [ak2, ak1, ak6] = [h2, h, h6].map(|s| each!(|l| a2[l] * s * kv[l]));
-    let (pg13, pg14, pg24) = (
-        each!(|l| p1[l] * h2 * h2),
-        each!(|l| p0[l] * hh22),
-        each!(|l| p1[l] * hh2),
-    );
-    let (ag13, ag14, ag24) = (
-        each!(|l| a1[l] * h2 * h2),
-        each!(|l| a0[l] * hh22),
-        each!(|l| a1[l] * hh2),
-    );
-    let hk = each!(|l| h6 * kv[l]);
-    let (m0g, m1g) = (h * hh2 / 6.0, h * h / 6.0);
-    // In the dead-zone (kv = 0) the root is multiplied by zero wherever it enters, so any finite
-    // value gives the same result; for a lone plant 0 spares the square root and its latency
-    // (side by side, the lanes' roots share vector instructions and are always taken).
-    let skip = L == 1 && kv[0] == 0.0;
-    let root = |q: f64| if skip { 0.0 } else { root(q) };
-    let mut y0 = each!(|l| x[l][0]);
-    let mut y1 = each!(|l| x[l][1]);
-    let mut y2 = each!(|l| x[l][2]);
-    // w . Y in lane l.
-    macro_rules! dot {
-        ($w:expr, $l:ident) => {
-            $w[0][$l] * y0[$l] + ($w[1][$l] * y1[$l] + $w[2][$l] * y2[$l])
-        };
-    }
-    let mut q = each!(|l| ps[l] - dot!(wp1, l));
-    let mut lin = each!(|l| dot!(wa1, l));
-    for _ in 0..substeps {
-        let r1 = each!(|l| root(q[l]));
-        let g1 = each!(|l| kv[l] * r1[l] - lin[l]);
-        // Stage 2.
-        let q2 = each!(|l| ((ps[l] - dot!(wp2, l)) + pl2[l] * lin[l]) - pk2[l] * r1[l]);
-        let l2 = each!(|l| (dot!(wa2, l) - al2[l] * lin[l]) + ak2[l] * r1[l]);
-        let r2 = each!(|l| root(q2[l]));
-        let g2 = each!(|l| kv[l] * r2[l] - l2[l]);
-        // Stage 3.
-        let q3 =
-            each!(|l| ((ps[l] - dot!(wp3, l) - pg13[l] * g1[l]) + pl2[l] * l2[l]) - pk2[l] * r2[l]);
-        let l3 = each!(|l| ((dot!(wa3, l) + ag13[l] * g1[l]) - al2[l] * l2[l]) + ak2[l] * r2[l]);
-        let r3 = each!(|l| root(q3[l]));
-        let g3 = each!(|l| kv[l] * r3[l] - l3[l]);
-        // Stage 4.
-        let q4 = each!(
-            |l| ((ps[l] - dot!(wp4, l) - (pg14[l] * g1[l] + pg24[l] * g2[l])) + pl1[l] * l3[l])
-                - pk1[l] * r3[l]
-        );
-        let l4 = each!(
-            |l| ((dot!(wa4, l) + (ag14[l] * g1[l] + ag24[l] * g2[l])) - al1[l] * l3[l])
-                + ak1[l] * r3[l]
-        );
-        let r4 = each!(|l| root(q4[l]));
-        // Y'; the last root enters Y2', and the next step's q and lin, last.
-        let n0 = each!(|l| y0[l] + h * y1[l] + hh2 * y2[l] + m0g * (g1[l] + g2[l]));
-        let n1 = each!(|l| y1[l] + h * y2[l] + m1g * (g1[l] + g2[l] + g3[l]));
-        let e2 = each!(|l| y2[l] + h6 * (g1[l] + 2.0 * g2[l] + 2.0 * g3[l] - l4[l]));
-        (y0, y1, y2) = (n0, n1, e2);
-        q = each!(|l| (ps[l] - dot!(wp1, l)) - pk6[l] * r4[l]);
-        lin = each!(|l| dot!(wa1, l) + ak6[l] * r4[l]);
-        y2 = each!(|l| e2[l] + hk[l] * r4[l]);
-    }
-    for l in 0..L {
-        x[l] = [y0[l], y1[l], y2[l]];
-    }
+    rk4_lanes(plants, t0, t1, substeps, x, v);
 }
 
 #[cfg(test)]
