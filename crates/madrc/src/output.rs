@@ -248,8 +248,9 @@ impl TrajectoryWriter {
     }
 }
 
-/// Longest row of `trajectory.csv` [bytes]: ten numbers of at most 24 bytes and their separators.
-const ROW_BYTES: usize = 10 * 25;
+/// Longest row of `trajectory.csv` [bytes]: ten numbers of at most 24 bytes and their
+/// separators, and the room [`lower_exp_into`] may overwrite past the last.
+const ROW_BYTES: usize = 10 * 25 + 64;
 
 /// One row of `trajectory.csv` into `row`; returns its length.
 fn format_row(s: &Sample, row: &mut [u8; ROW_BYTES]) -> usize {
@@ -257,10 +258,7 @@ fn format_row(s: &Sample, row: &mut [u8; ROW_BYTES]) -> usize {
     let mut num = zmij::Buffer::new();
     let values = s.columns();
     for (i, v) in values.iter().enumerate() {
-        let mut cell = [0u8; 24];
-        let text = lower_exp(*v, &mut num, &mut cell);
-        row[len..len + text.len()].copy_from_slice(text);
-        len += text.len();
+        len += lower_exp_into(*v, &mut num, row, len);
         row[len] = if i + 1 == values.len() { b'\n' } else { b',' };
         len += 1;
     }
@@ -273,7 +271,16 @@ fn format_row(s: &Sample, row: &mut [u8; ROW_BYTES]) -> usize {
 /// conversion on crates.io), rearranged into `out`. Written by hand because the standard
 /// formatter was half the time of `madrc simulate` and zmij writes another layout (`0.001`,
 /// `1e16`); `format_tests` compare the two on a million values.
-pub fn lower_exp<'a>(x: f64, num: &mut zmij::Buffer, out: &'a mut [u8; 24]) -> &'a [u8] {
+pub fn lower_exp<'a>(x: f64, num: &mut zmij::Buffer, out: &'a mut [u8; 64]) -> &'a [u8] {
+    let len = lower_exp_into(x, num, out, 0);
+    &out[..len]
+}
+
+/// [`lower_exp`] written at `out[at..]`, which has at least 64 bytes of room (some past the
+/// text are overwritten); returns the text's length.
+#[inline]
+fn lower_exp_into(x: f64, num: &mut zmij::Buffer, out: &mut [u8], at: usize) -> usize {
+    let out = &mut out[at..at + 64];
     if !x.is_finite() {
         let t: &[u8] = if x.is_nan() {
             b"NaN"
@@ -283,76 +290,129 @@ pub fn lower_exp<'a>(x: f64, num: &mut zmij::Buffer, out: &'a mut [u8; 24]) -> &
             b"-inf"
         };
         out[..t.len()].copy_from_slice(t);
-        return &out[..t.len()];
+        return t.len();
     }
     let t = num.format_finite(x).as_bytes();
-    // One pass over zmij's text (`-0.00123`, `123.45`, `1.5e-7`, `1e16`): the significant digits
-    // go straight to their place (the first at `at`, the others after a point), leading zeros
-    // are counted, the point's place kept.
-    let (mut len, mut j) = if t[0] == b'-' {
-        out[0] = b'-';
-        (1, 1)
-    } else {
-        (0, 0)
+    // zmij writes `[-]I.F` (`60.0` for integers), `[-]0.00F` or `[-]M[.M]e[+-]X`. The text goes
+    // into a zero-padded buffer, the places of its point and its first significant digit are
+    // found a word at a time, and the digits move with fixed-size copies: loops whose length
+    // depends on the number mispredict their exit, which was most of the time.
+    let (neg, t) = match t.split_first() {
+        Some((b'-', rest)) => (true, rest),
+        _ => (false, t),
     };
-    let at = len;
-    let (mut nsig, mut lead, mut ndig) = (0usize, 0i32, 0i32);
-    let mut before_point = -1i32;
-    let mut exp = 0;
-    while j < t.len() {
-        match t[j] {
-            b'.' => before_point = ndig,
-            b'e' => {
-                exp = parse_exp(&t[j + 1..]);
-                break;
-            }
-            b'0' if nsig == 0 => {
-                lead += 1;
-                ndig += 1;
-            }
-            c => {
-                out[if nsig == 0 { at } else { at + 1 + nsig }] = c;
-                nsig += 1;
-                ndig += 1;
-            }
+    let n = t.len();
+    let mut buf = [0u8; 64];
+    buf[..n].copy_from_slice(t);
+    let (mant_len, exp) = match find_byte(&buf, n, b'e') {
+        Some(e) => (e, parse_exp(&t[e + 1..])),
+        None => (n, 0),
+    };
+    let dot = find_byte(&buf, mant_len, b'.').unwrap_or(mant_len);
+    let cell = out;
+    let at = neg as usize;
+    cell[0] = b'-';
+    // Significant digits as `cell[at]`, then the others from `cell[at + 2]`; their count; the
+    // power of ten of the first.
+    let (count, power) = if dot == 1 && buf[0] == b'0' {
+        // `0.00F`: the fraction's leading zeros go.
+        let z = leading_zeros(&buf, 2, mant_len);
+        if 2 + z == mant_len {
+            cell[at..at + 3].copy_from_slice(b"0e0");
+            return at + 3;
         }
-        j += 1;
-    }
-    if nsig == 0 {
-        out[at..at + 3].copy_from_slice(b"0e0");
-        return &out[..at + 3];
-    }
-    if before_point < 0 {
-        before_point = ndig;
-    }
-    while nsig > 1 && out[at + nsig] == b'0' {
-        nsig -= 1;
-    }
-    let power = before_point + exp - lead - 1;
-    if nsig > 1 {
-        out[at + 1] = b'.';
-        len = at + 1 + nsig;
+        let first = 2 + z;
+        cell[at] = buf[first];
+        cell[at + 2..at + 26].copy_from_slice(&buf[first + 1..first + 25]);
+        (mant_len - first, exp - z as i32 - 1)
     } else {
-        len += 1;
-    }
-    out[len] = b'e';
+        // `I.F` or `I`: the integer part, then the fraction, after the first digit.
+        cell[at] = buf[0];
+        cell[at + 2..at + 26].copy_from_slice(&buf[1..25]);
+        let frac = (dot + 1).min(mant_len);
+        cell[at + 1 + dot..at + 25 + dot].copy_from_slice(&buf[frac..frac + 24]);
+        let mut count = dot + (mant_len - frac);
+        // Trailing zeros go (`60.0`, `1200.0`, `1e+16`): only integers have them.
+        while count > 1 && cell[at + count] == b'0' {
+            count -= 1;
+        }
+        (count, exp + dot as i32 - 1)
+    };
+    let mut len = if count > 1 {
+        cell[at + 1] = b'.';
+        at + 1 + count
+    } else {
+        at + 1
+    };
+    cell[len] = b'e';
     len += 1;
     let mut p = power;
     if p < 0 {
-        out[len] = b'-';
+        cell[len] = b'-';
         len += 1;
         p = -p;
     }
     if p >= 100 {
-        out[len] = b'0' + (p / 100) as u8;
+        cell[len] = b'0' + (p / 100) as u8;
         len += 1;
     }
     if p >= 10 {
-        out[len] = b'0' + (p / 10 % 10) as u8;
+        cell[len] = b'0' + (p / 10 % 10) as u8;
         len += 1;
     }
-    out[len] = b'0' + (p % 10) as u8;
-    &out[..len + 1]
+    cell[len] = b'0' + (p % 10) as u8;
+    len + 1
+}
+
+/// The bytes `buf[8 i .. 8 i + 8]` as one little-endian word.
+#[inline(always)]
+fn word(buf: &[u8; 64], i: usize) -> u64 {
+    let mut w = [0u8; 8];
+    w.copy_from_slice(&buf[8 * i..8 * i + 8]);
+    u64::from_le_bytes(w)
+}
+
+/// Index of the first byte of `w` that is zero, 8 if none (the classic `(w - 0x01..) & !w & 0x80..`
+/// test, exact for the lowest zero byte).
+#[inline(always)]
+fn first_zero_byte(w: u64) -> usize {
+    const LO: u64 = 0x0101_0101_0101_0101;
+    const HI: u64 = 0x8080_8080_8080_8080;
+    ((w.wrapping_sub(LO) & !w & HI).trailing_zeros() / 8) as usize
+}
+
+/// Index of the first `c` in `buf[..end]` (zmij's text, at most 24 bytes, zero-padded), a word
+/// at a time.
+#[inline(always)]
+fn find_byte(buf: &[u8; 64], end: usize, c: u8) -> Option<usize> {
+    let pattern = u64::from_le_bytes([c; 8]);
+    for k in 0..3 {
+        let z = first_zero_byte(word(buf, k) ^ pattern);
+        if z < 8 {
+            let i = 8 * k + z;
+            return (i < end).then_some(i);
+        }
+    }
+    None
+}
+
+/// Number of `b'0'` bytes in `buf[from..end]` before the first other byte, a word at a time (the
+/// zero padding ends every run).
+#[inline(always)]
+fn leading_zeros(buf: &[u8; 64], from: usize, end: usize) -> usize {
+    let zeros = u64::from_le_bytes([b'0'; 8]);
+    let mut i = from;
+    while i + 8 <= buf.len() {
+        let mut w = [0u8; 8];
+        w.copy_from_slice(&buf[i..i + 8]);
+        let x = u64::from_le_bytes(w) ^ zeros;
+        if x != 0 {
+            i += (x.trailing_zeros() / 8) as usize;
+            break;
+        }
+        i += 8;
+    }
+    i.min(end) - from
 }
 
 fn parse_exp(s: &[u8]) -> i32 {
@@ -454,7 +514,7 @@ mod format_tests {
     /// strings both round-trip (zmij and the standard library may break that tie differently).
     fn same(x: f64) -> bool {
         let mut num = zmij::Buffer::new();
-        let mut out = [0u8; 24];
+        let mut out = [0u8; 64];
         let got = std::str::from_utf8(lower_exp(x, &mut num, &mut out))
             .unwrap()
             .to_string();

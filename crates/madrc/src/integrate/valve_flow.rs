@@ -181,26 +181,41 @@ impl<const L: usize> ValveFlowRk4<L> {
                 self.kernel::<true>(&self.signed[0], x, v);
             }
         } else {
-            // Side by side the lanes' roots share vector instructions and are always taken.
-            let [neg, pos] = &self.signed;
-            let pick = |f: fn(&Signed<L>) -> &Lanes<L>| -> Lanes<L> {
-                each!(|l| if v[l] > 0.0 { f(pos)[l] } else { f(neg)[l] })
-            };
+            // Side by side the lanes' roots share vector instructions and are always taken. The
+            // negative command's constants are the positive one's negated (every one is linear
+            // in pp = sgn(v) pl, and rounding is symmetric), so a multiply by the sign gives,
+            // bit for bit, what the one-lane branch reads.
+            let pos = &self.signed[1];
+            let sign: Lanes<L> = each!(|l| if v[l] > 0.0 { 1.0 } else { -1.0 });
+            let signed = |w: &Lanes<L>| -> Lanes<L> { each!(|l| sign[l] * w[l]) };
             let s = Signed {
-                wp: std::array::from_fn(|j| {
-                    std::array::from_fn(|i| {
-                        each!(|l| if v[l] > 0.0 {
-                            pos.wp[j][i][l]
-                        } else {
-                            neg.wp[j][i][l]
-                        })
-                    })
-                }),
-                pl2: pick(|s| &s.pl2),
-                pl1: pick(|s| &s.pl1),
-                pg13: pick(|s| &s.pg13),
-                pg14: pick(|s| &s.pg14),
-                pg24: pick(|s| &s.pg24),
+                wp: [
+                    [
+                        signed(&pos.wp[0][0]),
+                        signed(&pos.wp[0][1]),
+                        signed(&pos.wp[0][2]),
+                    ],
+                    [
+                        signed(&pos.wp[1][0]),
+                        signed(&pos.wp[1][1]),
+                        signed(&pos.wp[1][2]),
+                    ],
+                    [
+                        signed(&pos.wp[2][0]),
+                        signed(&pos.wp[2][1]),
+                        signed(&pos.wp[2][2]),
+                    ],
+                    [
+                        signed(&pos.wp[3][0]),
+                        signed(&pos.wp[3][1]),
+                        signed(&pos.wp[3][2]),
+                    ],
+                ],
+                pl2: signed(&pos.pl2),
+                pl1: signed(&pos.pl1),
+                pg13: signed(&pos.pg13),
+                pg14: signed(&pos.pg14),
+                pg24: signed(&pos.pg24),
             };
             self.kernel::<false>(&s, x, v);
         }
@@ -215,8 +230,12 @@ impl<const L: usize> ValveFlowRk4<L> {
         let root = |q: f64| if SKIP { 0.0 } else { root(q) };
         // What the command scales: one multiply from v.
         let kv: Lanes<L> = each!(|l| c.k[l] * v[l]);
-        let [pk2, pk1, pk6]: [Lanes<L>; 3] = c.pk.map(|p| each!(|l| p[l] * v[l].abs()));
-        let [ak2, ak1, ak6]: [Lanes<L>; 3] = c.ak.map(|a| each!(|l| a[l] * v[l]));
+        let pk2: Lanes<L> = each!(|l| c.pk[0][l] * v[l].abs());
+        let pk1: Lanes<L> = each!(|l| c.pk[1][l] * v[l].abs());
+        let pk6: Lanes<L> = each!(|l| c.pk[2][l] * v[l].abs());
+        let ak2: Lanes<L> = each!(|l| c.ak[0][l] * v[l]);
+        let ak1: Lanes<L> = each!(|l| c.ak[1][l] * v[l]);
+        let ak6: Lanes<L> = each!(|l| c.ak[2][l] * v[l]);
         let hk: Lanes<L> = each!(|l| c.hk[l] * v[l]);
         let (wp, wa) = (&s.wp, &c.wa);
         let mut y0: Lanes<L> = each!(|l| x[l][0]);
