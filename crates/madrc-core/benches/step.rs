@@ -46,6 +46,51 @@ fn steps(c: &mut Criterion) {
     bench_order::<f32, 6, 7>(c, "f32");
 }
 
+/// 1000 steps of the paper's order (n = 3, f64) in one loop, the state held by the loop as the
+/// simulation holds it (the single-call bench above passes it through memory every call), and
+/// the floor of that loop: the operations between one step's `Omega_hat` and the next step's,
+/// alone (law (21), the magnitude clamp, the applied rate, the ESO's last add and its subnormal
+/// flush), each waiting for the one before. Criterion's time / 1000 is the time per step.
+fn step_loop(c: &mut Criterion) {
+    let d = config::<3, 4>().try_build::<f64>(1e-3).unwrap();
+    let ys: [f64; 8] = core::array::from_fn(|k| 1e-4 * k as f64);
+    c.bench_function("madrc_step_loop/f64/n=3/1000_steps", |b| {
+        b.iter(|| {
+            let mut s = MadrcState::<f64, 3, 4>::default();
+            let mut acc = 0.0;
+            for k in 0..1000 {
+                acc += d.step(&mut s, black_box(ys[k & 7]), 0.0).u;
+            }
+            black_box((acc, s))
+        })
+    });
+    c.bench_function("madrc_step_chain_floor/f64/1000_steps", |b| {
+        let (ts, umin, umax, g, w) = black_box((1e-3f64, -10.0f64, 10.0f64, 0.3f64, 0.999f64));
+        b.iter(|| {
+            let (mut omega, mut u) = (black_box(0.5f64), 0.0f64);
+            for _ in 0..1000 {
+                let u_dot_law = -omega;
+                let u_free = u + ts * u_dot_law;
+                let clamped = u_free.max(umin).min(umax);
+                let u_dot = if clamped == u_free {
+                    u_dot_law
+                } else {
+                    (clamped - u) / ts
+                };
+                u = clamped;
+                // The ESO's state part is formed before u_dot is known; only this add waits.
+                let next = w * omega + g * u_dot;
+                omega = if next.abs() < f64::MIN_POSITIVE {
+                    0.0
+                } else {
+                    next
+                };
+            }
+            black_box((omega, u))
+        })
+    });
+}
+
 fn eso(c: &mut Criterion) {
     let alpha = madrc_core::design::filter_alpha::<3>(15.0);
     let l = [400.0, 6.0e4, 4.0e6, 1.0e8];
@@ -77,5 +122,5 @@ fn ladrc(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, steps, eso, ladrc);
+criterion_group!(benches, steps, step_loop, eso, ladrc);
 criterion_main!(benches);

@@ -209,6 +209,11 @@ impl Reference {
 #[inline]
 fn paper_from(amplitude: f64, w1: f64, w2: f64, sc1: (f64, f64), sc2: (f64, f64), out: &mut [f64]) {
     let ((s1, c1), (s2, c2)) = (sc1, sc2);
+    if let [o] = out {
+        // y* alone (what the modified ADRC reads): the k = 0 term below, in the same arithmetic.
+        *o = amplitude * (0.0 + s1 * c2);
+        return;
+    }
     let sin_shift = [s1, c1, -s1, -c1];
     let cos_shift = [c2, -s2, -c2, s2];
     for (k, o) in out.iter_mut().enumerate() {

@@ -111,18 +111,26 @@ mod runs {
         assert!(subs.len() > 1, "{subs:?}");
     }
 
-    /// The paper's uncertain Monte Carlo at 1e-9 m: every run's metrics within 1e-6 relative of
-    /// the same run under RK4 x 10 (200 runs of 60 s).
+    /// The paper's uncertain Monte Carlo at 1e-9 m against the same runs under RK4 x 10 (200 runs
+    /// of 60 s): every metric of position and command level within 1e-6 relative. The total
+    /// variation of u adds up 60 000 sample-to-sample increments, so it sees the high-frequency
+    /// part of each interval's error that the position metrics average out: within 1e-4 (2.9e-5
+    /// measured; RK4 x 1 gives 2.3e-6 on other draws, RK4 x 10 itself is within 2.3e-10 of
+    /// RK4 x 40).
     #[test]
     fn tolerance_runs_match_rk4_x10_runs() {
-        let s10 = Scenario::paper_uncertain();
+        // The built-in scenario runs at 1e-9 m by default; RK4 x 10 without the tolerance.
+        let mut s10 = Scenario::paper_uncertain();
+        s10.simulation.tolerance = None;
+        s10.simulation.substeps = 10;
         let mut st = s10.clone();
         st.simulation.tolerance = Some(1e-9);
         let (m10, mt) = (s10.build().unwrap(), st.build().unwrap());
         let stop = AtomicBool::new(false);
         let a = montecarlo::run(&s10, &m10, 200, 3, 64, &stop, |_| {});
         let b = montecarlo::run(&st, &mt, 200, 3, 64, &stop, |_| {});
-        let mut worst = 0.0f64;
+        let rel = |u: f64, v: f64| (u - v).abs() / u.abs();
+        let (mut worst, mut worst_tv) = (0.0f64, 0.0f64);
         for (x, y) in a.runs.iter().zip(&b.runs) {
             assert_eq!(x.draw, y.draw);
             let (p, q) = (x.metrics.unwrap(), y.metrics.unwrap());
@@ -132,11 +140,15 @@ mod runs {
                 (p.rms_error_second_half, q.rms_error_second_half),
                 (p.max_abs_u, q.max_abs_u),
                 (p.iae, q.iae),
+                (p.itae, q.itae),
             ] {
-                worst = worst.max((u - v).abs() / u.abs());
+                worst = worst.max(rel(u, v));
             }
+            worst_tv = worst_tv.max(rel(p.total_variation_u, q.total_variation_u));
         }
         assert!(worst <= 1e-6, "worst relative difference {worst:e}");
+        assert!(worst_tv <= 1e-4, "total variation of u: {worst_tv:e}");
+        assert!(worst > 0.0, "the two schemes differ somewhere");
     }
 
     /// Draws stay in their intervals; log-uniform draws are uniform in log; normal draws centre.
