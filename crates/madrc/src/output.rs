@@ -124,10 +124,12 @@ impl Staged {
 
     /// Stages `stem.svg` and `stem.png` of a figure.
     pub fn figure(&mut self, stem: &str, fig: &Figure) -> Result<(), OutputError> {
-        let p = self.path(&format!("{stem}.svg"));
-        plot::write_svg(fig, &p)?;
-        let p = self.path(&format!("{stem}.png"));
-        plot::write_png(fig, &p)?;
+        let svg = self.path(&format!("{stem}.svg"));
+        let png = self.path(&format!("{stem}.png"));
+        // Independent files: drawn side by side on the rayon pool.
+        let (a, b) = rayon::join(|| plot::write_svg(fig, &svg), || plot::write_png(fig, &png));
+        a?;
+        b?;
         Ok(())
     }
 
@@ -219,22 +221,32 @@ impl TrajectoryWriter {
         if self.error.is_some() {
             return;
         }
-        let chunks: Vec<Vec<u8>> = samples
-            .par_chunks(4096)
-            .map(|c| {
-                let mut buf = Vec::with_capacity(c.len() * 120);
-                let mut row = [0u8; ROW_BYTES];
-                for s in c {
-                    let len = format_row(s, &mut row);
-                    buf.extend_from_slice(&row[..len]);
+        // Waves of chunks: each wave's chunks are formatted in parallel into buffers that the
+        // next wave reuses, then written in order; so the 12 MB of the paper scenario's text
+        // need not all be held (and faulted in) at once.
+        const CHUNK: usize = 2048;
+        const WAVE: usize = 8 * CHUNK;
+        let mut bufs: Vec<Vec<u8>> = Vec::new();
+        for wave in samples.chunks(WAVE) {
+            let parts: Vec<&[Sample]> = wave.chunks(CHUNK).collect();
+            bufs.resize_with(bufs.len().max(parts.len()), Vec::new);
+            bufs[..parts.len()]
+                .par_iter_mut()
+                .zip(parts.par_iter())
+                .for_each(|(buf, part)| {
+                    buf.clear();
+                    buf.reserve(part.len() * 120);
+                    let mut row = [0u8; ROW_BYTES];
+                    for s in part.iter() {
+                        let len = format_row(s, &mut row);
+                        buf.extend_from_slice(&row[..len]);
+                    }
+                });
+            for b in &bufs[..parts.len()] {
+                if let Err(e) = self.w.write_all(b) {
+                    self.error = Some(e);
+                    return;
                 }
-                buf
-            })
-            .collect();
-        for c in &chunks {
-            if let Err(e) = self.w.write_all(c) {
-                self.error = Some(e);
-                return;
             }
         }
     }
@@ -501,6 +513,35 @@ pub fn tracking_figure(samples: &[Sample], title: &str) -> Figure {
                 )],
             },
         ],
+    }
+}
+
+#[cfg(test)]
+mod writer_tests {
+    use super::*;
+
+    /// `push_all` (parallel waves of chunks, buffers reused) writes the bytes of `push` row by
+    /// row: 40 000 samples of the paper scenario, two full waves and a partial one.
+    #[test]
+    fn push_all_writes_the_rows_of_push() {
+        let mut s = crate::scenario::Scenario::paper();
+        s.simulation.duration = 40.0;
+        let mut samples = Vec::new();
+        s.build().unwrap().run(|x| samples.push(*x)).unwrap();
+        assert_eq!(samples.len(), 40_000);
+        let dir = std::env::temp_dir().join(format!("madrc-writer-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let (a, b) = (dir.join("all.csv"), dir.join("one.csv"));
+        let mut w = TrajectoryWriter::create(&a).unwrap();
+        w.push_all(&samples);
+        w.finish().unwrap();
+        let mut w = TrajectoryWriter::create(&b).unwrap();
+        samples.iter().for_each(|x| w.push(x));
+        w.finish().unwrap();
+        let (ta, tb) = (fs::read(&a).unwrap(), fs::read(&b).unwrap());
+        fs::remove_dir_all(&dir).unwrap();
+        assert_eq!(ta.iter().filter(|&&c| c == b'\n').count(), 40_001);
+        assert!(ta == tb, "push_all and push differ");
     }
 }
 
