@@ -382,10 +382,9 @@ fn poly_derivatives(c: &[f64], x: f64, out: &mut [f64]) {
 mod tests {
     use super::*;
 
-    /// Each analytic derivative agrees with a central difference of the one below it.
-    #[test]
-    fn derivatives_match_finite_differences() {
-        let refs = [
+    /// One reference of each kind: the two periodic ones, the smoothstep, a polynomial.
+    fn some_references() -> [Reference; 4] {
+        [
             Reference::paper(),
             Reference::Sine {
                 amplitude: 0.01,
@@ -402,9 +401,14 @@ mod tests {
             Reference::Polynomial {
                 coefficients: vec![1.0, -2.0, 0.5, 0.25],
             },
-        ];
+        ]
+    }
+
+    /// Each analytic derivative agrees with a central difference of the one below it.
+    #[test]
+    fn derivatives_match_finite_differences() {
         let h = 1e-5;
-        for r in &refs {
+        for r in &some_references() {
             for &t in &[0.7, 1.3, 2.1] {
                 let mut d = [0.0; 5];
                 let mut dp = [0.0; 5];
@@ -433,23 +437,9 @@ mod tests {
     /// exact values when the samples come out of order.
     #[test]
     fn sampler_follows_the_exact_values() {
-        let refs = [
-            Reference::paper(),
-            Reference::Sine {
-                amplitude: 0.01,
-                frequency: 3.0,
-                phase: 0.2,
-                offset: 0.1,
-            },
-            Reference::SmoothStep {
-                start: 0.5,
-                duration: 2.0,
-                height: 0.02,
-                offset: 0.0,
-            },
-        ];
+        let refs = &some_references()[..3];
         let ts = 1e-3;
-        for r in &refs {
+        for r in refs {
             let scale = r.derivative_bounds(4, 10.0);
             let mut s = Sampler::new(r, ts);
             let (mut a, mut b) = ([0.0; 5], [0.0; 5]);

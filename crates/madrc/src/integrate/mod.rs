@@ -429,16 +429,9 @@ pub fn rk4_lanes<P: Plant + ?Sized, const N: usize, const L: usize>(
     v: [f64; L],
 ) {
     let h = (t1 - t0) / substeps as f64;
-    if N == 3 {
-        let mut rhs = [None; L];
-        for l in 0..L {
-            rhs[l] = plants[l].valve_flow_rhs();
-        }
-        if rhs.iter().all(Option::is_some) {
-            let rhs = rhs.map(|r| r.expect("checked just above"));
-            valve_flow_lanes(&ValveFlowRk4::new(rhs, h, substeps), x, v);
-            return;
-        }
+    if let Some(rhs) = valve_flow_rhs::<P, N, L>(plants) {
+        valve_flow_lanes(&ValveFlowRk4::new(rhs, h, substeps), x, v);
+        return;
     }
     let mut k1 = [[0.0; N]; L];
     let mut k2 = [[0.0; N]; L];
@@ -513,18 +506,28 @@ pub(crate) fn rk4_lanes_cached<P: Plant + ?Sized, const N: usize, const L: usize
     x: &mut [[f64; N]; L],
     v: [f64; L],
 ) {
-    if N == 3 {
-        let mut rhs = [None; L];
-        for l in 0..L {
-            rhs[l] = plants[l].valve_flow_rhs();
-        }
-        if rhs.iter().all(Option::is_some) {
-            let rhs = rhs.map(|r| r.expect("checked just above"));
-            valve_flow_lanes(cache.get(&rhs, t1 - t0, substeps, slot), x, v);
-            return;
-        }
+    if let Some(rhs) = valve_flow_rhs::<P, N, L>(plants) {
+        valve_flow_lanes(cache.get(&rhs, t1 - t0, substeps, slot), x, v);
+        return;
     }
     rk4_lanes(plants, t0, t1, substeps, x, v);
+}
+
+/// Every lane's valve-flow form, when every lane's plant has one (state length 3).
+#[inline]
+fn valve_flow_rhs<P: Plant + ?Sized, const N: usize, const L: usize>(
+    plants: [&P; L],
+) -> Option<[crate::plant::ValveFlowRhs; L]> {
+    if N != 3 {
+        return None;
+    }
+    let mut rhs = [None; L];
+    for l in 0..L {
+        rhs[l] = plants[l].valve_flow_rhs();
+    }
+    rhs.iter()
+        .all(Option::is_some)
+        .then(|| rhs.map(|r| r.expect("checked just above")))
 }
 
 #[cfg(test)]
