@@ -84,8 +84,7 @@ struct Common<const L: usize> {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct ValveFlowRk4<const L: usize> {
     rhs: [ValveFlowRhs; L],
-    h: f64,
-    /// `[h, h/6, h^2/2, h^3/12, h^2/6]` [s, s, s^2, s^3, s^2].
+    /// `[h, h/6, h^2/2, h^3/12, h^2/6]` for the step h [s, s, s^2, s^3, s^2].
     hs: [f64; 5],
     substeps: usize,
     /// For a negative (or zero) and for a positive command.
@@ -141,7 +140,6 @@ impl<const L: usize> ValveFlowRk4<L> {
         };
         ValveFlowRk4 {
             rhs,
-            h,
             hs: [h, h6, hh2, h * hh2 / 6.0, h * h / 6.0],
             substeps,
             signed: [signed(-1.0), signed(1.0)],
