@@ -226,24 +226,33 @@ impl TrajectoryWriter {
         // need not all be held (and faulted in) at once.
         const CHUNK: usize = 2048;
         const WAVE: usize = 8 * CHUNK;
-        let mut bufs: Vec<Vec<u8>> = Vec::new();
+        // Each chunk's rows are formatted in place into a buffer with room for its longest
+        // rows, and the buffer goes to the file in one write (the buffered header flushed
+        // first): no copy of the text on the way.
+        let mut bufs: Vec<(Vec<u8>, usize)> = Vec::new();
+        if let Err(e) = self.w.flush() {
+            self.error = Some(e);
+            return;
+        }
         for wave in samples.chunks(WAVE) {
             let parts: Vec<&[Sample]> = wave.chunks(CHUNK).collect();
-            bufs.resize_with(bufs.len().max(parts.len()), Vec::new);
+            bufs.resize_with(bufs.len().max(parts.len()), || {
+                (vec![0u8; CHUNK * ROW_BYTES], 0)
+            });
             bufs[..parts.len()]
                 .par_iter_mut()
                 .zip(parts.par_iter())
-                .for_each(|(buf, part)| {
-                    buf.clear();
-                    buf.reserve(part.len() * 120);
-                    let mut row = [0u8; ROW_BYTES];
+                .for_each(|((buf, used), part)| {
+                    *used = 0;
                     for s in part.iter() {
-                        let len = format_row(s, &mut row);
-                        buf.extend_from_slice(&row[..len]);
+                        let row: &mut [u8; ROW_BYTES] = (&mut buf[*used..*used + ROW_BYTES])
+                            .try_into()
+                            .expect("a chunk's buffer has room for its rows");
+                        *used += format_row(s, row);
                     }
                 });
-            for b in &bufs[..parts.len()] {
-                if let Err(e) = self.w.write_all(b) {
+            for (b, used) in &bufs[..parts.len()] {
+                if let Err(e) = self.w.get_mut().write_all(&b[..*used]) {
                     self.error = Some(e);
                     return;
                 }
@@ -265,16 +274,69 @@ impl TrajectoryWriter {
 const ROW_BYTES: usize = 10 * 25 + 64;
 
 /// One row of `trajectory.csv` into `row`; returns its length.
+///
+/// Two columns often repeat another's text, which is then copied rather than formatted again:
+/// `y_meas` is `y` without noise or delay, and `omega_hat` is `-u_dot` whenever no limit acted
+/// (law (21)). The copies are of bit-equal values, so the text is the one [`lower_exp`] writes.
 fn format_row(s: &Sample, row: &mut [u8; ROW_BYTES]) -> usize {
-    let mut len = 0;
     let mut num = zmij::Buffer::new();
     let values = s.columns();
+    // Where each column's text starts and ends.
+    let mut span = [(0usize, 0usize); 10];
+    let mut len = 0;
     for (i, v) in values.iter().enumerate() {
-        len += lower_exp_into(*v, &mut num, row, len);
-        row[len] = if i + 1 == values.len() { b'\n' } else { b',' };
+        let start = len;
+        if i == 9 && v.to_bits() == values[1].to_bits() {
+            len += copy_text(row, span[1], start);
+        } else if i == 8 && values[5].is_finite() && v.to_bits() == (-values[5]).to_bits() {
+            len += copy_negated(row, span[5], start);
+        } else {
+            len += lower_exp_into(*v, &mut num, row, len);
+        }
+        span[i] = (start, len);
+        row[len] = if i == 9 { b'\n' } else { b',' };
         len += 1;
     }
     len
+}
+
+/// Copies the text at `from` (at most 24 bytes) to `row[at..]`; returns its length. A fixed
+/// 32-byte copy: `row` has room past every column.
+#[inline(always)]
+fn copy_text(row: &mut [u8; ROW_BYTES], from: (usize, usize), at: usize) -> usize {
+    row.copy_within(from.0..from.0 + 32, at);
+    from.1 - from.0
+}
+
+/// Copies the text at `from` (a finite number) to `row[at..]` with its sign flipped; returns
+/// the new length.
+#[inline(always)]
+fn copy_negated(row: &mut [u8; ROW_BYTES], from: (usize, usize), at: usize) -> usize {
+    if row[from.0] == b'-' {
+        copy_text(row, (from.0 + 1, from.1), at)
+    } else {
+        row[at] = b'-';
+        1 + copy_text(row, from, at + 1)
+    }
+}
+
+/// `src` (at most 24 bytes) into the zero-padded `dst`, by two overlapping fixed-size copies of
+/// the size class of `src.len()` rather than a call to `memmove` for a few bytes; `dst` past
+/// `src.len()` stays as it was.
+#[inline(always)]
+fn copy_short(dst: &mut [u8; 64], src: &[u8]) {
+    let n = src.len();
+    if n >= 16 {
+        dst[..16].copy_from_slice(&src[..16]);
+        dst[n - 16..n].copy_from_slice(&src[n - 16..]);
+    } else if n >= 8 {
+        dst[..8].copy_from_slice(&src[..8]);
+        dst[n - 8..n].copy_from_slice(&src[n - 8..]);
+    } else {
+        for (d, c) in dst.iter_mut().zip(src) {
+            *d = *c;
+        }
+    }
 }
 
 /// `x` exactly as Rust's `format!("{x:e}")` writes it (shortest round-trip digits, one before the
@@ -315,7 +377,7 @@ fn lower_exp_into(x: f64, num: &mut zmij::Buffer, out: &mut [u8], at: usize) -> 
     };
     let n = t.len();
     let mut buf = [0u8; 64];
-    buf[..n].copy_from_slice(t);
+    copy_short(&mut buf, t);
     let (mant_len, exp) = match find_byte(&buf, n, b'e') {
         Some(e) => (e, parse_exp(&t[e + 1..])),
         None => (n, 0),
@@ -542,6 +604,60 @@ mod writer_tests {
         fs::remove_dir_all(&dir).unwrap();
         assert_eq!(ta.iter().filter(|&&c| c == b'\n').count(), 40_001);
         assert!(ta == tb, "push_all and push differ");
+    }
+    /// A row is its ten columns each written by [`lower_exp`], whether or not a column's text is
+    /// copied from another: samples of the paper scenario (y_meas = y, omega_hat = -u_dot where
+    /// no limit acted), the same with every column distinct, and signed zeros, NaN and infinities
+    /// in the copied places.
+    #[test]
+    fn rows_are_their_columns_formatted() {
+        let mut s = crate::scenario::Scenario::paper();
+        s.simulation.duration = 2.0;
+        let mut samples = Vec::new();
+        s.build().unwrap().run(|x| samples.push(*x)).unwrap();
+        let paper = samples.clone();
+        for x in &paper {
+            let mut d = *x;
+            d.y_meas = x.y * (1.0 + 1e-12);
+            d.omega_hat = -x.u_dot * (1.0 - 1e-12);
+            samples.push(d);
+        }
+        for (uy, om) in [
+            (0.0, -0.0),
+            (-0.0, 0.0),
+            (0.0, 0.0),
+            (f64::NAN, f64::NAN),
+            (f64::INFINITY, f64::NEG_INFINITY),
+            (-1.5e-300, 1.5e-300),
+        ] {
+            let mut d = paper[1];
+            d.u_dot = uy;
+            d.omega_hat = om;
+            d.y = uy;
+            d.y_meas = uy;
+            samples.push(d);
+        }
+        let mut copied = 0;
+        for x in &samples {
+            let mut row = [0u8; ROW_BYTES];
+            let len = format_row(x, &mut row);
+            let want: Vec<String> = x
+                .columns()
+                .iter()
+                .map(|v| {
+                    let (mut num, mut out) = (zmij::Buffer::new(), [0u8; 64]);
+                    String::from_utf8(lower_exp(*v, &mut num, &mut out).to_vec()).unwrap()
+                })
+                .collect();
+            assert_eq!(
+                std::str::from_utf8(&row[..len]).unwrap(),
+                format!("{}\n", want.join(",")),
+                "{x:?}"
+            );
+            copied += usize::from(x.omega_hat.to_bits() == (-x.u_dot).to_bits());
+        }
+        // The copies were exercised: most paper samples have omega_hat = -u_dot.
+        assert!(copied > paper.len() / 2, "{copied} of {}", paper.len());
     }
 }
 

@@ -535,6 +535,79 @@ mod tests {
     use super::*;
     use crate::plant::{EhaPhysical, GainLaw, NthOrderPlant};
 
+    /// Drives [`ToleranceControl`] over `intervals` intervals at `tol` [m], where a checked
+    /// interval with `n` substeps has the error estimate `est(k) / 16^log2(n)` (RK4's fourth
+    /// order). Returns the substeps of each interval and the final statistics.
+    fn drive(intervals: u64, tol: f64, est: impl Fn(u64) -> f64) -> (Vec<usize>, Stats) {
+        let mut c = ToleranceControl::new();
+        let mut stats = Stats::default();
+        let mut used = Vec::new();
+        for k in 0..intervals {
+            loop {
+                if !c.due(k) {
+                    break;
+                }
+                let e = est(k) / 16f64.powi(c.n.trailing_zeros() as i32);
+                let fine = 5e-3;
+                // The estimate is |coarse - fine| 16/15.
+                if !c.decide(&mut stats, k, fine + e * 15.0 / 16.0, fine, tol, intervals) {
+                    break;
+                }
+                // Finer: the interval is integrated again with twice the substeps, and that
+                // is checked too (as the simulators do when the doubled run is the new coarse).
+                if c.n >= MAX_SUBSTEPS {
+                    break;
+                }
+            }
+            used.push(c.n);
+        }
+        (used, stats)
+    }
+
+    /// The budget rule: one sharp interval among calm ones stays at one substep when the budget
+    /// holds it (a per-interval rule, est <= tol / intervals, would have doubled), while the same
+    /// estimate sustained doubles the substeps and keeps the sum within the tolerance.
+    #[test]
+    fn tolerance_budget_absorbs_a_burst_and_doubles_for_a_trend() {
+        let (intervals, tol) = (2000, 1e-9);
+        let calm = 1e-16;
+        // 5e-12 > tol / intervals = 5e-13, but 64 times it fits in half the budget.
+        let burst = 5e-12;
+        // A burst as long as the longest gap, so that one check falls in it.
+        let (used, stats) = drive(intervals, tol, |k| {
+            if (1000..1000 + CHECK_EVERY).contains(&k) {
+                burst
+            } else {
+                calm
+            }
+        });
+        assert!(used.iter().all(|&n| n == 1), "a burst doubled the substeps");
+        assert!(stats.error_estimate <= tol, "{}", stats.error_estimate);
+        // Counted for the intervals up to the next check.
+        let counted = burst * CHECK_EVERY as f64;
+        assert!(stats.error_estimate >= counted, "{}", stats.error_estimate);
+        let (used, stats) = drive(intervals, tol, |k| if k >= 1000 { burst } else { calm });
+        assert!(used[..1000].iter().all(|&n| n == 1));
+        assert!(
+            used[1000..].iter().any(|&n| n >= 2),
+            "a trend kept one substep"
+        );
+        assert!(stats.error_estimate <= tol, "{}", stats.error_estimate);
+        // And halves again once the error is gone.
+        let (used, _) = drive(intervals, tol, |k| {
+            if (500..700).contains(&k) {
+                1e-10
+            } else {
+                calm
+            }
+        });
+        assert!(
+            used[600] >= 2 && *used.last().unwrap() == 1,
+            "{:?}",
+            &used[590..610]
+        );
+    }
+
     /// x' = -2 x + 3 u has x(t) = 1.5 u + (x0 - 1.5 u) e^(-2t); both methods recover it, RK4 at
     /// fourth order (halving h divides the error by about 16).
     #[test]
