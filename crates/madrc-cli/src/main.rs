@@ -5,7 +5,6 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 use madrc::output::{self, Staged};
 use madrc::scenario::{Model, Scenario};
-use madrc::sim::Sample;
 use std::io::{self, IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -411,9 +410,10 @@ pub(crate) fn load(path: Option<&Path>) -> Result<(String, Scenario, Model), Fai
     }
 }
 
-/// Runs up to this many samples are held in memory and written after the simulation, so that
-/// `wall_time_s` is the simulation's alone; longer runs stream their rows to the CSV as they come
-/// (memory stays bounded) and keep every k-th sample for the figure.
+/// Runs up to this many samples are held in memory, their rows written by a thread of their own
+/// beside the simulation (which never waits for it, so `wall_time_s` is the simulation's) and
+/// after it; longer runs keep every k-th sample for the figure and the simulation waits when
+/// the writer is 8 chunks behind (memory stays bounded).
 const BUFFERED_SAMPLES: u64 = 1_000_000;
 
 fn simulate(path: Option<&Path>, out: &Path) -> Result<(), Failure> {
@@ -427,9 +427,10 @@ fn simulate(path: Option<&Path>, out: &Path) -> Result<(), Failure> {
     };
     let mut staged = Staged::new(out).map_err(|e| Failure::Run(e.into()))?;
     let csv = staged.path("trajectory.csv");
-    let mut writer = output::TrajectoryWriter::create(&csv).map_err(|e| Failure::Run(e.into()))?;
-    let mut samples: Vec<Sample> =
-        Vec::with_capacity((steps / keep_every).min(BUFFERED_SAMPLES) as usize + 1);
+    let writer = output::TrajectoryWriter::create(&csv).map_err(|e| Failure::Run(e.into()))?;
+    // The rows are formatted and written on a thread of their own while the run goes on.
+    let mut recorder = output::Recorder::spawn(writer, steps, keep_every, stream)
+        .map_err(|e| Failure::Run(e.into()))?;
     let mut k = 0u64;
     // A streamed (long) run shows its progress on a terminal.
     let bar = if stream && io::stderr().is_terminal() {
@@ -445,26 +446,25 @@ fn simulate(path: Option<&Path>, out: &Path) -> Result<(), Failure> {
     let start = Instant::now();
     let outcome = model
         .run(|s| {
-            if stream {
-                writer.push(s);
-                if k % 65_536 == 0 {
-                    bar.set_position(k);
-                }
-            }
-            if k % keep_every == 0 || k + 1 == steps {
-                samples.push(*s);
+            recorder.push(s);
+            if stream && k % 65_536 == 0 {
+                bar.set_position(k);
             }
             k += 1;
         })
         .with_context(|| name.clone());
+    let wall = start.elapsed().as_secs_f64();
     bar.finish_and_clear();
+    let output::Recorded {
+        mut writer,
+        samples,
+        written,
+    } = recorder.finish().map_err(|e| Failure::Run(e.into()))?;
     let outcome = match outcome {
         Ok(o) => o,
         // A plant FMU that fails during a step: what was simulated until then is kept.
         Err(e) if model.plant_fmu.is_some() => {
-            if !stream {
-                writer.push_all(&samples);
-            }
+            writer.push_all(&samples[written..]);
             let kept = writer
                 .finish()
                 .and_then(|()| {
@@ -484,14 +484,11 @@ fn simulate(path: Option<&Path>, out: &Path) -> Result<(), Failure> {
         }
         Err(e) => return Err(Failure::Run(e)),
     };
-    let wall = start.elapsed().as_secs_f64();
-    // The CSV (formatted in parallel chunks) beside the summary and the figures.
+    // The rest of the CSV (formatted in parallel chunks) beside the summary and the figures.
     let mut staged = staged;
     let (csv_done, files_done) = rayon::join(
         || {
-            if !stream {
-                writer.push_all(&samples);
-            }
+            writer.push_all(&samples[written..]);
             writer.finish()
         },
         || madrc::artifacts::simulate_files(&mut staged, &name, &model, &samples, &outcome, wall),

@@ -224,7 +224,6 @@ impl TrajectoryWriter {
         // Waves of chunks: each wave's chunks are formatted in parallel into buffers that the
         // next wave reuses, then written in order; so the 12 MB of the paper scenario's text
         // need not all be held (and faulted in) at once.
-        const CHUNK: usize = 2048;
         const WAVE: usize = 8 * CHUNK;
         // Each chunk's rows are formatted in place into a buffer with room for its longest
         // rows, and the buffer goes to the file in one write (the buffered header flushed
@@ -242,15 +241,7 @@ impl TrajectoryWriter {
             bufs[..parts.len()]
                 .par_iter_mut()
                 .zip(parts.par_iter())
-                .for_each(|((buf, used), part)| {
-                    *used = 0;
-                    for s in part.iter() {
-                        let row: &mut [u8; ROW_BYTES] = (&mut buf[*used..*used + ROW_BYTES])
-                            .try_into()
-                            .expect("a chunk's buffer has room for its rows");
-                        *used += format_row(s, row);
-                    }
-                });
+                .for_each(|((buf, used), part)| *used = format_rows(part, buf));
             for (b, used) in &bufs[..parts.len()] {
                 if let Err(e) = self.w.get_mut().write_all(&b[..*used]) {
                     self.error = Some(e);
@@ -260,12 +251,213 @@ impl TrajectoryWriter {
         }
     }
 
+    /// Formats `part` (at most [`CHUNK`] samples) into `buf` and writes it unbuffered after
+    /// whatever is buffered.
+    fn write_formatted(&mut self, part: &[Sample], buf: &mut [u8]) {
+        if self.error.is_some() {
+            return;
+        }
+        let used = format_rows(part, buf);
+        if let Err(e) = self
+            .w
+            .flush()
+            .and_then(|()| self.w.get_mut().write_all(&buf[..used]))
+        {
+            self.error = Some(e);
+        }
+    }
+
     /// Flushes; reports the first error of any write.
     pub fn finish(mut self) -> Result<(), OutputError> {
         if let Some(e) = self.error.take() {
             return Err(io_err(&self.path)(e));
         }
         self.w.flush().map_err(io_err(&self.path))
+    }
+}
+
+/// Samples formatted as one piece by [`TrajectoryWriter::push_all`] and [`Recorder`].
+const CHUNK: usize = 2048;
+
+/// The rows of `part` (at most [`CHUNK`] samples) into `buf`, which has room for [`CHUNK`] rows of
+/// [`ROW_BYTES`]; returns the bytes written.
+fn format_rows(part: &[Sample], buf: &mut [u8]) -> usize {
+    let mut used = 0;
+    for s in part {
+        let row: &mut [u8; ROW_BYTES] = (&mut buf[used..used + ROW_BYTES])
+            .try_into()
+            .expect("a chunk's buffer has room for its rows");
+        used += format_row(s, row);
+    }
+    used
+}
+
+/// Records a simulation's samples and writes `trajectory.csv` while it runs: each full chunk of
+/// samples is copied to a thread of its own, which formats and writes it, so the text of the rows
+/// is made beside the simulation rather than after it. The simulation never waits for that
+/// thread unless `bounded` and 8 chunks are pending (memory stays bounded for long runs).
+///
+/// [`Recorder::finish`] stops the thread after the chunk it is on and hands back the kept
+/// samples, the writer and how many of them are written, so that the caller writes the rest (in
+/// parallel, [`TrajectoryWriter::push_all`]) beside its figures. The file is the same as
+/// [`TrajectoryWriter::push`] row by row (tested).
+pub struct Recorder {
+    /// The kept samples: every `keep_every`-th (and, once finished, the last).
+    samples: Vec<Sample>,
+    /// The samples since the last full chunk.
+    chunk: Vec<Sample>,
+    /// Chunk buffers the thread has written, for reuse.
+    spare: std::sync::mpsc::Receiver<Vec<Sample>>,
+    tx: Option<std::sync::mpsc::SyncSender<Vec<Sample>>>,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    worker: Option<std::thread::JoinHandle<(TrajectoryWriter, u64)>>,
+    keep_every: u64,
+    count: u64,
+    /// The last sample of the last full chunk, when not every sample is kept.
+    last_sent: Option<Sample>,
+}
+
+/// A finished [`Recorder`]: the writer, the samples kept (every `keep_every`-th and the last) and
+/// how many of them are written.
+pub struct Recorded {
+    /// The trajectory's writer, every sample before `samples[written..]` written.
+    pub writer: TrajectoryWriter,
+    /// The kept samples, in order.
+    pub samples: Vec<Sample>,
+    /// How many of `samples` are written; the rest are to be written
+    /// ([`TrajectoryWriter::push_all`]). When not every sample is kept, all are written.
+    pub written: usize,
+}
+
+impl Recorder {
+    /// Starts the formatting thread for `writer`. `samples` is the run's length, `keep_every`
+    /// which samples are kept (1: all; the last is always kept). `bounded`: at most 8 chunks wait
+    /// to be written and the simulation waits when it is that far ahead (for runs too long to
+    /// hold); otherwise the whole run may wait, so that the simulation never does.
+    pub fn spawn(
+        writer: TrajectoryWriter,
+        samples: u64,
+        keep_every: u64,
+        bounded: bool,
+    ) -> Result<Self, OutputError> {
+        use std::sync::atomic::Ordering;
+        let queue = if bounded {
+            8
+        } else {
+            (samples as usize).div_ceil(CHUNK) + 1
+        };
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<Sample>>(queue);
+        let (give_back, spare) = std::sync::mpsc::channel::<Vec<Sample>>();
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let seen_stop = stop.clone();
+        let keep_every = keep_every.max(1);
+        let path = writer.path.clone();
+        let worker = std::thread::Builder::new()
+            .name("trajectory.csv".into())
+            .spawn(move || {
+                let mut writer = writer;
+                let mut buf = vec![0u8; CHUNK * ROW_BYTES];
+                let mut rows = 0u64;
+                while let Ok(chunk) = rx.recv() {
+                    if seen_stop.load(Ordering::Acquire) {
+                        break;
+                    }
+                    writer.write_formatted(&chunk, &mut buf);
+                    rows += chunk.len() as u64;
+                    // The recorder may be gone already; then the buffer is simply dropped.
+                    let _ = give_back.send(chunk);
+                }
+                (writer, rows)
+            })
+            .map_err(io_err(&path))?;
+        Ok(Recorder {
+            samples: Vec::with_capacity((samples / keep_every) as usize + 1),
+            chunk: Vec::with_capacity(CHUNK),
+            spare,
+            tx: Some(tx),
+            stop,
+            worker: Some(worker),
+            keep_every,
+            count: 0,
+            last_sent: None,
+        })
+    }
+
+    /// Records one sample.
+    #[inline]
+    pub fn push(&mut self, s: &Sample) {
+        if self.count % self.keep_every == 0 {
+            self.samples.push(*s);
+        }
+        self.count += 1;
+        self.chunk.push(*s);
+        if self.chunk.len() == CHUNK {
+            let next = match self.spare.try_recv() {
+                Ok(mut v) => {
+                    v.clear();
+                    v
+                }
+                Err(_) => Vec::with_capacity(CHUNK),
+            };
+            let full = std::mem::replace(&mut self.chunk, next);
+            if self.keep_every > 1 {
+                self.last_sent = full.last().copied();
+            }
+            if let Some(tx) = &self.tx {
+                // The thread ends only after `tx` is dropped: the send cannot fail.
+                let _ = tx.send(full);
+            }
+        }
+    }
+
+    /// Stops the formatting thread after its current chunk; returns the writer and the kept
+    /// samples, of which `samples[written..]` are still to be written. When not every sample is
+    /// kept, the thread first writes every chunk sent (at most 8 wait), then the last partial
+    /// chunk is written here.
+    pub fn finish(mut self) -> Result<Recorded, OutputError> {
+        use std::sync::atomic::Ordering;
+        let all_kept = self.keep_every == 1;
+        if all_kept {
+            self.stop.store(true, Ordering::Release);
+        }
+        drop(self.tx.take());
+        let Some(worker) = self.worker.take() else {
+            unreachable!("the worker is taken only here")
+        };
+        let (mut writer, rows) = worker.join().map_err(|_| OutputError::Io {
+            path: "trajectory.csv".into(),
+            cause: io::Error::other("the thread formatting trajectory.csv panicked"),
+        })?;
+        let mut samples = std::mem::take(&mut self.samples);
+        if all_kept {
+            return Ok(Recorded {
+                writer,
+                samples,
+                written: rows as usize,
+            });
+        }
+        let mut buf = vec![0u8; CHUNK * ROW_BYTES];
+        writer.write_formatted(&self.chunk, &mut buf);
+        // The run's last sample is always kept.
+        if self.count > 0 && (self.count - 1) % self.keep_every != 0 {
+            if let Some(last) = self.chunk.last().or(self.last_sent.as_ref()) {
+                samples.push(*last);
+            }
+        }
+        let written = samples.len();
+        Ok(Recorded {
+            writer,
+            samples,
+            written,
+        })
+    }
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        // Not finished (the run failed): the thread stops after its chunk and ends.
+        self.stop.store(true, std::sync::atomic::Ordering::Release);
+        drop(self.tx.take());
     }
 }
 
@@ -605,6 +797,49 @@ mod writer_tests {
         assert_eq!(ta.iter().filter(|&&c| c == b'\n').count(), 40_001);
         assert!(ta == tb, "push_all and push differ");
     }
+    /// The [`Recorder`] writes the file of [`TrajectoryWriter::push`] row by row and keeps the
+    /// right samples: every sample (the rest written after `finish`) and every 7th and the last
+    /// of a run whose length is and is not a whole number of chunks, with a bounded queue.
+    #[test]
+    fn recorder_writes_the_rows_of_push() {
+        let mut s = crate::scenario::Scenario::paper();
+        s.simulation.duration = 3.0 * CHUNK as f64 * 1e-3;
+        let mut all = Vec::new();
+        s.build().unwrap().run(|x| all.push(*x)).unwrap();
+        assert_eq!(all.len(), 3 * CHUNK);
+        let dir = std::env::temp_dir().join(format!("madrc-recorder-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let one = dir.join("one.csv");
+        for n in [3 * CHUNK, 3 * CHUNK - 5, 1, 0] {
+            let samples = &all[..n];
+            let mut w = TrajectoryWriter::create(&one).unwrap();
+            samples.iter().for_each(|x| w.push(x));
+            w.finish().unwrap();
+            let want = fs::read(&one).unwrap();
+            for (keep_every, bounded) in [(1, false), (7, true), (1, true)] {
+                let path = dir.join("rec.csv");
+                let w = TrajectoryWriter::create(&path).unwrap();
+                let mut rec = Recorder::spawn(w, n as u64, keep_every, bounded).unwrap();
+                samples.iter().for_each(|x| rec.push(x));
+                let Recorded {
+                    mut writer,
+                    samples: kept,
+                    written,
+                } = rec.finish().unwrap();
+                writer.push_all(&kept[written..]);
+                writer.finish().unwrap();
+                assert!(fs::read(&path).unwrap() == want, "n {n} keep {keep_every}");
+                let mut idx: Vec<usize> = (0..n).step_by(keep_every as usize).collect();
+                if n > 0 && (n - 1) % keep_every as usize != 0 {
+                    idx.push(n - 1);
+                }
+                let expect: Vec<Sample> = idx.iter().map(|&i| samples[i]).collect();
+                assert!(kept == expect, "n {n} keep {keep_every}: kept samples");
+            }
+        }
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
     /// A row is its ten columns each written by [`lower_exp`], whether or not a column's text is
     /// copied from another: samples of the paper scenario (y_meas = y, omega_hat = -u_dot where
     /// no limit acted), the same with every column distinct, and signed zeros, NaN and infinities

@@ -116,11 +116,34 @@ pub fn write_png(fig: &Figure, path: &Path) -> Result<(), PlotError> {
     register_font();
     // One pixel wide: plotters' bitmap backend draws wider lines as polygons that break up on
     // steep, spiky data (the observer error at dead-zone crossings).
-    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
-    draw(fig, root, 1).map_err(|message| PlotError {
+    write_bitmap(path, SIZE, |root| draw(fig, root, 1))
+}
+
+/// Paints a `size` [px] bitmap with `paint` and writes it to `path` as an 8-bit RGB PNG. Encoded
+/// here rather than by plotters' `BitMapBackend::new(path)`, whose encoder tries all five PNG
+/// filters on every row and keeps the best: that search was three quarters of the PNG's time.
+/// One fixed filter (Sub) and fast deflate cost a fraction and suit flat plot backgrounds.
+fn write_bitmap(
+    path: &Path,
+    size: (u32, u32),
+    paint: impl FnOnce(DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), String>,
+) -> Result<(), PlotError> {
+    let fail = |message: String| PlotError {
         path: path.display().to_string(),
         message,
-    })
+    };
+    let mut rgb = vec![0u8; 3 * size.0 as usize * size.1 as usize];
+    paint(BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area()).map_err(fail)?;
+    let file = std::fs::File::create(path).map_err(|e| fail(e.to_string()))?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), size.0, size.1);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.set_compression(png::Compression::Fast);
+    enc.set_filter(png::FilterType::Sub);
+    enc.set_adaptive_filter(png::AdaptiveFilterType::NonAdaptive);
+    enc.write_header()
+        .and_then(|mut w| w.write_image_data(&rgb).and_then(|()| w.finish()))
+        .map_err(|e| fail(e.to_string()))
 }
 
 fn draw<DB: DrawingBackend>(
@@ -281,10 +304,12 @@ pub fn write_grid(
 ) -> Result<(), PlotError> {
     register_font();
     let size = (900, 760);
-    let res = if png {
-        let root = BitMapBackend::new(path, size).into_drawing_area();
-        draw_heatmap(map, scale, title, x_label, y_label, root)
-    } else {
+    if png {
+        return write_bitmap(path, size, |root| {
+            draw_heatmap(map, scale, title, x_label, y_label, root)
+        });
+    }
+    let res = {
         let root = SVGBackend::new(path, size).into_drawing_area();
         draw_heatmap(map, scale, title, x_label, y_label, root)
     };
