@@ -473,17 +473,26 @@ const ROW_BYTES: usize = 10 * 25 + 64;
 fn format_row(s: &Sample, row: &mut [u8; ROW_BYTES]) -> usize {
     let mut num = zmij::Buffer::new();
     let values = s.columns();
+    let copy_y = values[9].to_bits() == values[1].to_bits();
+    let copy_u_dot = values[5].is_finite() && values[8].to_bits() == (-values[5]).to_bits();
+    // Every text first, then every layout (see [`Text`]).
+    let mut texts = [Text::default(); 10];
+    for (i, (v, text)) in values.iter().zip(texts.iter_mut()).enumerate() {
+        if !((i == 9 && copy_y) || (i == 8 && copy_u_dot)) {
+            text.take(*v, &mut num);
+        }
+    }
     // Where each column's text starts and ends.
     let mut span = [(0usize, 0usize); 10];
     let mut len = 0;
-    for (i, v) in values.iter().enumerate() {
+    for (i, text) in texts.iter().enumerate() {
         let start = len;
-        if i == 9 && v.to_bits() == values[1].to_bits() {
+        if i == 9 && copy_y {
             len += copy_text(row, span[1], start);
-        } else if i == 8 && values[5].is_finite() && v.to_bits() == (-values[5]).to_bits() {
+        } else if i == 8 && copy_u_dot {
             len += copy_negated(row, span[5], start);
         } else {
-            len += lower_exp_into(*v, &mut num, row, len);
+            len += text.lay_out(row, len);
         }
         span[i] = (start, len);
         row[len] = if i == 9 { b'\n' } else { b',' };
@@ -546,88 +555,136 @@ pub fn lower_exp<'a>(x: f64, num: &mut zmij::Buffer, out: &'a mut [u8; 64]) -> &
 /// text are overwritten); returns the text's length.
 #[inline]
 fn lower_exp_into(x: f64, num: &mut zmij::Buffer, out: &mut [u8], at: usize) -> usize {
-    let out = &mut out[at..at + 64];
-    if !x.is_finite() {
-        let t: &[u8] = if x.is_nan() {
-            b"NaN"
-        } else if x > 0.0 {
-            b"inf"
-        } else {
-            b"-inf"
+    let mut text = Text::default();
+    text.take(x, num);
+    text.lay_out(out, at)
+}
+
+/// zmij's text of a number, sign apart, in a zero-padded buffer: the first half of
+/// [`lower_exp_into`]. A row takes all its numbers' texts before it lays any of them out
+/// ([`format_row`]), so that the layout's word loads do not read the buffer straight after the
+/// overlapping stores that filled it (a failed store forward stalls each for a dozen cycles,
+/// which was a third of the formatting's time).
+#[derive(Clone, Copy)]
+struct Text {
+    buf: [u8; 64],
+    /// Length of the text in `buf`; 0 for a number that is not finite.
+    n: usize,
+    neg: bool,
+    /// The number, for the text of one that is not finite.
+    x: f64,
+}
+
+impl Default for Text {
+    fn default() -> Self {
+        Text {
+            buf: [0; 64],
+            n: 0,
+            neg: false,
+            x: 0.0,
+        }
+    }
+}
+
+impl Text {
+    /// Takes the text of `x` from zmij (nothing for a number that is not finite).
+    #[inline(always)]
+    fn take(&mut self, x: f64, num: &mut zmij::Buffer) {
+        self.x = x;
+        if !x.is_finite() {
+            self.n = 0;
+            return;
+        }
+        let t = num.format_finite(x).as_bytes();
+        let (neg, t) = match t.split_first() {
+            Some((b'-', rest)) => (true, rest),
+            _ => (false, t),
         };
-        out[..t.len()].copy_from_slice(t);
-        return t.len();
+        self.neg = neg;
+        self.n = t.len();
+        copy_short(&mut self.buf, t);
     }
-    let t = num.format_finite(x).as_bytes();
-    // zmij writes `[-]I.F` (`60.0` for integers), `[-]0.00F` or `[-]M[.M]e[+-]X`. The text goes
-    // into a zero-padded buffer, the places of its point and its first significant digit are
-    // found a word at a time, and the digits move with fixed-size copies: loops whose length
-    // depends on the number mispredict their exit, which was most of the time.
-    let (neg, t) = match t.split_first() {
-        Some((b'-', rest)) => (true, rest),
-        _ => (false, t),
-    };
-    let n = t.len();
-    let mut buf = [0u8; 64];
-    copy_short(&mut buf, t);
-    let (mant_len, exp) = match find_byte(&buf, n, b'e') {
-        Some(e) => (e, parse_exp(&t[e + 1..])),
-        None => (n, 0),
-    };
-    let dot = find_byte(&buf, mant_len, b'.').unwrap_or(mant_len);
-    let cell = out;
-    let at = neg as usize;
-    cell[0] = b'-';
-    // Significant digits as `cell[at]`, then the others from `cell[at + 2]`; their count; the
-    // power of ten of the first.
-    let (count, power) = if dot == 1 && buf[0] == b'0' {
-        // `0.00F`: the fraction's leading zeros go.
-        let z = leading_zeros(&buf, 2, mant_len);
-        if 2 + z == mant_len {
-            cell[at..at + 3].copy_from_slice(b"0e0");
-            return at + 3;
+
+    /// Writes `{:e}`'s text at `out[at..]` (64 bytes of room); returns its length.
+    #[inline(always)]
+    fn lay_out(&self, out: &mut [u8], at: usize) -> usize {
+        let out = &mut out[at..at + 64];
+        let x = self.x;
+        if self.n == 0 {
+            let t: &[u8] = if x.is_nan() {
+                b"NaN"
+            } else if x > 0.0 {
+                b"inf"
+            } else {
+                b"-inf"
+            };
+            out[..t.len()].copy_from_slice(t);
+            return t.len();
         }
-        let first = 2 + z;
-        cell[at] = buf[first];
-        cell[at + 2..at + 26].copy_from_slice(&buf[first + 1..first + 25]);
-        (mant_len - first, exp - z as i32 - 1)
-    } else {
-        // `I.F` or `I`: the integer part, then the fraction, after the first digit.
-        cell[at] = buf[0];
-        cell[at + 2..at + 26].copy_from_slice(&buf[1..25]);
-        let frac = (dot + 1).min(mant_len);
-        cell[at + 1 + dot..at + 25 + dot].copy_from_slice(&buf[frac..frac + 24]);
-        let mut count = dot + (mant_len - frac);
-        // Trailing zeros go (`60.0`, `1200.0`, `1e+16`): only integers have them.
-        while count > 1 && cell[at + count] == b'0' {
-            count -= 1;
+        // zmij writes `[-]I.F` (`60.0` for integers), `[-]0.00F` or `[-]M[.M]e[+-]X`. The
+        // places of its point and its first significant digit are found a word at a time, and
+        // the digits move with fixed-size copies: loops whose length depends on the number
+        // mispredict their exit, which was most of the time.
+        let (buf, n, neg) = (&self.buf, self.n, self.neg);
+        let (mant_len, exp) = match find_byte(buf, n, b'e') {
+            Some(e) => (e, parse_exp(&buf[e + 1..n])),
+            None => (n, 0),
+        };
+        let dot = find_byte(buf, mant_len, b'.').unwrap_or(mant_len);
+        let cell = out;
+        let at = neg as usize;
+        cell[0] = b'-';
+        // Significant digits as `cell[at]`, then the others from `cell[at + 2]`; their count; the
+        // power of ten of the first.
+        let (count, power) = if dot == 1 && buf[0] == b'0' {
+            // `0.00F`: the fraction's leading zeros go.
+            let z = leading_zeros(&buf, 2, mant_len);
+            if 2 + z == mant_len {
+                cell[at..at + 3].copy_from_slice(b"0e0");
+                return at + 3;
+            }
+            let first = 2 + z;
+            cell[at] = buf[first];
+            cell[at + 2..at + 26].copy_from_slice(&buf[first + 1..first + 25]);
+            (mant_len - first, exp - z as i32 - 1)
+        } else {
+            // `I.F` or `I`: the integer part, then the fraction, after the first digit.
+            cell[at] = buf[0];
+            cell[at + 2..at + 26].copy_from_slice(&buf[1..25]);
+            let frac = (dot + 1).min(mant_len);
+            cell[at + 1 + dot..at + 25 + dot].copy_from_slice(&buf[frac..frac + 24]);
+            let mut count = dot + (mant_len - frac);
+            // Trailing zeros go (`60.0`, `1200.0`, `1e+16`): only integers have them.
+            while count > 1 && cell[at + count] == b'0' {
+                count -= 1;
+            }
+            (count, exp + dot as i32 - 1)
+        };
+        let mut len = if count > 1 {
+            cell[at + 1] = b'.';
+            at + 1 + count
+        } else {
+            at + 1
+        };
+        cell[len] = b'e';
+        len += 1;
+        let mut p = power;
+        if p < 0 {
+            cell[len] = b'-';
+            len += 1;
+            p = -p;
         }
-        (count, exp + dot as i32 - 1)
-    };
-    let mut len = if count > 1 {
-        cell[at + 1] = b'.';
-        at + 1 + count
-    } else {
-        at + 1
-    };
-    cell[len] = b'e';
-    len += 1;
-    let mut p = power;
-    if p < 0 {
-        cell[len] = b'-';
-        len += 1;
-        p = -p;
+        if p >= 100 {
+            cell[len] = b'0' + (p / 100) as u8;
+            len += 1;
+        }
+        if p >= 10 {
+            cell[len] = b'0' + (p / 10 % 10) as u8;
+            len += 1;
+        }
+        cell[len] = b'0' + (p % 10) as u8;
+        len + 1
     }
-    if p >= 100 {
-        cell[len] = b'0' + (p / 100) as u8;
-        len += 1;
-    }
-    if p >= 10 {
-        cell[len] = b'0' + (p / 10 % 10) as u8;
-        len += 1;
-    }
-    cell[len] = b'0' + (p % 10) as u8;
-    len + 1
 }
 
 /// The bytes `buf[8 i .. 8 i + 8]` as one little-endian word.
