@@ -626,65 +626,72 @@ impl Text {
         // the digits move with fixed-size copies: loops whose length depends on the number
         // mispredict their exit, which was most of the time.
         let (buf, n, neg) = (&self.buf, self.n, self.neg);
-        let (mant_len, exp) = match find_byte(buf, n, b'e') {
-            Some(e) => (e, parse_exp(&buf[e + 1..n])),
-            None => (n, 0),
-        };
-        let dot = find_byte(buf, mant_len, b'.').unwrap_or(mant_len);
         let cell = out;
         let at = neg as usize;
         cell[0] = b'-';
-        // Significant digits as `cell[at]`, then the others from `cell[at + 2]`; their count; the
-        // power of ten of the first.
-        let (count, power) = if dot == 1 && buf[0] == b'0' {
-            // `0.00F`: the fraction's leading zeros go.
-            let z = leading_zeros(&buf, 2, mant_len);
-            if 2 + z == mant_len {
+        if buf[0] == b'0' && buf[1] == b'.' {
+            // `0.00F` (zmij's fixed layout below 1, never with an exponent), the most common
+            // form in a trajectory: the point and the exponent need no search.
+            let z = leading_zeros(buf, 2, n);
+            if 2 + z == n {
                 cell[at..at + 3].copy_from_slice(b"0e0");
                 return at + 3;
             }
             let first = 2 + z;
             cell[at] = buf[first];
             cell[at + 2..at + 26].copy_from_slice(&buf[first + 1..first + 25]);
-            (mant_len - first, exp - z as i32 - 1)
-        } else {
-            // `I.F` or `I`: the integer part, then the fraction, after the first digit.
-            cell[at] = buf[0];
-            cell[at + 2..at + 26].copy_from_slice(&buf[1..25]);
-            let frac = (dot + 1).min(mant_len);
-            cell[at + 1 + dot..at + 25 + dot].copy_from_slice(&buf[frac..frac + 24]);
-            let mut count = dot + (mant_len - frac);
-            // Trailing zeros go (`60.0`, `1200.0`, `1e+16`): only integers have them.
-            while count > 1 && cell[at + count] == b'0' {
-                count -= 1;
-            }
-            (count, exp + dot as i32 - 1)
+            return write_exponent(cell, at, n - first, -(z as i32) - 1);
+        }
+        let (mant_len, exp) = match find_byte(buf, n, b'e') {
+            Some(e) => (e, parse_exp(&buf[e + 1..n])),
+            None => (n, 0),
         };
-        let mut len = if count > 1 {
-            cell[at + 1] = b'.';
-            at + 1 + count
-        } else {
-            at + 1
-        };
-        cell[len] = b'e';
-        len += 1;
-        let mut p = power;
-        if p < 0 {
-            cell[len] = b'-';
-            len += 1;
-            p = -p;
+        let dot = find_byte(buf, mant_len, b'.').unwrap_or(mant_len);
+        // `I.F`, `I` or `M[.M]eX`: the first significant digit as `cell[at]`, the others from
+        // `cell[at + 2]` (the integer part's, then the fraction's); their count; the power of
+        // ten of the first.
+        cell[at] = buf[0];
+        cell[at + 2..at + 26].copy_from_slice(&buf[1..25]);
+        let frac = (dot + 1).min(mant_len);
+        cell[at + 1 + dot..at + 25 + dot].copy_from_slice(&buf[frac..frac + 24]);
+        let mut count = dot + (mant_len - frac);
+        // Trailing zeros go (`60.0`, `1200.0`, `1e+16`): only integers have them.
+        while count > 1 && cell[at + count] == b'0' {
+            count -= 1;
         }
-        if p >= 100 {
-            cell[len] = b'0' + (p / 100) as u8;
-            len += 1;
-        }
-        if p >= 10 {
-            cell[len] = b'0' + (p / 10 % 10) as u8;
-            len += 1;
-        }
-        cell[len] = b'0' + (p % 10) as u8;
-        len + 1
+        let power = exp + dot as i32 - 1;
+        write_exponent(cell, at, count, power)
     }
+}
+
+/// Ends the layout of [`Text::lay_out`]: `count` significant digits are at `cell[at]` and from
+/// `cell[at + 2]`; writes the point (if more than one digit), `e` and `power`; returns the length.
+#[inline(always)]
+fn write_exponent(cell: &mut [u8], at: usize, count: usize, power: i32) -> usize {
+    let mut len = if count > 1 {
+        cell[at + 1] = b'.';
+        at + 1 + count
+    } else {
+        at + 1
+    };
+    cell[len] = b'e';
+    len += 1;
+    let mut p = power;
+    if p < 0 {
+        cell[len] = b'-';
+        len += 1;
+        p = -p;
+    }
+    if p >= 100 {
+        cell[len] = b'0' + (p / 100) as u8;
+        len += 1;
+    }
+    if p >= 10 {
+        cell[len] = b'0' + (p / 10 % 10) as u8;
+        len += 1;
+    }
+    cell[len] = b'0' + (p % 10) as u8;
+    len + 1
 }
 
 /// The bytes `buf[8 i .. 8 i + 8]` as one little-endian word.
