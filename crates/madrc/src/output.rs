@@ -208,7 +208,7 @@ impl TrajectoryWriter {
             return;
         }
         let mut row = [0u8; ROW_BYTES];
-        let len = format_row(s, &mut row);
+        let len = format_row(s, &mut row, &mut [Text::default(); 10]);
         if let Err(e) = self.w.write_all(&row[..len]) {
             self.error = Some(e);
         }
@@ -283,11 +283,12 @@ const CHUNK: usize = 2048;
 /// [`ROW_BYTES`]; returns the bytes written.
 fn format_rows(part: &[Sample], buf: &mut [u8]) -> usize {
     let mut used = 0;
+    let mut texts = [Text::default(); 10];
     for s in part {
         let row: &mut [u8; ROW_BYTES] = (&mut buf[used..used + ROW_BYTES])
             .try_into()
             .expect("a chunk's buffer has room for its rows");
-        used += format_row(s, row);
+        used += format_row(s, row, &mut texts);
     }
     used
 }
@@ -470,13 +471,13 @@ const ROW_BYTES: usize = 10 * 25 + 64;
 /// Two columns often repeat another's text, which is then copied rather than formatted again:
 /// `y_meas` is `y` without noise or delay, and `omega_hat` is `-u_dot` whenever no limit acted
 /// (law (21)). The copies are of bit-equal values, so the text is the one [`lower_exp`] writes.
-fn format_row(s: &Sample, row: &mut [u8; ROW_BYTES]) -> usize {
+/// `texts` is scratch space, reused from row to row.
+fn format_row(s: &Sample, row: &mut [u8; ROW_BYTES], texts: &mut [Text; 10]) -> usize {
     let mut num = zmij::Buffer::new();
     let values = s.columns();
     let copy_y = values[9].to_bits() == values[1].to_bits();
     let copy_u_dot = values[5].is_finite() && values[8].to_bits() == (-values[5]).to_bits();
     // Every text first, then every layout (see [`Text`]).
-    let mut texts = [Text::default(); 10];
     for (i, (v, text)) in values.iter().zip(texts.iter_mut()).enumerate() {
         if !((i == 9 && copy_y) || (i == 8 && copy_u_dot)) {
             text.take(*v, &mut num);
@@ -602,6 +603,9 @@ impl Text {
         };
         self.neg = neg;
         self.n = t.len();
+        // The padding past the text is zero: the longest text (23 bytes) was written over the
+        // first 32 only.
+        self.buf[..32].fill(0);
         copy_short(&mut self.buf, t);
     }
 
@@ -937,9 +941,11 @@ mod writer_tests {
             samples.push(d);
         }
         let mut copied = 0;
+        // Scratch reused from row to row, as in a chunk.
+        let mut texts = [Text::default(); 10];
         for x in &samples {
             let mut row = [0u8; ROW_BYTES];
-            let len = format_row(x, &mut row);
+            let len = format_row(x, &mut row, &mut texts);
             let want: Vec<String> = x
                 .columns()
                 .iter()
