@@ -842,14 +842,20 @@ pub fn tracking_figure(samples: &[Sample], title: &str) -> Figure {
 mod writer_tests {
     use super::*;
 
+    /// The paper scenario's first `duration` [s], every sample.
+    fn paper_samples(duration: f64) -> Vec<Sample> {
+        let mut s = crate::scenario::Scenario::paper();
+        s.simulation.duration = duration;
+        let mut samples = Vec::new();
+        s.build().unwrap().run(|x| samples.push(*x)).unwrap();
+        samples
+    }
+
     /// `push_all` (parallel waves of chunks, buffers reused) writes the bytes of `push` row by
     /// row: 40 000 samples of the paper scenario, two full waves and a partial one.
     #[test]
     fn push_all_writes_the_rows_of_push() {
-        let mut s = crate::scenario::Scenario::paper();
-        s.simulation.duration = 40.0;
-        let mut samples = Vec::new();
-        s.build().unwrap().run(|x| samples.push(*x)).unwrap();
+        let samples = paper_samples(40.0);
         assert_eq!(samples.len(), 40_000);
         let dir = std::env::temp_dir().join(format!("madrc-writer-{}", std::process::id()));
         fs::create_dir_all(&dir).unwrap();
@@ -870,10 +876,7 @@ mod writer_tests {
     /// of a run whose length is and is not a whole number of chunks, with a bounded queue.
     #[test]
     fn recorder_writes_the_rows_of_push() {
-        let mut s = crate::scenario::Scenario::paper();
-        s.simulation.duration = 3.0 * CHUNK as f64 * 1e-3;
-        let mut all = Vec::new();
-        s.build().unwrap().run(|x| all.push(*x)).unwrap();
+        let all = paper_samples(3.0 * CHUNK as f64 * 1e-3);
         assert_eq!(all.len(), 3 * CHUNK);
         let dir = std::env::temp_dir().join(format!("madrc-recorder-{}", std::process::id()));
         fs::create_dir_all(&dir).unwrap();
@@ -914,10 +917,7 @@ mod writer_tests {
     /// in the copied places.
     #[test]
     fn rows_are_their_columns_formatted() {
-        let mut s = crate::scenario::Scenario::paper();
-        s.simulation.duration = 2.0;
-        let mut samples = Vec::new();
-        s.build().unwrap().run(|x| samples.push(*x)).unwrap();
+        let mut samples = paper_samples(2.0);
         let paper = samples.clone();
         for x in &paper {
             let mut d = *x;
