@@ -16,7 +16,9 @@ if [ ! -x "$venv/bin/python" ] || ! cmp -s "$req" "$venv/requirements-test.txt";
     "$venv/bin/python" -m pip install --quiet -r "$req"
     cp "$req" "$venv/requirements-test.txt"
 fi
-cargo build --release -p madrc-cli -p madrc-fmu
+# The command line and the FMU, built with every member (the features `cargo run --release` resolves),
+# so that the main job's `cargo run --release` after the tests reuses this build.
+cargo build --release --workspace
 VIRTUAL_ENV="$PWD/$venv" PATH="$PWD/$venv/bin:$PATH" \
     "$venv/bin/maturin" develop --release --quiet --manifest-path crates/madrc-py/Cargo.toml
 MADRC_BIN="$PWD/target/release/madrc" "$venv/bin/python" -m pytest -q crates/madrc-py/tests crates/madrc-fmu/tests

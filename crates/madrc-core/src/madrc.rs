@@ -433,7 +433,7 @@ impl<T: Float, const N: usize, const M: usize> Madrc<T, N, M> {
     ///
     /// A non-finite `y` is ignored: the ESO runs open loop on its own prediction (`z = z_hat`) for
     /// that sample, so no NaN or infinity enters the state; `measurement_ok` is false.
-    #[inline]
+    #[inline(always)]
     pub fn step(&self, s: &mut MadrcState<T, N, M>, y: T, y_ref: T) -> MadrcOutput<T, M> {
         let e = y - y_ref;
         let measurement_ok = e.is_finite();

@@ -328,7 +328,7 @@ impl<'a> Sampler<'a> {
     }
 
     /// Fills `out[j] = d^j y*/dt^j` at sample `k`, time `t = k ts` [s].
-    #[inline]
+    #[inline(always)]
     pub fn derivatives(&mut self, k: u64, t: f64, out: &mut [f64]) {
         match self.reference {
             Reference::Paper { amplitude, w1, w2 } => {

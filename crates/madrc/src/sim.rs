@@ -269,6 +269,7 @@ pub trait Stepper {
 /// An ODE plant under an integrator: the [`Stepper`] of [`simulate`].
 pub struct Integrated<'a, P: Plant + ?Sized> {
     plant: &'a P,
+    form: crate::integrate::PlantForm,
     integrator: Integrator,
     n: usize,
     x: [f64; MAX_ORDER],
@@ -282,6 +283,7 @@ impl<'a, P: Plant + ?Sized> Integrated<'a, P> {
         x[..n].copy_from_slice(&x0[..n]);
         Integrated {
             plant,
+            form: crate::integrate::PlantForm::of(plant),
             integrator: Integrator::new(method),
             n,
             x,
@@ -301,11 +303,11 @@ impl<P: Plant + ?Sized> Stepper for Integrated<'_, P> {
     fn state(&self) -> [f64; MAX_ORDER] {
         self.x
     }
-    #[inline]
+    #[inline(always)]
     fn advance(&mut self, t0: f64, t1: f64, u: f64) -> Result<(), SimError> {
         let n = self.n;
         self.integrator
-            .advance(self.plant, t0, t1, &mut self.x[..n], u)
+            .advance_as(self.plant, &self.form, t0, t1, &mut self.x[..n], u)
             .map_err(
                 |IntegrationError::StepSizeTooSmall { time }| SimError::StepSizeTooSmall {
                     time,
@@ -313,7 +315,7 @@ impl<P: Plant + ?Sized> Stepper for Integrated<'_, P> {
                 },
             )
     }
-    #[inline]
+    #[inline(always)]
     fn check(&self, t1: f64, bound: f64) -> Option<SimError> {
         check_state(self.plant, &self.x[..self.n], t1, bound)
     }
@@ -479,6 +481,7 @@ pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
     let mut rbuf = [0.0; MAX_ORDER + 1];
     let mut sampler = crate::reference::Sampler::new(reference, ts);
     let mut cache = crate::integrate::ValveFlowCache::<L>::default();
+    let vf = crate::integrate::valve_flow_rhs::<P, N, L>(plants);
     for k in 0..steps {
         let t = k as f64 * ts;
         sampler.derivatives(k, t, &mut rbuf[..=order]);
@@ -511,7 +514,17 @@ pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
         if subs.iter().all(|&n| n == subs[0]) {
             // The usual case: one call over all lanes, in place.
             let n = subs[0];
-            crate::integrate::rk4_lanes_cached(&mut cache, 0, plants, t, t1, n, &mut x, v);
+            crate::integrate::rk4_lanes_cached(
+                &mut cache,
+                0,
+                plants,
+                vf.as_ref(),
+                t,
+                t1,
+                n,
+                &mut x,
+                v,
+            );
             for st in stats.iter_mut() {
                 st.rhs_evals += 4 * n as u64;
                 st.steps += n as u64;
@@ -526,7 +539,17 @@ pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
                 }
                 done_n[l] = n;
                 let mut y = start;
-                crate::integrate::rk4_lanes_cached(&mut cache, 0, plants, t, t1, n, &mut y, v);
+                crate::integrate::rk4_lanes_cached(
+                    &mut cache,
+                    0,
+                    plants,
+                    vf.as_ref(),
+                    t,
+                    t1,
+                    n,
+                    &mut y,
+                    v,
+                );
                 for j in 0..L {
                     if subs[j] == n {
                         x[j] = y[j];
@@ -546,7 +569,17 @@ pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
                 }
                 done_n[l] = n;
                 let mut y = start;
-                crate::integrate::rk4_lanes_cached(&mut cache, 1, plants, t, t1, 2 * n, &mut y, v);
+                crate::integrate::rk4_lanes_cached(
+                    &mut cache,
+                    1,
+                    plants,
+                    vf.as_ref(),
+                    t,
+                    t1,
+                    2 * n,
+                    &mut y,
+                    v,
+                );
                 for j in 0..L {
                     if subs[j] == n
                         && controls[j].due(k)

@@ -81,6 +81,25 @@ pub enum IntegrationError {
 
 type V = [f64; MAX_ORDER];
 
+/// What an integrator reads of a plant's right-hand side once rather than at every interval.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PlantForm {
+    /// The valve-flow form ([`Plant::valve_flow_rhs`]), when the plant has it.
+    rhs: Option<crate::plant::ValveFlowRhs>,
+    /// True when the plant does not change between intervals (its form is not compared again).
+    fixed: bool,
+}
+
+impl PlantForm {
+    /// The form of a plant that stays the same for every interval it is used for.
+    pub(crate) fn of<P: Plant + ?Sized>(plant: &P) -> Self {
+        PlantForm {
+            rhs: plant.valve_flow_rhs(),
+            fixed: true,
+        }
+    }
+}
+
 /// An integrator with its work counters and, for Dopri5, the step size carried between intervals.
 #[derive(Clone, Debug)]
 pub struct Integrator {
@@ -110,13 +129,14 @@ impl Integrator {
     }
 
     /// `substeps` RK4 steps over `[t0, t1]` with the actuator's output `v` held: the valve-flow
-    /// kernel with its constants from `slot` of the cache (0 for the interval, 1 for its check),
-    /// the generic kernel for other plants.
-    #[inline]
+    /// kernel with its constants from `slot` of the cache (0 for the interval, 1 for its check)
+    /// when `plant` has the valve-flow form `vf`, the generic kernel for other plants.
+    #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     fn rk4<P: Plant + ?Sized>(
         &mut self,
         plant: &P,
+        vf: &PlantForm,
         t0: f64,
         t1: f64,
         substeps: usize,
@@ -124,15 +144,18 @@ impl Integrator {
         v: f64,
         slot: usize,
     ) {
-        if x.len() == 3 {
-            if let Some(rhs) = plant.valve_flow_rhs() {
-                let mut y = [[x[0], x[1], x[2]]];
-                self.valve
-                    .get(&[rhs], t1 - t0, substeps, slot)
-                    .run(&mut y, [v]);
-                x.copy_from_slice(&y[0]);
-                return;
-            }
+        if let (Some(rhs), 3) = (&vf.rhs, x.len()) {
+            let mut y = [[x[0], x[1], x[2]]];
+            let rhs = std::slice::from_ref(rhs).try_into().expect("one plant");
+            let span = t1 - t0;
+            let prepared = if vf.fixed {
+                self.valve.get_same_plants(rhs, span, substeps, slot)
+            } else {
+                self.valve.get(rhs, span, substeps, slot)
+            };
+            prepared.run(&mut y, [v]);
+            x.copy_from_slice(&y[0]);
+            return;
         }
         rk4(plant, t0, t1, substeps, x, v);
     }
@@ -148,10 +171,28 @@ impl Integrator {
         x: &mut [f64],
         u: f64,
     ) -> Result<(), IntegrationError> {
+        let vf = PlantForm {
+            rhs: plant.valve_flow_rhs(),
+            fixed: false,
+        };
+        self.advance_as(plant, &vf, t0, t1, x, u)
+    }
+
+    /// [`Integrator::advance`] for a plant of the form `vf` (from [`PlantForm::of`]).
+    #[inline(always)]
+    pub(crate) fn advance_as<P: Plant + ?Sized>(
+        &mut self,
+        plant: &P,
+        vf: &PlantForm,
+        t0: f64,
+        t1: f64,
+        x: &mut [f64],
+        u: f64,
+    ) -> Result<(), IntegrationError> {
         let u = plant.actuator(u);
         match self.method {
             Method::Rk4 { substeps } => {
-                self.rk4(plant, t0, t1, substeps, x, u, 0);
+                self.rk4(plant, vf, t0, t1, substeps, x, u, 0);
                 self.stats.rhs_evals += 4 * substeps as u64;
                 self.stats.steps += substeps as u64;
                 Ok(())
@@ -166,12 +207,12 @@ impl Integrator {
                 self.k += 1;
                 let mut fine = [0.0; MAX_ORDER];
                 fine[..x.len()].copy_from_slice(x);
-                self.rk4(plant, t0, t1, n, x, u, 0);
+                self.rk4(plant, vf, t0, t1, n, x, u, 0);
                 self.stats.rhs_evals += 4 * n as u64;
                 self.stats.steps += n as u64;
                 if check {
                     let len = x.len();
-                    self.rk4(plant, t0, t1, 2 * n, &mut fine[..len], u, 1);
+                    self.rk4(plant, vf, t0, t1, 2 * n, &mut fine[..len], u, 1);
                     let (coarse, fine_y) = (plant.output(x), plant.output(&fine[..len]));
                     if self
                         .control
@@ -493,21 +534,23 @@ fn valve_flow_lanes<const N: usize, const L: usize>(
 }
 
 /// RK4 over `[t0, t1]` for `L` plants as [`rk4_lanes`], with the valve-flow kernel's constants
-/// kept in `cache` between calls (its step `span / substeps` as described there).
+/// kept in `cache` between calls (its step `span / substeps` as described there). `vf` is
+/// [`valve_flow_rhs`] of `plants`, which are the same at every call on `cache`.
 #[inline]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn rk4_lanes_cached<P: Plant + ?Sized, const N: usize, const L: usize>(
     cache: &mut ValveFlowCache<L>,
     slot: usize,
     plants: [&P; L],
+    vf: Option<&[crate::plant::ValveFlowRhs; L]>,
     t0: f64,
     t1: f64,
     substeps: usize,
     x: &mut [[f64; N]; L],
     v: [f64; L],
 ) {
-    if let Some(rhs) = valve_flow_rhs::<P, N, L>(plants) {
-        valve_flow_lanes(cache.get(&rhs, t1 - t0, substeps, slot), x, v);
+    if let Some(rhs) = vf {
+        valve_flow_lanes(cache.get_same_plants(rhs, t1 - t0, substeps, slot), x, v);
         return;
     }
     rk4_lanes(plants, t0, t1, substeps, x, v);
@@ -515,7 +558,7 @@ pub(crate) fn rk4_lanes_cached<P: Plant + ?Sized, const N: usize, const L: usize
 
 /// Every lane's valve-flow form, when every lane's plant has one (state length 3).
 #[inline]
-fn valve_flow_rhs<P: Plant + ?Sized, const N: usize, const L: usize>(
+pub(crate) fn valve_flow_rhs<P: Plant + ?Sized, const N: usize, const L: usize>(
     plants: [&P; L],
 ) -> Option<[crate::plant::ValveFlowRhs; L]> {
     if N != 3 {

@@ -147,9 +147,12 @@ impl<const L: usize> ValveFlowRk4<L> {
         }
     }
 
-    /// True when this was prepared for these plants and substeps.
-    #[inline]
-    fn fits(&self, rhs: &[ValveFlowRhs; L], substeps: usize) -> bool {
+    /// True when this was prepared for these plants (compared when `check_rhs`) and substeps.
+    #[inline(always)]
+    fn fits(&self, rhs: &[ValveFlowRhs; L], substeps: usize, check_rhs: bool) -> bool {
+        if !check_rhs {
+            return self.substeps == substeps;
+        }
         // Every field compared, without a branch per field (this runs every interval).
         let same = |a: &ValveFlowRhs, b: &ValveFlowRhs| {
             (a.a[0] == b.a[0])
@@ -326,10 +329,35 @@ impl<const L: usize> ValveFlowCache<L> {
         substeps: usize,
         slot: usize,
     ) -> &ValveFlowRk4<L> {
+        self.lookup(rhs, span, substeps, slot, true)
+    }
+
+    /// [`ValveFlowCache::get`] for a caller whose plants do not change (`rhs` is that of every
+    /// earlier call on this cache): the plants are not compared, only the span and substeps.
+    #[inline]
+    pub(crate) fn get_same_plants(
+        &mut self,
+        rhs: &[ValveFlowRhs; L],
+        span: f64,
+        substeps: usize,
+        slot: usize,
+    ) -> &ValveFlowRk4<L> {
+        self.lookup(rhs, span, substeps, slot, false)
+    }
+
+    #[inline(always)]
+    fn lookup(
+        &mut self,
+        rhs: &[ValveFlowRhs; L],
+        span: f64,
+        substeps: usize,
+        slot: usize,
+        check_rhs: bool,
+    ) -> &ValveFlowRk4<L> {
         let same_span = (span - self.span).abs() <= 1e-9 * span;
         let s = &mut self.slots[slot];
         match s {
-            Some(p) if same_span && p.fits(rhs, substeps) => {}
+            Some(p) if same_span && p.fits(rhs, substeps, check_rhs) => {}
             _ => {
                 if !same_span {
                     self.span = span;
