@@ -142,6 +142,7 @@ impl Faults {
 }
 
 /// The divergence test after each sample interval: a non-finite state, or |y| beyond the bound.
+#[inline(always)]
 pub(crate) fn check_state<P: Plant + ?Sized>(
     plant: &P,
     x: &[f64],
@@ -153,6 +154,18 @@ pub(crate) fn check_state<P: Plant + ?Sized>(
     if x.iter().fold(0.0, |a, v| a + v * 0.0) == 0.0 && plant.output(x).abs() <= bound {
         return None;
     }
+    diverged_state(plant, x, t1, bound)
+}
+
+/// [`check_state`]'s error, when its usual case fails.
+#[cold]
+#[inline(never)]
+fn diverged_state<P: Plant + ?Sized>(
+    plant: &P,
+    x: &[f64],
+    t1: f64,
+    bound: f64,
+) -> Option<SimError> {
     let reason = if let Some(i) = x.iter().position(|v| !v.is_finite()) {
         format!("plant state x[{i}] is not finite")
     } else {

@@ -206,7 +206,9 @@ impl Integrator {
                 let check = self.control.due(k);
                 self.k += 1;
                 let mut fine = [0.0; MAX_ORDER];
-                fine[..x.len()].copy_from_slice(x);
+                if check {
+                    fine[..x.len()].copy_from_slice(x);
+                }
                 self.rk4(plant, vf, t0, t1, n, x, u, 0);
                 self.stats.rhs_evals += 4 * n as u64;
                 self.stats.steps += n as u64;
