@@ -148,10 +148,11 @@ impl Integrator {
             let mut y = [[x[0], x[1], x[2]]];
             let rhs = std::slice::from_ref(rhs).try_into().expect("one plant");
             let span = t1 - t0;
+            // A constant flag in each branch: each call inlines a look-up without the other's test.
             let prepared = if vf.fixed {
-                self.valve.get_same_plants(rhs, span, substeps, slot)
+                self.valve.get(rhs, span, substeps, slot, false)
             } else {
-                self.valve.get(rhs, span, substeps, slot)
+                self.valve.get(rhs, span, substeps, slot, true)
             };
             prepared.run(&mut y, [v]);
             x.copy_from_slice(&y[0]);
@@ -552,7 +553,7 @@ pub(crate) fn rk4_lanes_cached<P: Plant + ?Sized, const N: usize, const L: usize
     v: [f64; L],
 ) {
     if let Some(rhs) = vf {
-        valve_flow_lanes(cache.get_same_plants(rhs, t1 - t0, substeps, slot), x, v);
+        valve_flow_lanes(cache.get(rhs, t1 - t0, substeps, slot, false), x, v);
         return;
     }
     rk4_lanes(plants, t0, t1, substeps, x, v);

@@ -320,33 +320,11 @@ pub(crate) struct ValveFlowCache<const L: usize> {
 
 impl<const L: usize> ValveFlowCache<L> {
     /// The prepared steps for `substeps` over an interval of `span` [s]; `slot` 0 for the
-    /// interval, 1 for its check.
-    #[inline]
-    pub(crate) fn get(
-        &mut self,
-        rhs: &[ValveFlowRhs; L],
-        span: f64,
-        substeps: usize,
-        slot: usize,
-    ) -> &ValveFlowRk4<L> {
-        self.lookup(rhs, span, substeps, slot, true)
-    }
-
-    /// [`ValveFlowCache::get`] for a caller whose plants do not change (`rhs` is that of every
-    /// earlier call on this cache): the plants are not compared, only the span and substeps.
-    #[inline]
-    pub(crate) fn get_same_plants(
-        &mut self,
-        rhs: &[ValveFlowRhs; L],
-        span: f64,
-        substeps: usize,
-        slot: usize,
-    ) -> &ValveFlowRk4<L> {
-        self.lookup(rhs, span, substeps, slot, false)
-    }
-
+    /// interval, 1 for its check. With `check_rhs` false the caller's plants do not change
+    /// (`rhs` is that of every earlier call on this cache), and only the span and the substeps
+    /// are compared.
     #[inline(always)]
-    fn lookup(
+    pub(crate) fn get(
         &mut self,
         rhs: &[ValveFlowRhs; L],
         span: f64,
