@@ -146,7 +146,7 @@ impl Integrator {
     ) {
         if let (Some(rhs), 3) = (&vf.rhs, x.len()) {
             let mut y = [[x[0], x[1], x[2]]];
-            let rhs = std::slice::from_ref(rhs).try_into().expect("one plant");
+            let rhs = std::array::from_ref(rhs);
             let span = t1 - t0;
             // A constant flag in each branch: each call inlines a look-up without the other's test.
             let prepared = if vf.fixed {
@@ -782,6 +782,33 @@ mod tests {
         ];
         let inputs = vec![0.4, -0.7, 0.0, 3.0, -1e-3];
         (plants, states, inputs)
+    }
+
+    /// `Integrator::advance` takes a plant per call: after intervals of one valve-flow plant, an
+    /// interval of another is that of a fresh integrator for it, bit for bit (the prepared
+    /// kernel is not reused for plants whose constants differ).
+    #[test]
+    fn advance_prepares_again_for_another_plant() {
+        let (plants, _, _) = valve_flow_cases();
+        let x0 = [0.01, -0.02, 0.5];
+        let mut it = Integrator::new(Method::Rk4 { substeps: 2 });
+        let mut x = x0;
+        for k in 0..3 {
+            let t = k as f64 * 1e-3;
+            it.advance(&plants[0], t, t + 1e-3, &mut x, 0.4).unwrap();
+        }
+        let mut other = x;
+        it.advance(&plants[1], 3e-3, 4e-3, &mut other, 0.4).unwrap();
+        let mut fresh = x;
+        Integrator::new(Method::Rk4 { substeps: 2 })
+            .advance(&plants[1], 3e-3, 4e-3, &mut fresh, 0.4)
+            .unwrap();
+        assert_eq!(other, fresh);
+        let mut same = x;
+        Integrator::new(Method::Rk4 { substeps: 2 })
+            .advance(&plants[0], 3e-3, 4e-3, &mut same, 0.4)
+            .unwrap();
+        assert_ne!(other, same, "the two plants differ over one interval");
     }
 
     /// The valve-flow kernel is the same RK4 as the generic one: over 50 intervals of 1 ms with
