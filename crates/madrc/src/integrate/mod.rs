@@ -204,16 +204,17 @@ impl Integrator {
             } => {
                 let n = self.control.n;
                 let k = self.k;
-                let check = self.control.due(k);
+                // The interval's start, kept only when the interval is checked.
+                let start = self.control.due(k).then(|| {
+                    let mut s = [0.0; MAX_ORDER];
+                    s[..x.len()].copy_from_slice(x);
+                    s
+                });
                 self.k += 1;
-                let mut fine = [0.0; MAX_ORDER];
-                if check {
-                    fine[..x.len()].copy_from_slice(x);
-                }
                 self.rk4(plant, vf, t0, t1, n, x, u, 0);
                 self.stats.rhs_evals += 4 * n as u64;
                 self.stats.steps += n as u64;
-                if check {
+                if let Some(mut fine) = start {
                     let len = x.len();
                     self.rk4(plant, vf, t0, t1, 2 * n, &mut fine[..len], u, 1);
                     let (coarse, fine_y) = (plant.output(x), plant.output(&fine[..len]));
