@@ -399,15 +399,9 @@ impl Sampler {
         let mut settings = self.model.settings;
         settings.measurement.seed = self.noise_seed(i);
         settings.measurement.noise_std = draw.noise_std;
-        let mut es = [f64::NAN; ENVELOPE_POINTS];
-        let mut k = 0usize;
-        let res = simulate(&draw, &settings, &mut |s| {
-            if k % stride == 0 && k / stride < ENVELOPE_POINTS {
-                es[k / stride] = s.e;
-            }
-            k += 1;
-        });
-        finish(i, draw, res, &mut es, env)
+        let mut trace = EnvelopeTrace::new(stride);
+        let res = simulate(&draw, &settings, &mut |s| trace.push(s.e));
+        finish(i, draw, res, &mut trace.es, env)
     }
 
     /// Simulates run `i` on the scenario's valve-cylinder with the run's
@@ -468,15 +462,11 @@ impl Sampler {
         settings.measurement.seed = self.noise_seed(i);
         settings.measurement.noise_std = draw.noise_std;
         let x0 = draw.x0.clone();
-        let mut es = [f64::NAN; ENVELOPE_POINTS];
-        let mut k = 0usize;
+        let mut trace = EnvelopeTrace::new(stride);
         let res = sim::simulate(&plant, ctrl, &self.model.reference, &settings, &x0, |s| {
-            if k % stride == 0 && k / stride < ENVELOPE_POINTS {
-                es[k / stride] = s.e;
-            }
-            k += 1;
+            trace.push(s.e)
         });
-        finish(i, draw, res, &mut es, env)
+        finish(i, draw, res, &mut trace.es, env)
     }
 
     /// Measurement-noise seed of run `i`.
@@ -497,15 +487,9 @@ impl Sampler {
         let plants: Vec<NthOrderPlant> = draws.iter().map(|d| self.plant(d)).collect();
         let n = plants[0].a().len();
         let seed_of = |i: usize| self.noise_seed(i);
-        let mut es = vec![[f64::NAN; ENVELOPE_POINTS]; idx.len()];
-        let mut counters = vec![0usize; idx.len()];
-        let mut record = |lane: usize, s: &crate::sim::Sample| {
-            let k = counters[lane];
-            if k % stride == 0 && k / stride < ENVELOPE_POINTS {
-                es[lane][k / stride] = s.e;
-            }
-            counters[lane] = k + 1;
-        };
+        let mut traces: Vec<EnvelopeTrace> =
+            idx.iter().map(|_| EnvelopeTrace::new(stride)).collect();
+        let mut record = |lane: usize, s: &crate::sim::Sample| traces[lane].push(s.e);
         let results: Vec<Result<crate::sim::Outcome, SimError>> = {
             macro_rules! lanes {
                 ($($n:literal)*) => {
@@ -537,9 +521,43 @@ impl Sampler {
         idx.iter()
             .zip(draws)
             .zip(results)
-            .zip(es.iter_mut())
-            .map(|(((&i, draw), res), es)| finish(i, draw, res, es, env))
+            .zip(traces.iter_mut())
+            .map(|(((&i, draw), res), tr)| finish(i, draw, res, &mut tr.es, env))
             .collect()
+    }
+}
+
+/// e(t) of one run at the envelope instants: every `stride`-th sample from the first, up to
+/// [`ENVELOPE_POINTS`] of them (NaN where the run did not reach).
+struct EnvelopeTrace {
+    es: [f64; ENVELOPE_POINTS],
+    stride: usize,
+    /// Samples until the next instant; a count down rather than a division every sample.
+    until: usize,
+    point: usize,
+}
+
+impl EnvelopeTrace {
+    fn new(stride: usize) -> Self {
+        EnvelopeTrace {
+            es: [f64::NAN; ENVELOPE_POINTS],
+            stride: stride.max(1),
+            until: 0,
+            point: 0,
+        }
+    }
+
+    /// The next sample's tracking error e [m].
+    #[inline(always)]
+    fn push(&mut self, e: f64) {
+        if self.until == 0 {
+            if let Some(slot) = self.es.get_mut(self.point) {
+                *slot = e;
+            }
+            self.point += 1;
+            self.until = self.stride;
+        }
+        self.until -= 1;
     }
 }
 

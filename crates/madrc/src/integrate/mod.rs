@@ -521,7 +521,12 @@ pub fn rk4_lanes<P: Plant + ?Sized, const N: usize, const L: usize>(
 }
 
 /// Runs prepared valve-flow steps on states held in `N`-long buffers (`N` = 3).
-#[inline]
+///
+/// Compiled twice, for x86-64-v2 and for AVX, and the processor's choice taken at run time
+/// (the `multiversion` crate: the feature test is cached, the call is a branch). Eight lanes of
+/// four-wide vectors take half the instructions of two-wide ones. There is no FMA in either
+/// version and Rust does not contract a multiply and an add, so both give the same bits.
+#[multiversion::multiversion(targets("x86_64+avx+avx2"))]
 fn valve_flow_lanes<const N: usize, const L: usize>(
     k: &ValveFlowRk4<L>,
     x: &mut [[f64; N]; L],
@@ -531,7 +536,11 @@ fn valve_flow_lanes<const N: usize, const L: usize>(
     for l in 0..L {
         y[l].copy_from_slice(&x[l][..3]);
     }
-    k.run(&mut y, v);
+    if L == 1 {
+        k.run(&mut y, v);
+    } else {
+        k.run_lanes(&mut y, v);
+    }
     for l in 0..L {
         x[l][..3].copy_from_slice(&y[l]);
     }

@@ -182,6 +182,15 @@ impl<const L: usize> ValveFlowRk4<L> {
                 self.kernel::<true>(&self.signed[0], x, v);
             }
         } else {
+            self.run_lanes(x, v);
+        }
+    }
+
+    /// [`Self::run`] for several lanes, always inlined so that a caller compiled for wider
+    /// vectors (`integrate::valve_flow_lanes`) compiles it for them too.
+    #[inline(always)]
+    pub(crate) fn run_lanes(&self, x: &mut [[f64; 3]; L], v: Lanes<L>) {
+        {
             // Side by side the lanes' roots share vector instructions and are always taken. The
             // negative command's constants are the positive one's negated (every one is linear
             // in pp = sgn(v) pl, and rounding is symmetric), so a multiply by the sign gives,
