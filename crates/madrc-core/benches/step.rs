@@ -64,6 +64,20 @@ fn step_loop(c: &mut Criterion) {
             black_box((acc, s))
         })
     });
+    // The ESO of the same design closed by law (21) alone: its matrix-vector recurrence (each
+    // state a multiply and five adds in order, then the subnormal flush, waiting on the previous
+    // step's states), without the filter Q0, the limits or the output. A step cannot be faster.
+    let eso = *d.eso();
+    c.bench_function("madrc_step_eso_floor/f64/n=3/1000_steps", |b| {
+        b.iter(|| {
+            let mut zeta = [0.0f64; 4];
+            for k in 0..1000 {
+                let u_dot = -zeta[3];
+                eso.step(&mut zeta, black_box(ys[k & 7]), u_dot);
+            }
+            black_box(zeta)
+        })
+    });
     c.bench_function("madrc_step_chain_floor/f64/1000_steps", |b| {
         let (ts, umin, umax, g, w) = black_box((1e-3f64, -10.0f64, 10.0f64, 0.3f64, 0.999f64));
         b.iter(|| {
