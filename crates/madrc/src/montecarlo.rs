@@ -753,6 +753,26 @@ pub fn run_range(
 mod tests {
     use super::*;
 
+    /// The trace keeps sample k exactly when k is a multiple of the stride and k / stride is
+    /// below ENVELOPE_POINTS, at slot k / stride; the other slots stay NaN.
+    #[test]
+    fn envelope_trace_keeps_every_stride_th_sample() {
+        for (stride, samples) in [(1, 10), (1, 700), (3, 100), (7, 5000), (100, 60_001)] {
+            let mut tr = EnvelopeTrace::new(stride);
+            for k in 0..samples {
+                tr.push(k as f64);
+            }
+            for (slot, &e) in tr.es.iter().enumerate() {
+                let k = slot * stride;
+                if k < samples {
+                    assert_eq!(e, k as f64, "stride {stride}, slot {slot}");
+                } else {
+                    assert!(e.is_nan(), "stride {stride}, slot {slot}: {e}");
+                }
+            }
+        }
+    }
+
     /// Percentiles by hand on 1..=101.
     #[test]
     fn percentiles_by_hand() {

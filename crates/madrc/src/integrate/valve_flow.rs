@@ -190,45 +190,43 @@ impl<const L: usize> ValveFlowRk4<L> {
     /// vectors (`integrate::valve_flow_lanes`) compiles it for them too.
     #[inline(always)]
     pub(crate) fn run_lanes(&self, x: &mut [[f64; 3]; L], v: Lanes<L>) {
-        {
-            // Side by side the lanes' roots share vector instructions and are always taken. The
-            // negative command's constants are the positive one's negated (every one is linear
-            // in pp = sgn(v) pl, and rounding is symmetric), so a multiply by the sign gives,
-            // bit for bit, what the one-lane branch reads.
-            let pos = &self.signed[1];
-            let sign: Lanes<L> = each!(|l| if v[l] > 0.0 { 1.0 } else { -1.0 });
-            let signed = |w: &Lanes<L>| -> Lanes<L> { each!(|l| sign[l] * w[l]) };
-            let s = Signed {
-                wp: [
-                    [
-                        signed(&pos.wp[0][0]),
-                        signed(&pos.wp[0][1]),
-                        signed(&pos.wp[0][2]),
-                    ],
-                    [
-                        signed(&pos.wp[1][0]),
-                        signed(&pos.wp[1][1]),
-                        signed(&pos.wp[1][2]),
-                    ],
-                    [
-                        signed(&pos.wp[2][0]),
-                        signed(&pos.wp[2][1]),
-                        signed(&pos.wp[2][2]),
-                    ],
-                    [
-                        signed(&pos.wp[3][0]),
-                        signed(&pos.wp[3][1]),
-                        signed(&pos.wp[3][2]),
-                    ],
+        // Side by side the lanes' roots share vector instructions and are always taken. The
+        // negative command's constants are the positive one's negated (every one is linear
+        // in pp = sgn(v) pl, and rounding is symmetric), so a multiply by the sign gives,
+        // bit for bit, what the one-lane branch reads.
+        let pos = &self.signed[1];
+        let sign: Lanes<L> = each!(|l| if v[l] > 0.0 { 1.0 } else { -1.0 });
+        let signed = |w: &Lanes<L>| -> Lanes<L> { each!(|l| sign[l] * w[l]) };
+        let s = Signed {
+            wp: [
+                [
+                    signed(&pos.wp[0][0]),
+                    signed(&pos.wp[0][1]),
+                    signed(&pos.wp[0][2]),
                 ],
-                pl2: signed(&pos.pl2),
-                pl1: signed(&pos.pl1),
-                pg13: signed(&pos.pg13),
-                pg14: signed(&pos.pg14),
-                pg24: signed(&pos.pg24),
-            };
-            self.kernel::<false>(&s, x, v);
-        }
+                [
+                    signed(&pos.wp[1][0]),
+                    signed(&pos.wp[1][1]),
+                    signed(&pos.wp[1][2]),
+                ],
+                [
+                    signed(&pos.wp[2][0]),
+                    signed(&pos.wp[2][1]),
+                    signed(&pos.wp[2][2]),
+                ],
+                [
+                    signed(&pos.wp[3][0]),
+                    signed(&pos.wp[3][1]),
+                    signed(&pos.wp[3][2]),
+                ],
+            ],
+            pl2: signed(&pos.pl2),
+            pl1: signed(&pos.pl1),
+            pg13: signed(&pos.pg13),
+            pg14: signed(&pos.pg14),
+            pg24: signed(&pos.pg24),
+        };
+        self.kernel::<false>(&s, x, v);
     }
 
     // The last step's carry into a next step (q, lin) is not read after the last step.
