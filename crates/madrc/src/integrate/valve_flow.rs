@@ -197,6 +197,9 @@ impl<const L: usize> ValveFlowRk4<L> {
         let pos = &self.signed[1];
         let sign: Lanes<L> = each!(|l| if v[l] > 0.0 { 1.0 } else { -1.0 });
         let signed = |w: &Lanes<L>| -> Lanes<L> { each!(|l| sign[l] * w[l]) };
+        // Written out weight by weight: as `pos.wp.map(..)` or a loop over the array the same
+        // multiplies cost 37 M more instructions on 16 Monte Carlo runs (577 M -> 614 M), since
+        // the compiler then forms the whole array before the kernel reads it.
         let s = Signed {
             wp: [
                 [
