@@ -32,11 +32,13 @@
 pub mod baseline;
 pub mod design;
 pub mod error;
+pub mod lanes;
 pub mod linalg;
 pub mod madrc;
 
 pub use design::Discretization;
 pub use error::DesignError;
+pub use lanes::{MadrcLanes, MadrcLanesOutput};
 pub use madrc::{
     Eso, FilterQ0, Limits, Madrc, Madrc1, Madrc2, Madrc3, MadrcConfig, MadrcOutput, MadrcState,
     ObserverGains,

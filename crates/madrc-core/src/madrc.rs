@@ -216,7 +216,7 @@ pub const COEFFICIENT_MAX: f64 = 1e100;
 /// while the valve is saturated) would otherwise reach subnormal numbers, which many processors
 /// handle tens of times slower. Values below the smallest normal number are set to zero.
 #[inline(always)]
-fn flush_subnormal<T: Float>(x: T) -> T {
+pub(crate) fn flush_subnormal<T: Float>(x: T) -> T {
     if x.abs() < T::min_positive_value() {
         T::zero()
     } else {
@@ -233,8 +233,8 @@ fn cast<T: Float>(x: f64) -> T {
 /// `sigma = [u_f, .., u_f^(n-1)]` (eq. 11) and `u_f / u = s / (s + gamma)^n`.
 #[derive(Clone, Copy, Debug)]
 pub struct FilterQ0<T, const N: usize> {
-    phi: [[T; N]; N],
-    gam: [T; N],
+    pub(crate) phi: [[T; N]; N],
+    pub(crate) gam: [T; N],
 }
 
 impl<T: Float, const N: usize> FilterQ0<T, N> {
@@ -283,9 +283,9 @@ impl<T: Float, const N: usize> FilterQ0<T, N> {
 /// `M = n + 1` states `[z, z', .., z^(n-1), Omega]` (eq. 16).
 #[derive(Clone, Copy, Debug)]
 pub struct Eso<T, const M: usize> {
-    phi: [[T; M]; M],
-    gam_u: [T; M],
-    gam_z: [T; M],
+    pub(crate) phi: [[T; M]; M],
+    pub(crate) gam_u: [T; M],
+    pub(crate) gam_z: [T; M],
 }
 
 impl<T: Float, const M: usize> Eso<T, M> {
@@ -337,13 +337,13 @@ impl<T: Float, const M: usize> Eso<T, M> {
 #[derive(Clone, Copy, Debug)]
 pub struct Madrc<T, const N: usize, const M: usize> {
     config: MadrcConfig<N, M>,
-    beta: T,
-    ts: T,
-    filter: FilterQ0<T, N>,
-    eso: Eso<T, M>,
-    u_min: T,
-    u_max: T,
-    rate_max: T,
+    pub(crate) beta: T,
+    pub(crate) ts: T,
+    pub(crate) filter: FilterQ0<T, N>,
+    pub(crate) eso: Eso<T, M>,
+    pub(crate) u_min: T,
+    pub(crate) u_max: T,
+    pub(crate) rate_max: T,
     alpha: [f64; N],
     l: [f64; M],
 }

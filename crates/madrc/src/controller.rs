@@ -6,7 +6,8 @@ use madrc_core::baseline::{
     BaselineOutput, Ladrc, LadrcConfig, LadrcState, Pid, PidConfig, PidState,
 };
 use madrc_core::{
-    DesignError, Discretization, Limits, Madrc, MadrcConfig, MadrcState, ObserverGains,
+    DesignError, Discretization, Limits, Madrc, MadrcConfig, MadrcLanes, MadrcLanesOutput,
+    MadrcState, ObserverGains,
 };
 use num_traits::Float;
 
@@ -26,6 +27,45 @@ pub trait Controller: Sync {
     fn state_vector(&self, state: &Self::State) -> Vec<f64>;
     /// Sets the state from a vector of [`Controller::state_vector`]'s layout.
     fn set_state_vector(&self, state: &mut Self::State, v: &[f64]);
+}
+
+/// A [`Controller`] that also runs `L` copies of its design in lock-step, one operation for
+/// every lane (a Monte Carlo group: one design, `L` plants), each lane giving the bits of its own
+/// [`Controller::step`].
+pub trait LaneController: Controller {
+    /// The states of `L` runs.
+    type Lanes<const L: usize>: Clone + Send;
+    /// Zero states in every lane.
+    fn new_lanes<const L: usize>(&self) -> Self::Lanes<L>;
+    /// One sample of every lane: measured outputs `y` [m] and the reference derivatives `r`
+    /// (shared, as in [`Controller::step`]).
+    fn step_lanes<const L: usize>(
+        &self,
+        s: &mut Self::Lanes<L>,
+        y: &[f64; L],
+        r: &[f64],
+    ) -> LanesReport<L>;
+}
+
+/// [`StepReport`]s of `L` lanes, by field (units as there; `z_hat` is the ESO's estimate of z).
+pub type LanesReport<const L: usize> = MadrcLanesOutput<f64, L>;
+
+impl StepReport<f64> {
+    /// Lane `lane` of a [`LanesReport`] (`lane < L`).
+    #[inline(always)]
+    pub fn of_lane<const L: usize>(o: &LanesReport<L>, lane: usize) -> Self {
+        StepReport {
+            u: o.u[lane],
+            u_dot: o.u_dot[lane],
+            u_dot_law: o.u_dot_law[lane],
+            e: o.e[lane],
+            z: o.z[lane],
+            z_hat: o.z_hat[lane],
+            omega_hat: o.omega_hat[lane],
+            limited: o.limited[lane],
+            measurement_ok: o.measurement_ok[lane],
+        }
+    }
 }
 
 fn cast<T: Float>(x: f64) -> T {
@@ -61,6 +101,33 @@ impl<T: Float + Send + Sync> Controller for AnyMadrc<T> {
     }
     fn set_state_vector(&self, state: &mut Self::State, v: &[f64]) {
         state.set_vector(v);
+    }
+}
+
+impl<T: Float + Send + Sync> LaneController for AnyMadrc<T> {
+    type Lanes<const L: usize> = AnyMadrcLanes<T, L>;
+    fn new_lanes<const L: usize>(&self) -> Self::Lanes<L> {
+        AnyMadrc::new_lanes(self)
+    }
+    #[inline(always)]
+    fn step_lanes<const L: usize>(
+        &self,
+        s: &mut Self::Lanes<L>,
+        y: &[f64; L],
+        r: &[f64],
+    ) -> LanesReport<L> {
+        let o = AnyMadrc::step_lanes(self, s, &y.map(cast), cast(r[0]));
+        LanesReport {
+            u: o.u.map(back),
+            u_dot: o.u_dot.map(back),
+            u_dot_law: o.u_dot_law.map(back),
+            e: o.e.map(back),
+            z: o.z.map(back),
+            z_hat: o.z_hat.map(back),
+            omega_hat: o.omega_hat.map(back),
+            limited: o.limited,
+            measurement_ok: o.measurement_ok,
+        }
     }
 }
 
@@ -299,6 +366,40 @@ macro_rules! any_order {
                     _ => panic!("controller state of another order than its design"),
                 }
             }
+
+            /// Zero states of the matching order in `L` lanes.
+            pub fn new_lanes<const L: usize>(&self) -> AnyMadrcLanes<T, L> {
+                match self {
+                    $(AnyMadrc::$v(_) => AnyMadrcLanes::$v(MadrcLanes::default()),)*
+                }
+            }
+
+            /// One sample of `L` lanes; see `madrc_core::Madrc::step_lanes`.
+            ///
+            /// # Panics
+            /// If `lanes` are of another order than `self` (they must come from `new_lanes`).
+            #[inline(always)]
+            pub fn step_lanes<const L: usize>(
+                &self,
+                lanes: &mut AnyMadrcLanes<T, L>,
+                y: &[T; L],
+                y_ref: T,
+            ) -> MadrcLanesOutput<T, L> {
+                match (self, lanes) {
+                    $((AnyMadrc::$v(d), AnyMadrcLanes::$v(s)) => d.step_lanes(s, y, y_ref),)*
+                    _ => panic!("controller lanes of another order than their design"),
+                }
+            }
+        }
+
+        /// The lock-step states of `L` runs matching an [`AnyMadrc`] of the same order (from
+        /// [`AnyMadrc::new_lanes`]).
+        #[derive(Clone, Copy, Debug, PartialEq)]
+        pub enum AnyMadrcLanes<T, const L: usize> {
+            $(
+                #[doc = concat!("Order ", $n, ".")]
+                $v(MadrcLanes<T, $n, $m, L>)
+            ),*
         }
     };
 }

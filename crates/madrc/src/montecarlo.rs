@@ -506,7 +506,7 @@ impl Sampler {
                             });
                             let seeds: [u64; LANES] = std::array::from_fn(|j| seed_of(idx[pick(j)]));
                             let noise: [f64; LANES] = std::array::from_fn(|j| draws[pick(j)].noise_std);
-                            let out = sim::simulate_lanes::<AnyMadrc<f64>, NthOrderPlant, $n, LANES>(
+                            let out = sim::simulate_lanes::<AnyMadrc<f64>, NthOrderPlant, _, $n, LANES>(
                                 ps, ctrl, &self.model.reference, &self.model.settings, x0, seeds, noise,
                                 |lane, s| if lane < l { record(lane, s) },
                             );

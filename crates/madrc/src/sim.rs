@@ -1,7 +1,7 @@
 //! Sampled-data simulation: the controller runs every Ts, its command is held (zero-order hold),
 //! and the plant is integrated between samples.
 
-use crate::controller::{Controller, StepReport};
+use crate::controller::{Controller, LaneController, StepReport};
 use crate::integrate::{IntegrationError, Integrator, Method, Stats};
 use crate::metrics::{Metrics, MetricsAccumulator};
 use crate::plant::{Plant, MAX_ORDER};
@@ -448,9 +448,20 @@ pub fn simulate_stepped<C: Controller, S: Stepper + ?Sized>(
 /// lanes share no arithmetic, and at a tolerance each lane chooses its substeps as its scalar run
 /// does (lanes that agree share one call).
 ///
+/// The controllers run in lock-step as well ([`LaneController::step_lanes`], the lanes' states
+/// held by component), and the whole loop is compiled also for AVX and chosen at run time (the
+/// `multiversion` crate; no FMA in either version, so both give the same bits).
+///
 /// A lane that diverges stops being reported (its error is returned in its slot) and is frozen.
 #[allow(clippy::too_many_arguments)]
-pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
+#[multiversion::multiversion(targets("x86_64+avx+avx2"))]
+pub fn simulate_lanes<
+    C: LaneController,
+    P: Plant,
+    F: FnMut(usize, &Sample),
+    const N: usize,
+    const L: usize,
+>(
     plants: [&P; L],
     controller: &C,
     reference: &Reference,
@@ -458,7 +469,7 @@ pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
     x0: [[f64; N]; L],
     seeds: [u64; L],
     noise_std: [f64; L],
-    mut sink: impl FnMut(usize, &Sample),
+    mut sink: F,
 ) -> [Result<Outcome, SimError>; L] {
     // Fixed substeps, or per-lane substeps chosen to a tolerance exactly as the scalar integrator
     // chooses them (lanes with equal substeps share a lock-step call).
@@ -478,7 +489,7 @@ pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
         }
     };
     let mut x = x0;
-    let mut states: [_; L] = std::array::from_fn(|_| controller.new_state());
+    let mut lanes = controller.new_lanes::<L>();
     let mut acc: [_; L] =
         std::array::from_fn(|_| MetricsAccumulator::new(settings.ts, settings.duration, 0.0));
     let quantization = settings.measurement.quantization;
@@ -499,14 +510,24 @@ pub fn simulate_lanes<C: Controller, P: Plant, const N: usize, const L: usize>(
         let t = k as f64 * ts;
         sampler.derivatives(k, t, &mut rbuf[..=order]);
         let y_ref = rbuf[0];
+        // Every lane's controller in one lock-step call; a stopped lane's results are unused
+        // (its plant state is held at zero, so its numbers stay finite or stay its own).
+        let y: [f64; L] = std::array::from_fn(|l| plants[l].output(&x[l]));
+        let y_meas: [f64; L] = std::array::from_fn(|l| {
+            if done[l].is_some() {
+                y[l]
+            } else {
+                sensors[l].measure(y[l])
+            }
+        });
+        let reports = controller.step_lanes(&mut lanes, &y_meas, &rbuf[..=order]);
         let mut v = [0.0; L];
         for l in 0..L {
             if done[l].is_some() {
                 continue;
             }
-            let y = plants[l].output(&x[l]);
-            let y_meas = sensors[l].measure(y);
-            let r = controller.step(&mut states[l], y_meas, &rbuf[..=order]);
+            let (y, y_meas) = (y[l], y_meas[l]);
+            let r = StepReport::of_lane(&reports, l);
             let u = r.u;
             if !u.is_finite() {
                 done[l] = Some(SimError::Diverged {
