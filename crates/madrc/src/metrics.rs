@@ -29,59 +29,107 @@ pub struct Metrics {
 
 /// Running accumulator for [`Metrics`].
 #[derive(Clone, Debug)]
-pub struct MetricsAccumulator {
-    ts: f64,
-    half: f64,
-    sum_sq: f64,
-    sum_sq_half: f64,
-    n_half: u64,
-    u_prev: f64,
-    m: Metrics,
-}
+pub struct MetricsAccumulator(MetricsLanes<1>);
 
 impl MetricsAccumulator {
     /// For sample time `ts` [s] and run length `duration` [s]; u starts at `u0` [V].
     pub fn new(ts: f64, duration: f64, u0: f64) -> Self {
-        MetricsAccumulator {
-            ts,
-            half: 0.5 * duration,
-            sum_sq: 0.0,
-            sum_sq_half: 0.0,
-            n_half: 0,
-            u_prev: u0,
-            m: Metrics::default(),
-        }
+        MetricsAccumulator(MetricsLanes::new(ts, duration, u0))
     }
 
-    /// Adds the sample at time `t` with error `e` and command `u`.
+    /// Adds the sample at time `t` [s] with error `e` [m] and command `u` [V].
     #[inline]
     pub fn push(&mut self, t: f64, e: f64, u: f64) {
-        let a = e.abs();
-        self.sum_sq += e * e;
-        self.m.max_abs_error = self.m.max_abs_error.max(a);
-        if t >= self.half - 1e-9 * self.ts {
-            self.sum_sq_half += e * e;
-            self.n_half += 1;
-            self.m.max_abs_error_second_half = self.m.max_abs_error_second_half.max(a);
-        }
-        self.m.iae += a * self.ts;
-        self.m.itae += t * a * self.ts;
-        self.m.max_abs_u = self.m.max_abs_u.max(u.abs());
-        self.m.total_variation_u += (u - self.u_prev).abs();
-        self.u_prev = u;
-        self.m.steps += 1;
+        self.0.push(t, &[e], &[u]);
     }
 
     /// The metrics so far.
     pub fn finish(&self) -> Metrics {
-        let mut m = self.m;
-        if m.steps > 0 {
-            m.rms_error = (self.sum_sq / m.steps as f64).sqrt();
+        self.0.finish(0)
+    }
+}
+
+/// [`MetricsAccumulator`] for `L` runs sampled at the same instants (lock-step lanes), by field,
+/// so that one operation serves every lane; each lane's numbers are the bits a
+/// [`MetricsAccumulator`] of its own would give.
+#[derive(Clone, Debug)]
+pub struct MetricsLanes<const L: usize> {
+    ts: f64,
+    half: f64,
+    steps: u64,
+    n_half: u64,
+    sum_sq: [f64; L],
+    sum_sq_half: [f64; L],
+    u_prev: [f64; L],
+    max_abs_error: [f64; L],
+    max_abs_error_second_half: [f64; L],
+    iae: [f64; L],
+    itae: [f64; L],
+    max_abs_u: [f64; L],
+    total_variation_u: [f64; L],
+}
+
+impl<const L: usize> MetricsLanes<L> {
+    /// For sample time `ts` [s] and run length `duration` [s]; u starts at `u0` [V] in every lane.
+    pub fn new(ts: f64, duration: f64, u0: f64) -> Self {
+        MetricsLanes {
+            ts,
+            half: 0.5 * duration,
+            steps: 0,
+            n_half: 0,
+            sum_sq: [0.0; L],
+            sum_sq_half: [0.0; L],
+            u_prev: [u0; L],
+            max_abs_error: [0.0; L],
+            max_abs_error_second_half: [0.0; L],
+            iae: [0.0; L],
+            itae: [0.0; L],
+            max_abs_u: [0.0; L],
+            total_variation_u: [0.0; L],
         }
-        if self.n_half > 0 {
-            m.rms_error_second_half = (self.sum_sq_half / self.n_half as f64).sqrt();
+    }
+
+    /// Adds every lane's sample at time `t` [s]: errors `e` [m] and commands `u` [V].
+    #[inline(always)]
+    pub fn push(&mut self, t: f64, e: &[f64; L], u: &[f64; L]) {
+        let ts = self.ts;
+        let a: [f64; L] = std::array::from_fn(|l| e[l].abs());
+        for l in 0..L {
+            self.sum_sq[l] += e[l] * e[l];
+            self.max_abs_error[l] = self.max_abs_error[l].max(a[l]);
         }
-        m
+        if t >= self.half - 1e-9 * ts {
+            for l in 0..L {
+                self.sum_sq_half[l] += e[l] * e[l];
+                self.max_abs_error_second_half[l] = self.max_abs_error_second_half[l].max(a[l]);
+            }
+            self.n_half += 1;
+        }
+        for l in 0..L {
+            self.iae[l] += a[l] * ts;
+            self.itae[l] += t * a[l] * ts;
+            self.max_abs_u[l] = self.max_abs_u[l].max(u[l].abs());
+            self.total_variation_u[l] += (u[l] - self.u_prev[l]).abs();
+        }
+        self.u_prev = *u;
+        self.steps += 1;
+    }
+
+    /// Lane `lane`'s metrics so far (`lane < L`).
+    pub fn finish(&self, lane: usize) -> Metrics {
+        let l = lane;
+        let rms = |sum: f64, n: u64| if n > 0 { (sum / n as f64).sqrt() } else { 0.0 };
+        Metrics {
+            rms_error: rms(self.sum_sq[l], self.steps),
+            max_abs_error: self.max_abs_error[l],
+            rms_error_second_half: rms(self.sum_sq_half[l], self.n_half),
+            max_abs_error_second_half: self.max_abs_error_second_half[l],
+            iae: self.iae[l],
+            itae: self.itae[l],
+            max_abs_u: self.max_abs_u[l],
+            total_variation_u: self.total_variation_u[l],
+            steps: self.steps,
+        }
     }
 }
 
@@ -115,5 +163,32 @@ mod tests {
         assert_eq!(m.max_abs_u, 3.0);
         assert_eq!(m.total_variation_u, 1.0 + 1.0 + 1.0 + 2.0);
         assert_eq!(m.steps, 4);
+    }
+
+    /// Three lanes give, bit for bit, the metrics of three accumulators of their own, across the
+    /// second half's start.
+    #[test]
+    fn lanes_match_accumulators() {
+        let (ts, duration) = (1e-3, 0.05);
+        let mut lanes = MetricsLanes::<3>::new(ts, duration, 0.25);
+        let mut one: [_; 3] = std::array::from_fn(|_| MetricsAccumulator::new(ts, duration, 0.25));
+        for k in 0..50 {
+            let t = k as f64 * ts;
+            let e = [
+                1e-3 * (k as f64).sin(),
+                -2e-4 * k as f64,
+                3e-5 * (0.3 * k as f64).cos(),
+            ];
+            let u = [(k as f64).cos(), 0.01 * k as f64, -0.5];
+            lanes.push(t, &e, &u);
+            for l in 0..3 {
+                one[l].push(t, e[l], u[l]);
+            }
+        }
+        for l in 0..3 {
+            let (a, b) = (lanes.finish(l), one[l].finish());
+            assert_eq!(a, b, "lane {l}");
+            assert!(a.rms_error_second_half > 0.0 && a.steps == 50);
+        }
     }
 }

@@ -3,7 +3,7 @@
 
 use crate::controller::{Controller, LaneController, StepReport};
 use crate::integrate::{IntegrationError, Integrator, Method, Stats};
-use crate::metrics::{Metrics, MetricsAccumulator};
+use crate::metrics::{Metrics, MetricsAccumulator, MetricsLanes};
 use crate::plant::{Plant, MAX_ORDER};
 use crate::reference::Reference;
 use rand::{Rng, SeedableRng};
@@ -490,8 +490,7 @@ pub fn simulate_lanes<
     };
     let mut x = x0;
     let mut lanes = controller.new_lanes::<L>();
-    let mut acc: [_; L] =
-        std::array::from_fn(|_| MetricsAccumulator::new(settings.ts, settings.duration, 0.0));
+    let mut acc = MetricsLanes::<L>::new(settings.ts, settings.duration, 0.0);
     let quantization = settings.measurement.quantization;
     let mut sensors: [_; L] =
         std::array::from_fn(|l| Sensor::new(seeds[l], noise_std[l], quantization));
@@ -537,12 +536,13 @@ pub fn simulate_lanes<
                 });
                 continue;
             }
-            acc[l].push(t, y - y_ref, u);
             let mut state = [0.0; MAX_ORDER];
             state[..N].copy_from_slice(&x[l]);
             sink(l, &Sample::new(t, y, y_meas, y_ref, &r, state));
             v[l] = plants[l].actuator(u);
         }
+        // Every lane's metrics in one call; a stopped lane's are never read.
+        acc.push(t, &std::array::from_fn(|l| y[l] - y_ref), &reports.u);
         let t1 = (k + 1) as f64 * ts;
         let start = x;
         if subs.iter().all(|&n| n == subs[0]) {
@@ -649,7 +649,7 @@ pub fn simulate_lanes<
     std::array::from_fn(|l| match done[l].take() {
         Some(e) => Err(e),
         None => Ok(Outcome {
-            metrics: acc[l].finish(),
+            metrics: acc.finish(l),
             integrator: stats[l],
         }),
     })
