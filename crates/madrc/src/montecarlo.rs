@@ -599,8 +599,10 @@ fn finish(
     }
 }
 
-/// Runs simulated together in one lane group.
-pub const LANES: usize = 8;
+/// Runs simulated together in one lane group. Four: one AVX register a value, with the
+/// controllers and metrics by component; eight spilled and were slower (10 000 runs on 2 jobs:
+/// 14.1 s against 17.7-20.8 s, docs/BENCHMARKS.md), sixteen slower still.
+pub const LANES: usize = 4;
 
 /// Most runs one call accepts.
 pub const MAX_RUNS: usize = 100_000_000;
