@@ -600,8 +600,9 @@ fn finish(
 }
 
 /// Runs simulated together in one lane group. Four: one AVX register a value, with the
-/// controllers and metrics by component; eight spilled and were slower (10 000 runs on 2 jobs:
-/// 14.1 s against 17.7-20.8 s, docs/BENCHMARKS.md), sixteen slower still.
+/// controllers and metrics by component; eight spilled and were slower (2000 runs on 2 jobs,
+/// medians of five alternations: 2.63 s against 3.06 s; docs/BENCHMARKS.md), sixteen slower
+/// still.
 pub const LANES: usize = 4;
 
 /// Most runs one call accepts.
