@@ -24,6 +24,13 @@ pub trait Plant: Sync {
     fn actuator(&self, u: f64) -> f64 {
         u
     }
+    /// How far apart the outputs of states `a` and `b` will be `h` [s] on if each moves
+    /// freely from where it is [m]: what an error left in the state costs the position by the
+    /// end of the next interval. The outputs' distance by default.
+    fn error_ahead(&self, a: &[f64], b: &[f64], h: f64) -> f64 {
+        let _ = h;
+        (self.output(a) - self.output(b)).abs()
+    }
     /// `dx = f(t, x, v)` with `v = actuator(u)`.
     fn deriv(&self, t: f64, x: &[f64], v: f64, dx: &mut [f64]);
     /// The right-hand side's constants when it is exactly the valve-flow EHA of eq. (1) (order 3,
@@ -414,6 +421,18 @@ impl Plant for NthOrderPlant {
         self.n
     }
 
+    /// The Taylor bound for the state `[y, y', .., y^(n-1)]`:
+    /// `sum_i h^i / i! |a_i - b_i|`.
+    #[inline]
+    fn error_ahead(&self, a: &[f64], b: &[f64], h: f64) -> f64 {
+        let (mut sum, mut w) = (0.0, 1.0);
+        for (i, (a, b)) in a.iter().zip(b).enumerate() {
+            sum += w * (a - b).abs();
+            w *= h / (i + 1) as f64;
+        }
+        sum
+    }
+
     #[inline]
     fn actuator(&self, u: f64) -> f64 {
         match &self.dead_zone {
@@ -545,6 +564,9 @@ impl<P: Plant> Plant for SwitchedPlant<'_, P> {
     }
     fn output(&self, x: &[f64]) -> f64 {
         self.before.output(x)
+    }
+    fn error_ahead(&self, a: &[f64], b: &[f64], h: f64) -> f64 {
+        self.before.error_ahead(a, b, h)
     }
     fn actuator(&self, u: f64) -> f64 {
         // The dead-zone is the valve's and does not jump.

@@ -2,7 +2,10 @@
 //! and the plant is integrated between samples.
 
 use crate::controller::{Controller, LaneController, StepReport};
-use crate::integrate::{IntegrationError, Integrator, Method, Stats};
+use crate::integrate::{
+    lanes_cached, Check, IntegrationError, Integrator, Method, Scheme, Stats, ValveFlowEtd,
+    ValveFlowRk4,
+};
 use crate::metrics::{Metrics, MetricsAccumulator, MetricsLanes};
 use crate::plant::{Plant, MAX_ORDER};
 use crate::reference::Reference;
@@ -473,12 +476,17 @@ pub fn simulate_lanes<
 ) -> [Result<Outcome, SimError>; L] {
     // Fixed substeps, or per-lane substeps chosen to a tolerance exactly as the scalar integrator
     // chooses them (lanes with equal substeps share a lock-step call).
-    let (fixed, tolerance) = match settings.method {
-        Method::Rk4 { substeps } if settings.faults.is_none() => (substeps, None),
+    let (fixed, tolerance, etd) = match settings.method {
+        Method::Rk4 { substeps } if settings.faults.is_none() => (substeps, None, false),
+        Method::Etd2 { substeps } if settings.faults.is_none() => (substeps, None, true),
         Method::Rk4Tolerance {
             tolerance,
             intervals,
-        } if settings.faults.is_none() => (1, Some((tolerance, intervals))),
+        } if settings.faults.is_none() => (1, Some((tolerance, intervals)), false),
+        Method::Etd2Tolerance {
+            tolerance,
+            intervals,
+        } if settings.faults.is_none() => (1, Some((tolerance, intervals)), true),
         _ => {
             return std::array::from_fn(|l| {
                 let mut s = *settings;
@@ -503,8 +511,22 @@ pub fn simulate_lanes<
     let order = controller.reference_order().min(MAX_ORDER);
     let mut rbuf = [0.0; MAX_ORDER + 1];
     let mut sampler = crate::reference::Sampler::new(reference, ts);
-    let mut cache = crate::integrate::ValveFlowCache::<L>::default();
+    let mut rk4_cache = crate::integrate::ValveFlowCache::<ValveFlowRk4<L>>::default();
+    let mut etd_cache = crate::integrate::ValveFlowCache::<ValveFlowEtd<L>>::default();
     let vf = crate::integrate::valve_flow_rhs::<P, N, L>(plants);
+    // The scheme that runs: the valve-flow kernels' own, RK4 for plants of another form.
+    let scheme = match (&vf, etd) {
+        (Some(_), true) => Scheme::of::<ValveFlowEtd<L>, L>(),
+        _ => Scheme::RK4,
+    };
+    // `n` substeps from `x` over the interval, the constants from `slot` of the method's cache.
+    let mut integrate = |slot: usize, n: usize, x: &mut [[f64; N]; L], v: [f64; L], t, t1| {
+        if etd {
+            lanes_cached(&mut etd_cache, slot, plants, vf.as_ref(), t, t1, n, x, v);
+        } else {
+            lanes_cached(&mut rk4_cache, slot, plants, vf.as_ref(), t, t1, n, x, v);
+        }
+    };
     for k in 0..steps {
         let t = k as f64 * ts;
         sampler.derivatives(k, t, &mut rbuf[..=order]);
@@ -548,19 +570,9 @@ pub fn simulate_lanes<
         if subs.iter().all(|&n| n == subs[0]) {
             // The usual case: one call over all lanes, in place.
             let n = subs[0];
-            crate::integrate::rk4_lanes_cached(
-                &mut cache,
-                0,
-                plants,
-                vf.as_ref(),
-                t,
-                t1,
-                n,
-                &mut x,
-                v,
-            );
+            integrate(0, n, &mut x, v, t, t1);
             for st in stats.iter_mut() {
-                st.rhs_evals += 4 * n as u64;
+                st.rhs_evals += scheme.evals * n as u64;
                 st.steps += n as u64;
             }
         } else {
@@ -573,21 +585,11 @@ pub fn simulate_lanes<
                 }
                 done_n[l] = n;
                 let mut y = start;
-                crate::integrate::rk4_lanes_cached(
-                    &mut cache,
-                    0,
-                    plants,
-                    vf.as_ref(),
-                    t,
-                    t1,
-                    n,
-                    &mut y,
-                    v,
-                );
+                integrate(0, n, &mut y, v, t, t1);
                 for j in 0..L {
                     if subs[j] == n {
                         x[j] = y[j];
-                        stats[j].rhs_evals += 4 * n as u64;
+                        stats[j].rhs_evals += scheme.evals * n as u64;
                         stats[j].steps += n as u64;
                     }
                 }
@@ -603,25 +605,18 @@ pub fn simulate_lanes<
                 }
                 done_n[l] = n;
                 let mut y = start;
-                crate::integrate::rk4_lanes_cached(
-                    &mut cache,
-                    1,
-                    plants,
-                    vf.as_ref(),
-                    t,
-                    t1,
-                    2 * n,
-                    &mut y,
-                    v,
-                );
+                integrate(1, 2 * n, &mut y, v, t, t1);
                 for j in 0..L {
                     if subs[j] == n
                         && controls[j].due(k)
                         && controls[j].decide(
                             &mut stats[j],
+                            scheme,
                             k,
-                            plants[j].output(&x[j]),
-                            plants[j].output(&y[j]),
+                            Check {
+                                apart: plants[j].error_ahead(&x[j], &y[j], t1 - t),
+                                position: plants[j].output(&y[j]),
+                            },
                             tol,
                             intervals,
                         )

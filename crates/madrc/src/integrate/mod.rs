@@ -6,10 +6,11 @@
 //! would restart their step-size control at every sample.
 
 use crate::plant::{Plant, MAX_ORDER};
+pub(crate) use exponential::ValveFlowEtd;
 use serde::Serialize;
-pub(crate) use valve_flow::ValveFlowCache;
-use valve_flow::ValveFlowRk4;
+pub(crate) use valve_flow::{Prepared, ValveFlowCache, ValveFlowRk4};
 
+mod exponential;
 mod valve_flow;
 
 /// Integration method between samples.
@@ -31,6 +32,23 @@ pub enum Method {
     /// burst of error costs a few fine intervals, not [`CHECK_EVERY`]. With the substeps
     /// unchanged the result is bit-identical to `Rk4` with the same substeps.
     Rk4Tolerance {
+        /// Position accuracy of the whole run [m].
+        tolerance: f64,
+        /// Intervals in the run.
+        intervals: u64,
+    },
+    /// The exponential integrator ETD2RK for the valve-flow EHA of eq. (1) (exact for the
+    /// linear part with the command held, second order in the valve-flow root;
+    /// `integrate/exponential.rs` in the source), `substeps` equal steps per sample. A plant of
+    /// another form is integrated by RK4.
+    Etd2 {
+        /// Steps per sample interval (>= 1).
+        substeps: usize,
+    },
+    /// `Etd2` with its substeps chosen to a position accuracy as in `Rk4Tolerance`, the
+    /// Richardson estimate for second order `4/3 |y_n - y_2n|` (a plant of another form: RK4
+    /// and its estimate).
+    Etd2Tolerance {
         /// Position accuracy of the whole run [m].
         tolerance: f64,
         /// Intervals in the run.
@@ -105,14 +123,128 @@ impl PlantForm {
 pub struct Integrator {
     method: Method,
     h: f64,
-    /// Substeps in use and the check schedule (`Rk4Tolerance`).
+    /// Substeps in use and the check schedule (`Rk4Tolerance`, `Etd2Tolerance`).
     control: ToleranceControl,
     /// Intervals advanced so far.
     k: u64,
     /// Work done so far.
     pub stats: Stats,
-    /// The valve-flow kernel's constants, kept between intervals.
-    valve: ValveFlowCache<1>,
+    /// The valve-flow kernels' constants, kept between intervals.
+    rk4: ValveFlowCache<ValveFlowRk4<1>>,
+    etd: ValveFlowCache<ValveFlowEtd<1>>,
+}
+
+/// How a kernel's error shrinks and what a step costs: what a tolerance's decisions need.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Scheme {
+    /// Order of the global error in the step length.
+    pub(crate) order: i32,
+    /// Right-hand-side evaluations a step.
+    pub(crate) evals: u64,
+}
+
+impl Scheme {
+    /// RK4.
+    pub(crate) const RK4: Scheme = Scheme { order: 4, evals: 4 };
+
+    /// The scheme of the valve-flow kernel `K`.
+    pub(crate) const fn of<K: Prepared<L>, const L: usize>() -> Scheme {
+        Scheme {
+            order: K::ORDER,
+            evals: K::EVALS,
+        }
+    }
+}
+
+/// `substeps` steps over `[t0, t1]` with the actuator's output `v` held: the valve-flow kernel
+/// `K` with its constants from `slot` of `cache` (0 for the interval, 1 for its check) when the
+/// plant has the valve-flow form `vf`, the generic RK4 for other plants. Returns the scheme
+/// that ran.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn steps<K: Prepared<1>, P: Plant + ?Sized>(
+    cache: &mut ValveFlowCache<K>,
+    plant: &P,
+    vf: &PlantForm,
+    t0: f64,
+    t1: f64,
+    substeps: usize,
+    x: &mut [f64],
+    v: f64,
+    slot: usize,
+) -> Scheme {
+    if let (Some(rhs), 3) = (&vf.rhs, x.len()) {
+        let mut y = [[x[0], x[1], x[2]]];
+        let rhs = std::array::from_ref(rhs);
+        let span = t1 - t0;
+        // A constant flag in each branch: each call inlines a look-up without the other's test.
+        let prepared = if vf.fixed {
+            cache.get(rhs, span, substeps, slot, false)
+        } else {
+            cache.get(rhs, span, substeps, slot, true)
+        };
+        prepared.run(&mut y, [v]);
+        x.copy_from_slice(&y[0]);
+        return Scheme::of::<K, 1>();
+    }
+    rk4(plant, t0, t1, substeps, x, v);
+    Scheme::RK4
+}
+
+/// What one interval to a tolerance works with: the kernel's constants, the substeps and the
+/// check schedule, the counters and the interval's index.
+struct ToTolerance<'a, K> {
+    cache: &'a mut ValveFlowCache<K>,
+    control: &'a mut ToleranceControl,
+    stats: &'a mut Stats,
+    k: &'a mut u64,
+}
+
+impl<K: Prepared<1>> ToTolerance<'_, K> {
+    /// One interval to `tolerance` [m] over a run of `intervals` (`Rk4Tolerance`,
+    /// `Etd2Tolerance`).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn advance<P: Plant + ?Sized>(
+        self,
+        plant: &P,
+        vf: &PlantForm,
+        t0: f64,
+        t1: f64,
+        x: &mut [f64],
+        u: f64,
+        tolerance: f64,
+        intervals: u64,
+    ) {
+        let n = self.control.n;
+        let k = *self.k;
+        // The interval's start, kept only when the interval is checked.
+        let start = self.control.due(k).then(|| {
+            let mut s = [0.0; MAX_ORDER];
+            s[..x.len()].copy_from_slice(x);
+            s
+        });
+        *self.k += 1;
+        let scheme = steps(self.cache, plant, vf, t0, t1, n, x, u, 0);
+        self.stats.rhs_evals += scheme.evals * n as u64;
+        self.stats.steps += n as u64;
+        if let Some(mut fine) = start {
+            let fine = &mut fine[..x.len()];
+            steps(self.cache, plant, vf, t0, t1, 2 * n, fine, u, 1);
+            let apart = plant.error_ahead(x, fine, t1 - t0);
+            let check = Check {
+                apart,
+                position: plant.output(fine),
+            };
+            if self
+                .control
+                .decide(self.stats, scheme, k, check, tolerance, intervals)
+            {
+                x.copy_from_slice(fine);
+            }
+        }
+        self.stats.substeps = self.control.n;
+    }
 }
 
 impl Integrator {
@@ -124,41 +256,9 @@ impl Integrator {
             control: ToleranceControl::new(),
             k: 0,
             stats: Stats::default(),
-            valve: ValveFlowCache::default(),
+            rk4: ValveFlowCache::default(),
+            etd: ValveFlowCache::default(),
         }
-    }
-
-    /// `substeps` RK4 steps over `[t0, t1]` with the actuator's output `v` held: the valve-flow
-    /// kernel with its constants from `slot` of the cache (0 for the interval, 1 for its check)
-    /// when `plant` has the valve-flow form `vf`, the generic kernel for other plants.
-    #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    fn rk4<P: Plant + ?Sized>(
-        &mut self,
-        plant: &P,
-        vf: &PlantForm,
-        t0: f64,
-        t1: f64,
-        substeps: usize,
-        x: &mut [f64],
-        v: f64,
-        slot: usize,
-    ) {
-        if let (Some(rhs), 3) = (&vf.rhs, x.len()) {
-            let mut y = [[x[0], x[1], x[2]]];
-            let rhs = std::array::from_ref(rhs);
-            let span = t1 - t0;
-            // A constant flag in each branch: each call inlines a look-up without the other's test.
-            let prepared = if vf.fixed {
-                self.valve.get(rhs, span, substeps, slot, false)
-            } else {
-                self.valve.get(rhs, span, substeps, slot, true)
-            };
-            prepared.run(&mut y, [v]);
-            x.copy_from_slice(&y[0]);
-            return;
-        }
-        rk4(plant, t0, t1, substeps, x, v);
     }
 
     /// Integrates `x` from `t0` to `t1` with the command `u` held (the plant's actuator map is
@@ -193,43 +293,38 @@ impl Integrator {
         let u = plant.actuator(u);
         match self.method {
             Method::Rk4 { substeps } => {
-                self.rk4(plant, vf, t0, t1, substeps, x, u, 0);
+                steps(&mut self.rk4, plant, vf, t0, t1, substeps, x, u, 0);
                 self.stats.rhs_evals += 4 * substeps as u64;
                 self.stats.steps += substeps as u64;
-                Ok(())
+            }
+            Method::Etd2 { substeps } => {
+                let scheme = steps(&mut self.etd, plant, vf, t0, t1, substeps, x, u, 0);
+                self.stats.rhs_evals += scheme.evals * substeps as u64;
+                self.stats.steps += substeps as u64;
             }
             Method::Rk4Tolerance {
                 tolerance,
                 intervals,
-            } => {
-                let n = self.control.n;
-                let k = self.k;
-                // The interval's start, kept only when the interval is checked.
-                let start = self.control.due(k).then(|| {
-                    let mut s = [0.0; MAX_ORDER];
-                    s[..x.len()].copy_from_slice(x);
-                    s
-                });
-                self.k += 1;
-                self.rk4(plant, vf, t0, t1, n, x, u, 0);
-                self.stats.rhs_evals += 4 * n as u64;
-                self.stats.steps += n as u64;
-                if let Some(mut fine) = start {
-                    let len = x.len();
-                    self.rk4(plant, vf, t0, t1, 2 * n, &mut fine[..len], u, 1);
-                    let (coarse, fine_y) = (plant.output(x), plant.output(&fine[..len]));
-                    if self
-                        .control
-                        .decide(&mut self.stats, k, coarse, fine_y, tolerance, intervals)
-                    {
-                        x.copy_from_slice(&fine[..len]);
-                    }
-                }
-                self.stats.substeps = self.control.n;
-                Ok(())
+            } => ToTolerance {
+                cache: &mut self.rk4,
+                control: &mut self.control,
+                stats: &mut self.stats,
+                k: &mut self.k,
             }
-            Method::Dopri5 { rtol, atol } => self.dopri5(plant, t0, t1, x, u, rtol, atol),
+            .advance(plant, vf, t0, t1, x, u, tolerance, intervals),
+            Method::Etd2Tolerance {
+                tolerance,
+                intervals,
+            } => ToTolerance {
+                cache: &mut self.etd,
+                control: &mut self.control,
+                stats: &mut self.stats,
+                k: &mut self.k,
+            }
+            .advance(plant, vf, t0, t1, x, u, tolerance, intervals),
+            Method::Dopri5 { rtol, atol } => return self.dopri5(plant, t0, t1, x, u, rtol, atol),
         }
+        Ok(())
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -353,7 +448,17 @@ impl Integrator {
     }
 }
 
-/// The substeps of `Method::Rk4Tolerance` and when to check them next. Shared by the scalar
+/// A checked interval, integrated with `n` substeps and again with `2n`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Check {
+    /// How far apart the two results' positions will be an interval on
+    /// ([`Plant::error_ahead`]) [m].
+    pub(crate) apart: f64,
+    /// The position of the `2n` result [m].
+    pub(crate) position: f64,
+}
+
+/// The substeps of `Method::Rk4Tolerance` (and `Etd2Tolerance`) and when to check them next. Shared by the scalar
 /// integrator and the Monte Carlo lanes (one per lane), so both decide alike.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct ToleranceControl {
@@ -380,24 +485,26 @@ impl ToleranceControl {
         k >= self.next
     }
 
-    /// The decision on checked interval `k`, integrated with `n` substeps (output `coarse` [m])
-    /// and with `2n` (output `fine` [m]): counts the `2n` run's work, adds the interval's error
-    /// estimate (for the intervals up to the next check), updates `n` and schedules the next
-    /// check. True when the interval keeps the finer result.
+    /// The decision on checked interval `k`, integrated by `scheme` with `n` substeps and with
+    /// `2n` (`check`): counts the `2n` run's work, adds the interval's error estimate (for the
+    /// intervals up to the next check), updates `n` and schedules the next check. True when the
+    /// interval keeps the finer result.
     pub(crate) fn decide(
         &mut self,
         stats: &mut Stats,
+        scheme: Scheme,
         k: u64,
-        coarse: f64,
-        fine: f64,
+        check: Check,
         tolerance: f64,
         intervals: u64,
     ) -> bool {
         let m = self.n;
-        stats.rhs_evals += 8 * m as u64;
-        let est = (coarse - fine).abs() * 16.0 / 15.0;
+        stats.rhs_evals += 2 * scheme.evals * m as u64;
+        // Richardson: halving the step divides the error by 2^order.
+        let gain = f64::from(1u32 << scheme.order);
+        let est = check.apart * gain / (gain - 1.0);
         // Below a few ulps of the position the estimate is rounding, not error.
-        let roundoff = 64.0 * f64::EPSILON * fine.abs();
+        let roundoff = 64.0 * f64::EPSILON * check.position.abs();
         // The budget: the estimates added up so far, with this one for the intervals up to the
         // next check, stay within the share of `tolerance` for the intervals run by then. A calm
         // stretch leaves budget for a short burst, which then need not double the substeps.
@@ -405,16 +512,16 @@ impl ToleranceControl {
         let allowed = tolerance * ((k + calm_gap) as f64 / intervals.max(1) as f64).min(1.0);
         let projected = stats.error_estimate + est * calm_gap as f64;
         let finer = projected > allowed && est > roundoff && 2 * m <= MAX_SUBSTEPS;
-        // Halving multiplies the error by about 16; a factor 4 to spare.
+        // Halving multiplies the error by about `gain`; a factor 4 to spare.
         let coarser =
-            !finer && m > 1 && stats.error_estimate + 64.0 * est * calm_gap as f64 <= allowed;
+            !finer && m > 1 && stats.error_estimate + 4.0 * gain * est * calm_gap as f64 <= allowed;
         // After a change look again at once; while nothing changes, less and less often.
         self.gap = if finer || coarser { 1 } else { calm_gap };
         self.next = k + self.gap;
         // The checked interval itself, then the unchecked ones up to the next check (none after
         // a change).
         if finer {
-            stats.error_estimate += est / 16.0;
+            stats.error_estimate += est / gain;
             stats.rejected += 1;
             self.n = 2 * m;
         } else {
@@ -475,7 +582,7 @@ pub fn rk4_lanes<P: Plant + ?Sized, const N: usize, const L: usize>(
 ) {
     let h = (t1 - t0) / substeps as f64;
     if let Some(rhs) = valve_flow_rhs::<P, N, L>(plants) {
-        valve_flow_lanes(&ValveFlowRk4::new(rhs, h, substeps), x, v);
+        valve_flow_lanes(&ValveFlowRk4::<L>::new(rhs, h, substeps), x, v);
         return;
     }
     let mut k1 = [[0.0; N]; L];
@@ -527,8 +634,8 @@ pub fn rk4_lanes<P: Plant + ?Sized, const N: usize, const L: usize>(
 /// four-wide vectors take half the instructions of two-wide ones. There is no FMA in either
 /// version and Rust does not contract a multiply and an add, so both give the same bits.
 #[multiversion::multiversion(targets("x86_64+avx+avx2"))]
-fn valve_flow_lanes<const N: usize, const L: usize>(
-    k: &ValveFlowRk4<L>,
+fn valve_flow_lanes<K: Prepared<L>, const N: usize, const L: usize>(
+    k: &K,
     x: &mut [[f64; N]; L],
     v: [f64; L],
 ) {
@@ -536,23 +643,20 @@ fn valve_flow_lanes<const N: usize, const L: usize>(
     for l in 0..L {
         y[l].copy_from_slice(&x[l][..3]);
     }
-    if L == 1 {
-        k.run(&mut y, v);
-    } else {
-        k.run_lanes(&mut y, v);
-    }
+    k.run(&mut y, v);
     for l in 0..L {
         x[l][..3].copy_from_slice(&y[l]);
     }
 }
 
-/// RK4 over `[t0, t1]` for `L` plants as [`rk4_lanes`], with the valve-flow kernel's constants
-/// kept in `cache` between calls (its step `span / substeps` as described there). `vf` is
-/// [`valve_flow_rhs`] of `plants`, which are the same at every call on `cache`.
+/// `substeps` steps over `[t0, t1]` for `L` plants: the valve-flow kernel `K` with its constants
+/// kept in `cache` between calls (its step `span / substeps` as described there) when `vf`, the
+/// [`valve_flow_rhs`] of `plants` (the same at every call on `cache`), is given; [`rk4_lanes`]
+/// otherwise. Returns the right-hand-side evaluations a substep of what ran.
 #[inline]
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn rk4_lanes_cached<P: Plant + ?Sized, const N: usize, const L: usize>(
-    cache: &mut ValveFlowCache<L>,
+pub(crate) fn lanes_cached<K: Prepared<L>, P: Plant + ?Sized, const N: usize, const L: usize>(
+    cache: &mut ValveFlowCache<K>,
     slot: usize,
     plants: [&P; L],
     vf: Option<&[crate::plant::ValveFlowRhs; L]>,
@@ -561,12 +665,13 @@ pub(crate) fn rk4_lanes_cached<P: Plant + ?Sized, const N: usize, const L: usize
     substeps: usize,
     x: &mut [[f64; N]; L],
     v: [f64; L],
-) {
+) -> u64 {
     if let Some(rhs) = vf {
         valve_flow_lanes(cache.get(rhs, t1 - t0, substeps, slot, false), x, v);
-        return;
+        return K::EVALS;
     }
     rk4_lanes(plants, t0, t1, substeps, x, v);
+    4
 }
 
 /// Every lane's valve-flow form, when every lane's plant has one (state length 3).
@@ -604,9 +709,12 @@ mod tests {
                     break;
                 }
                 let e = est(k) / 16f64.powi(c.n.trailing_zeros() as i32);
-                let fine = 5e-3;
                 // The estimate is |coarse - fine| 16/15.
-                if !c.decide(&mut stats, k, fine + e * 15.0 / 16.0, fine, tol, intervals) {
+                let check = Check {
+                    apart: e * 15.0 / 16.0,
+                    position: 5e-3,
+                };
+                if !c.decide(&mut stats, Scheme::RK4, k, check, tol, intervals) {
                     break;
                 }
                 // Finer: the interval is integrated again with twice the substeps, and that

@@ -24,7 +24,7 @@
 use crate::plant::ValveFlowRhs;
 
 /// One value per lane.
-type Lanes<const L: usize> = [f64; L];
+pub(crate) type Lanes<const L: usize> = [f64; L];
 
 macro_rules! each {
     (|$l:ident| $e:expr) => {
@@ -318,30 +318,80 @@ impl<const L: usize> ValveFlowRk4<L> {
     }
 }
 
+/// A kernel for the valve-flow EHA of eq. (1), its constants prepared for `L` plants, one step
+/// length and a number of substeps: RK4 ([`ValveFlowRk4`]) or the exponential integrator
+/// (`integrate/exponential.rs`).
+pub(crate) trait Prepared<const L: usize>: Sized {
+    /// Order of the global error in the step length (4 for RK4, 2 for ETD2RK).
+    const ORDER: i32;
+    /// Right-hand-side (square root) evaluations a step.
+    const EVALS: u64;
+    /// `substeps` steps of `h` [s] for the plants `rhs`.
+    fn new(rhs: [ValveFlowRhs; L], h: f64, substeps: usize) -> Self;
+    /// True when this was prepared for these plants (compared when `check_rhs`) and substeps.
+    fn fits(&self, rhs: &[ValveFlowRhs; L], substeps: usize, check_rhs: bool) -> bool;
+    /// The substeps from `x` with the valve inputs `v` [V] held; always inlined, so that a caller
+    /// compiled for wider vectors compiles it for them too.
+    fn run(&self, x: &mut [[f64; 3]; L], v: Lanes<L>);
+}
+
+impl<const L: usize> Prepared<L> for ValveFlowRk4<L> {
+    const ORDER: i32 = 4;
+    const EVALS: u64 = 4;
+    #[inline]
+    fn new(rhs: [ValveFlowRhs; L], h: f64, substeps: usize) -> Self {
+        ValveFlowRk4::new(rhs, h, substeps)
+    }
+    #[inline(always)]
+    fn fits(&self, rhs: &[ValveFlowRhs; L], substeps: usize, check_rhs: bool) -> bool {
+        ValveFlowRk4::fits(self, rhs, substeps, check_rhs)
+    }
+    #[inline(always)]
+    fn run(&self, x: &mut [[f64; 3]; L], v: Lanes<L>) {
+        if L == 1 {
+            ValveFlowRk4::run(self, x, v)
+        } else {
+            self.run_lanes(x, v)
+        }
+    }
+}
+
 /// Prepared steps for the interval's substeps and for the check's twice as many, rebuilt only
 /// when the plants, the interval or the substeps change. The step is `span / substeps` with the
 /// span of the first interval seen (a later interval whose rounded length differs by rounding
 /// only keeps it), so every interval of a run takes the same steps.
-#[derive(Clone, Debug, Default)]
-pub(crate) struct ValveFlowCache<const L: usize> {
+#[derive(Clone, Debug)]
+pub(crate) struct ValveFlowCache<K> {
     span: f64,
-    slots: [Option<ValveFlowRk4<L>>; 2],
+    slots: [Option<K>; 2],
 }
 
-impl<const L: usize> ValveFlowCache<L> {
+impl<K> Default for ValveFlowCache<K> {
+    fn default() -> Self {
+        ValveFlowCache {
+            span: 0.0,
+            slots: [None, None],
+        }
+    }
+}
+
+impl<K> ValveFlowCache<K> {
     /// The prepared steps for `substeps` over an interval of `span` [s]; `slot` 0 for the
     /// interval, 1 for its check. With `check_rhs` false the caller's plants do not change
     /// (`rhs` is that of every earlier call on this cache), and only the span and the substeps
     /// are compared.
     #[inline(always)]
-    pub(crate) fn get(
+    pub(crate) fn get<const L: usize>(
         &mut self,
         rhs: &[ValveFlowRhs; L],
         span: f64,
         substeps: usize,
         slot: usize,
         check_rhs: bool,
-    ) -> &ValveFlowRk4<L> {
+    ) -> &K
+    where
+        K: Prepared<L>,
+    {
         let same_span = (span - self.span).abs() <= 1e-9 * span;
         let s = &mut self.slots[slot];
         match s {
@@ -352,7 +402,7 @@ impl<const L: usize> ValveFlowCache<L> {
                     self.slots = [None, None];
                 }
                 let h = self.span / substeps as f64;
-                self.slots[slot] = Some(ValveFlowRk4::new(*rhs, h, substeps));
+                self.slots[slot] = Some(K::new(*rhs, h, substeps));
             }
         }
         self.slots[slot].as_ref().expect("filled just above")

@@ -185,7 +185,7 @@ impl Scenario {
         }
         positive("simulation.divergence_bound", s.divergence_bound)?;
         let method = match s.integrator {
-            IntegratorName::Rk4 => {
+            IntegratorName::Rk4 | IntegratorName::Exponential => {
                 if !(1..=10_000).contains(&s.substeps) {
                     return Err(invalid(
                         "simulation.substeps",
@@ -193,7 +193,11 @@ impl Scenario {
                         "an integer in 1 ..= 10000",
                     ));
                 }
+                let exponential = s.integrator == IntegratorName::Exponential;
                 match s.tolerance {
+                    None if exponential => Method::Etd2 {
+                        substeps: s.substeps,
+                    },
                     None => Method::Rk4 {
                         substeps: s.substeps,
                     },
@@ -205,9 +209,17 @@ impl Scenario {
                                 "a position accuracy in [1e-15, 1) [m] (below, rounding dominates)",
                             ));
                         }
-                        Method::Rk4Tolerance {
-                            tolerance: tol,
-                            intervals: (s.duration / s.ts).round() as u64,
+                        let intervals = (s.duration / s.ts).round() as u64;
+                        if exponential {
+                            Method::Etd2Tolerance {
+                                tolerance: tol,
+                                intervals,
+                            }
+                        } else {
+                            Method::Rk4Tolerance {
+                                tolerance: tol,
+                                intervals,
+                            }
                         }
                     }
                 }
@@ -452,6 +464,17 @@ impl Scenario {
                     }
                 }
             }
+        }
+        if s.integrator == IntegratorName::Exponential
+            && (plant_fmu.is_some() || crate::plant::Plant::valve_flow_rhs(&plant).is_none())
+        {
+            return Err(invalid(
+                "simulation.integrator",
+                "\"exponential\"",
+                "\"rk4\" or \"dopri5\" for this plant: the exponential integrator is for the \
+                 valve-flow EHA of eq. (1) ([plant.eha] with b_law = \"valve_flow\", order 3, no \
+                 [[plant.disturbance]])",
+            ));
         }
         Ok(Model {
             valve,

@@ -339,17 +339,18 @@ pub struct SimulationSection {
     pub ts: f64,
     /// Duration [s].
     pub duration: f64,
-    /// `"rk4"` (fixed step, default), `"dopri5"` (adaptive) or `"esdirk34"` (stiff, for
-    /// `[plant.valve_cylinder]`).
+    /// `"rk4"` (fixed step, default), `"exponential"` (ETD2RK, for the valve-flow EHA of
+    /// eq. (1)), `"dopri5"` (adaptive) or `"esdirk34"` (stiff, for `[plant.valve_cylinder]`).
     #[serde(default)]
     pub integrator: IntegratorName,
-    /// RK4 steps per sample (default 10), when no `tolerance` is given.
+    /// RK4 (or exponential) steps per sample (default 10), when no `tolerance` is given.
     #[serde(default = "default_substeps")]
     pub substeps: usize,
-    /// Position accuracy of the whole run [m] (RK4 and ESDIRK34): for RK4 the substeps are
-    /// chosen to meet it (a step-doubling estimate on every 64th interval) instead of fixed, and
-    /// summary.json reports the estimated global error; for ESDIRK34 it sets the per-state
-    /// error tolerances (`stiff::StiffSettings::for_position`).
+    /// Position accuracy of the whole run [m] (RK4, exponential and ESDIRK34): for RK4 and the
+    /// exponential integrator the substeps are chosen to meet it (a step-doubling estimate on
+    /// at most every 64th interval) instead of fixed, and summary.json reports the estimated
+    /// global error; for ESDIRK34 it sets the per-state error tolerances
+    /// (`stiff::StiffSettings::for_position`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tolerance: Option<f64>,
     /// Dopri5 relative tolerance (default 1e-8).
@@ -386,6 +387,9 @@ pub enum IntegratorName {
     /// Fixed-step RK4.
     #[default]
     Rk4,
+    /// The exponential integrator ETD2RK, exact for the linear part of eq. (1) with the command
+    /// held, for the valve-flow EHA (`integrate::Method::Etd2`).
+    Exponential,
     /// Adaptive Dormand-Prince 5(4).
     Dopri5,
     /// diffsol's L-stable ESDIRK34 with error control, for the stiff `[plant.valve_cylinder]`
