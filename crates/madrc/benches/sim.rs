@@ -70,8 +70,11 @@ fn latency_floor(c: &mut Criterion) {
 }
 
 fn paper_scenario(c: &mut Criterion) {
-    // The paper scenario runs at `tolerance = 1e-9` by default; the fixed schemes drop it.
+    // The paper scenario runs the exponential integrator at `tolerance = 1e-9` by default; the
+    // RK4 rows name RK4, the fixed schemes drop the tolerance.
+    let rk4 = madrc::scenario::IntegratorName::Rk4;
     let mut ten = Scenario::paper();
+    ten.simulation.integrator = rk4;
     ten.simulation.tolerance = None;
     ten.simulation.substeps = 10;
     let model = ten.build().unwrap();
@@ -86,7 +89,14 @@ fn paper_scenario(c: &mut Criterion) {
     g.bench_function("60s_at_1ms_tolerance_1e-9", |b| {
         b.iter(|| black_box(tol.run(|_| {}).unwrap().metrics.rms_error))
     });
+    let mut rk4_tol = Scenario::paper();
+    rk4_tol.simulation.integrator = rk4;
+    let rk4_tol = rk4_tol.build().unwrap();
+    g.bench_function("60s_at_1ms_rk4_tolerance_1e-9", |b| {
+        b.iter(|| black_box(rk4_tol.run(|_| {}).unwrap().metrics.rms_error))
+    });
     let mut one = Scenario::paper();
+    one.simulation.integrator = rk4;
     one.simulation.tolerance = None;
     one.simulation.substeps = 1;
     let one = one.build().unwrap();

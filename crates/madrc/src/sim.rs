@@ -572,6 +572,7 @@ pub fn simulate_lanes<
             let n = subs[0];
             integrate(0, n, &mut x, v, t, t1);
             for st in stats.iter_mut() {
+                st.kernel = scheme.name;
                 st.rhs_evals += scheme.evals * n as u64;
                 st.steps += n as u64;
             }
@@ -589,6 +590,7 @@ pub fn simulate_lanes<
                 for j in 0..L {
                     if subs[j] == n {
                         x[j] = y[j];
+                        stats[j].kernel = scheme.name;
                         stats[j].rhs_evals += scheme.evals * n as u64;
                         stats[j].steps += n as u64;
                     }
@@ -615,7 +617,7 @@ pub fn simulate_lanes<
                             k,
                             Check {
                                 apart: plants[j].error_ahead(&x[j], &y[j], t1 - t),
-                                position: plants[j].output(&y[j]),
+                                scale: plants[j].error_ahead(&y[j], &[0.0; N], t1 - t),
                             },
                             tol,
                             intervals,

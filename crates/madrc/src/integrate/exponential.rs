@@ -83,6 +83,7 @@ fn exponentials(a: &[f64; 3], h: f64) -> ([[f64; 3]; 3], [f64; 3], [f64; 3]) {
 impl<const L: usize> Prepared<L> for ValveFlowEtd<L> {
     const ORDER: i32 = 2;
     const EVALS: u64 = 2;
+    const NAME: &'static str = "etd2rk";
 
     fn new(rhs: [ValveFlowRhs; L], h: f64, substeps: usize) -> Self {
         let parts: [_; L] = each!(|l| exponentials(&rhs[l].a, h));

@@ -79,6 +79,9 @@ pub struct Stats {
     pub error_estimate: f64,
     /// With a tolerance: the substeps per interval in use at the end.
     pub substeps: usize,
+    /// The kernel of the last interval: `"rk4"`, `"etd2rk"` (the exponential integrator) or
+    /// `"dopri5"` (empty before the first).
+    pub kernel: &'static str,
 }
 
 /// Longest gap between two checked intervals of `Method::Rk4Tolerance`.
@@ -141,17 +144,24 @@ pub(crate) struct Scheme {
     pub(crate) order: i32,
     /// Right-hand-side evaluations a step.
     pub(crate) evals: u64,
+    /// Its name in [`Stats::kernel`].
+    pub(crate) name: &'static str,
 }
 
 impl Scheme {
     /// RK4.
-    pub(crate) const RK4: Scheme = Scheme { order: 4, evals: 4 };
+    pub(crate) const RK4: Scheme = Scheme {
+        order: 4,
+        evals: 4,
+        name: "rk4",
+    };
 
     /// The scheme of the valve-flow kernel `K`.
     pub(crate) const fn of<K: Prepared<L>, const L: usize>() -> Scheme {
         Scheme {
             order: K::ORDER,
             evals: K::EVALS,
+            name: K::NAME,
         }
     }
 }
@@ -226,6 +236,7 @@ impl<K: Prepared<1>> ToTolerance<'_, K> {
         });
         *self.k += 1;
         let scheme = steps(self.cache, plant, vf, t0, t1, n, x, u, 0);
+        self.stats.kernel = scheme.name;
         self.stats.rhs_evals += scheme.evals * n as u64;
         self.stats.steps += n as u64;
         if let Some(mut fine) = start {
@@ -234,7 +245,7 @@ impl<K: Prepared<1>> ToTolerance<'_, K> {
             let apart = plant.error_ahead(x, fine, t1 - t0);
             let check = Check {
                 apart,
-                position: plant.output(fine),
+                scale: plant.error_ahead(fine, &[0.0; MAX_ORDER][..fine.len()], t1 - t0),
             };
             if self
                 .control
@@ -294,11 +305,13 @@ impl Integrator {
         match self.method {
             Method::Rk4 { substeps } => {
                 steps(&mut self.rk4, plant, vf, t0, t1, substeps, x, u, 0);
+                self.stats.kernel = Scheme::RK4.name;
                 self.stats.rhs_evals += 4 * substeps as u64;
                 self.stats.steps += substeps as u64;
             }
             Method::Etd2 { substeps } => {
                 let scheme = steps(&mut self.etd, plant, vf, t0, t1, substeps, x, u, 0);
+                self.stats.kernel = scheme.name;
                 self.stats.rhs_evals += scheme.evals * substeps as u64;
                 self.stats.steps += substeps as u64;
             }
@@ -454,8 +467,9 @@ pub(crate) struct Check {
     /// How far apart the two results' positions will be an interval on
     /// ([`Plant::error_ahead`]) [m].
     pub(crate) apart: f64,
-    /// The position of the `2n` result [m].
-    pub(crate) position: f64,
+    /// The size of the `2n` result by the same measure, its distance from the zero state [m]:
+    /// below a few ulps of it a difference is rounding, not error.
+    pub(crate) scale: f64,
 }
 
 /// The substeps of `Method::Rk4Tolerance` (and `Etd2Tolerance`) and when to check them next. Shared by the scalar
@@ -503,8 +517,8 @@ impl ToleranceControl {
         // Richardson: halving the step divides the error by 2^order.
         let gain = f64::from(1u32 << scheme.order);
         let est = check.apart * gain / (gain - 1.0);
-        // Below a few ulps of the position the estimate is rounding, not error.
-        let roundoff = 64.0 * f64::EPSILON * check.position.abs();
+        // Below a few ulps of the state's size the estimate is rounding, not error.
+        let roundoff = 64.0 * f64::EPSILON * check.scale;
         // The budget: the estimates added up so far, with this one for the intervals up to the
         // next check, stay within the share of `tolerance` for the intervals run by then. A calm
         // stretch leaves budget for a short burst, which then need not double the substeps.
@@ -712,7 +726,7 @@ mod tests {
                 // The estimate is |coarse - fine| 16/15.
                 let check = Check {
                     apart: e * 15.0 / 16.0,
-                    position: 5e-3,
+                    scale: 5e-3,
                 };
                 if !c.decide(&mut stats, Scheme::RK4, k, check, tol, intervals) {
                     break;
@@ -982,6 +996,125 @@ mod tests {
         }
         for l in 0..8 {
             assert_eq!(lanes[l], single[l][0], "lane {l}");
+        }
+    }
+}
+
+#[cfg(test)]
+mod exponential_tests {
+    use super::*;
+    use crate::plant::{EhaPhysical, GainLaw, NthOrderPlant};
+
+    /// `n` intervals of 1 ms of `method` from `x0` with `v` held.
+    fn run(p: &NthOrderPlant, method: Method, x0: [f64; 3], v: f64, n: usize) -> [f64; 3] {
+        let mut it = Integrator::new(method);
+        let mut x = x0;
+        for k in 0..n {
+            let t = k as f64 * 1e-3;
+            it.advance(p, t, t + 1e-3, &mut x, v).unwrap();
+        }
+        x
+    }
+
+    /// In the dead-zone (the held input 0) the valve-flow EHA is linear, and one exponential
+    /// step is its exact solution `e^(A h) Y`: against the eigen-decomposition-free reference
+    /// of `spectrum::expm` (Pade, not the Taylor series the kernel's constants come from) over
+    /// 200 intervals, to 1e-12 of the state's scale, where RK4 x 1 is off by far more.
+    #[test]
+    fn exact_for_the_linear_part() {
+        let p = NthOrderPlant::eha(EhaPhysical::default());
+        let a = p.a();
+        let x0 = [0.004, -0.01, 0.3];
+        let mut m = nalgebra::DMatrix::<f64>::zeros(3, 3);
+        m[(0, 1)] = 1.0;
+        m[(1, 2)] = 1.0;
+        for j in 0..3 {
+            m[(2, j)] = -a[j];
+        }
+        let e = crate::spectrum::expm(&(m * 0.2));
+        let want = e * nalgebra::DVector::from_column_slice(&x0);
+        let got = run(&p, Method::Etd2 { substeps: 1 }, x0, 0.0, 200);
+        let rk4 = run(&p, Method::Rk4 { substeps: 1 }, x0, 0.0, 200);
+        let scale = x0.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let (mut d, mut d_rk4) = (0.0f64, 0.0f64);
+        for i in 0..3 {
+            d = d.max((got[i] - want[i]).abs());
+            d_rk4 = d_rk4.max((rk4[i] - want[i]).abs());
+        }
+        assert!(d <= 1e-12 * scale, "{d:e}");
+        assert!(d_rk4 > 100.0 * d, "RK4 {d_rk4:e} against {d:e}");
+    }
+
+    /// With the valve open the root varies over a step and the scheme is second order: against
+    /// RK4 x 64 on 50 intervals, doubling the substeps divides the error by about 4 (a wrong
+    /// weight `p1`, `p2` or stage drops it to first order or worse), for both signs of the
+    /// input, and the kernel counts two evaluations a step.
+    #[test]
+    fn second_order_with_the_valve_open() {
+        let p = NthOrderPlant::eha(EhaPhysical::default()).with_b(180.0);
+        for v in [2.0, -3.0] {
+            let x0 = [0.001, 0.02, -0.5];
+            let want = run(&p, Method::Rk4 { substeps: 64 }, x0, v, 50);
+            let err = |n: usize| {
+                let got = run(&p, Method::Etd2 { substeps: n }, x0, v, 50);
+                (0..3)
+                    .map(|i| (got[i] - want[i]).abs() / want[i].abs().max(1e-6))
+                    .fold(0.0, f64::max)
+            };
+            let (e1, e2, e4) = (err(1), err(2), err(4));
+            for r in [e1 / e2, e2 / e4] {
+                assert!(
+                    (3.5..4.5).contains(&r),
+                    "v {v}: ratios {} {}",
+                    e1 / e2,
+                    e2 / e4
+                );
+            }
+        }
+        let mut it = Integrator::new(Method::Etd2 { substeps: 3 });
+        let mut x = [0.0; 3];
+        it.advance(&p, 0.0, 1e-3, &mut x, 1.0).unwrap();
+        assert_eq!((it.stats.steps, it.stats.rhs_evals), (3, 6));
+        assert_eq!(it.stats.kernel, "etd2rk");
+    }
+
+    /// Lanes are independent: eight different plants, states and inputs side by side give, lane
+    /// for lane, the single-plant results bit for bit (the lanes' sign is a multiply, the one
+    /// lane's a branch).
+    #[test]
+    fn lanes_equal_single_runs() {
+        let nominal = NthOrderPlant::eha(EhaPhysical::default());
+        let plants = [
+            nominal.clone(),
+            nominal.with_b(180.0).with_a(&[20.0, 14000.0, 110.0]),
+            nominal.with_b(55.0).with_a(&[33.0, 19000.0, 80.0]),
+        ];
+        // y'' = 40 m/s^2 gives a load pressure above the supply pressure (the drop clamped).
+        let states = [
+            [0.0, 0.0, 0.0],
+            [0.01, -0.02, 0.5],
+            [-0.003, 0.01, -2.0],
+            [0.0, 0.0, 40.0],
+        ];
+        let inputs = [0.4, -0.7, 0.0, 3.0, -1e-3];
+        let rhs: [_; 8] =
+            std::array::from_fn(|l| plants[l % 3].valve_flow_rhs().expect("the valve-flow form"));
+        let x0: [[f64; 3]; 8] = std::array::from_fn(|l| states[l % 4]);
+        let v: [f64; 8] = std::array::from_fn(|l| inputs[l % 5]);
+        for substeps in [1, 3] {
+            let lanes = ValveFlowEtd::<8>::new(rhs, 1e-3 / substeps as f64, substeps);
+            let mut x = x0;
+            let mut single: [[[f64; 3]; 1]; 8] = std::array::from_fn(|l| [x0[l]]);
+            for _ in 0..20 {
+                lanes.run(&mut x, v);
+                for l in 0..8 {
+                    ValveFlowEtd::<1>::new([rhs[l]], 1e-3 / substeps as f64, substeps)
+                        .run(&mut single[l], [v[l]]);
+                }
+            }
+            for l in 0..8 {
+                assert_eq!(x[l], single[l][0], "lane {l}, {substeps} substeps");
+            }
         }
     }
 }

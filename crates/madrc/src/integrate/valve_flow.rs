@@ -326,6 +326,8 @@ pub(crate) trait Prepared<const L: usize>: Sized {
     const ORDER: i32;
     /// Right-hand-side (square root) evaluations a step.
     const EVALS: u64;
+    /// Its name in `Stats::kernel`.
+    const NAME: &'static str;
     /// `substeps` steps of `h` [s] for the plants `rhs`.
     fn new(rhs: [ValveFlowRhs; L], h: f64, substeps: usize) -> Self;
     /// True when this was prepared for these plants (compared when `check_rhs`) and substeps.
@@ -338,6 +340,7 @@ pub(crate) trait Prepared<const L: usize>: Sized {
 impl<const L: usize> Prepared<L> for ValveFlowRk4<L> {
     const ORDER: i32 = 4;
     const EVALS: u64 = 4;
+    const NAME: &'static str = "rk4";
     #[inline]
     fn new(rhs: [ValveFlowRhs; L], h: f64, substeps: usize) -> Self {
         ValveFlowRk4::new(rhs, h, substeps)

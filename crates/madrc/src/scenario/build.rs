@@ -465,17 +465,6 @@ impl Scenario {
                 }
             }
         }
-        if s.integrator == IntegratorName::Exponential
-            && (plant_fmu.is_some() || crate::plant::Plant::valve_flow_rhs(&plant).is_none())
-        {
-            return Err(invalid(
-                "simulation.integrator",
-                "\"exponential\"",
-                "\"rk4\" or \"dopri5\" for this plant: the exponential integrator is for the \
-                 valve-flow EHA of eq. (1) ([plant.eha] with b_law = \"valve_flow\", order 3, no \
-                 [[plant.disturbance]])",
-            ));
-        }
         Ok(Model {
             valve,
             plant_fmu,

@@ -2,10 +2,14 @@
 
 use super::*;
 
+/// The built-in paper scenario's position accuracy [m] (`[simulation] tolerance`).
+pub const PAPER_TOLERANCE: f64 = 3e-11;
+
 impl Scenario {
     /// The paper scenario: the EHA with the default physical set and the +-0.05 V dead-zone, the
-    /// paper's gains (gamma = 15, K0 = 2.7, published L), Ts = 1 ms with ZOH, RK4 with 10 substeps,
-    /// eq. (57) for 60 s from rest. The +-10 V valve limit is set; it is never reached.
+    /// paper's gains (gamma = 15, K0 = 2.7, published L), Ts = 1 ms with ZOH, the plant integrated
+    /// by the exponential integrator to [`PAPER_TOLERANCE`] (RK4 x 10 without the tolerance and
+    /// with `integrator = "rk4"`), eq. (57) for 60 s from rest. The +-10 V valve limit is set; it is never reached.
     pub fn paper() -> Self {
         Scenario {
             plant: PlantSection {
@@ -35,9 +39,11 @@ impl Scenario {
             simulation: SimulationSection {
                 ts: 1e-3,
                 duration: 60.0,
-                integrator: IntegratorName::Rk4,
+                integrator: IntegratorName::Exponential,
                 substeps: 10,
-                tolerance: Some(1e-9),
+                // The exponential integrator at 3e-11 m keeps every printed digit of the metrics
+                // (at 1e-9 m total_variation_u, 9.6924850 V, would print 9.69248 for 9.69249).
+                tolerance: Some(PAPER_TOLERANCE),
                 rtol: default_rtol(),
                 atol: default_atol(),
                 divergence_bound: default_bound(),
@@ -53,6 +59,9 @@ impl Scenario {
     /// (log-uniform), as used for robust analysis and Monte Carlo.
     pub fn paper_uncertain() -> Self {
         let mut s = Self::paper();
+        // A Monte Carlo's metrics are compared to 1e-6 relative, not printed to seven digits:
+        // 1e-9 m (at 3e-11 m some draws need many substeps).
+        s.simulation.tolerance = Some(1e-9);
         let a = EhaPhysical::default().coefficients();
         s.uncertainty = Some(UncertaintySection {
             a: Some(

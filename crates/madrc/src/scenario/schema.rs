@@ -388,7 +388,9 @@ pub enum IntegratorName {
     #[default]
     Rk4,
     /// The exponential integrator ETD2RK, exact for the linear part of eq. (1) with the command
-    /// held, for the valve-flow EHA (`integrate::Method::Etd2`).
+    /// held, for the valve-flow EHA (`integrate::Method::Etd2`); a plant of another form (a
+    /// disturbance, a constant gain, another order, a parameter jump) is integrated by RK4, and
+    /// summary.json names the kernel that ran.
     Exponential,
     /// Adaptive Dormand-Prince 5(4).
     Dopri5,

@@ -77,38 +77,53 @@ mod runs {
     /// results, also when the lanes' substeps differ (1e-13 m drives them apart).
     #[test]
     fn lanes_equal_single_runs_at_a_tolerance() {
-        for tol in [1e-9, 1e-13] {
+        use madrc::scenario::IntegratorName;
+        for integrator in [IntegratorName::Exponential, IntegratorName::Rk4] {
+            for tol in [1e-9, 1e-13, 5e-14] {
+                let (mut s, _) = short_uncertain();
+                s.simulation.integrator = integrator;
+                s.simulation.tolerance = Some(tol);
+                let m = s.build().unwrap();
+                let sampler = Sampler::new(&s, &m, 5);
+                let ctrl = AnyMadrc::<f64>::build(&m.controller, m.settings.ts).unwrap();
+                let idx: Vec<usize> = (0..montecarlo::LANES).collect();
+                let mut env = Envelope::over(vec![0.0, 1.0]);
+                let group = sampler.run_group(&idx, &ctrl, &mut env, 1000);
+                for r in &group {
+                    let single = sampler.run(r.index, &ctrl, &mut env, 1000);
+                    assert_eq!(&single, r, "{integrator:?} {tol:e}");
+                }
+            }
+            // At 1e-13 m (RK4) and 5e-14 m (the exponential integrator, whose estimates on
+            // these 2 s are smaller) the lanes' substeps do differ, so the sharing by substeps
+            // is exercised.
             let (mut s, _) = short_uncertain();
-            s.simulation.tolerance = Some(tol);
+            s.simulation.integrator = integrator;
+            s.simulation.tolerance = Some(match integrator {
+                IntegratorName::Exponential => 5e-14,
+                _ => 1e-13,
+            });
             let m = s.build().unwrap();
             let sampler = Sampler::new(&s, &m, 5);
             let ctrl = AnyMadrc::<f64>::build(&m.controller, m.settings.ts).unwrap();
-            let idx: Vec<usize> = (0..montecarlo::LANES).collect();
-            let mut env = Envelope::over(vec![0.0, 1.0]);
-            let group = sampler.run_group(&idx, &ctrl, &mut env, 1000);
-            for r in &group {
-                assert_eq!(&sampler.run(r.index, &ctrl, &mut env, 1000), r, "{tol:e}");
-            }
+            let subs: std::collections::BTreeSet<usize> = (0..montecarlo::LANES)
+                .map(|i| {
+                    let d = sampler.draw(i);
+                    let plant = sampler.plant(&d);
+                    let mut st = m.settings;
+                    st.measurement.noise_std = d.noise_std;
+                    let o = madrc::sim::simulate(&plant, &ctrl, &m.reference, &st, &d.x0, |_| {})
+                        .unwrap();
+                    let kernel = match integrator {
+                        IntegratorName::Exponential => "etd2rk",
+                        _ => "rk4",
+                    };
+                    assert_eq!(o.integrator.kernel, kernel);
+                    o.integrator.substeps
+                })
+                .collect();
+            assert!(subs.len() > 1, "{integrator:?}: {subs:?}");
         }
-        // At 1e-13 m the lanes' substeps do differ (so the sharing by substeps is exercised).
-        let (mut s, _) = short_uncertain();
-        s.simulation.tolerance = Some(1e-13);
-        let m = s.build().unwrap();
-        let sampler = Sampler::new(&s, &m, 5);
-        let ctrl = AnyMadrc::<f64>::build(&m.controller, m.settings.ts).unwrap();
-        let subs: std::collections::BTreeSet<usize> = (0..montecarlo::LANES)
-            .map(|i| {
-                let d = sampler.draw(i);
-                let plant = sampler.plant(&d);
-                let mut st = m.settings;
-                st.measurement.noise_std = d.noise_std;
-                madrc::sim::simulate(&plant, &ctrl, &m.reference, &st, &d.x0, |_| {})
-                    .unwrap()
-                    .integrator
-                    .substeps
-            })
-            .collect();
-        assert!(subs.len() > 1, "{subs:?}");
     }
 
     /// The paper's uncertain Monte Carlo at 1e-9 m against the same runs under RK4 x 10 (200 runs
@@ -119,12 +134,14 @@ mod runs {
     /// RK4 x 40).
     #[test]
     fn tolerance_runs_match_rk4_x10_runs() {
-        // The built-in scenario runs at 1e-9 m by default; RK4 x 10 without the tolerance.
-        let mut s10 = Scenario::paper_uncertain();
+        // The built-in scenario runs the exponential integrator at 1e-9 m by default; RK4 x 10
+        // names RK4 and drops the tolerance.
+        let st = Scenario::paper_uncertain();
+        assert_eq!(st.simulation.tolerance, Some(1e-9));
+        let mut s10 = st.clone();
+        s10.simulation.integrator = madrc::scenario::IntegratorName::Rk4;
         s10.simulation.tolerance = None;
         s10.simulation.substeps = 10;
-        let mut st = s10.clone();
-        st.simulation.tolerance = Some(1e-9);
         let (m10, mt) = (s10.build().unwrap(), st.build().unwrap());
         let stop = AtomicBool::new(false);
         let a = montecarlo::run(&s10, &m10, 200, 3, 64, &stop, |_| {});

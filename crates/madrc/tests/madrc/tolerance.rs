@@ -1,4 +1,5 @@
-//! `[simulation] tolerance`: RK4 with its substeps chosen to meet a position accuracy.
+//! `[simulation] tolerance`: the exponential integrator (the paper scenarios' default) and RK4
+//! with their substeps chosen to meet a position accuracy.
 
 use madrc::scenario::Scenario;
 use madrc::sim::Sample;
@@ -22,6 +23,7 @@ fn max_dy(a: &[Sample], b: &[Sample]) -> f64 {
 #[test]
 fn paper_scenario_meets_the_tolerance_against_rk4_x10() {
     let mut reference = Scenario::paper();
+    reference.simulation.integrator = madrc::scenario::IntegratorName::Rk4;
     reference.simulation.tolerance = None;
     let (want, w) = run(&reference);
     let mut s = Scenario::paper();
@@ -31,7 +33,19 @@ fn paper_scenario_meets_the_tolerance_against_rk4_x10() {
     let d = max_dy(&got, &want);
     assert!(d <= 1e-9, "max |y - y_rk4x10| = {d:e} m");
     assert!(st.error_estimate <= 1e-9, "{}", st.error_estimate);
-    assert!(st.error_estimate > 0.0);
+    assert_eq!(st.kernel, "etd2rk");
+    // The estimate covers the error (3.0e-11 m against 1.3e-11 m measured).
+    assert!(st.error_estimate >= d, "{} < {d:e}", st.error_estimate);
+    // Tighter: the substeps rise where needed, and the error and its estimate stay within.
+    s.simulation.tolerance = Some(1e-11);
+    let (tight, stt) = run(&s);
+    let d = max_dy(&tight, &want);
+    assert!(d <= 1e-11, "at 1e-11 m: max |y - y_rk4x10| = {d:e} m");
+    assert!(
+        stt.error_estimate >= d && stt.error_estimate <= 1e-11,
+        "{stt:?}"
+    );
+    assert!(stt.substeps > 1 || stt.rejected > 0, "{stt:?}");
     assert!(
         st.rhs_evals * 3 < w.rhs_evals,
         "{} vs {}",
@@ -46,6 +60,7 @@ fn paper_scenario_meets_the_tolerance_against_rk4_x10() {
 #[test]
 fn a_loose_tolerance_is_rk4_x1_bit_for_bit() {
     let mut one = Scenario::paper();
+    one.simulation.integrator = madrc::scenario::IntegratorName::Rk4;
     one.simulation.tolerance = None;
     one.simulation.substeps = 1;
     one.simulation.duration = 5.0;
@@ -97,5 +112,37 @@ fn tolerance_is_validated() {
     assert_eq!(
         s.build().expect_err("refused").field,
         "simulation.tolerance"
+    );
+}
+
+/// The built-in paper scenario's default tolerance keeps every digit `madrc simulate` prints
+/// (six significant, `human::sig`) of every metric equal to RK4 x 10's, with the exponential
+/// integrator. At 1e-9 m total_variation_u (9.69248504 V) would print 9.69248 against 9.69249.
+#[test]
+fn the_default_keeps_every_printed_digit() {
+    let s = Scenario::paper();
+    assert_eq!(
+        s.simulation.tolerance,
+        Some(madrc::scenario::builtin::PAPER_TOLERANCE)
+    );
+    let mut r = s.clone();
+    r.simulation.integrator = madrc::scenario::IntegratorName::Rk4;
+    r.simulation.tolerance = None;
+    let run = |s: &Scenario| s.build().unwrap().run(|_| {}).unwrap();
+    let (got, want) = (run(&s), run(&r));
+    assert_eq!(got.integrator.kernel, "etd2rk");
+    for name in madrc::sweep::METRICS.split(", ") {
+        let shown = |o: &madrc::sim::Outcome| {
+            madrc::human::sig(madrc::sweep::metric(&o.metrics, name).unwrap(), 6)
+        };
+        assert_eq!(shown(&got), shown(&want), "{name}");
+    }
+    let mut loose = s.clone();
+    loose.simulation.tolerance = Some(1e-9);
+    let l = run(&loose);
+    assert_ne!(
+        madrc::human::sig(l.metrics.total_variation_u, 6),
+        madrc::human::sig(want.metrics.total_variation_u, 6),
+        "1e-9 m would keep every digit too: the default could be looser"
     );
 }
