@@ -1003,7 +1003,7 @@ mod tests {
 #[cfg(test)]
 mod exponential_tests {
     use super::*;
-    use crate::plant::{EhaPhysical, GainLaw, NthOrderPlant};
+    use crate::plant::{EhaPhysical, NthOrderPlant};
 
     /// `n` intervals of 1 ms of `method` from `x0` with `v` held.
     fn run(p: &NthOrderPlant, method: Method, x0: [f64; 3], v: f64, n: usize) -> [f64; 3] {
