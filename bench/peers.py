@@ -12,8 +12,8 @@ Installs pinned peers into bench/.venv-peers, builds madrc (cargo build --releas
   5. pyadrc 0.6.1: the cost of one call of its order-2 StateSpace controller
 and prints one table of times, ratios and agreement. Usage: python3 bench/peers.py [--quick]
 (--quick skips python-control, the slowest peer); python3 bench/peers.py --accuracy compares at
-one accuracy (1e-9 m): madrc at its tolerance, the NumPy loop with the same step, python-control
-with its tolerances tightened until converged.
+one accuracy (1e-9 m): madrc at its tolerance (the exponential integrator), the NumPy loop of that
+algorithm, python-control with its tolerances tightened until converged.
 """
 import json
 import math
@@ -179,6 +179,54 @@ def numpy_loop(filt, eso, sub=SUB):
     return ys.tolist()
 
 
+def numpy_etd_loop(filt, eso):
+    """The NumPy loop with madrc's default plant integrator, one ETD2RK step a sample
+    (integrate/exponential.rs): E = e^(A Ts), p1 and p2 from scipy's expm of the block matrix."""
+    import numpy as np
+    from scipy.linalg import expm
+
+    (pf, gf), (po, go) = filt, eso
+    gf = gf[:, 0]
+    gu, gz = go[:, 0], go[:, 1]
+    blk = np.zeros((5, 5))
+    blk[0, 1] = blk[1, 2] = blk[2, 3] = blk[3, 4] = 1.0
+    blk[2, :3] = [-A0, -A1, -A2]
+    ex = expm(blk * TS)
+    e, p1, p2 = ex[:3, :3], ex[:3, 3], ex[:3, 4] / TS
+    plv = np.array(PL)
+    x = np.zeros(3)
+    sig = np.zeros(3)
+    zet = np.zeros(4)
+    u = 0.0
+    ys = np.empty(STEPS)
+
+    def g(x, v):
+        if v == 0.0:
+            return 0.0
+        pl = plv @ x
+        dp = PS - pl if v > 0 else PS + pl
+        return KVALVE * v * np.sqrt(max(dp, 0.0))
+
+    for k in range(STEPS):
+        t = k * TS
+        ys[k] = x[0]
+        z = K0 * (x[0] - yref(t)) + sig[0]
+        udot = -zet[3]
+        un = min(max(u + TS * udot, -UMAX), UMAX)
+        if un != u + TS * udot:
+            udot = (un - u) / TS
+        sig = pf @ sig + gf * udot
+        zet = po @ zet + gu * udot + gz * z
+        u = un
+        v = dz(u)
+        g0 = g(x, v)
+        ex_ = e @ x
+        a = ex_ + p1 * g0
+        ga = g(a, v)
+        x = ex_ + (p1 - p2) * g0 + p2 * ga
+    return ys.tolist()
+
+
 def python_control(rtol=None, atol=None):
     """The loop in continuous time as one nlsys: plant, filter, ESO and u' = -zeta4; with rtol
     and atol, solve_ivp (RK45) to those tolerances instead of its defaults."""
@@ -221,14 +269,19 @@ def pyadrc_per_step(n=20000):
 
 
 def madrc_run(rk4x10=False):
-    """madrc simulate of the paper scenario (its default, RK4 to 1e-9 m; or with rk4x10 the
+    """madrc simulate of the paper scenario (its default, the exponential integrator to 3e-11 m;
+    or with rk4x10 the
     fixed RK4 x 10 of the same algorithm as the loops below): best simulation time of 3, and y."""
     subprocess.check_call(["cargo", "build", "--release", "-q"], cwd=ROOT)
     exe = os.path.join(ROOT, "target", "release", "madrc")
     args = []
     if rk4x10:
         text = subprocess.check_output([exe, "scenario", "show", "paper"], text=True)
-        fixed = "".join(l for l in text.splitlines(True) if not l.startswith("tolerance = "))
+        fixed = "".join(
+            'integrator = "rk4"\n' if l.startswith("integrator = ") else l
+            for l in text.splitlines(True)
+            if not l.startswith("tolerance = ")
+        )
         f = tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False)
         f.write(fixed)
         f.close()
@@ -249,18 +302,18 @@ def madrc_run(rk4x10=False):
 
 
 def accuracy():
-    """Side by side at one accuracy, 1e-9 m: madrc at its default (RK4 to tolerance = 1e-9 m,
-    about 1 step per sample), the NumPy loop of the same algorithm with the step madrc chose (1 per
-    sample; within 1e-9 m of madrc's), and python-control with solve_ivp's tolerances tightened
-    until halving them moves its y by less than 1e-9 m."""
+    """Side by side at one accuracy: madrc at its default (the exponential integrator ETD2RK to
+    3e-11 m, about 1 step per sample), the NumPy loop of the same algorithm with one ETD2RK step
+    per sample (within 1e-10 m of madrc's), and python-control with solve_ivp's tolerances
+    tightened until halving them moves its y by less than 1e-9 m."""
     t_m, y_m = madrc_run()
     filt, eso = zoh_matrices()
     t0 = time.perf_counter()
-    y_np = numpy_loop(filt, eso, sub=1)
+    y_np = numpy_etd_loop(filt, eso)
     t_np = time.perf_counter() - t0
     d_np = max(abs(a - b) for a, b in zip(y_np, y_m))
-    print(f"madrc (RK4 to 1e-9 m), simulation time: {t_m:.4f} s")
-    print(f"NumPy loop, RK4 x 1 (madrc's choice): {t_np:.3f} s, ratio {t_np / t_m:.0f}, max |y - y_madrc| = {d_np:.2e} m")
+    print(f"madrc (exponential integrator to 3e-11 m), simulation time: {t_m:.4f} s")
+    print(f"NumPy loop, ETD2RK x 1 (madrc's algorithm): {t_np:.3f} s, ratio {t_np / t_m:.0f}, max |y - y_madrc| = {d_np:.2e} m")
     prev = None
     for rtol in (1e-8, 1e-9, 1e-10, 1e-11):
         t0 = time.perf_counter()

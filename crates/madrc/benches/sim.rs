@@ -70,39 +70,34 @@ fn latency_floor(c: &mut Criterion) {
 }
 
 fn paper_scenario(c: &mut Criterion) {
-    // The paper scenario runs the exponential integrator at `tolerance = 1e-9` by default; the
-    // RK4 rows name RK4, the fixed schemes drop the tolerance.
-    let rk4 = madrc::scenario::IntegratorName::Rk4;
-    let mut ten = Scenario::paper();
-    ten.simulation.integrator = rk4;
-    ten.simulation.tolerance = None;
-    ten.simulation.substeps = 10;
-    let model = ten.build().unwrap();
+    // The paper scenario runs the exponential integrator (ETD2RK) at `tolerance = 3e-11` m by
+    // default; the other rows name their integrator and tolerance (the fixed schemes none).
+    let with = |integrator, tolerance: Option<f64>, substeps| {
+        let mut s = Scenario::paper();
+        s.simulation.integrator = integrator;
+        s.simulation.tolerance = tolerance;
+        s.simulation.substeps = substeps;
+        s.build().unwrap()
+    };
+    use madrc::scenario::IntegratorName::{Exponential, Rk4};
+    let rows = [
+        ("60s_at_1ms_default", Scenario::paper().build().unwrap()),
+        (
+            "60s_at_1ms_exponential_1e-9",
+            with(Exponential, Some(1e-9), 1),
+        ),
+        ("60s_at_1ms_exponential_x1", with(Exponential, None, 1)),
+        ("60s_at_1ms_rk4_tolerance_1e-9", with(Rk4, Some(1e-9), 1)),
+        ("60s_at_1ms_rk4x1", with(Rk4, None, 1)),
+        ("60s_at_1ms_rk4x10", with(Rk4, None, 10)),
+    ];
     let mut g = c.benchmark_group("paper_scenario");
     g.sample_size(20);
-    g.bench_function("60s_at_1ms_rk4x10", |b| {
-        b.iter(|| black_box(model.run(|_| {}).unwrap().metrics.rms_error))
-    });
-    let mut tol = Scenario::paper();
-    tol.simulation.tolerance = Some(1e-9);
-    let tol = tol.build().unwrap();
-    g.bench_function("60s_at_1ms_tolerance_1e-9", |b| {
-        b.iter(|| black_box(tol.run(|_| {}).unwrap().metrics.rms_error))
-    });
-    let mut rk4_tol = Scenario::paper();
-    rk4_tol.simulation.integrator = rk4;
-    let rk4_tol = rk4_tol.build().unwrap();
-    g.bench_function("60s_at_1ms_rk4_tolerance_1e-9", |b| {
-        b.iter(|| black_box(rk4_tol.run(|_| {}).unwrap().metrics.rms_error))
-    });
-    let mut one = Scenario::paper();
-    one.simulation.integrator = rk4;
-    one.simulation.tolerance = None;
-    one.simulation.substeps = 1;
-    let one = one.build().unwrap();
-    g.bench_function("60s_at_1ms_rk4x1", |b| {
-        b.iter(|| black_box(one.run(|_| {}).unwrap().metrics.rms_error))
-    });
+    for (name, model) in &rows {
+        g.bench_function(*name, |b| {
+            b.iter(|| black_box(model.run(|_| {}).unwrap().metrics.rms_error))
+        });
+    }
     g.finish();
 }
 
