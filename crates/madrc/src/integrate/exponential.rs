@@ -154,9 +154,12 @@ impl<const L: usize> ValveFlowEtd<L> {
             each!(|l| self.w1[1][l] * kv[l]),
             each!(|l| self.w1[2][l] * kv[l]),
         ];
-        let mut y0: Lanes<L> = each!(|l| x[l][0]);
-        let mut y1: Lanes<L> = each!(|l| x[l][1]);
-        let mut y2: Lanes<L> = each!(|l| x[l][2]);
+        let by_component: [Lanes<L>; 3] = [0, 1, 2].map(|i| each!(|l| x[l][i]));
+        let [mut y0, mut y1, mut y2] = if L > 1 {
+            std::hint::black_box(by_component)
+        } else {
+            by_component
+        };
         // w . Y in lane l.
         macro_rules! dot {
             ($w:expr, $l:ident) => {
@@ -185,8 +188,17 @@ impl<const L: usize> ValveFlowEtd<L> {
                 step!();
             }
         }
+        // The lanes' results pass through memory by component: stored straight into `x` (lane
+        // by lane), the compiler pairs a lane's three components in its vectors instead of
+        // the lanes' values of one component (75 against 40 instructions a lane and sample
+        // on the Monte Carlo's four lanes; with the states read in the same way, 36).
+        let by_component = if L > 1 {
+            std::hint::black_box([y0, y1, y2])
+        } else {
+            [y0, y1, y2]
+        };
         for l in 0..L {
-            x[l] = [y0[l], y1[l], y2[l]];
+            x[l] = [by_component[0][l], by_component[1][l], by_component[2][l]];
         }
     }
 }
