@@ -23,11 +23,13 @@ pub enum Method {
     },
     /// RK4 with the substeps chosen to meet a position accuracy: checked intervals are also
     /// integrated with twice the substeps from the same start, and the Richardson estimates
-    /// `16/15 |y_n - y_2n|` of the intervals' position errors, added up (each standing for the
-    /// intervals up to the next check), are held within `tolerance k / intervals` after `k`
-    /// intervals, so that the sum over the run stays below `tolerance`. The substeps double
-    /// when a check would exceed that budget (that interval then keeps the finer result) and
-    /// halve when 64 times its estimate would still fit. After a change the next interval is
+    /// `16/15 d` of the intervals' errors, `d` the two results' distance one interval ahead
+    /// ([`Plant::error_ahead`]: for `[y, y', ..]` the position error the state's error makes
+    /// by the end of the next interval), added up (each standing for the intervals up to the
+    /// next check), are held within `tolerance k / intervals` after `k` intervals, so that the
+    /// sum over the run stays below `tolerance`. The substeps double when a check would exceed
+    /// that budget (that interval then keeps the finer result) and halve when 64 times its
+    /// estimate would still fit. After a change the next interval is
     /// checked, then the gap between checks doubles up to [`CHECK_EVERY`], so that a short
     /// burst of error costs a few fine intervals, not [`CHECK_EVERY`]. With the substeps
     /// unchanged the result is bit-identical to `Rk4` with the same substeps.
@@ -45,9 +47,9 @@ pub enum Method {
         /// Steps per sample interval (>= 1).
         substeps: usize,
     },
-    /// `Etd2` with its substeps chosen to a position accuracy as in `Rk4Tolerance`, the
-    /// Richardson estimate for second order `4/3 |y_n - y_2n|` (a plant of another form: RK4
-    /// and its estimate).
+    /// `Etd2` with its substeps chosen to a position accuracy as in `Rk4Tolerance`, with the
+    /// Richardson estimate of second order, `4/3 d`, and 16 (not 64) times it to halve (a plant
+    /// of another form: RK4 and its estimate).
     Etd2Tolerance {
         /// Position accuracy of the whole run [m].
         tolerance: f64,
