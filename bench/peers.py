@@ -135,29 +135,19 @@ def pure_python(filt, eso):
     return ys
 
 
-def numpy_loop(filt, eso, sub=SUB):
+def numpy_closed_loop(filt, eso, advance):
+    """The sampled loop with numpy arrays: the controller of eq. (7)-(21) at each sample, then
+    `advance(x, v)`, the plant over one sample with the dead-zone output v held."""
     import numpy as np
 
     (pf, gf), (po, go) = filt, eso
     gf = gf[:, 0]
     gu, gz = go[:, 0], go[:, 1]
-    ab = np.array([A0, A1, A2])
-    plv = np.array(PL)
     x = np.zeros(3)
     sig = np.zeros(3)
     zet = np.zeros(4)
     u = 0.0
     ys = np.empty(STEPS)
-    h = TS / sub
-
-    def rhs(x, v):
-        bv = 0.0
-        if v != 0.0:
-            pl = plv @ x
-            dp = PS - pl if v > 0 else PS + pl
-            bv = KVALVE * v * np.sqrt(max(dp, 0.0))
-        return np.array([x[1], x[2], bv - ab @ x])
-
     for k in range(STEPS):
         t = k * TS
         ys[k] = x[0]
@@ -169,14 +159,41 @@ def numpy_loop(filt, eso, sub=SUB):
         sig = pf @ sig + gf * udot
         zet = po @ zet + gu * udot + gz * z
         u = un
-        v = dz(u)
+        x = advance(x, dz(u))
+    return ys.tolist()
+
+
+def numpy_gain(x, v):
+    """The valve-flow term k v sqrt(max(Ps - sgn(v) P_L, 0)) of eq. (1) with numpy."""
+    import numpy as np
+
+    if v == 0.0:
+        return 0.0
+    pl = np.dot(PL, x)
+    dp = PS - pl if v > 0 else PS + pl
+    return KVALVE * v * np.sqrt(max(dp, 0.0))
+
+
+def numpy_loop(filt, eso, sub=SUB):
+    """The NumPy loop with RK4, `sub` steps a sample."""
+    import numpy as np
+
+    ab = np.array([A0, A1, A2])
+    h = TS / sub
+
+    def rhs(x, v):
+        return np.array([x[1], x[2], numpy_gain(x, v) - ab @ x])
+
+    def advance(x, v):
         for _ in range(sub):
             k1 = rhs(x, v)
             k2 = rhs(x + 0.5 * h * k1, v)
             k3 = rhs(x + 0.5 * h * k2, v)
             k4 = rhs(x + h * k3, v)
             x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ys.tolist()
+        return x
+
+    return numpy_closed_loop(filt, eso, advance)
 
 
 def numpy_etd_loop(filt, eso):
@@ -185,46 +202,18 @@ def numpy_etd_loop(filt, eso):
     import numpy as np
     from scipy.linalg import expm
 
-    (pf, gf), (po, go) = filt, eso
-    gf = gf[:, 0]
-    gu, gz = go[:, 0], go[:, 1]
     blk = np.zeros((5, 5))
     blk[0, 1] = blk[1, 2] = blk[2, 3] = blk[3, 4] = 1.0
     blk[2, :3] = [-A0, -A1, -A2]
     ex = expm(blk * TS)
     e, p1, p2 = ex[:3, :3], ex[:3, 3], ex[:3, 4] / TS
-    plv = np.array(PL)
-    x = np.zeros(3)
-    sig = np.zeros(3)
-    zet = np.zeros(4)
-    u = 0.0
-    ys = np.empty(STEPS)
 
-    def g(x, v):
-        if v == 0.0:
-            return 0.0
-        pl = plv @ x
-        dp = PS - pl if v > 0 else PS + pl
-        return KVALVE * v * np.sqrt(max(dp, 0.0))
-
-    for k in range(STEPS):
-        t = k * TS
-        ys[k] = x[0]
-        z = K0 * (x[0] - yref(t)) + sig[0]
-        udot = -zet[3]
-        un = min(max(u + TS * udot, -UMAX), UMAX)
-        if un != u + TS * udot:
-            udot = (un - u) / TS
-        sig = pf @ sig + gf * udot
-        zet = po @ zet + gu * udot + gz * z
-        u = un
-        v = dz(u)
-        g0 = g(x, v)
+    def advance(x, v):
+        g0 = numpy_gain(x, v)
         ex_ = e @ x
-        a = ex_ + p1 * g0
-        ga = g(a, v)
-        x = ex_ + (p1 - p2) * g0 + p2 * ga
-    return ys.tolist()
+        return ex_ + (p1 - p2) * g0 + p2 * numpy_gain(ex_ + p1 * g0, v)
+
+    return numpy_closed_loop(filt, eso, advance)
 
 
 def python_control(rtol=None, atol=None):

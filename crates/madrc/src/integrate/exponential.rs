@@ -21,26 +21,9 @@
 //! `E`, `p1` and `p2` come from one matrix exponential (Van Loan's block form):
 //! `exp([[A, e3, 0], [0, 0, 1], [0, 0, 0]] h) = [[E, p1, h p2], [0, 1, h], [0, 0, 1]]`.
 
-use super::valve_flow::{Lanes, Prepared};
+use super::valve_flow::{root, Lanes, Prepared};
 use crate::plant::ValveFlowRhs;
 use madrc_core::linalg::{expm, Mat};
-
-macro_rules! each {
-    (|$l:ident| $e:expr) => {
-        std::array::from_fn(|$l| $e)
-    };
-}
-
-/// `sqrt(max(q, 0))`, with the comparison beside the root rather than in front of it.
-#[inline(always)]
-fn root(q: f64) -> f64 {
-    let r = q.sqrt();
-    if q > 0.0 {
-        r
-    } else {
-        0.0
-    }
-}
 
 /// ETD2RK steps of one length for `L` valve-flow plants side by side, constants prepared. Lanes
 /// share no arithmetic: lane `l` gives, bit for bit, what a one-lane kernel of its plant gives.

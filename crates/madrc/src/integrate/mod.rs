@@ -10,6 +10,13 @@ pub(crate) use exponential::ValveFlowEtd;
 use serde::Serialize;
 pub(crate) use valve_flow::{Prepared, ValveFlowCache, ValveFlowRk4};
 
+/// `[f(0), .., f(L - 1)]` for the lane kernels: one value per lane.
+macro_rules! each {
+    (|$l:ident| $e:expr) => {
+        std::array::from_fn(|$l| $e)
+    };
+}
+
 mod exponential;
 mod valve_flow;
 

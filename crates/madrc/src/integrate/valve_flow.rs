@@ -26,15 +26,9 @@ use crate::plant::ValveFlowRhs;
 /// One value per lane.
 pub(crate) type Lanes<const L: usize> = [f64; L];
 
-macro_rules! each {
-    (|$l:ident| $e:expr) => {
-        std::array::from_fn(|$l| $e)
-    };
-}
-
 /// `sqrt(max(q, 0))`, with the comparison beside the root rather than in front of it.
 #[inline(always)]
-fn root(q: f64) -> f64 {
+pub(super) fn root(q: f64) -> f64 {
     let r = q.sqrt();
     if q > 0.0 {
         r
