@@ -445,8 +445,9 @@ pub fn simulate_stepped<C: Controller, S: Stepper + ?Sized>(
     })
 }
 
-/// Runs `L` plants under copies of one controller design in lock-step (RK4, fixed or to a
-/// tolerance), each with its own initial state and measurement seed, calling `sink(lane, sample)`.
+/// Runs `L` plants under copies of one controller design in lock-step (RK4 or the exponential
+/// integrator, fixed or to a tolerance), each with its own initial state and measurement seed,
+/// calling `sink(lane, sample)`.
 /// Results are bit-identical to `L` separate calls of [`simulate`] with the same arguments: the
 /// lanes share no arithmetic, and at a tolerance each lane chooses its substeps as its scalar run
 /// does (lanes that agree share one call).

@@ -675,7 +675,7 @@ fn valve_flow_lanes<K: Prepared<L>, const N: usize, const L: usize>(
 /// `substeps` steps over `[t0, t1]` for `L` plants: the valve-flow kernel `K` with its constants
 /// kept in `cache` between calls (its step `span / substeps` as described there) when `vf`, the
 /// [`valve_flow_rhs`] of `plants` (the same at every call on `cache`), is given; [`rk4_lanes`]
-/// otherwise. Returns the right-hand-side evaluations a substep of what ran.
+/// otherwise.
 #[inline]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn lanes_cached<K: Prepared<L>, P: Plant + ?Sized, const N: usize, const L: usize>(
@@ -688,13 +688,12 @@ pub(crate) fn lanes_cached<K: Prepared<L>, P: Plant + ?Sized, const N: usize, co
     substeps: usize,
     x: &mut [[f64; N]; L],
     v: [f64; L],
-) -> u64 {
+) {
     if let Some(rhs) = vf {
         valve_flow_lanes(cache.get(rhs, t1 - t0, substeps, slot, false), x, v);
-        return K::EVALS;
+        return;
     }
     rk4_lanes(plants, t0, t1, substeps, x, v);
-    4
 }
 
 /// Every lane's valve-flow form, when every lane's plant has one (state length 3).
