@@ -520,5 +520,29 @@ fn simulate(path: Option<&Path>, out: &Path) -> Result<(), Failure> {
         table += &format!("{label:<30}{:>12}\n", madrc::human::sig(v, 6));
     }
     table += &format!("outputs in {}\n", out.display());
-    print(&table).map_err(|e| Failure::Run(e.into()))
+    print(&table).map_err(|e| Failure::Run(e.into()))?;
+    if let Some(w) = tolerance_warning(&name, &outcome.integrator) {
+        eprintln!("{w}");
+    }
+    Ok(())
+}
+
+/// The warning for a run whose estimated global error exceeds its `tolerance`.
+fn tolerance_warning(name: &str, st: &madrc::integrate::Stats) -> Option<String> {
+    (st.tolerance_met() == Some(false)).then(|| {
+        let cap = if st.substeps >= madrc::integrate::MAX_SUBSTEPS {
+            ", the most it takes"
+        } else {
+            ""
+        };
+        format!(
+            "warning: {name}: [simulation] tolerance = {} m was not met: the estimated global \
+             position error is {} m, with {} substeps an interval at the end{cap}. Where \
+             rounding sets the error, more substeps do not lower it. summary.json says \
+             tolerance_met = false; a larger tolerance costs less.",
+            madrc::human::sig(st.tolerance, 3),
+            madrc::human::sig(st.error_estimate, 3),
+            st.substeps,
+        )
+    })
 }

@@ -162,6 +162,18 @@ pub(crate) fn run(
     }
     let _ = writeln!(s, "outputs in {}", out.display());
     print(&s).map_err(|e| Failure::Run(e.into()))?;
+    if summary.over_tolerance > 0 {
+        eprintln!(
+            "warning: {name}: {} of {} runs did not meet [simulation] tolerance = {} m (largest \
+             estimated global position error {} m; runs.csv's error_estimate [m] names them). \
+             Where rounding sets the error, more substeps do not lower it; a larger tolerance \
+             costs less.",
+            summary.over_tolerance,
+            summary.runs,
+            num(scenario.simulation.tolerance.unwrap_or(0.0)),
+            num(summary.error_estimate_max),
+        );
+    }
     if summary.interrupted {
         return Err(Failure::Run(anyhow::anyhow!(
             "interrupted: {} of {} runs written",

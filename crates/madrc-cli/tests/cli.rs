@@ -367,6 +367,97 @@ fn montecarlo_outputs_and_reproducibility() {
     assert_eq!(o.status.code(), Some(2));
 }
 
+/// `text` with its `[simulation] tolerance` line set to `value` [m].
+fn with_tolerance(text: &str, value: &str) -> String {
+    let out: String = text
+        .lines()
+        .map(|l| {
+            if l.starts_with("tolerance =") {
+                format!("tolerance = {value}\n")
+            } else {
+                format!("{l}\n")
+            }
+        })
+        .collect();
+    assert_ne!(out, text, "a tolerance line to replace");
+    out
+}
+
+/// A tolerance the integrator cannot meet (1e-14 m, below rounding) still runs, exit 0, and
+/// says so: a warning on stderr naming the scenario and the estimate, `tolerance_met = false` in
+/// `simulate`'s summary.json, and the runs that missed it in `montecarlo`'s. At the scenario's
+/// own tolerance neither warns.
+#[test]
+fn a_missed_tolerance_is_reported() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = madrc::scenario::Scenario::paper()
+        .to_toml()
+        .replace("duration = 60.0", "duration = 2.0");
+    fs::write(tmp.path().join("ok.toml"), &text).unwrap();
+    fs::write(
+        tmp.path().join("tight.toml"),
+        with_tolerance(&text, "1e-14"),
+    )
+    .unwrap();
+    let o = madrc(&["simulate", "ok.toml", "--out", "a"], tmp.path());
+    assert!(
+        o.status.success() && !stderr(&o).contains("warning"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(summary(&tmp.path().join("a"))["tolerance_met"], true);
+    let o = madrc(&["simulate", "tight.toml", "--out", "b"], tmp.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("warning: tight.toml") && e.contains("tolerance = 1e-14 m was not met"),
+        "{e}"
+    );
+    let v = summary(&tmp.path().join("b"));
+    assert_eq!(v["tolerance_met"], false);
+    assert!(v["integrator"]["error_estimate"].as_f64().unwrap() > 1e-14);
+    assert_eq!(v["integrator"]["tolerance"], 1e-14);
+    assert_eq!(v["units"]["integrator"]["tolerance"], "m");
+
+    let s = short_uncertain(tmp.path());
+    let u = fs::read_to_string(tmp.path().join(&s)).unwrap();
+    fs::write(tmp.path().join("tight_u.toml"), with_tolerance(&u, "1e-14")).unwrap();
+    let o = madrc(&["montecarlo", &s, "--runs", "8", "--out", "c"], tmp.path());
+    assert!(
+        o.status.success() && !stderr(&o).contains("warning"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(summary(&tmp.path().join("c"))["over_tolerance"], 0);
+    let o = madrc(
+        &["montecarlo", "tight_u.toml", "--runs", "8", "--out", "d"],
+        tmp.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("runs did not meet [simulation] tolerance = 1e-14 m"),
+        "{}",
+        stderr(&o)
+    );
+    let v = summary(&tmp.path().join("d"));
+    let over = v["over_tolerance"].as_u64().unwrap();
+    assert!((1..=8).contains(&over), "{v}");
+    assert!(v["error_estimate_max"].as_f64().unwrap() > 1e-14);
+    // runs.csv names them: as many rows above the tolerance.
+    let csv = fs::read_to_string(tmp.path().join("d/runs.csv")).unwrap();
+    let head: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = head
+        .iter()
+        .position(|c| *c == "error_estimate [m]")
+        .unwrap();
+    let above = csv
+        .lines()
+        .skip(1)
+        .filter(|r| r.split(',').nth(col).unwrap().parse::<f64>().unwrap() > 1e-14)
+        .count();
+    assert_eq!(above as u64, over);
+}
+
 /// `madrc sweep` over one and two parameters writes the grid as CSV; a bad --param is refused.
 #[test]
 fn sweep_one_and_two_parameters() {

@@ -27,7 +27,8 @@ def test_local_cluster_merge_equals_runs_csv(cli, tmp_path):
     assert len(workers) == 2
     _assert_equals_csv(merged, header, rows)
     want = json.load(open(tmp_path / "o" / "summary.json"))
-    for k in ["runs", "diverged", "seed", "rms_error", "max_abs_error", "rms_error_second_half", "max_abs_u"]:
+    for k in ["runs", "diverged", "seed", "rms_error", "max_abs_error", "rms_error_second_half", "max_abs_u",
+              "error_estimate_max", "over_tolerance"]:
         assert _plain(merged.summary[k]) == want[k], k
 
 

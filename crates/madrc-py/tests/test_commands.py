@@ -127,7 +127,8 @@ def test_montecarlo_equals_runs_csv_and_slices_equal_rows(cli, tmp_path):
     full = madrc.montecarlo(s, runs=40, seed=5)
     _assert_equals_csv(full, header, rows)
     want = json.load(open(tmp_path / "o" / "summary.json"))
-    for k in ["runs", "diverged", "seed", "rms_error", "max_abs_error", "max_abs_u"]:
+    for k in ["runs", "diverged", "seed", "rms_error", "max_abs_error", "max_abs_u",
+              "error_estimate_max", "over_tolerance"]:
         assert _plain(full.summary[k]) == want[k], k
     # Any slice gives the same rows, on any number of threads.
     part = madrc.montecarlo(s, runs=range(13, 29), seed=5, jobs=1)

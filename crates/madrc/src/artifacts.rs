@@ -412,6 +412,7 @@ pub fn run_columns(o: &montecarlo::Outcome) -> Vec<String> {
         "rms_error_second_half [m]",
         "max_abs_u [V]",
         "total_variation_u [V]",
+        "error_estimate [m]",
         "status",
         "diverged_at [s]",
         "reason",
@@ -453,6 +454,7 @@ pub fn run_row(r: &montecarlo::Run) -> Vec<String> {
         m.rms_error_second_half,
         m.max_abs_u,
         m.total_variation_u,
+        r.error_estimate,
     ] {
         row.push(metric(v));
     }
@@ -515,11 +517,13 @@ pub fn simulate_summary(
         "duration": model.settings.duration,
         "wall_time_s": wall,
         "integrator": outcome.integrator,
+        "tolerance_met": outcome.integrator.tolerance_met(),
         "observer_gains": model_gains(model),
         "units": {
             "rms_error": "m", "max_abs_error": "m", "rms_error_second_half": "m",
             "max_abs_error_second_half": "m", "iae": "m s", "itae": "m s^2", "max_abs_u": "V",
             "total_variation_u": "V", "ts": "s", "duration": "s", "wall_time_s": "s",
+            "integrator": {"error_estimate": "m", "tolerance": "m"},
             "trajectory_columns": units,
         },
     })

@@ -77,6 +77,12 @@ pub struct Run {
     pub draw: Draw,
     /// Metrics (of the part simulated, for a diverged run).
     pub metrics: Option<Metrics>,
+    /// The integrator's estimated global position error [m] (`Stats::error_estimate`): zero
+    /// for the fixed schemes and for a diverged run.
+    pub error_estimate: f64,
+    /// Whether `error_estimate` is within `[simulation] tolerance` (`Stats::tolerance_met`);
+    /// `None` without a tolerance and for a diverged run.
+    pub tolerance_met: Option<bool>,
     /// Outcome.
     pub status: Status,
 }
@@ -233,6 +239,11 @@ pub struct Summary {
     pub rms_error_second_half: Percentiles,
     /// Max |u| [V].
     pub max_abs_u: Percentiles,
+    /// The largest estimated global position error of a completed run [m] (zero for the fixed
+    /// schemes).
+    pub error_estimate_max: f64,
+    /// Completed runs whose estimate exceeds `[simulation] tolerance` (`Run::tolerance_met`).
+    pub over_tolerance: usize,
 }
 
 impl Outcome {
@@ -256,6 +267,17 @@ impl Outcome {
             max_abs_error: col(|m| m.max_abs_error),
             rms_error_second_half: col(|m| m.rms_error_second_half),
             max_abs_u: col(|m| m.max_abs_u),
+            error_estimate_max: self
+                .runs
+                .iter()
+                .filter(|r| r.status == Status::Ok)
+                .map(|r| r.error_estimate)
+                .fold(0.0, f64::max),
+            over_tolerance: self
+                .runs
+                .iter()
+                .filter(|r| r.tolerance_met == Some(false))
+                .count(),
         }
     }
 }
@@ -570,6 +592,9 @@ fn finish(
     es: &mut [f64; ENVELOPE_POINTS],
     env: &mut Envelope,
 ) -> Run {
+    let (error_estimate, tolerance_met) = res.as_ref().map_or((0.0, None), |o| {
+        (o.integrator.error_estimate, o.integrator.tolerance_met())
+    });
     let (metrics, status) = match res {
         Ok(o) => (Some(o.metrics), Status::Ok),
         Err(SimError::Diverged { time, reason, .. }) => (None, Status::Diverged { time, reason }),
@@ -595,6 +620,8 @@ fn finish(
         index,
         draw,
         metrics,
+        error_estimate,
+        tolerance_met,
         status,
     }
 }

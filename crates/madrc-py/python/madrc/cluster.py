@@ -36,8 +36,9 @@ def slices(runs, slice_size):
     return [range(i, min(i + slice_size, runs)) for i in range(0, runs, slice_size)]
 
 
-def _summary(runs, status, requested, seed):
+def _summary(runs, status, requested, seed, tolerance):
     ok = np.array([s == "ok" for s in status], dtype=bool)
+    est = runs["error_estimate"][ok]
 
     def pct(name):
         p5, p50, p95, mx = _madrc.percentiles(runs[name][ok].tolist())
@@ -53,12 +54,16 @@ def _summary(runs, status, requested, seed):
         max_abs_error=pct("max_abs_error"),
         rms_error_second_half=pct("rms_error_second_half"),
         max_abs_u=pct("max_abs_u"),
+        error_estimate_max=float(est.max(initial=0.0)),
+        over_tolerance=int((est > tolerance).sum()) if tolerance else 0,
     )
 
 
-def merge(parts, seed):
+def merge(parts, seed, tolerance=None):
     """Slices (in any order) as one study in run order, with the summary recomputed over all
-    runs (the same percentiles as ``summary.json``). Slices must not overlap."""
+    runs (the same percentiles as ``summary.json``; ``over_tolerance`` counts the runs whose
+    ``error_estimate`` exceeds ``tolerance`` [m], the scenario's ``simulation.tolerance``).
+    Slices must not overlap."""
     parts = sorted(parts, key=lambda p: int(p.runs["run"][0]) if len(p) else 0)
     parts = [p for p in parts if len(p)]
     if not parts:
@@ -73,7 +78,7 @@ def merge(parts, seed):
     cols = [f"{k} [{parts[0].units[k]}]" if parts[0].units[k] else k for k in names]
     values = np.column_stack([runs[k].astype(float) for k in names])
     merged = MonteCarloResult(cols, values, status, reason, None, False)
-    merged.summary = _summary(merged.runs, status, len(status), seed)
+    merged.summary = _summary(merged.runs, status, len(status), seed, tolerance)
     return merged
 
 
@@ -95,4 +100,4 @@ def montecarlo(client, scenario, runs, seed=1, slice_size=1000, jobs_per_slice=1
         [jobs_per_slice] * len(ranges),
         pure=False,
     )
-    return merge(client.gather(futures), seed)
+    return merge(client.gather(futures), seed, s.simulation.tolerance)

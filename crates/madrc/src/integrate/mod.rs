@@ -88,9 +88,28 @@ pub struct Stats {
     pub error_estimate: f64,
     /// With a tolerance: the substeps per interval in use at the end.
     pub substeps: usize,
+    /// With a tolerance (`Method::Rk4Tolerance`, `Method::Etd2Tolerance`): the global position
+    /// accuracy asked for [m]. Zero otherwise.
+    pub tolerance: f64,
     /// The kernel of the last interval: `"rk4"`, `"etd2rk"` (the exponential integrator) or
     /// `"dopri5"` (empty before the first).
     pub kernel: &'static str,
+}
+
+impl Stats {
+    /// With a tolerance: whether [`Stats::error_estimate`] is within it. False where rounding
+    /// sets a floor above the tolerance, or where [`MAX_SUBSTEPS`] were not enough. `None` for
+    /// the fixed schemes and Dopri5.
+    ///
+    /// ```
+    /// use madrc::integrate::Stats;
+    /// let s = Stats { tolerance: 1e-9, error_estimate: 3e-10, ..Stats::default() };
+    /// assert_eq!(s.tolerance_met(), Some(true));
+    /// assert_eq!(Stats::default().tolerance_met(), None);
+    /// ```
+    pub fn tolerance_met(&self) -> Option<bool> {
+        (self.tolerance > 0.0).then_some(self.error_estimate <= self.tolerance)
+    }
 }
 
 /// Longest gap between two checked intervals of `Method::Rk4Tolerance`.
@@ -522,6 +541,7 @@ impl ToleranceControl {
         intervals: u64,
     ) -> bool {
         let m = self.n;
+        stats.tolerance = tolerance;
         stats.rhs_evals += 2 * scheme.evals * m as u64;
         // Richardson: halving the step divides the error by 2^order.
         let gain = f64::from(1u32 << scheme.order);

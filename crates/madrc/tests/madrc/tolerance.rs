@@ -53,6 +53,26 @@ fn paper_scenario_meets_the_tolerance_against_rk4_x10() {
         w.rhs_evals
     );
     assert_eq!(w.error_estimate, 0.0);
+    assert_eq!((st.tolerance, st.tolerance_met()), (1e-9, Some(true)));
+    assert_eq!(w.tolerance_met(), None);
+}
+
+/// A tolerance below what rounding allows is said to be missed, not met in silence: 1e-14 m
+/// over 2 s of the paper scenario drives the substeps to their cap, and the estimate stays
+/// above the tolerance (rounding, not the step, sets it there).
+#[test]
+fn a_tolerance_below_rounding_is_reported_as_missed() {
+    let mut s = Scenario::paper();
+    s.simulation.duration = 2.0;
+    s.simulation.tolerance = Some(1e-14);
+    let (_, st) = run(&s);
+    assert_eq!(st.tolerance, 1e-14);
+    assert!(st.error_estimate > 1e-14, "{st:?}");
+    assert_eq!(st.tolerance_met(), Some(false));
+    assert_eq!(st.substeps, madrc::integrate::MAX_SUBSTEPS);
+    // The same 2 s at the default tolerance: met.
+    s.simulation.tolerance = Some(3e-11);
+    assert_eq!(run(&s).1.tolerance_met(), Some(true));
 }
 
 /// While the substeps stay at their start (1), the result is RK4 x 1's, bit for bit: the check
