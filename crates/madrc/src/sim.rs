@@ -520,12 +520,12 @@ pub fn simulate_lanes<
         (Some(_), true) => Scheme::of::<ValveFlowEtd<L>, L>(),
         _ => Scheme::RK4,
     };
-    // `n` substeps from `x` over the interval, the constants from `slot` of the method's cache.
-    let mut integrate = |slot: usize, n: usize, x: &mut [[f64; N]; L], v: [f64; L], t, t1| {
+    // `n` substeps from `x` over the interval, the constants from the method's cache.
+    let mut integrate = |n: usize, x: &mut [[f64; N]; L], v: [f64; L], t, t1| {
         if etd {
-            lanes_cached(&mut etd_cache, slot, plants, vf.as_ref(), t, t1, n, x, v);
+            lanes_cached(&mut etd_cache, plants, vf.as_ref(), t, t1, n, x, v);
         } else {
-            lanes_cached(&mut rk4_cache, slot, plants, vf.as_ref(), t, t1, n, x, v);
+            lanes_cached(&mut rk4_cache, plants, vf.as_ref(), t, t1, n, x, v);
         }
     };
     for k in 0..steps {
@@ -571,7 +571,7 @@ pub fn simulate_lanes<
         if subs.iter().all(|&n| n == subs[0]) {
             // The usual case: one call over all lanes, in place.
             let n = subs[0];
-            integrate(0, n, &mut x, v, t, t1);
+            integrate(n, &mut x, v, t, t1);
             for st in stats.iter_mut() {
                 st.kernel = scheme.name;
                 st.rhs_evals += scheme.evals * n as u64;
@@ -587,7 +587,7 @@ pub fn simulate_lanes<
                 }
                 done_n[l] = n;
                 let mut y = start;
-                integrate(0, n, &mut y, v, t, t1);
+                integrate(n, &mut y, v, t, t1);
                 for j in 0..L {
                     if subs[j] == n {
                         x[j] = y[j];
@@ -608,7 +608,7 @@ pub fn simulate_lanes<
                 }
                 done_n[l] = n;
                 let mut y = start;
-                integrate(1, 2 * n, &mut y, v, t, t1);
+                integrate(2 * n, &mut y, v, t, t1);
                 for j in 0..L {
                     if subs[j] == n
                         && controls[j].due(k)

@@ -195,8 +195,8 @@ impl Scheme {
 }
 
 /// `substeps` steps over `[t0, t1]` with the actuator's output `v` held: the valve-flow kernel
-/// `K` with its constants from `slot` of `cache` (0 for the interval, 1 for its check) when the
-/// plant has the valve-flow form `vf`, the generic RK4 for other plants. Returns the scheme
+/// `K` with its constants from `cache` (one slot for each substep count) when the plant has the
+/// valve-flow form `vf`, the generic RK4 for other plants. Returns the scheme
 /// that ran.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
@@ -209,7 +209,6 @@ fn steps<K: Prepared<1>, P: Plant + ?Sized>(
     substeps: usize,
     x: &mut [f64],
     v: f64,
-    slot: usize,
 ) -> Scheme {
     if let (Some(rhs), 3) = (&vf.rhs, x.len()) {
         let mut y = [[x[0], x[1], x[2]]];
@@ -217,9 +216,9 @@ fn steps<K: Prepared<1>, P: Plant + ?Sized>(
         let span = t1 - t0;
         // A constant flag in each branch: each call inlines a look-up without the other's test.
         let prepared = if vf.fixed {
-            cache.get(rhs, span, substeps, slot, false)
+            cache.get(rhs, span, substeps, false)
         } else {
-            cache.get(rhs, span, substeps, slot, true)
+            cache.get(rhs, span, substeps, true)
         };
         prepared.run(&mut y, [v]);
         x.copy_from_slice(&y[0]);
@@ -263,13 +262,13 @@ impl<K: Prepared<1>> ToTolerance<'_, K> {
             s
         });
         *self.k += 1;
-        let scheme = steps(self.cache, plant, vf, t0, t1, n, x, u, 0);
+        let scheme = steps(self.cache, plant, vf, t0, t1, n, x, u);
         self.stats.kernel = scheme.name;
         self.stats.rhs_evals += scheme.evals * n as u64;
         self.stats.steps += n as u64;
         if let Some(mut fine) = start {
             let fine = &mut fine[..x.len()];
-            steps(self.cache, plant, vf, t0, t1, 2 * n, fine, u, 1);
+            steps(self.cache, plant, vf, t0, t1, 2 * n, fine, u);
             let apart = plant.error_ahead(x, fine, t1 - t0);
             let check = Check {
                 apart,
@@ -332,13 +331,13 @@ impl Integrator {
         let u = plant.actuator(u);
         match self.method {
             Method::Rk4 { substeps } => {
-                steps(&mut self.rk4, plant, vf, t0, t1, substeps, x, u, 0);
+                steps(&mut self.rk4, plant, vf, t0, t1, substeps, x, u);
                 self.stats.kernel = Scheme::RK4.name;
                 self.stats.rhs_evals += 4 * substeps as u64;
                 self.stats.steps += substeps as u64;
             }
             Method::Etd2 { substeps } => {
-                let scheme = steps(&mut self.etd, plant, vf, t0, t1, substeps, x, u, 0);
+                let scheme = steps(&mut self.etd, plant, vf, t0, t1, substeps, x, u);
                 self.stats.kernel = scheme.name;
                 self.stats.rhs_evals += scheme.evals * substeps as u64;
                 self.stats.steps += substeps as u64;
@@ -509,6 +508,10 @@ pub(crate) struct ToleranceControl {
     /// The next interval to check, and the gap before the one after it.
     next: u64,
     gap: u64,
+    /// After a doubling: the substeps and the estimate before it, to see whether it paid.
+    doubled_from: Option<(usize, f64)>,
+    /// No doubling before this interval: the last one did not lower the estimate.
+    hold_until: u64,
 }
 
 impl ToleranceControl {
@@ -518,6 +521,8 @@ impl ToleranceControl {
             n: 1,
             next: 0,
             gap: 1,
+            doubled_from: None,
+            hold_until: 0,
         }
     }
 
@@ -546,15 +551,32 @@ impl ToleranceControl {
         // Richardson: halving the step divides the error by 2^order.
         let gain = f64::from(1u32 << scheme.order);
         let est = check.apart * gain / (gain - 1.0);
-        // Below a few ulps of the state's size the estimate is rounding, not error.
-        let roundoff = 64.0 * f64::EPSILON * check.scale;
+        // Below a few ulps of the state's size the estimate is rounding, not error. Each of the
+        // two runs' substeps adds its own rounding, so that floor grows as the substeps do, about
+        // as their square root: without the growth a tolerance below rounding doubled the
+        // substeps to MAX_SUBSTEPS, each doubling adding rounding rather than removing error.
+        let roundoff = 64.0 * f64::EPSILON * check.scale * (m as f64).sqrt();
         // The budget: the estimates added up so far, with this one for the intervals up to the
         // next check, stay within the share of `tolerance` for the intervals run by then. A calm
         // stretch leaves budget for a short burst, which then need not double the substeps.
         let calm_gap = (2 * self.gap).min(CHECK_EVERY);
         let allowed = tolerance * ((k + calm_gap) as f64 / intervals.max(1) as f64).min(1.0);
         let projected = stats.error_estimate + est * calm_gap as f64;
-        let finer = projected > allowed && est > roundoff && 2 * m <= MAX_SUBSTEPS;
+        // A doubling that did not halve the estimate (where `gain` says 4 or 16): the difference
+        // is rounding, which more substeps only add to. Back to the substeps before it, and no
+        // doubling for CHECK_EVERY intervals.
+        if let Some((before, was)) = self.doubled_from.take() {
+            if m == 2 * before && est > 0.5 * was {
+                self.hold_until = k + CHECK_EVERY;
+                self.n = before;
+                self.gap = 1;
+                self.next = k + 1;
+                stats.error_estimate += est;
+                return false;
+            }
+        }
+        let finer =
+            projected > allowed && est > roundoff && 2 * m <= MAX_SUBSTEPS && k >= self.hold_until;
         // Halving multiplies the error by about `gain`; a factor 4 to spare.
         let coarser =
             !finer && m > 1 && stats.error_estimate + 4.0 * gain * est * calm_gap as f64 <= allowed;
@@ -567,6 +589,7 @@ impl ToleranceControl {
             stats.error_estimate += est / gain;
             stats.rejected += 1;
             self.n = 2 * m;
+            self.doubled_from = Some((m, est));
         } else {
             stats.error_estimate += est * self.gap as f64;
             if coarser {
@@ -700,7 +723,6 @@ fn valve_flow_lanes<K: Prepared<L>, const N: usize, const L: usize>(
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn lanes_cached<K: Prepared<L>, P: Plant + ?Sized, const N: usize, const L: usize>(
     cache: &mut ValveFlowCache<K>,
-    slot: usize,
     plants: [&P; L],
     vf: Option<&[crate::plant::ValveFlowRhs; L]>,
     t0: f64,
@@ -710,7 +732,7 @@ pub(crate) fn lanes_cached<K: Prepared<L>, P: Plant + ?Sized, const N: usize, co
     v: [f64; L],
 ) {
     if let Some(rhs) = vf {
-        valve_flow_lanes(cache.get(rhs, t1 - t0, substeps, slot, false), x, v);
+        valve_flow_lanes(cache.get(rhs, t1 - t0, substeps, false), x, v);
         return;
     }
     rk4_lanes(plants, t0, t1, substeps, x, v);
@@ -737,6 +759,41 @@ pub(crate) fn valve_flow_rhs<P: Plant + ?Sized, const N: usize, const L: usize>(
 mod tests {
     use super::*;
     use crate::plant::{EhaPhysical, GainLaw, NthOrderPlant};
+
+    /// A kernel that counts how often it is prepared.
+    struct Counted(usize);
+    thread_local!(static PREPARED: std::cell::Cell<usize> = const { std::cell::Cell::new(0) });
+    impl Prepared<1> for Counted {
+        const ORDER: i32 = 2;
+        const EVALS: u64 = 2;
+        const NAME: &'static str = "counted";
+        fn new(_: [crate::plant::ValveFlowRhs; 1], _: f64, substeps: usize) -> Self {
+            PREPARED.with(|c| c.set(c.get() + 1));
+            Counted(substeps)
+        }
+        fn fits(&self, _: &[crate::plant::ValveFlowRhs; 1], substeps: usize, _: bool) -> bool {
+            self.0 == substeps
+        }
+        fn run(&self, _: &mut [[f64; 3]; 1], _: valve_flow::Lanes<1>) {}
+    }
+
+    /// Lanes at different substeps and their checks at twice as many, interval after
+    /// interval, prepare each count once (with one slot for the interval and one for the check,
+    /// every interval rebuilt them); a new span prepares again.
+    #[test]
+    fn the_cache_keeps_every_substep_count_in_use() {
+        let plant = NthOrderPlant::eha(EhaPhysical::default());
+        let rhs = [plant.valve_flow_rhs().expect("valve-flow form")];
+        let mut cache = ValveFlowCache::<Counted>::default();
+        for _ in 0..100 {
+            for n in [1, 4, 2, 8, 4096, 8192, 10] {
+                assert_eq!(cache.get(&rhs, 1e-3, n, false).0, n);
+            }
+        }
+        assert_eq!(PREPARED.with(|c| c.get()), 7);
+        cache.get(&rhs, 2e-3, 1, false);
+        assert_eq!(PREPARED.with(|c| c.get()), 8);
+    }
 
     /// Drives [`ToleranceControl`] over `intervals` intervals at `tol` [m], where a checked
     /// interval with `n` substeps has the error estimate `est(k) / 16^log2(n)` (RK4's fourth

@@ -353,50 +353,60 @@ impl<const L: usize> Prepared<L> for ValveFlowRk4<L> {
     }
 }
 
-/// Prepared steps for the interval's substeps and for the check's twice as many, rebuilt only
-/// when the plants, the interval or the substeps change. The step is `span / substeps` with the
-/// span of the first interval seen (a later interval whose rounded length differs by rounding
-/// only keeps it), so every interval of a run takes the same steps.
+/// Slots of a [`ValveFlowCache`]: one for each power of two of substeps up to twice
+/// `MAX_SUBSTEPS` (a check's), and one for any other count.
+const SLOTS: usize = 15;
+
+/// Prepared steps, one for each substep count in use, rebuilt only when the plants, the interval
+/// or that count change. The Monte Carlo lanes of one group may each run another count, and a
+/// check runs twice as many: with one slot for the interval and one for its check, two lanes at
+/// different counts rebuilt their constants (a matrix exponential) every interval, and a study
+/// at 1e-11 m took 50 times as long as at 1e-9 m. The step is `span / substeps` with the span of
+/// the first interval seen (a later interval whose rounded length differs by rounding only keeps
+/// it), so every interval of a run takes the same steps.
 #[derive(Clone, Debug)]
 pub(crate) struct ValveFlowCache<K> {
     span: f64,
-    slots: [Option<K>; 2],
+    slots: [Option<K>; SLOTS],
 }
 
 impl<K> Default for ValveFlowCache<K> {
     fn default() -> Self {
         ValveFlowCache {
             span: 0.0,
-            slots: [None, None],
+            slots: std::array::from_fn(|_| None),
         }
     }
 }
 
 impl<K> ValveFlowCache<K> {
-    /// The prepared steps for `substeps` over an interval of `span` [s]; `slot` 0 for the
-    /// interval, 1 for its check. With `check_rhs` false the caller's plants do not change
-    /// (`rhs` is that of every earlier call on this cache), and only the span and the substeps
-    /// are compared.
+    /// The prepared steps for `substeps` over an interval of `span` [s]. With `check_rhs` false
+    /// the caller's plants do not change (`rhs` is that of every earlier call on this cache),
+    /// and only the span and the substeps are compared.
     #[inline(always)]
     pub(crate) fn get<const L: usize>(
         &mut self,
         rhs: &[ValveFlowRhs; L],
         span: f64,
         substeps: usize,
-        slot: usize,
         check_rhs: bool,
     ) -> &K
     where
         K: Prepared<L>,
     {
         let same_span = (span - self.span).abs() <= 1e-9 * span;
+        let slot = if substeps.is_power_of_two() {
+            (substeps.trailing_zeros() as usize).min(SLOTS - 1)
+        } else {
+            SLOTS - 1
+        };
         let s = &mut self.slots[slot];
         match s {
             Some(p) if same_span && p.fits(rhs, substeps, check_rhs) => {}
             _ => {
                 if !same_span {
                     self.span = span;
-                    self.slots = [None, None];
+                    self.slots = std::array::from_fn(|_| None);
                 }
                 let h = self.span / substeps as f64;
                 self.slots[slot] = Some(K::new(*rhs, h, substeps));

@@ -57,9 +57,12 @@ fn paper_scenario_meets_the_tolerance_against_rk4_x10() {
     assert_eq!(w.tolerance_met(), None);
 }
 
-/// A tolerance below what rounding allows is said to be missed, not met in silence: 1e-14 m
-/// over 2 s of the paper scenario drives the substeps to their cap, and the estimate stays
-/// above the tolerance (rounding, not the step, sets it there).
+/// A tolerance below what rounding allows is said to be missed, not met in silence, and does
+/// not send the substeps to their cap. On 2 s of the paper scenario ETD2RK's error falls as h^2
+/// up to 64 substeps (3.1e-15 m against RK4 x 64) and rises again with more (1.2e-14 m at
+/// 1024): rounding. The rounding floor grows with the substeps, so 1e-14 m stops at a few
+/// substeps (it took 4096, 4000 times the work, while the floor stayed fixed) and says it
+/// missed.
 #[test]
 fn a_tolerance_below_rounding_is_reported_as_missed() {
     let mut s = Scenario::paper();
@@ -69,7 +72,7 @@ fn a_tolerance_below_rounding_is_reported_as_missed() {
     assert_eq!(st.tolerance, 1e-14);
     assert!(st.error_estimate > 1e-14, "{st:?}");
     assert_eq!(st.tolerance_met(), Some(false));
-    assert_eq!(st.substeps, madrc::integrate::MAX_SUBSTEPS);
+    assert!(st.substeps <= 16 && st.steps < 20 * 2000, "{st:?}");
     // The same 2 s at the default tolerance: met.
     s.simulation.tolerance = Some(3e-11);
     assert_eq!(run(&s).1.tolerance_met(), Some(true));
