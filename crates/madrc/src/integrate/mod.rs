@@ -827,6 +827,32 @@ mod tests {
         (used, stats)
     }
 
+    /// An estimate that more substeps do not lower (rounding) above the budget: each doubling
+    /// is undone at the next check and held for CHECK_EVERY intervals, so the substeps stay at
+    /// one or two (they went to MAX_SUBSTEPS), and the estimate says the tolerance was missed.
+    #[test]
+    fn a_doubling_that_does_not_pay_is_undone() {
+        let (intervals, tol) = (2000, 1e-12);
+        let mut c = ToleranceControl::new();
+        let mut stats = Stats::default();
+        let mut most = 0;
+        for k in 0..intervals {
+            while c.due(k) {
+                let check = Check {
+                    apart: 1e-14,
+                    scale: 5e-3,
+                };
+                if !c.decide(&mut stats, Scheme::RK4, k, check, tol, intervals) {
+                    break;
+                }
+            }
+            most = most.max(c.n);
+        }
+        assert!(most <= 2, "{most}");
+        assert_eq!(stats.tolerance_met(), Some(false));
+        assert!(stats.error_estimate > 1e-11, "{stats:?}");
+    }
+
     /// The budget rule: one sharp interval among calm ones stays at one substep when the budget
     /// holds it (a per-interval rule, est <= tol / intervals, would have doubled), while the same
     /// estimate sustained doubles the substeps and keeps the sum within the tolerance.
