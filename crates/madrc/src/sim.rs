@@ -509,6 +509,8 @@ pub fn simulate_lanes<
     let mut stats = [Stats::default(); L];
     let mut subs = [fixed; L];
     let mut controls = [crate::integrate::ToleranceControl::new(); L];
+    // The first interval any lane checks (the tolerance's work is skipped until then).
+    let mut next_check = 0u64;
     let order = controller.reference_order().min(MAX_ORDER);
     let mut rbuf = [0.0; MAX_ORDER + 1];
     let mut sampler = crate::reference::Sampler::new(reference, ts);
@@ -598,7 +600,7 @@ pub fn simulate_lanes<
                 }
             }
         }
-        if let Some((tol, intervals)) = tolerance {
+        if let (Some((tol, intervals)), true) = (tolerance, k >= next_check) {
             // The lanes due for a check, each distinct substep count once over all lanes.
             let mut done_n = [0usize; L];
             for l in 0..L {
@@ -632,6 +634,7 @@ pub fn simulate_lanes<
                 subs[j] = controls[j].n;
                 stats[j].substeps = subs[j];
             }
+            next_check = controls.iter().map(|c| c.next()).min().unwrap_or(u64::MAX);
         }
         for l in 0..L {
             if done[l].is_some() {

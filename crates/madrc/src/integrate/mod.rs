@@ -532,6 +532,12 @@ impl ToleranceControl {
         k >= self.next
     }
 
+    /// The next interval to check.
+    #[inline]
+    pub(crate) fn next(&self) -> u64 {
+        self.next
+    }
+
     /// The decision on checked interval `k`, integrated by `scheme` with `n` substeps and with
     /// `2n` (`check`): counts the `2n` run's work, adds the interval's error estimate (for the
     /// intervals up to the next check), updates `n` and schedules the next check. True when the
