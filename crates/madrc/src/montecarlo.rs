@@ -764,10 +764,13 @@ pub fn run_range(
         rows.sort_by_key(|r| r.index);
         all.extend(rows);
         envelope.merge(&env);
-        // The next chunk sized from this one's speed.
+        // The next chunk sized from this one's speed, in whole lane groups for every thread: a
+        // chunk of 5 runs on 1 thread ran a group of 4 and a group of 1, which costs a full one.
         let per_run = began.elapsed().as_secs_f64() / (end - start) as f64;
         if per_run > 0.0 {
-            chunk = ((CHUNK_SECONDS / per_run) as usize).clamp(min_chunk, 65_536);
+            chunk = ((CHUNK_SECONDS / per_run) as usize)
+                .clamp(min_chunk, 65_536)
+                .next_multiple_of(min_chunk);
         }
         start = end;
         progress(start - first);
