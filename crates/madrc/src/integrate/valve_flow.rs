@@ -361,7 +361,7 @@ const SLOTS: usize = 15;
 /// or that count change. The Monte Carlo lanes of one group may each run another count, and a
 /// check runs twice as many: with one slot for the interval and one for its check, two lanes at
 /// different counts rebuilt their constants (a matrix exponential) every interval, and a study
-/// at 1e-11 m took 50 times as long as at 1e-9 m. The step is `span / substeps` with the span of
+/// at 1e-11 m took 45 times as long as it does now. The step is `span / substeps` with the span of
 /// the first interval seen (a later interval whose rounded length differs by rounding only keeps
 /// it), so every interval of a run takes the same steps.
 #[derive(Clone, Debug)]
