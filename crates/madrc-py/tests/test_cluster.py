@@ -44,3 +44,18 @@ def test_merge_refuses_overlapping_slices():
     full = madrc.montecarlo(s, runs=8, seed=1)
     for k in full.runs:
         np.testing.assert_array_equal(m.runs[k], full.runs[k], err_msg=k)
+
+
+def test_merge_counts_the_runs_over_the_tolerance():
+    # 1e-14 m is below ETD2RK's rounding over 2 s: some runs miss it, and the merged slices
+    # count as many as the study run in one piece, with the same largest estimate.
+    s = madrc.Scenario.paper_uncertain()
+    s.simulation.duration = 2.0
+    s.simulation.tolerance = 1e-14
+    full = madrc.montecarlo(s, runs=8, seed=1)
+    assert full.summary["over_tolerance"] > 0
+    parts = [madrc.montecarlo(s, runs=range(4, 8), seed=1), madrc.montecarlo(s, runs=range(0, 4), seed=1)]
+    m = madrc.cluster.merge(parts, seed=1, tolerance=s.simulation.tolerance)
+    assert m.summary["over_tolerance"] == full.summary["over_tolerance"]
+    assert m.summary["error_estimate_max"] == full.summary["error_estimate_max"]
+    assert m.summary["over_tolerance"] == int((full.runs["error_estimate"] > 1e-14).sum())
