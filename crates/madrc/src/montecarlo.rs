@@ -626,11 +626,12 @@ fn finish(
     }
 }
 
-/// Runs simulated together in one lane group. Four: one AVX register a value, with the
-/// controllers and metrics by component; eight spilled and were slower (2000 runs on 2 jobs,
-/// medians of five alternations: 2.63 s against 3.06 s; docs/BENCHMARKS.md), sixteen slower
-/// still.
-pub const LANES: usize = 4;
+/// Runs simulated together in one lane group. Eight: two AVX registers a value, so that two
+/// groups of four run interleaved and each hides the other's chain of dependent square roots
+/// (ETD3RK's three a step most); with the kernels' states read by component they no longer
+/// spill. Against four, 16 runs on one job (callgrind): 389 M instructions with ETD3RK and
+/// 374 M with ETD2RK against 403 M (docs/BENCHMARKS.md).
+pub const LANES: usize = 8;
 
 /// Most runs one call accepts.
 pub const MAX_RUNS: usize = 100_000_000;
@@ -765,7 +766,7 @@ pub fn run_range(
         all.extend(rows);
         envelope.merge(&env);
         // The next chunk sized from this one's speed, in whole lane groups for every thread: a
-        // chunk of 5 runs on 1 thread ran a group of 4 and a group of 1, which costs a full one.
+        // chunk of 9 runs on 1 thread ran a group of 8 and a group of 1, which costs a full one.
         let per_run = began.elapsed().as_secs_f64() / (end - start) as f64;
         if per_run > 0.0 {
             chunk = ((CHUNK_SECONDS / per_run) as usize)

@@ -4,7 +4,7 @@
 use crate::controller::{Controller, LaneController, StepReport};
 use crate::integrate::{
     lanes_cached, Check, IntegrationError, Integrator, Method, Scheme, Stats, ValveFlowEtd,
-    ValveFlowRk4,
+    ValveFlowEtd3, ValveFlowRk4,
 };
 use crate::metrics::{Metrics, MetricsAccumulator, MetricsLanes};
 use crate::plant::{Plant, MAX_ORDER};
@@ -477,17 +477,23 @@ pub fn simulate_lanes<
 ) -> [Result<Outcome, SimError>; L] {
     // Fixed substeps, or per-lane substeps chosen to a tolerance exactly as the scalar integrator
     // chooses them (lanes with equal substeps share a lock-step call).
+    // The valve-flow kernel: 0 RK4, 2 ETD2RK, 3 ETD3RK.
     let (fixed, tolerance, etd) = match settings.method {
-        Method::Rk4 { substeps } if settings.faults.is_none() => (substeps, None, false),
-        Method::Etd2 { substeps } if settings.faults.is_none() => (substeps, None, true),
+        Method::Rk4 { substeps } if settings.faults.is_none() => (substeps, None, 0),
+        Method::Etd2 { substeps } if settings.faults.is_none() => (substeps, None, 2),
+        Method::Etd3 { substeps } if settings.faults.is_none() => (substeps, None, 3),
         Method::Rk4Tolerance {
             tolerance,
             intervals,
-        } if settings.faults.is_none() => (1, Some((tolerance, intervals)), false),
+        } if settings.faults.is_none() => (1, Some((tolerance, intervals)), 0),
         Method::Etd2Tolerance {
             tolerance,
             intervals,
-        } if settings.faults.is_none() => (1, Some((tolerance, intervals)), true),
+        } if settings.faults.is_none() => (1, Some((tolerance, intervals)), 2),
+        Method::Etd3Tolerance {
+            tolerance,
+            intervals,
+        } if settings.faults.is_none() => (1, Some((tolerance, intervals)), 3),
         _ => {
             return std::array::from_fn(|l| {
                 let mut s = *settings;
@@ -516,19 +522,19 @@ pub fn simulate_lanes<
     let mut sampler = crate::reference::Sampler::new(reference, ts);
     let mut rk4_cache = crate::integrate::ValveFlowCache::<ValveFlowRk4<L>>::default();
     let mut etd_cache = crate::integrate::ValveFlowCache::<ValveFlowEtd<L>>::default();
+    let mut etd3_cache = crate::integrate::ValveFlowCache::<ValveFlowEtd3<L>>::default();
     let vf = crate::integrate::valve_flow_rhs::<P, N, L>(plants);
     // The scheme that runs: the valve-flow kernels' own, RK4 for plants of another form.
     let scheme = match (&vf, etd) {
-        (Some(_), true) => Scheme::of::<ValveFlowEtd<L>, L>(),
+        (Some(_), 2) => Scheme::of::<ValveFlowEtd<L>, L>(),
+        (Some(_), 3) => Scheme::of::<ValveFlowEtd3<L>, L>(),
         _ => Scheme::RK4,
     };
     // `n` substeps from `x` over the interval, the constants from the method's cache.
-    let mut integrate = |n: usize, x: &mut [[f64; N]; L], v: [f64; L], t, t1| {
-        if etd {
-            lanes_cached(&mut etd_cache, plants, vf.as_ref(), t, t1, n, x, v);
-        } else {
-            lanes_cached(&mut rk4_cache, plants, vf.as_ref(), t, t1, n, x, v);
-        }
+    let mut integrate = |n: usize, x: &mut [[f64; N]; L], v: [f64; L], t, t1| match etd {
+        2 => lanes_cached(&mut etd_cache, plants, vf.as_ref(), t, t1, n, x, v),
+        3 => lanes_cached(&mut etd3_cache, plants, vf.as_ref(), t, t1, n, x, v),
+        _ => lanes_cached(&mut rk4_cache, plants, vf.as_ref(), t, t1, n, x, v),
     };
     for k in 0..steps {
         let t = k as f64 * ts;

@@ -7,6 +7,7 @@
 
 use crate::plant::{Plant, MAX_ORDER};
 pub(crate) use exponential::ValveFlowEtd;
+pub(crate) use exponential3::ValveFlowEtd3;
 use serde::Serialize;
 pub(crate) use valve_flow::{Prepared, ValveFlowCache, ValveFlowRk4};
 
@@ -18,6 +19,7 @@ macro_rules! each {
 }
 
 mod exponential;
+mod exponential3;
 mod valve_flow;
 
 /// Integration method between samples.
@@ -63,6 +65,22 @@ pub enum Method {
         /// Intervals in the run.
         intervals: u64,
     },
+    /// The exponential integrator ETD3RK for the valve-flow EHA of eq. (1) (exact for the
+    /// linear part with the command held, third order in the valve-flow root, three square
+    /// roots a step; `integrate/exponential3.rs`), `substeps` equal steps per sample. A plant
+    /// of another form is integrated by RK4.
+    Etd3 {
+        /// Steps per sample interval (>= 1).
+        substeps: usize,
+    },
+    /// `Etd3` with its substeps chosen to a position accuracy as in `Rk4Tolerance`, with the
+    /// Richardson estimate of third order, `8/7 d`, and 32 times it to halve.
+    Etd3Tolerance {
+        /// Position accuracy of the whole run [m].
+        tolerance: f64,
+        /// Intervals in the run.
+        intervals: u64,
+    },
     /// Adaptive Dormand-Prince 5(4), local error `<= atol + rtol |x|` per component, step clipped to
     /// land exactly on each sample instant.
     Dopri5 {
@@ -88,10 +106,12 @@ pub struct Stats {
     pub error_estimate: f64,
     /// With a tolerance: the substeps per interval in use at the end.
     pub substeps: usize,
-    /// With a tolerance (`Method::Rk4Tolerance`, `Method::Etd2Tolerance`): the global position
+    /// With a tolerance (`Method::Rk4Tolerance`, `Method::Etd2Tolerance`,
+    /// `Method::Etd3Tolerance`): the global position
     /// accuracy asked for [m]. Zero otherwise.
     pub tolerance: f64,
-    /// The kernel of the last interval: `"rk4"`, `"etd2rk"` (the exponential integrator) or
+    /// The kernel of the last interval: `"rk4"`, `"etd2rk"` or `"etd3rk"` (the exponential
+    /// integrators) or
     /// `"dopri5"` (empty before the first).
     pub kernel: &'static str,
 }
@@ -154,7 +174,8 @@ impl PlantForm {
 pub struct Integrator {
     method: Method,
     h: f64,
-    /// Substeps in use and the check schedule (`Rk4Tolerance`, `Etd2Tolerance`).
+    /// Substeps in use and the check schedule (`Rk4Tolerance`, `Etd2Tolerance`,
+    /// `Etd3Tolerance`).
     control: ToleranceControl,
     /// Intervals advanced so far.
     k: u64,
@@ -163,6 +184,7 @@ pub struct Integrator {
     /// The valve-flow kernels' constants, kept between intervals.
     rk4: ValveFlowCache<ValveFlowRk4<1>>,
     etd: ValveFlowCache<ValveFlowEtd<1>>,
+    etd3: ValveFlowCache<ValveFlowEtd3<1>>,
 }
 
 /// How a kernel's error shrinks and what a step costs: what a tolerance's decisions need.
@@ -296,6 +318,7 @@ impl Integrator {
             stats: Stats::default(),
             rk4: ValveFlowCache::default(),
             etd: ValveFlowCache::default(),
+            etd3: ValveFlowCache::default(),
         }
     }
 
@@ -336,8 +359,12 @@ impl Integrator {
                 self.stats.rhs_evals += 4 * substeps as u64;
                 self.stats.steps += substeps as u64;
             }
-            Method::Etd2 { substeps } => {
-                let scheme = steps(&mut self.etd, plant, vf, t0, t1, substeps, x, u);
+            Method::Etd2 { substeps } | Method::Etd3 { substeps } => {
+                let scheme = if matches!(self.method, Method::Etd2 { .. }) {
+                    steps(&mut self.etd, plant, vf, t0, t1, substeps, x, u)
+                } else {
+                    steps(&mut self.etd3, plant, vf, t0, t1, substeps, x, u)
+                };
                 self.stats.kernel = scheme.name;
                 self.stats.rhs_evals += scheme.evals * substeps as u64;
                 self.stats.steps += substeps as u64;
@@ -357,6 +384,16 @@ impl Integrator {
                 intervals,
             } => ToTolerance {
                 cache: &mut self.etd,
+                control: &mut self.control,
+                stats: &mut self.stats,
+                k: &mut self.k,
+            }
+            .advance(plant, vf, t0, t1, x, u, tolerance, intervals),
+            Method::Etd3Tolerance {
+                tolerance,
+                intervals,
+            } => ToTolerance {
+                cache: &mut self.etd3,
                 control: &mut self.control,
                 stats: &mut self.stats,
                 k: &mut self.k,
@@ -499,7 +536,7 @@ pub(crate) struct Check {
     pub(crate) scale: f64,
 }
 
-/// The substeps of `Method::Rk4Tolerance` (and `Etd2Tolerance`) and when to check them next. Shared by the scalar
+/// The substeps of `Method::Rk4Tolerance` (and `Etd2Tolerance`, `Etd3Tolerance`) and when to check them next. Shared by the scalar
 /// integrator and the Monte Carlo lanes (one per lane), so both decide alike.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct ToleranceControl {
@@ -568,7 +605,7 @@ impl ToleranceControl {
         let calm_gap = (2 * self.gap).min(CHECK_EVERY);
         let allowed = tolerance * ((k + calm_gap) as f64 / intervals.max(1) as f64).min(1.0);
         let projected = stats.error_estimate + est * calm_gap as f64;
-        // A doubling that did not halve the estimate (where `gain` says 4 or 16): the difference
+        // A doubling that did not halve the estimate (where `gain` says 4, 8 or 16): the difference
         // is rounding, which more substeps only add to. Back to the substeps before it, and no
         // doubling for CHECK_EVERY intervals.
         if let Some((before, was)) = self.doubled_from.take() {

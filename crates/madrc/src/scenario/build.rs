@@ -185,7 +185,7 @@ impl Scenario {
         }
         positive("simulation.divergence_bound", s.divergence_bound)?;
         let method = match s.integrator {
-            IntegratorName::Rk4 | IntegratorName::Exponential => {
+            IntegratorName::Rk4 | IntegratorName::Exponential | IntegratorName::Exponential3 => {
                 if !(1..=10_000).contains(&s.substeps) {
                     return Err(invalid(
                         "simulation.substeps",
@@ -193,9 +193,12 @@ impl Scenario {
                         "an integer in 1 ..= 10000",
                     ));
                 }
-                let exponential = s.integrator == IntegratorName::Exponential;
+                let name = s.integrator;
                 match s.tolerance {
-                    None if exponential => Method::Etd2 {
+                    None if name == IntegratorName::Exponential => Method::Etd2 {
+                        substeps: s.substeps,
+                    },
+                    None if name == IntegratorName::Exponential3 => Method::Etd3 {
                         substeps: s.substeps,
                     },
                     None => Method::Rk4 {
@@ -210,16 +213,19 @@ impl Scenario {
                             ));
                         }
                         let intervals = (s.duration / s.ts).round() as u64;
-                        if exponential {
-                            Method::Etd2Tolerance {
+                        match name {
+                            IntegratorName::Exponential => Method::Etd2Tolerance {
                                 tolerance: tol,
                                 intervals,
-                            }
-                        } else {
-                            Method::Rk4Tolerance {
+                            },
+                            IntegratorName::Exponential3 => Method::Etd3Tolerance {
                                 tolerance: tol,
                                 intervals,
-                            }
+                            },
+                            _ => Method::Rk4Tolerance {
+                                tolerance: tol,
+                                intervals,
+                            },
                         }
                     }
                 }

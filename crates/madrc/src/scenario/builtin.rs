@@ -60,7 +60,10 @@ impl Scenario {
     pub fn paper_uncertain() -> Self {
         let mut s = Self::paper();
         // A Monte Carlo's metrics are compared to 1e-6 relative, not printed to seven digits:
-        // 1e-9 m (at 3e-11 m some draws need many substeps).
+        // 1e-9 m, by ETD3RK, whose one step a sample is within about 1e-12 m. The total
+        // variation of u sees the position's error about 1e7 times over (docs/BENCHMARKS.md);
+        // ETD2RK would need four substeps for it.
+        s.simulation.integrator = IntegratorName::Exponential3;
         s.simulation.tolerance = Some(1e-9);
         let a = EhaPhysical::default().coefficients();
         s.uncertainty = Some(UncertaintySection {

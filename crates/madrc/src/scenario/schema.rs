@@ -340,7 +340,8 @@ pub struct SimulationSection {
     /// Duration [s].
     pub duration: f64,
     /// `"rk4"` (fixed step, default), `"exponential"` (ETD2RK, for the valve-flow EHA of
-    /// eq. (1)), `"dopri5"` (adaptive) or `"esdirk34"` (stiff, for `[plant.valve_cylinder]`).
+    /// eq. (1)), `"exponential3"` (ETD3RK, the same of third order), `"dopri5"` (adaptive) or
+    /// `"esdirk34"` (stiff, for `[plant.valve_cylinder]`).
     #[serde(default)]
     pub integrator: IntegratorName,
     /// RK4 (or exponential) steps per sample (default 10), when no `tolerance` is given.
@@ -392,6 +393,10 @@ pub enum IntegratorName {
     /// disturbance, a constant gain, another order, a parameter jump) is integrated by RK4, and
     /// summary.json names the kernel that ran.
     Exponential,
+    /// The exponential integrator ETD3RK (`integrate::Method::Etd3`): as `Exponential`, third
+    /// order in the valve-flow root, three square roots a step against two. To 1e-12 m where
+    /// ETD2RK needs four substeps; the Monte Carlo's lanes hide its longer chain.
+    Exponential3,
     /// Adaptive Dormand-Prince 5(4).
     Dopri5,
     /// diffsol's L-stable ESDIRK34 with error control, for the stiff `[plant.valve_cylinder]`

@@ -163,6 +163,7 @@ mod runs {
             }
             worst_tv = worst_tv.max(rel(p.total_variation_u, q.total_variation_u));
         }
+        eprintln!("WORST {worst:e} TV {worst_tv:e}");
         assert!(worst <= 1e-6, "worst relative difference {worst:e}");
         assert!(worst_tv <= 1e-4, "total variation of u: {worst_tv:e}");
         assert!(worst > 0.0, "the two schemes differ somewhere");
