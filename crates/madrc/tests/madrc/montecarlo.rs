@@ -78,12 +78,28 @@ mod runs {
     #[test]
     fn lanes_equal_single_runs_at_a_tolerance() {
         use madrc::scenario::IntegratorName;
-        for integrator in [IntegratorName::Exponential, IntegratorName::Rk4] {
-            for tol in [1e-9, 1e-13, 5e-14] {
+        for integrator in [
+            IntegratorName::Exponential3,
+            IntegratorName::Exponential,
+            IntegratorName::Rk4,
+        ] {
+            // A tolerance at which the lanes' substeps differ. ETD3RK's errors at 1 ms are
+            // below rounding here, so it is run at 4 ms a sample.
+            let (apart, ts) = match integrator {
+                IntegratorName::Exponential3 => (1e-13, 4e-3),
+                IntegratorName::Exponential => (5e-14, 1e-3),
+                _ => (1e-13, 1e-3),
+            };
+            let at = |tol: f64| {
                 let (mut s, _) = short_uncertain();
                 s.simulation.integrator = integrator;
                 s.simulation.tolerance = Some(tol);
+                s.simulation.ts = ts;
                 let m = s.build().unwrap();
+                (s, m)
+            };
+            for tol in [1e-9, 1e-13, apart] {
+                let (s, m) = at(tol);
                 let sampler = Sampler::new(&s, &m, 5);
                 let ctrl = AnyMadrc::<f64>::build(&m.controller, m.settings.ts).unwrap();
                 let idx: Vec<usize> = (0..montecarlo::LANES).collect();
@@ -94,16 +110,9 @@ mod runs {
                     assert_eq!(&single, r, "{integrator:?} {tol:e}");
                 }
             }
-            // At 1e-13 m (RK4) and 5e-14 m (the exponential integrator, whose estimates on
-            // these 2 s are smaller) the lanes' substeps do differ, so the sharing by substeps
-            // is exercised.
-            let (mut s, _) = short_uncertain();
-            s.simulation.integrator = integrator;
-            s.simulation.tolerance = Some(match integrator {
-                IntegratorName::Exponential => 5e-14,
-                _ => 1e-13,
-            });
-            let m = s.build().unwrap();
+            // At these tolerances the lanes' substeps do differ, so the sharing by substeps is
+            // exercised.
+            let (s, m) = at(apart);
             let sampler = Sampler::new(&s, &m, 5);
             let ctrl = AnyMadrc::<f64>::build(&m.controller, m.settings.ts).unwrap();
             let subs: std::collections::BTreeSet<usize> = (0..montecarlo::LANES)
@@ -115,6 +124,7 @@ mod runs {
                     let o = madrc::sim::simulate(&plant, &ctrl, &m.reference, &st, &d.x0, |_| {})
                         .unwrap();
                     let kernel = match integrator {
+                        IntegratorName::Exponential3 => "etd3rk",
                         IntegratorName::Exponential => "etd2rk",
                         _ => "rk4",
                     };
@@ -163,9 +173,8 @@ mod runs {
             }
             worst_tv = worst_tv.max(rel(p.total_variation_u, q.total_variation_u));
         }
-        eprintln!("WORST {worst:e} TV {worst_tv:e}");
         assert!(worst <= 1e-6, "worst relative difference {worst:e}");
-        assert!(worst_tv <= 1e-4, "total variation of u: {worst_tv:e}");
+        assert!(worst_tv <= 1e-6, "total variation of u: {worst_tv:e}");
         assert!(worst > 0.0, "the two schemes differ somewhere");
     }
 
