@@ -137,17 +137,21 @@ mod runs {
     }
 
     /// The paper's uncertain Monte Carlo at 1e-9 m against the same runs under RK4 x 10 (200 runs
-    /// of 60 s): every metric of position and command level within 1e-6 relative. The total
-    /// variation of u adds up 60 000 sample-to-sample increments, so it sees the high-frequency
-    /// part of each interval's error that the position metrics average out: within 1e-4 (2.9e-5
-    /// measured; RK4 x 1 gives 2.3e-6 on other draws, RK4 x 10 itself is within 2.3e-10 of
-    /// RK4 x 40).
+    /// of 60 s): every metric within 1e-6 relative, the total variation of u too. It adds up
+    /// 60 000 sample-to-sample increments, so it sees the high-frequency part of each interval's
+    /// error that the position metrics average out: ETD3RK's is within 1.1e-8 (and the rest
+    /// within 2.6e-10); ETD2RK's one step a sample gave 3.9e-5, RK4 x 1 2.3e-6 on other draws;
+    /// RK4 x 10 itself is within 2.3e-10 of RK4 x 40.
     #[test]
     fn tolerance_runs_match_rk4_x10_runs() {
-        // The built-in scenario runs the exponential integrator at 1e-9 m by default; RK4 x 10
-        // names RK4 and drops the tolerance.
+        // The built-in scenario runs ETD3RK at 1e-9 m by default; RK4 x 10 names RK4 and drops
+        // the tolerance.
         let st = Scenario::paper_uncertain();
         assert_eq!(st.simulation.tolerance, Some(1e-9));
+        assert_eq!(
+            st.simulation.integrator,
+            madrc::scenario::IntegratorName::Exponential3
+        );
         let mut s10 = st.clone();
         s10.simulation.integrator = madrc::scenario::IntegratorName::Rk4;
         s10.simulation.tolerance = None;
