@@ -79,7 +79,7 @@ fn paper_scenario(c: &mut Criterion) {
         s.simulation.substeps = substeps;
         s.build().unwrap()
     };
-    use madrc::scenario::IntegratorName::{Exponential, Rk4};
+    use madrc::scenario::IntegratorName::{Exponential, Exponential3, Rk4};
     let rows = [
         ("60s_at_1ms_default", Scenario::paper().build().unwrap()),
         (
@@ -87,6 +87,10 @@ fn paper_scenario(c: &mut Criterion) {
             with(Exponential, Some(1e-9), 1),
         ),
         ("60s_at_1ms_exponential_x1", with(Exponential, None, 1)),
+        (
+            "60s_at_1ms_exponential3_1e-9",
+            with(Exponential3, Some(1e-9), 1),
+        ),
         ("60s_at_1ms_rk4_tolerance_1e-9", with(Rk4, Some(1e-9), 1)),
         ("60s_at_1ms_rk4x1", with(Rk4, None, 1)),
         ("60s_at_1ms_rk4x10", with(Rk4, None, 10)),
