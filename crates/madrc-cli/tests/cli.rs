@@ -421,7 +421,17 @@ fn a_missed_tolerance_is_reported() {
 
     let s = short_uncertain(tmp.path());
     let u = fs::read_to_string(tmp.path().join(&s)).unwrap();
-    fs::write(tmp.path().join("tight_u.toml"), with_tolerance(&u, "1e-14")).unwrap();
+    // With ETD2RK: ETD3RK's estimates on these 2 s are below 1e-14 m.
+    let etd2 = u.replace(
+        "integrator = \"exponential3\"",
+        "integrator = \"exponential\"",
+    );
+    assert_ne!(etd2, u);
+    fs::write(
+        tmp.path().join("tight_u.toml"),
+        with_tolerance(&etd2, "1e-14"),
+    )
+    .unwrap();
     let o = madrc(&["montecarlo", &s, "--runs", "8", "--out", "c"], tmp.path());
     assert!(
         o.status.success() && !stderr(&o).contains("warning"),
