@@ -51,6 +51,8 @@ def test_merge_counts_the_runs_over_the_tolerance():
     # count as many as the study run in one piece, with the same largest estimate.
     s = madrc.Scenario.paper_uncertain()
     s.simulation.duration = 2.0
+    # ETD2RK: the scenario's ETD3RK meets 1e-14 m on these 2 s.
+    s.simulation.integrator = "exponential"
     s.simulation.tolerance = 1e-14
     full = madrc.montecarlo(s, runs=8, seed=1)
     assert full.summary["over_tolerance"] > 0
