@@ -101,9 +101,23 @@ impl<const L: usize> Prepared<L> for ValveFlowEtd<L> {
 
     #[inline(always)]
     fn run(&self, x: &mut [[f64; 3]; L], v: Lanes<L>) {
+        self.run_signed(x, v);
+    }
+}
+
+/// What ETD2RK and ETD3RK share around their steps: the held command's sign, and the lanes'
+/// states passed by component.
+pub(super) trait SignedSteps<const L: usize> {
+    /// The steps, `sign` the sign of each lane's `v` (+1 for zero); with `SKIP` every root is
+    /// zero (one lane in the dead-zone).
+    fn kernel<const SKIP: bool>(&self, x: &mut [[f64; 3]; L], v: Lanes<L>, sign: Lanes<L>);
+
+    /// The steps from `x` with `v` held. For one lane the sign is a branch, not a select: the
+    /// interval's first root can start before v is known; in the dead-zone the roots are
+    /// multiplied by zero, the exact linear step.
+    #[inline(always)]
+    fn run_signed(&self, x: &mut [[f64; 3]; L], v: Lanes<L>) {
         if L == 1 {
-            // A branch, not a select: the interval's first root can start before v is known.
-            // In the dead-zone the roots are multiplied by zero: the exact linear step.
             if v[0] > 0.0 {
                 self.kernel::<false>(x, v, [1.0; L]);
             } else if v[0] < 0.0 {
@@ -118,8 +132,30 @@ impl<const L: usize> Prepared<L> for ValveFlowEtd<L> {
     }
 }
 
-impl<const L: usize> ValveFlowEtd<L> {
-    /// The steps, `sign` the sign of each lane's `v` (+1 for zero).
+/// The lanes' states by component. Stored straight from and into `x` (lane by lane), the
+/// compiler pairs a lane's three components in its vectors instead of the lanes' values of one
+/// component (75 against 40 instructions a lane and sample on the Monte Carlo's four lanes; with
+/// the states read in the same way, 36): for more than one lane they pass through memory.
+#[inline(always)]
+pub(super) fn load<const L: usize>(x: &[[f64; 3]; L]) -> [Lanes<L>; 3] {
+    let by_component: [Lanes<L>; 3] = [0, 1, 2].map(|i| each!(|l| x[l][i]));
+    if L > 1 {
+        std::hint::black_box(by_component)
+    } else {
+        by_component
+    }
+}
+
+/// [`load`]'s inverse.
+#[inline(always)]
+pub(super) fn store<const L: usize>(x: &mut [[f64; 3]; L], y: [Lanes<L>; 3]) {
+    let by_component = if L > 1 { std::hint::black_box(y) } else { y };
+    for l in 0..L {
+        x[l] = [by_component[0][l], by_component[1][l], by_component[2][l]];
+    }
+}
+
+impl<const L: usize> SignedSteps<L> for ValveFlowEtd<L> {
     #[inline(always)]
     fn kernel<const SKIP: bool>(&self, x: &mut [[f64; 3]; L], v: Lanes<L>, sign: Lanes<L>) {
         let root = |q: f64| if SKIP { 0.0 } else { root(q) };
@@ -137,12 +173,7 @@ impl<const L: usize> ValveFlowEtd<L> {
             each!(|l| self.w1[1][l] * kv[l]),
             each!(|l| self.w1[2][l] * kv[l]),
         ];
-        let by_component: [Lanes<L>; 3] = [0, 1, 2].map(|i| each!(|l| x[l][i]));
-        let [mut y0, mut y1, mut y2] = if L > 1 {
-            std::hint::black_box(by_component)
-        } else {
-            by_component
-        };
+        let [mut y0, mut y1, mut y2] = load(x);
         // w . Y in lane l.
         macro_rules! dot {
             ($w:expr, $l:ident) => {
@@ -171,17 +202,6 @@ impl<const L: usize> ValveFlowEtd<L> {
                 step!();
             }
         }
-        // The lanes' results pass through memory by component: stored straight into `x` (lane
-        // by lane), the compiler pairs a lane's three components in its vectors instead of
-        // the lanes' values of one component (75 against 40 instructions a lane and sample
-        // on the Monte Carlo's four lanes; with the states read in the same way, 36).
-        let by_component = if L > 1 {
-            std::hint::black_box([y0, y1, y2])
-        } else {
-            [y0, y1, y2]
-        };
-        for l in 0..L {
-            x[l] = [by_component[0][l], by_component[1][l], by_component[2][l]];
-        }
+        store(x, [y0, y1, y2]);
     }
 }

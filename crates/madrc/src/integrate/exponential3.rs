@@ -21,6 +21,7 @@
 //! `exp([[A, e3, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [0, 0, 0, 0]] h)`, whose last three columns
 //! hold `h phi1 e3`, `h^2 phi2 e3` and `h^3 phi3 e3`; and at `h/2` the block with one column.
 
+use super::exponential::{load, store, SignedSteps};
 use super::valve_flow::{root, Lanes, Prepared};
 use crate::plant::ValveFlowRhs;
 use madrc_core::linalg::{expm, Mat};
@@ -118,25 +119,11 @@ impl<const L: usize> Prepared<L> for ValveFlowEtd3<L> {
 
     #[inline(always)]
     fn run(&self, x: &mut [[f64; 3]; L], v: Lanes<L>) {
-        if L == 1 {
-            // A branch, not a select: the interval's first root can start before v is known.
-            // In the dead-zone the roots are multiplied by zero: the exact linear step.
-            if v[0] > 0.0 {
-                self.kernel::<false>(x, v, [1.0; L]);
-            } else if v[0] < 0.0 {
-                self.kernel::<false>(x, v, [-1.0; L]);
-            } else {
-                self.kernel::<true>(x, v, [1.0; L]);
-            }
-        } else {
-            let sign: Lanes<L> = each!(|l| if v[l] > 0.0 { 1.0 } else { -1.0 });
-            self.kernel::<false>(x, v, sign);
-        }
+        self.run_signed(x, v);
     }
 }
 
-impl<const L: usize> ValveFlowEtd3<L> {
-    /// The steps, `sign` the sign of each lane's `v` (+1 for zero).
+impl<const L: usize> SignedSteps<L> for ValveFlowEtd3<L> {
     #[inline(always)]
     fn kernel<const SKIP: bool>(&self, x: &mut [[f64; 3]; L], v: Lanes<L>, sign: Lanes<L>) {
         let root = |q: f64| if SKIP { 0.0 } else { root(q) };
@@ -156,13 +143,7 @@ impl<const L: usize> ValveFlowEtd3<L> {
             };
         }
         let kw: [[Lanes<L>; 3]; 3] = [scaled!(0), scaled!(1), scaled!(2)];
-        // The states pass through memory by component (see `ValveFlowEtd::kernel`).
-        let by_component: [Lanes<L>; 3] = [0, 1, 2].map(|i| each!(|l| x[l][i]));
-        let [mut y0, mut y1, mut y2] = if L > 1 {
-            std::hint::black_box(by_component)
-        } else {
-            by_component
-        };
+        let [mut y0, mut y1, mut y2] = load(x);
         // w . Y in lane l.
         macro_rules! dot {
             ($w:expr, $l:ident) => {
@@ -199,13 +180,6 @@ impl<const L: usize> ValveFlowEtd3<L> {
                 step!();
             }
         }
-        let by_component = if L > 1 {
-            std::hint::black_box([y0, y1, y2])
-        } else {
-            [y0, y1, y2]
-        };
-        for l in 0..L {
-            x[l] = [by_component[0][l], by_component[1][l], by_component[2][l]];
-        }
+        store(x, [y0, y1, y2]);
     }
 }

@@ -352,6 +352,18 @@ impl Integrator {
         u: f64,
     ) -> Result<(), IntegrationError> {
         let u = plant.actuator(u);
+        // One interval to a tolerance with the kernel cache `$cache`.
+        macro_rules! to_tolerance {
+            ($cache:ident, $tolerance:expr, $intervals:expr) => {
+                ToTolerance {
+                    cache: &mut self.$cache,
+                    control: &mut self.control,
+                    stats: &mut self.stats,
+                    k: &mut self.k,
+                }
+                .advance(plant, vf, t0, t1, x, u, $tolerance, $intervals)
+            };
+        }
         match self.method {
             Method::Rk4 { substeps } => {
                 steps(&mut self.rk4, plant, vf, t0, t1, substeps, x, u);
@@ -372,33 +384,15 @@ impl Integrator {
             Method::Rk4Tolerance {
                 tolerance,
                 intervals,
-            } => ToTolerance {
-                cache: &mut self.rk4,
-                control: &mut self.control,
-                stats: &mut self.stats,
-                k: &mut self.k,
-            }
-            .advance(plant, vf, t0, t1, x, u, tolerance, intervals),
+            } => to_tolerance!(rk4, tolerance, intervals),
             Method::Etd2Tolerance {
                 tolerance,
                 intervals,
-            } => ToTolerance {
-                cache: &mut self.etd,
-                control: &mut self.control,
-                stats: &mut self.stats,
-                k: &mut self.k,
-            }
-            .advance(plant, vf, t0, t1, x, u, tolerance, intervals),
+            } => to_tolerance!(etd, tolerance, intervals),
             Method::Etd3Tolerance {
                 tolerance,
                 intervals,
-            } => ToTolerance {
-                cache: &mut self.etd3,
-                control: &mut self.control,
-                stats: &mut self.stats,
-                k: &mut self.k,
-            }
-            .advance(plant, vf, t0, t1, x, u, tolerance, intervals),
+            } => to_tolerance!(etd3, tolerance, intervals),
             Method::Dopri5 { rtol, atol } => return self.dopri5(plant, t0, t1, x, u, rtol, atol),
         }
         Ok(())
