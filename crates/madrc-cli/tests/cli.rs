@@ -640,9 +640,15 @@ fn closed_stdout_is_not_an_error() {
 fn interrupt_keeps_finished_runs() {
     use std::process::Stdio;
     let tmp = tempfile::tempdir().unwrap();
-    let s = short_uncertain(tmp.path());
+    // Runs of the full 60 s: 20 000 runs of 2 s can end before the signal (about 0.7 s on two
+    // cores), and the test would see no interruption.
+    fs::write(
+        tmp.path().join("u60.toml"),
+        madrc::scenario::Scenario::paper_uncertain().to_toml(),
+    )
+    .unwrap();
     let child = Command::new(env!("CARGO_BIN_EXE_madrc"))
-        .args(["montecarlo", &s, "--runs", "20000", "--out", "out"])
+        .args(["montecarlo", "u60.toml", "--runs", "20000", "--out", "out"])
         .current_dir(tmp.path())
         .stdout(Stdio::null())
         .stderr(Stdio::piped())

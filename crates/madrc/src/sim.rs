@@ -445,6 +445,14 @@ pub fn simulate_stepped<C: Controller, S: Stepper + ?Sized>(
     })
 }
 
+/// The valve-flow kernel a lane group runs (RK4 also for plants of another form).
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum LaneKernel {
+    Rk4,
+    Etd2,
+    Etd3,
+}
+
 /// Runs `L` plants under copies of one controller design in lock-step (RK4 or the exponential
 /// integrator, fixed or to a tolerance), each with its own initial state and measurement seed,
 /// calling `sink(lane, sample)`.
@@ -477,23 +485,23 @@ pub fn simulate_lanes<
 ) -> [Result<Outcome, SimError>; L] {
     // Fixed substeps, or per-lane substeps chosen to a tolerance exactly as the scalar integrator
     // chooses them (lanes with equal substeps share a lock-step call).
-    // The valve-flow kernel: 0 RK4, 2 ETD2RK, 3 ETD3RK.
-    let (fixed, tolerance, etd) = match settings.method {
-        Method::Rk4 { substeps } if settings.faults.is_none() => (substeps, None, 0),
-        Method::Etd2 { substeps } if settings.faults.is_none() => (substeps, None, 2),
-        Method::Etd3 { substeps } if settings.faults.is_none() => (substeps, None, 3),
+    use LaneKernel::{Etd2, Etd3, Rk4};
+    let (fixed, tolerance, kernel) = match settings.method {
+        Method::Rk4 { substeps } if settings.faults.is_none() => (substeps, None, Rk4),
+        Method::Etd2 { substeps } if settings.faults.is_none() => (substeps, None, Etd2),
+        Method::Etd3 { substeps } if settings.faults.is_none() => (substeps, None, Etd3),
         Method::Rk4Tolerance {
             tolerance,
             intervals,
-        } if settings.faults.is_none() => (1, Some((tolerance, intervals)), 0),
+        } if settings.faults.is_none() => (1, Some((tolerance, intervals)), Rk4),
         Method::Etd2Tolerance {
             tolerance,
             intervals,
-        } if settings.faults.is_none() => (1, Some((tolerance, intervals)), 2),
+        } if settings.faults.is_none() => (1, Some((tolerance, intervals)), Etd2),
         Method::Etd3Tolerance {
             tolerance,
             intervals,
-        } if settings.faults.is_none() => (1, Some((tolerance, intervals)), 3),
+        } if settings.faults.is_none() => (1, Some((tolerance, intervals)), Etd3),
         _ => {
             return std::array::from_fn(|l| {
                 let mut s = *settings;
@@ -525,16 +533,16 @@ pub fn simulate_lanes<
     let mut etd3_cache = crate::integrate::ValveFlowCache::<ValveFlowEtd3<L>>::default();
     let vf = crate::integrate::valve_flow_rhs::<P, N, L>(plants);
     // The scheme that runs: the valve-flow kernels' own, RK4 for plants of another form.
-    let scheme = match (&vf, etd) {
-        (Some(_), 2) => Scheme::of::<ValveFlowEtd<L>, L>(),
-        (Some(_), 3) => Scheme::of::<ValveFlowEtd3<L>, L>(),
+    let scheme = match (&vf, kernel) {
+        (Some(_), Etd2) => Scheme::of::<ValveFlowEtd<L>, L>(),
+        (Some(_), Etd3) => Scheme::of::<ValveFlowEtd3<L>, L>(),
         _ => Scheme::RK4,
     };
     // `n` substeps from `x` over the interval, the constants from the method's cache.
-    let mut integrate = |n: usize, x: &mut [[f64; N]; L], v: [f64; L], t, t1| match etd {
-        2 => lanes_cached(&mut etd_cache, plants, vf.as_ref(), t, t1, n, x, v),
-        3 => lanes_cached(&mut etd3_cache, plants, vf.as_ref(), t, t1, n, x, v),
-        _ => lanes_cached(&mut rk4_cache, plants, vf.as_ref(), t, t1, n, x, v),
+    let mut integrate = |n: usize, x: &mut [[f64; N]; L], v: [f64; L], t, t1| match kernel {
+        Etd2 => lanes_cached(&mut etd_cache, plants, vf.as_ref(), t, t1, n, x, v),
+        Etd3 => lanes_cached(&mut etd3_cache, plants, vf.as_ref(), t, t1, n, x, v),
+        Rk4 => lanes_cached(&mut rk4_cache, plants, vf.as_ref(), t, t1, n, x, v),
     };
     for k in 0..steps {
         let t = k as f64 * ts;
@@ -581,9 +589,7 @@ pub fn simulate_lanes<
             let n = subs[0];
             integrate(n, &mut x, v, t, t1);
             for st in stats.iter_mut() {
-                st.kernel = scheme.name;
-                st.rhs_evals += scheme.evals * n as u64;
-                st.steps += n as u64;
+                st.count(scheme, n);
             }
         } else {
             // Each distinct substep count once over all lanes; a lane keeps its own's result.
@@ -599,9 +605,7 @@ pub fn simulate_lanes<
                 for j in 0..L {
                     if subs[j] == n {
                         x[j] = y[j];
-                        stats[j].kernel = scheme.name;
-                        stats[j].rhs_evals += scheme.evals * n as u64;
-                        stats[j].steps += n as u64;
+                        stats[j].count(scheme, n);
                     }
                 }
             }

@@ -107,16 +107,22 @@ pub struct Stats {
     /// With a tolerance: the substeps per interval in use at the end.
     pub substeps: usize,
     /// With a tolerance (`Method::Rk4Tolerance`, `Method::Etd2Tolerance`,
-    /// `Method::Etd3Tolerance`): the global position
-    /// accuracy asked for [m]. Zero otherwise.
+    /// `Method::Etd3Tolerance`): the global position accuracy asked for [m]. Zero otherwise.
     pub tolerance: f64,
     /// The kernel of the last interval: `"rk4"`, `"etd2rk"` or `"etd3rk"` (the exponential
-    /// integrators) or
-    /// `"dopri5"` (empty before the first).
+    /// integrators) or `"dopri5"` (empty before the first).
     pub kernel: &'static str,
 }
 
 impl Stats {
+    /// Counts an interval of `substeps` steps of `scheme`.
+    #[inline(always)]
+    pub(crate) fn count(&mut self, scheme: Scheme, substeps: usize) {
+        self.kernel = scheme.name;
+        self.rhs_evals += scheme.evals * substeps as u64;
+        self.steps += substeps as u64;
+    }
+
     /// With a tolerance: whether [`Stats::error_estimate`] is within it. False where rounding
     /// sets a floor above the tolerance, or where [`MAX_SUBSTEPS`] were not enough. `None` for
     /// the fixed schemes and Dopri5.
@@ -371,15 +377,13 @@ impl Integrator {
                 self.stats.rhs_evals += 4 * substeps as u64;
                 self.stats.steps += substeps as u64;
             }
-            Method::Etd2 { substeps } | Method::Etd3 { substeps } => {
-                let scheme = if matches!(self.method, Method::Etd2 { .. }) {
-                    steps(&mut self.etd, plant, vf, t0, t1, substeps, x, u)
-                } else {
-                    steps(&mut self.etd3, plant, vf, t0, t1, substeps, x, u)
-                };
-                self.stats.kernel = scheme.name;
-                self.stats.rhs_evals += scheme.evals * substeps as u64;
-                self.stats.steps += substeps as u64;
+            Method::Etd2 { substeps } => {
+                let scheme = steps(&mut self.etd, plant, vf, t0, t1, substeps, x, u);
+                self.stats.count(scheme, substeps);
+            }
+            Method::Etd3 { substeps } => {
+                let scheme = steps(&mut self.etd3, plant, vf, t0, t1, substeps, x, u);
+                self.stats.count(scheme, substeps);
             }
             Method::Rk4Tolerance {
                 tolerance,
