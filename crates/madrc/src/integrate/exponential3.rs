@@ -18,8 +18,9 @@
 //! does not change over the step (the dead-zone) this is the exact zero-order-hold solution.
 //!
 //! The constants come from two matrix exponentials (Van Loan's block form): at `h`,
-//! `exp([[A, e3, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [0, 0, 0, 0]] h)`, whose last three columns
-//! hold `h phi1 e3`, `h^2 phi2 e3` and `h^3 phi3 e3`; and at `h/2` the block with one column.
+//! `exp([[A, e3, 0, 0, 0], [0, 0, 1, 0, 0], .., [0, 0, 0, 0, 0]] h)` (7 x 7), whose columns 3 to 5
+//! hold `h phi1 e3`, `h^2 phi2 e3` and `h^3 phi3 e3` (column 6, `h^4 phi4 e3`, is not used); and
+//! at `h/2` the 5 x 5 block, of which `phi1` is used.
 
 use super::exponential::{load, store, SignedSteps};
 use super::valve_flow::{root, Lanes, Prepared};
@@ -51,7 +52,9 @@ pub(crate) struct ValveFlowEtd3<const L: usize> {
 
 /// `E = e^(A h)` and `[h phi1 e3, h phi2 e3, h phi3 e3]` for the companion matrix of `a`
 /// (eq. 1) and the step `h` [s]; with `k < 3` only the first `k` integrals (the rest zero).
-pub(super) fn phi_columns(a: &[f64; 3], h: f64, k: usize) -> ([[f64; 3]; 3], [[f64; 3]; 3]) {
+/// The block carries `k + 1` integrals of `e3` (`4 + k` rows), the last unused: the tested
+/// constants are those of this block.
+fn phi_columns(a: &[f64; 3], h: f64, k: usize) -> ([[f64; 3]; 3], [[f64; 3]; 3]) {
     let mut m = Mat::zeros(4 + k);
     m.a[0][1] = h;
     m.a[1][2] = h;
