@@ -162,13 +162,18 @@ enum Command {
     /// range of b, the metrics), download the scenario that reproduces the view.
     ///
     /// Serves http://127.0.0.1:PORT/ on loopback only (port 0 picks a free port and prints it);
-    /// requests through another host name are refused.
+    /// requests through another host name or from another page are refused. A request runs at
+    /// most 2e6 samples and 2e7 samples x substeps, and is stopped when its client leaves or at
+    /// --time-limit.
     Tune {
         /// Scenario TOML file; without it, the built-in paper scenario.
         scenario: Option<PathBuf>,
         /// Port to listen on (0: a free one).
         #[arg(long, default_value_t = 8765)]
         port: u16,
+        /// Wall-clock limit of one request's simulation or analysis [s] (0.01 to 86400).
+        #[arg(long, default_value_t = web::WORK_TIME)]
+        time_limit: f64,
     },
     /// Work with scenario files.
     Scenario {
@@ -331,7 +336,11 @@ fn main() -> ExitCode {
             plant,
             out,
         } => fmu::run(scenario.as_deref(), plant, &out),
-        Command::Tune { scenario, port } => web::run(scenario.as_deref(), port),
+        Command::Tune {
+            scenario,
+            port,
+            time_limit,
+        } => web::run(scenario.as_deref(), port, time_limit),
         Command::Scenario {
             action: ScenarioAction::Reduce { scenario, json },
         } => reduce(&scenario, json),

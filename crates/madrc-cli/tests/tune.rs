@@ -1,14 +1,19 @@
 //! `madrc tune`'s API over real HTTP: the summary of `/api/simulate` equals `madrc simulate` of
 //! the TOML it returns; malformed, oversized and foreign-Host requests get 4xx and the server
-//! keeps serving.
+//! keeps serving; hostile clients (lying, slow, cross-origin, many, heavy, leaving) neither kill
+//! nor pin it (module `hostile`).
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
 use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
 
 struct Server {
     child: Child,
     port: u16,
+    /// The server's stderr, line by line.
+    log: mpsc::Receiver<String>,
 }
 
 impl Drop for Server {
@@ -27,9 +32,17 @@ fn start_with(extra: &[&str]) -> Server {
         .args(["tune", "--port", "0"])
         .args(extra)
         .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
+        .stderr(Stdio::piped())
         .spawn()
         .expect("madrc tune starts");
+    let (tx, log) = mpsc::channel();
+    let err = child.stderr.take().expect("stderr");
+    std::thread::spawn(move || {
+        for line in BufReader::new(err).lines().map_while(Result::ok) {
+            eprintln!("[madrc tune] {line}");
+            let _ = tx.send(line);
+        }
+    });
     let mut line = String::new();
     BufReader::new(child.stdout.take().expect("stdout"))
         .read_line(&mut line)
@@ -40,12 +53,14 @@ fn start_with(extra: &[&str]) -> Server {
         .and_then(|r| r.split('/').next())
         .and_then(|p| p.parse().ok())
         .unwrap_or_else(|| panic!("no URL in {line:?}"));
-    Server { child, port }
+    Server { child, port, log }
 }
 
 /// One raw HTTP/1.0 request (HTTP/1.0: the reply is not chunked); returns (status, body).
 fn request(port: u16, raw: &[u8]) -> (u16, String) {
     let mut s = TcpStream::connect(("127.0.0.1", port)).expect("connects");
+    // A server that never answers fails the test instead of hanging it.
+    s.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
     s.write_all(raw).expect("writes");
     let mut out = Vec::new();
     let _ = s.read_to_end(&mut out);
@@ -234,4 +249,332 @@ fn valve_cylinder_controls() {
     let (slow, toml) = rms(r#"{"set": {"valve_cylinder.spool_frequency": 200.0}}"#);
     assert!(toml.contains("spool_frequency = 200.0"), "{toml}");
     assert!(slow > 2.0 * fast, "{slow} vs {fast}");
+}
+
+/// Hostile and careless clients: each test fails on a server that allocates from a client's
+/// number, reads a request to its end on the thread everyone waits on, runs any amount of work
+/// to its end, or answers other pages.
+mod hostile {
+    use super::*;
+
+    fn alive(p: u16) {
+        let (st, page) = get(p, "/", &format!("127.0.0.1:{p}"));
+        assert_eq!(st, 200, "the server still serves the page");
+        assert!(page.contains("uplot.js"));
+    }
+
+    /// Time of a `GET /` [s].
+    fn time_get(p: u16) -> f64 {
+        let t = Instant::now();
+        alive(p);
+        t.elapsed().as_secs_f64()
+    }
+
+    fn post_as(p: u16, path: &str, extra: &str, body: &str) -> (u16, String) {
+        let raw = format!(
+            "POST {path} HTTP/1.1\r\nHost: 127.0.0.1:{p}\r\n{extra}Content-Length: {}\r\nConnection: close\r\n\r\n{body}",
+            body.len()
+        );
+        request(p, raw.as_bytes())
+    }
+
+    /// The paper scenario with its `[simulation]` lines replaced by `sim`.
+    fn paper_with(sim: &str) -> String {
+        let out = Command::new(env!("CARGO_BIN_EXE_madrc"))
+            .args(["scenario", "show", "paper"])
+            .output()
+            .unwrap();
+        let text = String::from_utf8(out.stdout).unwrap();
+        let mut keep = true;
+        let mut s = String::new();
+        for line in text.lines() {
+            if line.starts_with('[') {
+                keep = line != "[simulation]";
+                if !keep {
+                    s.push_str("[simulation]\n");
+                    s.push_str(sim);
+                    s.push('\n');
+                }
+            }
+            if keep {
+                s.push_str(line);
+                s.push('\n');
+            }
+        }
+        s
+    }
+
+    /// About 5-10 s of work inside the budget: Dormand-Prince at 1e-13 over 1500 s (1.5e6
+    /// samples; counted one substep each).
+    fn heavy() -> String {
+        serde_json::json!({
+            "toml": paper_with("ts = 0.001\nduration = 1500.0\nintegrator = \"dopri5\"\nrtol = 1e-13\natol = 1e-16\n")
+        })
+        .to_string()
+    }
+
+    #[test]
+    fn a_huge_content_length_is_refused_without_allocating() {
+        let srv = start();
+        let p = srv.port;
+        let (st, body) = request(
+            p,
+            format!("POST /api/simulate HTTP/1.1\r\nHost: 127.0.0.1:{p}\r\nContent-Type: application/json\r\nContent-Length: 99999999999\r\n\r\n").as_bytes(),
+        );
+        assert_eq!(st, 413, "{body}");
+        assert!(
+            body.contains("99999999999") && body.contains("1048576"),
+            "{body}"
+        );
+        // Chunked bodies have no length to check in advance: refused.
+        let (st, _) = request(
+            p,
+            format!("POST /api/simulate HTTP/1.1\r\nHost: 127.0.0.1:{p}\r\nContent-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\nffffffff\r\n").as_bytes(),
+        );
+        assert_eq!(st, 411);
+        let (st, _) = request(
+            p,
+            format!(
+                "GET / HTTP/1.1\r\nHost: 127.0.0.1:{p}\r\nX: {}\r\n\r\n",
+                "a".repeat(40_000)
+            )
+            .as_bytes(),
+        );
+        assert_eq!(st, 431);
+        alive(p);
+    }
+
+    #[test]
+    fn a_client_that_promises_more_than_it_sends_stalls_no_one() {
+        let srv = start();
+        let p = srv.port;
+        let mut liar = TcpStream::connect(("127.0.0.1", p)).unwrap();
+        liar.write_all(format!("POST /api/simulate HTTP/1.1\r\nHost: 127.0.0.1:{p}\r\nContent-Type: application/json\r\nContent-Length: 5000\r\n\r\n{{\"set\":{{}}").as_bytes()).unwrap();
+        std::thread::sleep(Duration::from_millis(200));
+        let t = time_get(p);
+        eprintln!("GET / while a lying client is held: {:.1} ms", t * 1e3);
+        assert!(t < 2.0, "GET / took {t} s");
+        // The liar is answered 408 at the request deadline (10 s), not held for ever.
+        liar.set_read_timeout(Some(Duration::from_secs(30)))
+            .unwrap();
+        let mut out = String::new();
+        let _ = liar.read_to_string(&mut out);
+        assert!(out.starts_with("HTTP/1.1 408"), "{out}");
+    }
+
+    #[test]
+    fn work_over_the_budget_is_refused_before_it_runs() {
+        let srv = start();
+        let p = srv.port;
+        let ct = "Content-Type: application/toml\r\n";
+        let t = Instant::now();
+        let (st, body) = post_as(
+            p,
+            "/api/simulate",
+            ct,
+            &paper_with("ts = 0.001\nduration = 999000.0\n"),
+        );
+        assert_eq!(st, 413, "{body}");
+        assert!(
+            body.contains("simulation.duration") && body.contains("2000000"),
+            "{body}"
+        );
+        let (st, body) = post_as(
+            p,
+            "/api/simulate",
+            ct,
+            &paper_with("ts = 0.001\nduration = 60.0\nintegrator = \"rk4\"\nsubsteps = 10000\n"),
+        );
+        assert_eq!(st, 413, "{body}");
+        assert!(
+            body.contains("simulation.substeps") && body.contains("20000000"),
+            "{body}"
+        );
+        let (st, body) = post_as(
+            p,
+            "/api/analyze",
+            ct,
+            &paper_with("ts = 0.001\nduration = 999000.0\n"),
+        );
+        assert_eq!(st, 413, "{body}");
+        assert!(t.elapsed() < Duration::from_secs(10));
+        alive(p);
+    }
+
+    #[test]
+    fn a_long_run_leaves_the_page_fast_and_stops_when_its_client_leaves() {
+        let srv = start();
+        let p = srv.port;
+        let mut long = TcpStream::connect(("127.0.0.1", p)).unwrap();
+        let body = heavy();
+        long.write_all(format!("POST /api/simulate HTTP/1.1\r\nHost: 127.0.0.1:{p}\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}", body.len()).as_bytes()).unwrap();
+        std::thread::sleep(Duration::from_millis(500));
+        let mut worst: f64 = 0.0;
+        for _ in 0..5 {
+            worst = worst.max(time_get(p));
+        }
+        eprintln!(
+            "GET / while a long run computes: worst of 5 {:.1} ms",
+            worst * 1e3
+        );
+        assert!(worst < 1.0, "GET / took {worst} s while a run computed");
+        let left = Instant::now();
+        drop(long);
+        let line = srv
+            .log
+            .recv_timeout(Duration::from_secs(5))
+            .expect("the server says the run stopped");
+        let after = left.elapsed().as_secs_f64();
+        eprintln!(
+            "the run stopped {:.0} ms after its client left: {line}",
+            after * 1e3
+        );
+        assert!(line.contains("the client left"), "{line}");
+        assert!(after < 1.0, "stopped {after} s after the client left");
+    }
+
+    #[test]
+    fn a_run_past_the_time_limit_is_stopped() {
+        let srv = start_with(&["--time-limit", "0.3"]);
+        let p = srv.port;
+        let t = Instant::now();
+        let (st, body) = post_as(
+            p,
+            "/api/simulate",
+            "Content-Type: application/json\r\n",
+            &heavy(),
+        );
+        let secs = t.elapsed().as_secs_f64();
+        assert_eq!(st, 503, "{body}");
+        assert!(body.contains("time limit of 0.3 s"), "{body}");
+        assert!(secs < 2.0, "answered after {secs} s");
+        let bad = Command::new(env!("CARGO_BIN_EXE_madrc"))
+            .args(["tune", "--port", "0", "--time-limit", "1e308"])
+            .output()
+            .unwrap();
+        assert_eq!(bad.status.code(), Some(2));
+        assert!(String::from_utf8_lossy(&bad.stderr).contains("--time-limit"));
+    }
+
+    #[test]
+    fn many_parallel_runs_get_busy_answers_not_a_queue() {
+        let srv = start();
+        let p = srv.port;
+        let body = heavy();
+        let t = Instant::now();
+        let clients: Vec<_> = (0..50)
+            .map(|_| {
+                let body = body.clone();
+                std::thread::spawn(move || {
+                    let mut s = TcpStream::connect(("127.0.0.1", p)).unwrap();
+                    s.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
+                    s.write_all(format!("POST /api/simulate HTTP/1.1\r\nHost: 127.0.0.1:{p}\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}", body.len()).as_bytes()).unwrap();
+                    let mut head = [0u8; 12];
+                    let _ = s.read_exact(&mut head);
+                    let code = String::from_utf8_lossy(&head[9..12]).parse::<u16>().unwrap_or(0);
+                    // Leave at once: the runs that were admitted stop.
+                    (code, t.elapsed())
+                })
+            })
+            .collect();
+        let codes: Vec<(u16, Duration)> = clients.into_iter().map(|c| c.join().unwrap()).collect();
+        let busy = codes.iter().filter(|(c, _)| *c == 503).count();
+        eprintln!("50 parallel heavy runs: {busy} answered 503");
+        assert!(busy >= 40, "{codes:?}");
+        for (c, d) in &codes {
+            assert!(*c == 503 || *c == 200, "{c}");
+            if *c == 503 {
+                assert!(*d < Duration::from_secs(5), "a busy answer took {d:?}");
+            }
+        }
+        assert!(time_get(p) < 2.0);
+    }
+
+    #[test]
+    fn idle_connections_are_bounded() {
+        let srv = start();
+        let p = srv.port;
+        let idle: Vec<TcpStream> = (0..300)
+            .map(|_| TcpStream::connect(("127.0.0.1", p)).unwrap())
+            .collect();
+        std::thread::sleep(Duration::from_millis(500));
+        let status = std::fs::read_to_string(format!("/proc/{}/status", srv.child.id())).unwrap();
+        let threads: usize = status
+            .lines()
+            .find_map(|l| l.strip_prefix("Threads:"))
+            .and_then(|v| v.trim().parse().ok())
+            .unwrap();
+        eprintln!("300 idle connections: {threads} threads");
+        assert!(threads <= 16, "{threads} threads for 300 idle connections");
+        // A request past the pool is answered at once (503), not queued behind the idle ones.
+        let t = Instant::now();
+        let (st, _) = get(p, "/", &format!("127.0.0.1:{p}"));
+        assert!(st == 503 || st == 200, "{st}");
+        assert!(t.elapsed() < Duration::from_secs(2));
+        drop(idle);
+        // Once the idle clients are gone (or time out), the page is served again.
+        std::thread::sleep(Duration::from_millis(500));
+        alive(p);
+    }
+
+    #[test]
+    fn other_pages_cannot_use_the_api() {
+        let srv = start();
+        let p = srv.port;
+        let ok = "Content-Type: application/json\r\n";
+        let (st, body) = post_as(
+            p,
+            "/api/simulate",
+            &format!("{ok}Origin: http://evil.example\r\n"),
+            "{}",
+        );
+        assert_eq!(st, 403, "{body}");
+        assert!(body.contains("evil.example"));
+        let (st, _) = post_as(
+            p,
+            "/api/analyze",
+            &format!("{ok}Sec-Fetch-Site: cross-site\r\n"),
+            "{}",
+        );
+        assert_eq!(st, 403);
+        let (st, _) = get(
+            p,
+            "/api/scenario",
+            &format!("127.0.0.1:{p}\r\nOrigin: http://evil.example"),
+        );
+        assert_eq!(st, 403);
+        // A form post from another page is text/plain (no preflight): refused.
+        let (st, body) = post_as(p, "/api/simulate", "Content-Type: text/plain\r\n", "{}");
+        assert_eq!(st, 415, "{body}");
+        let (st, _) = post_as(p, "/api/simulate", "", "{}");
+        assert_eq!(st, 415);
+        // The page itself.
+        let (st, _) = post_as(
+            p,
+            "/api/analyze",
+            &format!("{ok}Origin: http://127.0.0.1:{p}\r\nSec-Fetch-Site: same-origin\r\n"),
+            "{}",
+        );
+        assert_eq!(st, 200);
+    }
+
+    #[test]
+    fn a_scenario_with_a_plant_fmu_is_refused_at_start() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("fmu.toml");
+        let toml = paper_with("ts = 0.001\nduration = 1.0\n")
+            + "[plant.fmu]\npath = \"x.fmu\"\ninput = \"u\"\noutput = \"y\"\n";
+        std::fs::write(&path, toml).unwrap();
+        let out = Command::new(env!("CARGO_BIN_EXE_madrc"))
+            .args(["tune", "--port", "0"])
+            .arg(&path)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains("[plant.fmu]") && err.contains("madrc simulate"),
+            "{err}"
+        );
+    }
 }

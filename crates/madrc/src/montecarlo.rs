@@ -608,6 +608,13 @@ fn finish(
         Err(SimError::Design(reason) | SimError::Plant(reason)) => {
             (None, Status::Diverged { time: 0.0, reason })
         }
+        Err(e @ SimError::Stopped { time }) => (
+            None,
+            Status::Diverged {
+                time,
+                reason: e.to_string(),
+            },
+        ),
     };
     let used = env.times.len();
     for e in es[..used].iter_mut() {

@@ -246,6 +246,13 @@ pub enum SimError {
     /// The plant cannot be run (an FMU that does not load or initialise).
     #[error("the plant cannot be run: {0}")]
     Plant(String),
+    /// The run was stopped from outside (its caller set the stop flag of
+    /// [`crate::scenario::Model::run_stoppable`]: a client that left, a wall-clock limit).
+    #[error("the run was stopped at t = {} s by its caller", crate::human::sig(*.time, 10))]
+    Stopped {
+        /// Time of the sample at which the stop was seen [s].
+        time: f64,
+    },
     /// The adaptive integrator could not proceed.
     #[error("integration failed at t = {} s: step size below 1e-14 s; plant state {}", crate::human::sig(*.time, 10), crate::human::list(.state, 6))]
     StepSizeTooSmall {
@@ -337,6 +344,39 @@ impl<P: Plant + ?Sized> Stepper for Integrated<'_, P> {
     }
     fn stats(&self) -> Stats {
         self.integrator.stats
+    }
+}
+
+/// A [`Stepper`] that ends the run with [`SimError::Stopped`] at the first interval after `stop`
+/// is set (one relaxed load an interval; the plant's results are otherwise those of `inner`).
+pub struct Stoppable<'a, S: Stepper + ?Sized> {
+    /// The plant stepped.
+    pub inner: &'a mut S,
+    /// Set by another thread to stop the run.
+    pub stop: &'a std::sync::atomic::AtomicBool,
+}
+
+impl<S: Stepper + ?Sized> Stepper for Stoppable<'_, S> {
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+    fn output(&self) -> f64 {
+        self.inner.output()
+    }
+    fn state(&self) -> [f64; MAX_ORDER] {
+        self.inner.state()
+    }
+    fn advance(&mut self, t0: f64, t1: f64, u: f64) -> Result<(), SimError> {
+        if self.stop.load(std::sync::atomic::Ordering::Relaxed) {
+            return Err(SimError::Stopped { time: t0 });
+        }
+        self.inner.advance(t0, t1, u)
+    }
+    fn check(&self, t1: f64, bound: f64) -> Option<SimError> {
+        self.inner.check(t1, bound)
+    }
+    fn stats(&self) -> Stats {
+        self.inner.stats()
     }
 }
 

@@ -111,16 +111,53 @@ impl Model {
         settings: &Settings,
         sink: impl FnMut(&Sample),
     ) -> Result<Outcome, SimError> {
+        self.simulate_in(ctrl, settings, None, sink)
+    }
+
+    /// [`Model::run`] that ends with [`SimError::Stopped`] at the first sample interval after
+    /// `stop` is set by another thread (the tuning server's cancel on a client that left, or
+    /// its wall-clock limit). Until then the samples are those of [`Model::run`], bit for bit.
+    ///
+    /// ```
+    /// use std::sync::atomic::AtomicBool;
+    /// let m = madrc::scenario::Scenario::paper().build().unwrap();
+    /// let stop = AtomicBool::new(true);
+    /// let r = m.run_stoppable(&stop, |_| {});
+    /// assert!(matches!(r, Err(madrc::sim::SimError::Stopped { time }) if time == 0.0));
+    /// ```
+    pub fn run_stoppable(
+        &self,
+        stop: &std::sync::atomic::AtomicBool,
+        sink: impl FnMut(&Sample),
+    ) -> Result<Outcome, SimError> {
+        macro_rules! as_t {
+            ($t:ty) => {{
+                let ctrl = AnyMadrc::<$t>::build(&self.controller, self.settings.ts)
+                    .map_err(|e| SimError::Design(e.to_string()))?;
+                self.simulate_in(&ctrl, &self.settings, Some(stop), sink)
+            }};
+        }
+        match self.precision {
+            Precision::F64 => as_t!(f64),
+            Precision::F32 => as_t!(f32),
+        }
+    }
+
+    fn simulate_in<C: crate::controller::Controller>(
+        &self,
+        ctrl: &C,
+        settings: &Settings,
+        stop: Option<&std::sync::atomic::AtomicBool>,
+        sink: impl FnMut(&Sample),
+    ) -> Result<Outcome, SimError> {
         if let Some(v) = &self.valve {
             return crate::stiff::with_stepper(&v.plant, v.stiff, v.x0, |st| {
-                sim::simulate_stepped(st, ctrl, &self.reference, settings, sink)
+                self.stepped(st, ctrl, settings, stop, sink)
             })?;
         }
         if let Some(fmu) = &self.plant_fmu {
             return fmu
-                .with_instance(|inst| {
-                    sim::simulate_stepped(inst, ctrl, &self.reference, settings, sink)
-                })
+                .with_instance(|inst| self.stepped(inst, ctrl, settings, stop, sink))
                 .map_err(|e| SimError::Plant(e.to_string()))?;
         }
         if let Some((after, time)) = &self.plant_after {
@@ -129,9 +166,33 @@ impl Model {
                 after,
                 time: *time,
             };
-            return sim::simulate(&sw, ctrl, &self.reference, settings, &self.x0, sink);
+            let mut st = sim::Integrated::new(&sw, settings.method, &self.x0);
+            return self.stepped(&mut st, ctrl, settings, stop, sink);
         }
-        sim::simulate(&self.plant, ctrl, &self.reference, settings, &self.x0, sink)
+        let mut st = sim::Integrated::new(&self.plant, settings.method, &self.x0);
+        self.stepped(&mut st, ctrl, settings, stop, sink)
+    }
+
+    /// [`sim::simulate_stepped`] on `st`, under [`sim::Stoppable`] when a stop flag is given (the
+    /// check is compiled only into the runs that ask for it).
+    fn stepped<C: crate::controller::Controller, S: sim::Stepper + ?Sized>(
+        &self,
+        st: &mut S,
+        ctrl: &C,
+        settings: &Settings,
+        stop: Option<&std::sync::atomic::AtomicBool>,
+        sink: impl FnMut(&Sample),
+    ) -> Result<Outcome, SimError> {
+        match stop {
+            Some(stop) => sim::simulate_stepped(
+                &mut sim::Stoppable { inner: st, stop },
+                ctrl,
+                &self.reference,
+                settings,
+                sink,
+            ),
+            None => sim::simulate_stepped(st, ctrl, &self.reference, settings, sink),
+        }
     }
 }
 
