@@ -456,7 +456,7 @@ fn simulate(path: Option<&Path>, out: &Path) -> Result<(), Failure> {
     let outcome = model
         .run(|s| {
             recorder.push(s);
-            if stream && k % 65_536 == 0 {
+            if stream && k.is_multiple_of(65_536) {
                 bar.set_position(k);
             }
             k += 1;

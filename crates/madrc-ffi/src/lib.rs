@@ -341,7 +341,7 @@ unsafe fn handle<'a>(c: *mut MadrcController) -> Result<&'a mut MadrcController,
             format_args!("controller is NULL"),
         ));
     }
-    if (c as usize) % core::mem::align_of::<MadrcController>() != 0 {
+    if !(c as usize).is_multiple_of(core::mem::align_of::<MadrcController>()) {
         return Err(fail(
             MadrcStatus::BadHandle,
             "controller",
@@ -505,7 +505,7 @@ pub unsafe extern "C" fn madrc_controller_init(
                 ),
             );
         }
-        if (memory as usize) % madrc_controller_align() != 0 {
+        if !(memory as usize).is_multiple_of(madrc_controller_align()) {
             return fail(
                 MadrcStatus::Misaligned,
                 "memory",

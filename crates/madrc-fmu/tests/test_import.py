@@ -154,7 +154,8 @@ def test_an_fmu_that_fails_during_a_step_keeps_what_was_simulated(work):
                     state='["y", "v", "a"]')
     p = madrc("simulate", path, "--out", d / "fails", preload=True, check=False)
     assert p.returncode == 1, p.stderr
-    assert "diverged at t = 0.5 s" in p.stderr and "fmi2DoStep" in p.stderr, p.stderr
+    assert "the plant failed at t = 0.5 s" in p.stderr and "fmi2DoStep" in p.stderr, p.stderr
+    assert "diverged" not in p.stderr, p.stderr
     assert "deliberate failure" in p.stderr, p.stderr
     kept = traj(d / "fails")
     assert len(kept) == 501 and kept[-1, 0] == pytest.approx(0.5)

@@ -85,7 +85,9 @@ pub fn simulate<'py>(
             let (time, state) = match &e {
                 SimError::Diverged { time, state, .. }
                 | SimError::StepSizeTooSmall { time, state } => (*time, state.clone()),
-                SimError::Stopped { time } => (*time, Vec::new()),
+                SimError::Stopped { time } | SimError::PlantFailed { time, .. } => {
+                    (*time, Vec::new())
+                }
                 SimError::Design(_) | SimError::Plant(_) => (0.0, Vec::new()),
             };
             let err = SimulationError::new_err(format!("{}: {e}", scenario.name));

@@ -163,7 +163,7 @@ fn run_with<C: Controller>(
     let half = 0.5 * model.settings.duration;
     let mut at_limit = 0usize;
     let sink = |s: &sim::Sample| {
-        if trace && k % stride == 0 {
+        if trace && k.is_multiple_of(stride) {
             tr.push((s.t, s.e));
         }
         if s.t >= half && (s.u >= lim.u_max || s.u <= lim.u_min) {

@@ -608,7 +608,7 @@ fn finish(
         Err(SimError::Design(reason) | SimError::Plant(reason)) => {
             (None, Status::Diverged { time: 0.0, reason })
         }
-        Err(e @ SimError::Stopped { time }) => (
+        Err(e @ (SimError::Stopped { time } | SimError::PlantFailed { time, .. })) => (
             None,
             Status::Diverged {
                 time,

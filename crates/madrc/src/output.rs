@@ -387,7 +387,7 @@ impl Recorder {
     /// Records one sample.
     #[inline]
     pub fn push(&mut self, s: &Sample) {
-        if self.count % self.keep_every == 0 {
+        if self.count.is_multiple_of(self.keep_every) {
             self.samples.push(*s);
         }
         self.count += 1;
@@ -440,7 +440,7 @@ impl Recorder {
         let mut buf = vec![0u8; CHUNK * ROW_BYTES];
         writer.write_formatted(&self.chunk, &mut buf);
         // The run's last sample is always kept.
-        if self.count > 0 && (self.count - 1) % self.keep_every != 0 {
+        if self.count > 0 && !(self.count - 1).is_multiple_of(self.keep_every) {
             if let Some(last) = self.chunk.last().or(self.last_sent.as_ref()) {
                 samples.push(*last);
             }

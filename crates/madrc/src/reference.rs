@@ -273,7 +273,7 @@ impl Rotation {
 
     #[inline]
     fn at(&mut self, k: u64, t: f64) -> (f64, f64) {
-        self.now = if k % ANCHOR_EVERY == 0 || self.k.wrapping_add(1) != k {
+        self.now = if k.is_multiple_of(ANCHOR_EVERY) || self.k.wrapping_add(1) != k {
             (self.w * t + self.phase).sin_cos()
         } else {
             let ((s, c), (ds, dc)) = (self.now, self.step);

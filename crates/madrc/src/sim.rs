@@ -246,6 +246,14 @@ pub enum SimError {
     /// The plant cannot be run (an FMU that does not load or initialise).
     #[error("the plant cannot be run: {0}")]
     Plant(String),
+    /// A plant that steps itself (an FMU) failed a step: its status and log.
+    #[error("the plant failed at t = {} s: {reason}", crate::human::sig(*.time, 10))]
+    PlantFailed {
+        /// Time of the step's start [s].
+        time: f64,
+        /// What the plant said.
+        reason: String,
+    },
     /// The run was stopped from outside (its caller set the stop flag of
     /// [`crate::scenario::Model::run_stoppable`]: a client that left, a wall-clock limit).
     #[error("the run was stopped at t = {} s by its caller", crate::human::sig(*.time, 10))]

@@ -239,7 +239,7 @@ fn simulate(s: &Scenario, m: &Model, stop: &std::sync::atomic::AtomicBool) -> Re
     let mut k = 0usize;
     let start = std::time::Instant::now();
     let res = m.run_stoppable(stop, |smp| {
-        if k % stride == 0 || k + 1 == steps {
+        if k.is_multiple_of(stride) || k + 1 == steps {
             for (c, v) in cols.iter_mut().zip([smp.t, smp.y, smp.y_ref, smp.e, smp.u]) {
                 c.push(v);
             }

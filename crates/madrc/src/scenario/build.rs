@@ -360,7 +360,15 @@ impl Scenario {
                     output: f.output.clone(),
                     state: f.state.clone(),
                     start: f.start.iter().map(|(k, v)| (k.clone(), *v)).collect(),
+                    step_timeout: f.step_timeout,
                 };
+                if !(f.step_timeout.is_finite() && (1e-3..=86_400.0).contains(&f.step_timeout)) {
+                    return Err(invalid(
+                        "plant.fmu.step_timeout",
+                        f.step_timeout,
+                        "0.001 to 86400 s",
+                    ));
+                }
                 if let Some((k, v)) = spec.start.iter().find(|(_, v)| !v.is_finite()) {
                     return Err(invalid(
                         format!("plant.fmu.start.{k}"),

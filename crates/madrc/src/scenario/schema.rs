@@ -247,6 +247,18 @@ pub struct FmuSection {
     /// Start values of Real parameters or inputs, by name, set before initialisation.
     #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub start: std::collections::BTreeMap<String, f64>,
+    /// Wall-clock limit of one FMI call (a step, the initialisation) [s], default 60: an FMU
+    /// that does not return within it ends the process with exit 1, naming the call and the
+    /// time (FMI 2.0 gives no way to interrupt a call). 0.001 to 86400.
+    #[serde(default = "default_step_timeout")]
+    pub step_timeout: f64,
+}
+
+/// Default of `[plant.fmu] step_timeout` [s].
+pub const DEFAULT_STEP_TIMEOUT: f64 = 60.0;
+
+fn default_step_timeout() -> f64 {
+    DEFAULT_STEP_TIMEOUT
 }
 
 fn default_fmu_input() -> String {

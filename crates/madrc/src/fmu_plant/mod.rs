@@ -2,10 +2,16 @@
 //! pythonfmu or madrc itself), loaded at run time and stepped once per sample interval with the
 //! command held: a [`Stepper`] for [`crate::sim::simulate_stepped`].
 //!
-//! An FMU is opened once per process (its archive extracted to a temporary folder, removed at
-//! exit of the last user, and its binary `binaries/linux64/<modelIdentifier>.so` loaded); every
-//! run instantiates it afresh. Runs of one FMU are serialised: FMI 2.0 does not promise that an
-//! FMU's instances may step on several threads at once.
+//! An FMU is opened once per process (its binary `binaries/linux64/<modelIdentifier>.so` and its
+//! `resources/` unpacked into a folder of its own, [`archive`], removed at exit, and the binary
+//! loaded from there); every run instantiates it afresh. Runs of one FMU are serialised: FMI 2.0
+//! does not promise that an FMU's instances may step on several threads at once.
+
+pub mod archive;
+pub mod description;
+pub mod watchdog;
+
+pub use description::{parse_description, Description};
 
 use crate::integrate::Stats;
 use crate::plant::MAX_ORDER;
@@ -28,6 +34,8 @@ pub struct FmuPlantSpec {
     pub state: Vec<String>,
     /// Start values set before initialisation, by variable name.
     pub start: Vec<(String, f64)>,
+    /// Wall-clock limit of one FMI call [s] ([`watchdog`]).
+    pub step_timeout: f64,
 }
 
 /// Why an FMU cannot be used as a plant.
@@ -43,17 +51,36 @@ pub struct FmuError {
 type Component = *mut c_void;
 type Status = c_int;
 
+/// The logger's type as madrc defines it: see [`logger`].
+type Logger = unsafe extern "C" fn(
+    *mut c_void,
+    *const c_char,
+    Status,
+    *const c_char,
+    *const c_char,
+    // The variadic arguments, as x86-64 System V passes them: one more integer register, the
+    // eight vector registers, then the stack.
+    usize,
+    f64,
+    f64,
+    f64,
+    f64,
+    f64,
+    f64,
+    f64,
+    f64,
+    usize,
+    usize,
+    usize,
+    usize,
+    usize,
+    usize,
+);
+
 /// `fmi2CallbackFunctions`.
 #[repr(C)]
 struct Callbacks {
-    logger: unsafe extern "C" fn(
-        *mut c_void,
-        *const c_char,
-        Status,
-        *const c_char,
-        *const c_char,
-        *const c_char,
-    ),
+    logger: Logger,
     allocate: unsafe extern "C" fn(usize, usize) -> *mut c_void,
     free: unsafe extern "C" fn(*mut c_void),
     step_finished: *const c_void,
@@ -65,39 +92,197 @@ extern "C" {
     fn free(p: *mut c_void);
 }
 
-/// The logger: the FMI type is C-variadic (`fmt, ...`), which Rust cannot define on stable. On
-/// x86-64 System V (the only platform whose binaries are loaded: `linux64`) variadic arguments
-/// travel in the same registers as fixed ones, so the first one is read as a sixth parameter,
-/// and only when the message is exactly "%s" (then the caller passed it). Messages go to the
-/// run's log, shown in the error of a failed step.
+/// Lines of an FMU's log kept for a run's error.
+const LOG_LINES: usize = 20;
+/// Characters of one log line kept.
+const LOG_LINE_CHARS: usize = 160;
+
+/// The logger. The FMI type is C-variadic (`fmt, ...`), which Rust cannot define on stable. On
+/// x86-64 System V (the only platform whose binaries are loaded: `linux64`) a variadic call
+/// passes its arguments as a fixed one does: integers and pointers in the sixth integer
+/// register and then on the stack, doubles in the eight vector registers. So the logger is
+/// defined with those as parameters, and [`format_c`] takes them in the order the format's
+/// conversions name: up to 7 integer or pointer arguments and 8 doubles (conversions past
+/// those are kept as written). Lines are escaped and clipped; the first [`LOG_LINES`] are kept
+/// for the error of a failed step.
+#[allow(clippy::too_many_arguments)]
 unsafe extern "C" fn logger(
     env: *mut c_void,
     _name: *const c_char,
     status: Status,
     _category: *const c_char,
     message: *const c_char,
-    first_arg: *const c_char,
+    i0: usize,
+    d0: f64,
+    d1: f64,
+    d2: f64,
+    d3: f64,
+    d4: f64,
+    d5: f64,
+    d6: f64,
+    d7: f64,
+    i1: usize,
+    i2: usize,
+    i3: usize,
+    i4: usize,
+    i5: usize,
+    i6: usize,
 ) {
     if env.is_null() || message.is_null() {
         return;
     }
     // SAFETY: message is NUL-terminated (FMI contract).
-    let mut text = unsafe { CStr::from_ptr(message) }
-        .to_string_lossy()
-        .into_owned();
-    if text == "%s" && !first_arg.is_null() {
-        // SAFETY: with a "%s" format the caller passed one string argument.
-        text = unsafe { CStr::from_ptr(first_arg) }
-            .to_string_lossy()
-            .into_owned();
-    }
+    let fmt = unsafe { CStr::from_ptr(message) }.to_bytes();
+    let ints = [i0, i1, i2, i3, i4, i5, i6];
+    let doubles = [d0, d1, d2, d3, d4, d5, d6, d7];
+    // SAFETY: the format's %s conversions are matched by char pointers (FMI contract: the
+    // arguments are those of printf for the format).
+    let text = unsafe { format_c(fmt, &ints, &doubles) };
     // SAFETY: env is the run's Log, alive for the instance's life (see Instance).
     let log = unsafe { &*(env as *const Log) };
     if let Ok(mut v) = log.0.lock() {
-        if v.len() < 100 {
-            v.push(format!("[{}] {text}", status_name(status)));
+        if v.len() < LOG_LINES {
+            v.push(format!(
+                "[{}] {}",
+                status_name(status),
+                description::clip_to(&text, LOG_LINE_CHARS)
+            ));
+        } else if v.len() == LOG_LINES {
+            v.push("(more lines not kept)".into());
         }
     }
+}
+
+/// printf's conversions of `fmt` with the arguments given (`%d %i %u %x %X %o %c %s %p %f %e
+/// %g %E %G %%`, flags, width, precision and length modifiers read and the precision applied;
+/// `%n` and conversions past the arguments kept as written).
+///
+/// # Safety
+/// Each `%s` conversion's integer argument is a NUL-terminated string or null.
+unsafe fn format_c(fmt: &[u8], ints: &[usize], doubles: &[f64]) -> String {
+    let mut out = String::new();
+    let (mut ni, mut nd) = (0, 0);
+    let mut i = 0;
+    while i < fmt.len() {
+        if fmt[i] != b'%' {
+            let start = i;
+            while i < fmt.len() && fmt[i] != b'%' {
+                i += 1;
+            }
+            out.push_str(&String::from_utf8_lossy(&fmt[start..i]));
+            continue;
+        }
+        let start = i;
+        i += 1;
+        while i < fmt.len() && b"-+ #0".contains(&fmt[i]) {
+            i += 1;
+        }
+        while i < fmt.len() && fmt[i].is_ascii_digit() {
+            i += 1;
+        }
+        let mut precision = None;
+        if i < fmt.len() && fmt[i] == b'.' {
+            i += 1;
+            let p0 = i;
+            while i < fmt.len() && fmt[i].is_ascii_digit() {
+                i += 1;
+            }
+            precision = std::str::from_utf8(&fmt[p0..i])
+                .ok()
+                .and_then(|p| p.parse::<usize>().ok())
+                .map(|p| p.min(30))
+                .or(Some(0));
+        }
+        let mut long = false;
+        while i < fmt.len() && b"hlLqjzt".contains(&fmt[i]) {
+            long |= fmt[i] != b'h';
+            i += 1;
+        }
+        let Some(&conv) = fmt.get(i) else {
+            out.push_str(&String::from_utf8_lossy(&fmt[start..]));
+            break;
+        };
+        i += 1;
+        let raw = String::from_utf8_lossy(&fmt[start..i]).into_owned();
+        let int = |ni: &mut usize| {
+            let v = ints.get(*ni).copied();
+            *ni += 1;
+            v
+        };
+        let piece = match conv {
+            b'%' => Some("%".to_string()),
+            b'd' | b'i' => int(&mut ni).map(|v| {
+                if long {
+                    (v as i64).to_string()
+                } else {
+                    (v as u32 as i32).to_string()
+                }
+            }),
+            b'u' => int(&mut ni).map(|v| {
+                if long {
+                    (v as u64).to_string()
+                } else {
+                    (v as u32).to_string()
+                }
+            }),
+            b'x' => int(&mut ni).map(|v| {
+                if long {
+                    format!("{v:x}")
+                } else {
+                    format!("{:x}", v as u32)
+                }
+            }),
+            b'X' => int(&mut ni).map(|v| {
+                if long {
+                    format!("{v:X}")
+                } else {
+                    format!("{:X}", v as u32)
+                }
+            }),
+            b'o' => int(&mut ni).map(|v| {
+                if long {
+                    format!("{v:o}")
+                } else {
+                    format!("{:o}", v as u32)
+                }
+            }),
+            b'p' => int(&mut ni).map(|v| format!("{v:#x}")),
+            b'c' => int(&mut ni).map(|v| char::from(v as u8).to_string()),
+            b's' => int(&mut ni).map(|v| {
+                if v == 0 {
+                    "(null)".to_string()
+                } else {
+                    // SAFETY: the caller's promise for %s.
+                    let s = unsafe { CStr::from_ptr(v as *const c_char) }.to_string_lossy();
+                    match precision {
+                        Some(p) => s.chars().take(p).collect(),
+                        None => s.chars().take(4 * LOG_LINE_CHARS).collect(),
+                    }
+                }
+            }),
+            b'f' | b'F' | b'e' | b'E' | b'g' | b'G' => {
+                let v = doubles.get(nd).copied();
+                nd += 1;
+                v.map(|x| match (conv, precision) {
+                    (b'f' | b'F', p) => format!("{x:.*}", p.unwrap_or(6)),
+                    (b'e', p) => format!("{x:.*e}", p.unwrap_or(6)),
+                    (b'E', p) => format!("{x:.*E}", p.unwrap_or(6)),
+                    (_, Some(p)) if p > 0 => {
+                        // %g: p significant digits.
+                        let y: f64 = format!("{x:.*e}", p - 1).parse().unwrap_or(x);
+                        y.to_string()
+                    }
+                    _ => x.to_string(),
+                })
+            }
+            _ => None,
+        };
+        out.push_str(&piece.unwrap_or(raw));
+        if out.len() > 8 * LOG_LINE_CHARS {
+            break;
+        }
+    }
+    out
 }
 
 unsafe extern "C" fn allocate(n: usize, size: usize) -> *mut c_void {
@@ -156,12 +341,18 @@ struct Functions {
 /// description says.
 struct Opened {
     dir: PathBuf,
+    /// Marks `dir` as in use until the process ends ([`archive::sweep`]).
+    _lock: std::fs::File,
     guid: CString,
     resources: CString,
     functions: Functions,
     /// Real variables by name: (value reference, causality).
     reals: HashMap<String, (u32, String)>,
+    /// Every variable: name, value reference, type.
+    all: Vec<(String, u32, &'static str)>,
     busy: Mutex<()>,
+    /// Times its calls.
+    watch: Arc<watchdog::Watch>,
     // Kept last: the library is unloaded after the function pointers above are dropped.
     _library: libloading::Library,
 }
@@ -174,67 +365,36 @@ fn err(path: &Path, message: impl Into<String>) -> FmuError {
 }
 
 fn open(path: &Path) -> Result<Opened, FmuError> {
+    match std::fs::metadata(path) {
+        Ok(m) if m.is_dir() => {
+            return Err(err(
+                path,
+                "plant.fmu.path names a folder: allowed an .fmu file (a zip archive; an unpacked FMU is zipped again with its modelDescription.xml at the root)",
+            ))
+        }
+        Ok(m) if !m.is_file() => {
+            return Err(err(path, "plant.fmu.path is not a regular file: allowed an .fmu file (a zip archive)"))
+        }
+        Ok(_) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(err(path, "plant.fmu.path: no such file"))
+        }
+        Err(e) => return Err(err(path, format!("plant.fmu.path: cannot read: {e}"))),
+    }
     let file = std::fs::File::open(path).map_err(|e| err(path, format!("cannot read: {e}")))?;
     let mut zip = zip::ZipArchive::new(file)
         .map_err(|e| err(path, format!("not an FMU (a zip archive): {e}")))?;
-    let xml = {
-        let mut f = zip.by_name("modelDescription.xml").map_err(|_| {
-            err(
-                path,
-                "no modelDescription.xml at the archive's root: not an FMU",
-            )
-        })?;
-        let mut s = String::new();
-        std::io::Read::read_to_string(&mut f, &mut s)
-            .map_err(|e| err(path, format!("modelDescription.xml: {e}")))?;
-        s
-    };
-    let doc = roxmltree::Document::parse(&xml)
-        .map_err(|e| err(path, format!("modelDescription.xml: {e}")))?;
-    let root = doc.root_element();
-    let version = root.attribute("fmiVersion").unwrap_or("");
-    if version != "2.0" {
-        return Err(err(
-            path,
-            format!("fmiVersion = \"{version}\": madrc imports FMI 2.0 co-simulation FMUs"),
-        ));
-    }
-    let guid = root.attribute("guid").unwrap_or("").to_string();
-    let cs = root
-        .children()
-        .find(|n| n.has_tag_name("CoSimulation"))
-        .ok_or_else(|| {
-            err(
-                path,
-                "no <CoSimulation> in modelDescription.xml: a model-exchange FMU; madrc imports co-simulation FMUs only",
-            )
-        })?;
-    let id = cs
-        .attribute("modelIdentifier")
-        .ok_or_else(|| err(path, "<CoSimulation> without a modelIdentifier"))?
-        .to_string();
-    let mut reals = HashMap::new();
-    if let Some(vars) = root.children().find(|n| n.has_tag_name("ModelVariables")) {
-        for v in vars.children().filter(|n| n.has_tag_name("ScalarVariable")) {
-            let is_real = v.children().any(|c| c.has_tag_name("Real"));
-            if let (true, Some(name), Some(vr)) = (
-                is_real,
-                v.attribute("name"),
-                v.attribute("valueReference")
-                    .and_then(|r| r.parse::<u32>().ok()),
-            ) {
-                let causality = v.attribute("causality").unwrap_or("local").to_string();
-                reals.insert(name.to_string(), (vr, causality));
-            }
-        }
-    }
+    let xml = archive::description(&mut zip).map_err(|m| err(path, m))?;
+    let d = parse_description(&xml).map_err(|m| err(path, m))?;
+    let id = &d.model_identifier;
     let binary = format!("binaries/linux64/{id}.so");
     if zip.by_name(&binary).is_err() {
         let platforms: Vec<String> = (0..zip.len())
-            .filter_map(|i| zip.name_for_index(i).map(str::to_string))
+            .filter_map(|i| zip.name_for_index(i).map(description::clip))
             .filter(|n| {
                 n.starts_with("binaries/") && n.ends_with('/') && n.matches('/').count() == 2
             })
+            .take(10)
             .collect();
         return Err(err(
             path,
@@ -248,16 +408,9 @@ fn open(path: &Path) -> Result<Opened, FmuError> {
             ),
         ));
     }
-    static COUNTER: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-    let dir = std::env::temp_dir().join(format!(
-        "madrc-fmu-{}-{}",
-        std::process::id(),
-        COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
-    ));
-    let loaded = zip
-        .extract(&dir)
-        .map_err(|e| err(path, format!("cannot extract to {}: {e}", dir.display())))
-        .and_then(|()| load(path, dir.clone(), &binary, guid, reals));
+    let unpacked = archive::unpack(&mut zip, &binary).map_err(|m| err(path, m))?;
+    let dir = unpacked.dir.clone();
+    let loaded = load(path, unpacked, &binary, d);
     if loaded.is_err() {
         let _ = std::fs::remove_dir_all(&dir);
     }
@@ -267,14 +420,15 @@ fn open(path: &Path) -> Result<Opened, FmuError> {
 /// Loads the extracted FMU's binary and its functions.
 fn load(
     path: &Path,
-    dir: PathBuf,
+    unpacked: archive::Unpacked,
     binary: &str,
-    guid: String,
-    reals: HashMap<String, (u32, String)>,
+    d: Description,
 ) -> Result<Opened, FmuError> {
+    let dir = unpacked.dir;
     let so = dir.join(binary);
     // SAFETY: loading a shared library runs its initialisers; the FMU's binary is code the
-    // user chose to run, as any FMI master does.
+    // user chose to run, as any FMI master does. It is loaded from the folder this process
+    // created (mode 0700, a random name), written there by this process as a regular file.
     let library = unsafe { libloading::Library::new(&so) }
         .map_err(|e| err(path, format!("{binary}: cannot load: {e}")))?;
     macro_rules! sym {
@@ -299,11 +453,14 @@ fn load(
     let resources = format!("file://{}", dir.join("resources").display());
     Ok(Opened {
         dir,
-        guid: CString::new(guid).map_err(|_| err(path, "a GUID with a NUL byte"))?,
+        _lock: unpacked.lock,
+        guid: CString::new(d.guid).map_err(|_| err(path, "a GUID with a NUL byte"))?,
         resources: CString::new(resources).map_err(|_| err(path, "a path with a NUL byte"))?,
         functions,
-        reals,
+        reals: d.reals,
+        all: d.all,
         busy: Mutex::new(()),
+        watch: watchdog::Watch::new(path.display().to_string()),
         _library: library,
     })
 }
@@ -329,6 +486,7 @@ pub fn remove_extracted() {
 }
 
 extern "C" fn remove_extracted_at_exit() {
+    watchdog::name_at_exit();
     remove_extracted();
 }
 
@@ -394,7 +552,23 @@ impl FmuPlantSpec {
                 )),
             }
         };
+        // A variable madrc writes must not be an alias (FMI 2.0: the same value reference and
+        // type) of another: setting u would set that one too.
+        let alone = |field: &str, name: &str, vr: u32| -> Result<(), FmuError> {
+            match o.all.iter().find(|(n, r, t)| *r == vr && *t == "Real" && n != name) {
+                Some((other, _, _)) => Err(err(
+                    &self.path,
+                    format!(
+                        "plant.fmu.{field} = \"{}\": its valueReference {vr} is also that of \"{}\"; allowed a variable madrc can set alone",
+                        description::clip(name),
+                        description::clip(other)
+                    ),
+                )),
+                None => Ok(()),
+            }
+        };
         let input = find("input", &self.input, &["input"])?;
+        alone("input", &self.input, input)?;
         let output = find("output", &self.output, &["output"])?;
         let state = self
             .state
@@ -405,7 +579,10 @@ impl FmuPlantSpec {
             .start
             .iter()
             .map(|(n, v)| {
-                find(&format!("start.{n}"), n, &["parameter", "input"]).map(|vr| (vr, *v))
+                let field = format!("start.{n}");
+                let vr = find(&field, n, &["parameter", "input"])?;
+                alone(&field, n, vr)?;
+                Ok((vr, *v))
             })
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Refs {
@@ -455,6 +632,9 @@ impl FmuPlantSpec {
         let f = &o.functions;
         // SAFETY: FMI 2.0 fmi2Instantiate with NUL-terminated strings and callbacks that live
         // as long as the instance (boxed in it).
+        let watch = &o.watch;
+        let limit = self.step_timeout;
+        watch.enter(watchdog::Call::Instantiate, 0.0, limit);
         let c = unsafe {
             (f.instantiate)(
                 c"madrc-plant".as_ptr(),
@@ -468,6 +648,7 @@ impl FmuPlantSpec {
                 1,
             )
         };
+        watch.leave();
         let mut inst = Instance {
             c,
             input,
@@ -476,6 +657,7 @@ impl FmuPlantSpec {
             y: 0.0,
             x: [0.0; MAX_ORDER],
             steps: 0,
+            timeout: limit,
             _callbacks: callbacks,
             log,
             opened: o.clone(),
@@ -496,6 +678,8 @@ impl FmuPlantSpec {
                 Ok(())
             }
         };
+        watch.enter(watchdog::Call::Initialise, 0.0, limit);
+        let _left = Leave(watch);
         // SAFETY: c is a live instance of this library; arrays have the lengths passed.
         unsafe {
             call(
@@ -528,9 +712,20 @@ pub struct Instance {
     y: f64,
     x: [f64; MAX_ORDER],
     steps: u64,
+    /// `[plant.fmu] step_timeout` [s].
+    timeout: f64,
     _callbacks: Box<Callbacks>,
     log: Box<Log>,
     opened: Arc<Opened>,
+}
+
+/// Ends a watched call when dropped (also on an early return).
+struct Leave<'a>(&'a watchdog::Watch);
+
+impl Drop for Leave<'_> {
+    fn drop(&mut self) {
+        self.0.leave();
+    }
 }
 
 // SAFETY: the instance is used by one thread at a time (it is not Sync), and FMI 2.0 allows an
@@ -544,7 +739,13 @@ impl Instance {
         if v.is_empty() {
             String::new()
         } else {
-            format!("; the FMU logged: {}", v.join(" | "))
+            let more = v.len().saturating_sub(3);
+            let shown = v[..v.len().min(3)].join(" | ");
+            if more > 0 {
+                format!("; the FMU logged: {shown} (and {more} more lines)")
+            } else {
+                format!("; the FMU logged: {shown}")
+            }
         }
     }
 
@@ -573,6 +774,10 @@ impl Drop for Instance {
     fn drop(&mut self) {
         if !self.c.is_null() {
             let f = &self.opened.functions;
+            self.opened
+                .watch
+                .enter(watchdog::Call::Free, f64::NAN, self.timeout);
+            let _left = Leave(&self.opened.watch);
             // SAFETY: c is live and not used after these calls.
             unsafe {
                 (f.terminate)(self.c);
@@ -598,11 +803,13 @@ impl Stepper for Instance {
     }
     fn advance(&mut self, t0: f64, t1: f64, u: f64) -> Result<(), SimError> {
         let f = &self.opened.functions;
-        let fail = |this: &Self, what: String| SimError::Diverged {
+        let fail = |this: &Self, what: String| SimError::PlantFailed {
             time: t0,
             reason: format!("the plant FMU {what}{}", this.messages()),
-            state: this.state()[..this.dim().max(1)].to_vec(),
         };
+        let watch = self.opened.watch.clone();
+        watch.enter(watchdog::Call::DoStep, t0, self.timeout);
+        let _left = Leave(&watch);
         // SAFETY: live instance; one value reference, one value.
         let s = unsafe { (f.set_real)(self.c, &self.input, 1, &u) };
         if s > 1 {
