@@ -24,6 +24,9 @@ pub(crate) fn run(
     } else {
         None
     };
+    if let Some(path) = out {
+        crate::check_out_file(path)?;
+    }
     let rep = madrc::design::design(&bounds, practical_input.as_ref().map(|(s, m)| (s, m)))
         .map_err(|e| Failure::Input(anyhow::anyhow!("{name}: {e}")))?;
     // The file a user takes away is the design the report recommends: the practical one with

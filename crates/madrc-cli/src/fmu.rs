@@ -23,6 +23,7 @@ fn binary() -> Result<(PathBuf, Vec<u8>), Failure> {
 }
 
 pub(crate) fn run(path: Option<&Path>, plant: bool, out: &Path) -> Result<(), Failure> {
+    crate::check_out_file(out)?;
     let (name, scenario, model) = load(path)?;
     let kind = if plant { Kind::Plant } else { Kind::Controller };
     madrc_fmu::instance::check_supported(kind, &model, &scenario)

@@ -238,6 +238,28 @@ fn install_signal_handler() {
     });
 }
 
+/// A file `--out` (design, fmu) that exists must be a regular file: a device, a folder, a link
+/// or a pipe is never replaced (exit 2).
+pub(crate) fn check_out_file(out: &Path) -> Result<(), Failure> {
+    match std::fs::symlink_metadata(out) {
+        Ok(m) if !m.file_type().is_file() => {
+            let t = m.file_type();
+            let kind = if t.is_dir() {
+                "a folder"
+            } else if t.is_symlink() {
+                "a symbolic link"
+            } else {
+                "a device, pipe or socket"
+            };
+            Err(Failure::Input(anyhow::anyhow!(
+                "--out `{}`: exists and is {kind}; allowed a new file or a regular file to replace",
+                out.display()
+            )))
+        }
+        _ => Ok(()),
+    }
+}
+
 /// An unusable `--out` is bad input (exit 2), found before anything is computed.
 fn check_out(out: &Path) -> Result<(), Failure> {
     madrc::output::check_dir(out).map_err(|e| {
@@ -435,6 +457,7 @@ fn simulate(path: Option<&Path>, out: &Path) -> Result<(), Failure> {
         1
     };
     let mut staged = Staged::new(out).map_err(|e| Failure::Run(e.into()))?;
+    staged.declare_family(&madrc::artifacts::SIMULATE_FAMILY);
     let csv = staged.path("trajectory.csv");
     let writer = output::TrajectoryWriter::create(&csv).map_err(|e| Failure::Run(e.into()))?;
     // The rows are formatted and written on a thread of their own while the run goes on.

@@ -435,3 +435,42 @@ fn a_folder_as_the_fmu_path_is_named_as_such() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("names a folder"), "{}", stderr(&o));
 }
+
+#[test]
+fn an_output_folder_holds_one_runs_files() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    let good = scenario(dir, &plant_fmu(dir, "good.fmu", 0), "");
+    let bad = scenario(dir, &plant_fmu(dir, "log.fmu", 4), "");
+    let files = || {
+        let mut v: Vec<String> = std::fs::read_dir(dir.join("out"))
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    assert!(simulate(dir, &good, "out").status.success());
+    assert_eq!(
+        files(),
+        [
+            "summary.json",
+            "tracking.png",
+            "tracking.svg",
+            "trajectory.csv"
+        ]
+    );
+    assert_eq!(simulate(dir, &bad, "out").status.code(), Some(1));
+    assert_eq!(files(), ["failure.json", "trajectory.csv"]);
+    assert!(simulate(dir, &good, "out").status.success());
+    assert_eq!(
+        files(),
+        [
+            "summary.json",
+            "tracking.png",
+            "tracking.svg",
+            "trajectory.csv"
+        ]
+    );
+}

@@ -435,3 +435,76 @@ fn identical_runs_are_warned_of() {
         stderr(&o)
     );
 }
+
+/// SIGTERM is handled as SIGINT (exit 130, nothing staged left), as the README says.
+#[test]
+fn sigterm_is_sigint() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = paper_with(tmp.path(), "long.toml", |t| {
+        t.replace("duration = 60.0", "duration = 3000.0")
+    });
+    let child = spawn(&["simulate", &s, "--out", "o"], tmp.path());
+    std::thread::sleep(Duration::from_millis(1500));
+    let _ = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status();
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let left = tmp_files(&tmp.path().join("o"));
+    assert!(left.is_empty(), "staged files left: {left:?}");
+}
+
+/// Class: an existing `--out` of `design` or `fmu` that is not a regular file (a folder, a link,
+/// a pipe: here a FIFO, as a device would be) is refused, not replaced.
+#[test]
+fn a_non_regular_out_is_never_replaced() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    fs::create_dir(d.join("folder")).unwrap();
+    fs::write(d.join("target.txt"), "keep").unwrap();
+    std::os::unix::fs::symlink(d.join("target.txt"), d.join("link")).unwrap();
+    assert!(Command::new("mkfifo")
+        .arg(d.join("fifo"))
+        .status()
+        .unwrap()
+        .success());
+    fs::write(
+        d.join("b.toml"),
+        "order = 3\na_max = 17000.0\nb_min = 50.0\nb_sign = 1.0\nw0_factor = 1.5\nl0 = 1.2\ngamma = 5.0\n",
+    )
+    .unwrap();
+    for (out, kind) in [
+        ("folder", "a folder"),
+        ("link", "a symbolic link"),
+        ("fifo", "a device, pipe or socket"),
+    ] {
+        for args in [
+            vec!["design", "--bounds", "b.toml", "--out", out],
+            vec!["fmu", "--out", out],
+            vec!["fmu", "--plant", "--out", out],
+        ] {
+            let o = madrc(&args, d);
+            assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+            let e = stderr(&o);
+            assert!(
+                e.contains(kind) || (out == "folder" && e.contains("is a directory")),
+                "{args:?}: {e}"
+            );
+        }
+    }
+    use std::os::unix::fs::FileTypeExt;
+    assert!(fs::symlink_metadata(d.join("fifo"))
+        .unwrap()
+        .file_type()
+        .is_fifo());
+    assert!(fs::symlink_metadata(d.join("link"))
+        .unwrap()
+        .file_type()
+        .is_symlink());
+    assert_eq!(fs::read_to_string(d.join("target.txt")).unwrap(), "keep");
+}

@@ -469,6 +469,17 @@ pub fn run_row(r: &montecarlo::Run) -> Vec<String> {
     row
 }
 
+/// Every file `madrc simulate` can write: a run's output directory holds one run's files, so a
+/// run removes those of the family it did not write (a failed run's `failure.json` beside a
+/// trajectory, or a finished run's summary and figures).
+pub const SIMULATE_FAMILY: [&str; 5] = [
+    "trajectory.csv",
+    "summary.json",
+    "tracking.svg",
+    "tracking.png",
+    "failure.json",
+];
+
 /// `madrc simulate`'s files besides the streamed `trajectory.csv`: `summary.json` (every metric,
 /// the integrator's work, the gains, units) and the tracking figure.
 pub fn simulate_files(
