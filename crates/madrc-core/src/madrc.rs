@@ -146,6 +146,13 @@ impl<const N: usize, const M: usize> MadrcConfig<N, M> {
         positive("ts", ts)?;
         positive("gamma", self.gamma)?;
         positive("k0", self.k0)?;
+        if self.k0 > COEFFICIENT_MAX {
+            return Err(DesignError::OutOfRange {
+                param: "k0",
+                value: self.k0,
+                allowed: "at most 1e100 (K0 times the observer gains must stay finite)",
+            });
+        }
         if self.b_sign != 1.0 && self.b_sign != -1.0 {
             return Err(DesignError::OutOfRange {
                 param: "b_sign",
@@ -188,6 +195,7 @@ impl<const N: usize, const M: usize> MadrcConfig<N, M> {
 
         let filter = FilterQ0::new(&alpha, ts, self.discretization);
         let eso = Eso::new(&alpha, &l, ts, self.discretization);
+        // Discrete matrices past 1e100 (or not finite) overflow a step's products.
         if !(filter.is_finite() && eso.is_finite()) {
             return Err(DesignError::NonFinite {
                 param: "ts",
@@ -260,7 +268,7 @@ impl<T: Float, const N: usize> FilterQ0<T, N> {
             .iter()
             .flatten()
             .chain(&self.gam)
-            .all(|x| x.is_finite())
+            .all(|x| x.is_finite() && x.to_f64().is_some_and(|v| v.abs() <= COEFFICIENT_MAX))
     }
 
     /// One sample with the rate `u_dot` [V/s] held over it.
@@ -314,7 +322,7 @@ impl<T: Float, const M: usize> Eso<T, M> {
             .flatten()
             .chain(&self.gam_u)
             .chain(&self.gam_z)
-            .all(|x| x.is_finite())
+            .all(|x| x.is_finite() && x.to_f64().is_some_and(|v| v.abs() <= COEFFICIENT_MAX))
     }
 
     /// One sample with the measured `z` [V] and the applied `u_dot` [V/s] held over it.

@@ -62,6 +62,11 @@ typedef enum MadrcStatus {
    * A bug in madrc (a Rust panic, caught at the boundary).
    */
   MADRC_STATUS_PANIC = 7,
+  /**
+   * A step produced a command or an estimate that is not finite: the design overflows or is
+   * unstable (`madrc_controller_reset` clears the state).
+   */
+  MADRC_STATUS_NON_FINITE = 8,
 } MadrcStatus;
 
 /**

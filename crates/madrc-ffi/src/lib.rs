@@ -12,8 +12,22 @@
 //! and `madrc_last_error_field` the offending field (thread-local, valid until the next call on
 //! the same thread). No panic crosses the boundary: a panic is caught and returned as
 //! [`MadrcStatus::Panic`]. Null, misaligned and foreign controller pointers are refused (a
-//! controller carries a tag checked on every call); a pointer to freed or random memory that
-//! happens to carry the tag cannot be detected.
+//! controller carries a tag checked on every call).
+//!
+//! What is detected and what is undefined:
+//! - a freed controller (`madrc_controller_free`, or its memory handed back) is refused with
+//!   `MADRC_STATUS_BAD_HANDLE`, a second free included, for as long as its memory has not been
+//!   given to something else: the tag is overwritten (a volatile write, which the compiler
+//!   cannot drop) before the memory is released. Once the allocator reuses that memory, using the
+//!   old pointer is undefined, as for any C object;
+//! - a pointer to random memory that happens to carry the tag cannot be detected;
+//! - a step whose command or estimate is not finite (a design that overflows or is unstable
+//!   beyond the range of f64) returns `MADRC_STATUS_NON_FINITE`, and so does every step after it
+//!   until `madrc_controller_reset`;
+//! - **threads**: a controller is not shared between threads without a lock. Two threads
+//!   stepping one controller, or one freeing it while another steps, is a data race and is not
+//!   detected (undefined behaviour). Different controllers on different threads are
+//!   independent; `madrc_last_error` is per thread.
 //!
 //! ```
 //! use madrc_ffi::*;
@@ -72,6 +86,9 @@ pub enum MadrcStatus {
     BadHandle = 6,
     /// A bug in madrc (a Rust panic, caught at the boundary).
     Panic = 7,
+    /// A step produced a command or an estimate that is not finite: the design overflows or is
+    /// unstable (`madrc_controller_reset` clears the state).
+    NonFinite = 8,
 }
 
 /// The controller's configuration, SI units. Start from `madrc_config_default()`.
@@ -129,6 +146,7 @@ pub struct MadrcOutput {
 
 const TAG_HEAP: u64 = 0x6d61_6472_6368_6561; // "madrchea"
 const TAG_CALLER: u64 = 0x6d61_6472_6363_616c; // "madrccal"
+const TAG_FREED: u64 = 0x6d61_6472_6366_7265; // "madrcfre"
 
 macro_rules! orders {
     ($($v:ident $n:literal $m:literal),* $(,)?) => {
@@ -559,8 +577,11 @@ pub unsafe extern "C" fn madrc_controller_free(c: *mut MadrcController) -> Madrc
                 format_args!("this controller lives in caller memory (madrc_controller_init): nothing to free"),
             );
         }
-        h.tag = 0;
-        // SAFETY: the tag says c came from Box::into_raw in madrc_controller_new.
+        // SAFETY: c is a live controller (checked above). A volatile write: a plain store
+        // before the free is dead to the compiler and was removed, leaving the tag in freed
+        // memory for a use after free or a second free to pass.
+        unsafe { core::ptr::write_volatile(core::ptr::addr_of_mut!((*c).tag), TAG_FREED) };
+        // SAFETY: the tag said c came from Box::into_raw in madrc_controller_new.
         drop(unsafe { Box::from_raw(c) });
         MadrcStatus::Ok
     })
@@ -585,6 +606,16 @@ pub unsafe extern "C" fn madrc_controller_step(
         let o = h.inner.step(y, y_ref);
         // SAFETY: out is non-null and valid by the caller's contract.
         unsafe { out.write(o) };
+        if !(o.u.is_finite() && o.z_hat.is_finite() && o.omega_hat.is_finite()) {
+            return fail(
+                MadrcStatus::NonFinite,
+                "controller",
+                format_args!(
+                    "the step produced u = {}, z_hat = {}, omega_hat = {}: the design overflows or is unstable; reset the controller or change the design",
+                    o.u, o.z_hat, o.omega_hat
+                ),
+            );
+        }
         MadrcStatus::Ok
     };
     // SAFETY: the caller's contract on c.
@@ -731,6 +762,7 @@ pub extern "C" fn madrc_status_name(status: i32) -> *const c_char {
         5 => b"MADRC_STATUS_BAD_LENGTH\0",
         6 => b"MADRC_STATUS_BAD_HANDLE\0",
         7 => b"MADRC_STATUS_PANIC\0",
+        8 => b"MADRC_STATUS_NON_FINITE\0",
         _ => b"MADRC_STATUS_UNKNOWN\0",
     };
     s.as_ptr().cast()

@@ -191,6 +191,7 @@ fn every_status_has_its_name() {
         (MadrcStatus::BadLength, "MADRC_STATUS_BAD_LENGTH"),
         (MadrcStatus::BadHandle, "MADRC_STATUS_BAD_HANDLE"),
         (MadrcStatus::Panic, "MADRC_STATUS_PANIC"),
+        (MadrcStatus::NonFinite, "MADRC_STATUS_NON_FINITE"),
     ] {
         // SAFETY: a static NUL-terminated string.
         let got = unsafe { CStr::from_ptr(madrc_status_name(s as i32)) };
@@ -221,4 +222,69 @@ fn the_same_commands_as_the_librarys_controller() {
     }
     // SAFETY: c is a live controller not used afterwards.
     unsafe { madrc_controller_free(c) };
+}
+
+/// A freed controller is refused (BAD_HANDLE), a second free too, as long as its memory has not
+/// been reused: the tag is cleared by a volatile write (a plain store was removed as dead).
+#[test]
+fn use_after_free_and_double_free_are_detected() {
+    let (st, c) = new(&paper_config());
+    assert_eq!(st, MadrcStatus::Ok);
+    let mut out = MadrcOutput::default();
+    // SAFETY: c is live.
+    assert_eq!(unsafe { madrc_controller_free(c) }, MadrcStatus::Ok);
+    // SAFETY: deliberately a freed pointer: what the header says is detected until reuse.
+    assert_eq!(
+        unsafe { madrc_controller_step(c, 0.0, 0.0, &mut out) },
+        MadrcStatus::BadHandle
+    );
+    assert!(message().contains("not a live controller"), "{}", message());
+    // SAFETY: as above; the second free must not reach the allocator.
+    assert_eq!(unsafe { madrc_controller_free(c) }, MadrcStatus::BadHandle);
+}
+
+/// Designs whose coefficients or discrete matrices overflow are refused; a step that produces a
+/// non-finite value says so (NON_FINITE), never OK with u = -inf.
+#[test]
+fn overflowing_designs_are_refused_and_non_finite_steps_reported() {
+    let mut cfg = paper_config();
+    cfg.k0 = 1e308;
+    let (st, _) = new(&cfg);
+    assert_eq!(st, MadrcStatus::InvalidConfig);
+    assert_eq!(field(), "k0");
+    // Explicit observer gains of 1e99: accepted as coefficients, but the loop blows up.
+    let mut cfg = paper_config();
+    cfg.w0 = 0.0;
+    cfg.observer_gains = [1e99; 9];
+    cfg.discretization = MADRC_DISCRETIZATION_EULER;
+    cfg.u_min = f64::NEG_INFINITY;
+    cfg.u_max = f64::INFINITY;
+    let (st, c) = new(&cfg);
+    assert_eq!(st, MadrcStatus::Ok, "{}", message());
+    let mut out = MadrcOutput::default();
+    let mut seen = None;
+    for k in 0..1000 {
+        // SAFETY: c is live; out is valid.
+        let s = unsafe { madrc_controller_step(c, 1e-3 * k as f64, 0.0, &mut out) };
+        if s != MadrcStatus::Ok {
+            seen = Some((k, s));
+            break;
+        }
+        assert!(
+            out.u.is_finite() && out.z_hat.is_finite(),
+            "OK with u = {}",
+            out.u
+        );
+    }
+    let (k, s) = seen.expect("the overflow is reported");
+    assert_eq!(s, MadrcStatus::NonFinite, "at step {k}");
+    assert!(
+        message().contains("not finite") || message().contains("u = "),
+        "{}",
+        message()
+    );
+    // SAFETY: c is live.
+    assert_eq!(unsafe { madrc_controller_reset(c) }, MadrcStatus::Ok);
+    // SAFETY: c is live.
+    assert_eq!(unsafe { madrc_controller_free(c) }, MadrcStatus::Ok);
 }
