@@ -91,7 +91,16 @@ pub(crate) fn run(path: Option<&Path>, json: bool, out: &Path) -> Result<(), Fai
     } else {
         table(&name, &c.rows) + &format!("outputs in {}\n", out.display())
     };
-    print(&text).map_err(|e| Failure::Run(e.into()))
+    print(&text).map_err(|e| Failure::Run(e.into()))?;
+    if !c.rows.is_empty() && c.rows.iter().all(|r| r.metrics.is_none()) {
+        return Err(Failure::Run(anyhow::anyhow!(
+            "{name}: every one of the {} controllers failed (first: {}: {})",
+            c.rows.len(),
+            c.rows[0].controller,
+            c.rows[0].outcome
+        )));
+    }
+    Ok(())
 }
 
 /// `madrc compare --tune`'s options.
@@ -268,6 +277,9 @@ fn fair_table(name: &str, f: &madrc::tune::Fair) -> String {
     s
 }
 
+/// Most samples of the tuner's horizon (`--horizon` / Ts).
+const HORIZON_SAMPLES: f64 = 1e7;
+
 pub(crate) fn run_tuned(
     path: Option<&Path>,
     json: bool,
@@ -291,6 +303,26 @@ pub(crate) fn run_tuned(
     };
     opts.check(model.settings.ts)
         .map_err(|(field, value, allowed)| bad(&field.replace('_', "-"), value, &allowed))?;
+    let horizon = a.horizon.unwrap_or(model.settings.duration);
+    let samples = horizon / model.settings.ts;
+    if samples > HORIZON_SAMPLES {
+        return Err(bad(
+            "horizon",
+            &horizon,
+            &format!(
+                "at most {HORIZON_SAMPLES:e} samples of Ts = {} s ({} s): every design the tuner tries is simulated over the horizon on each plant of the box",
+                madrc::human::sig(model.settings.ts, 6),
+                madrc::human::sig(HORIZON_SAMPLES * model.settings.ts, 6)
+            ),
+        ));
+    }
+    eprintln!(
+        "{name}: tuning each family from {} starts of up to {} Nelder-Mead iterations, every design simulated for {} s ({} samples) on each plant of the box",
+        a.restarts + 1,
+        a.iterations,
+        madrc::human::sig(horizon, 6),
+        samples.round()
+    );
     let bar = crate::montecarlo::spinner("designs evaluated");
     let fair = madrc::tune::fair(&scenario, &model, &opts, &|what, k| {
         bar.set_message(what.to_string());

@@ -31,6 +31,10 @@ enum Command {
         /// Output directory.
         #[arg(long, default_value = "madrc-out")]
         out: PathBuf,
+        /// Write every K-th sample to trajectory.csv (and the last); the metrics use every
+        /// sample. A run whose CSV would not fit the free space is refused, naming this flag.
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+        record_every: u64,
     },
     /// Poles, stable ranges, the paper's polynomial, Lemma 1, Theorem 1, robust stability and
     /// stability maps of a scenario (default: the paper scenario).
@@ -307,7 +311,11 @@ fn main() -> ExitCode {
         }
     }
     let result = match cli.command {
-        Command::Simulate { scenario, out } => simulate(scenario.as_deref(), &out),
+        Command::Simulate {
+            scenario,
+            out,
+            record_every,
+        } => simulate(scenario.as_deref(), &out, record_every),
         Command::Analyze {
             scenario,
             json,
@@ -447,9 +455,45 @@ pub(crate) fn load(path: Option<&Path>) -> Result<(String, Scenario, Model), Fai
 /// the writer is 8 chunks behind (memory stays bounded).
 const BUFFERED_SAMPLES: u64 = 1_000_000;
 
-fn simulate(path: Option<&Path>, out: &Path) -> Result<(), Failure> {
+/// Bytes of a trajectory.csv row, as measured (208 on the paper scenario), rounded up.
+const CSV_ROW_BYTES: u64 = 220;
+
+/// Free bytes on the file system that holds `path` (or its nearest existing ancestor).
+fn free_bytes(path: &Path) -> Option<u64> {
+    let mut p = path.to_path_buf();
+    while !p.exists() {
+        p = match p.parent() {
+            Some(q) if !q.as_os_str().is_empty() => q.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+    }
+    let c = std::ffi::CString::new(std::os::unix::ffi::OsStrExt::as_bytes(p.as_os_str())).ok()?;
+    // SAFETY: statvfs with a NUL-terminated path and a zeroed struct it fills.
+    let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
+    // SAFETY: as above.
+    let rc = unsafe { libc::statvfs(c.as_ptr(), &mut st) };
+    (rc == 0).then(|| st.f_bavail as u64 * st.f_frsize as u64)
+}
+
+fn simulate(path: Option<&Path>, out: &Path, record_every: u64) -> Result<(), Failure> {
     let (name, _scenario, model) = load(path)?;
-    let steps = model.settings.steps();
+    let all_steps = model.settings.steps();
+    let steps = all_steps.div_ceil(record_every);
+    let estimate = (steps + 1).saturating_mul(CSV_ROW_BYTES);
+    if let Some(free) = free_bytes(out) {
+        if estimate > free / 10 * 9 {
+            let gb = |b: u64| madrc::human::sig(b as f64 / 1e9, 3);
+            let k = (all_steps + 1).saturating_mul(CSV_ROW_BYTES) / (free / 2).max(1) + 1;
+            return Err(Failure::Input(anyhow::anyhow!(
+                "{name}: simulation.duration = {} s at simulation.ts = {} s is {all_steps} samples: trajectory.csv would take about {} GB, and {} has {} GB free; allowed a run that fits, or --record-every {k} or more",
+                madrc::human::sig(model.settings.duration, 6),
+                madrc::human::sig(model.settings.ts, 6),
+                gb(estimate),
+                out.display(),
+                gb(free)
+            )));
+        }
+    }
     let stream = steps > BUFFERED_SAMPLES;
     let keep_every = if stream {
         steps.div_ceil(BUFFERED_SAMPLES / 5)
@@ -466,7 +510,7 @@ fn simulate(path: Option<&Path>, out: &Path) -> Result<(), Failure> {
     let mut k = 0u64;
     // A streamed (long) run shows its progress on a terminal.
     let bar = if stream && io::stderr().is_terminal() {
-        let b = indicatif::ProgressBar::new(steps);
+        let b = indicatif::ProgressBar::new(all_steps);
         b.set_style(
             indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} samples  eta {eta}")
                 .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
@@ -478,7 +522,9 @@ fn simulate(path: Option<&Path>, out: &Path) -> Result<(), Failure> {
     let start = Instant::now();
     let outcome = model
         .run(|s| {
-            recorder.push(s);
+            if k.is_multiple_of(record_every) || k + 1 == all_steps {
+                recorder.push(s);
+            }
             if stream && k.is_multiple_of(65_536) {
                 bar.set_position(k);
             }

@@ -508,3 +508,79 @@ fn a_non_regular_out_is_never_replaced() {
         .is_symlink());
     assert_eq!(fs::read_to_string(d.join("target.txt")).unwrap(), "keep");
 }
+
+/// Class: `compare` exits 1 when every candidate failed (it printed the table and exited 0).
+#[test]
+fn compare_with_every_candidate_failed_is_an_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = paper_with(tmp.path(), "d.toml", |t| {
+        short(t).replace("divergence_bound = 1.0", "divergence_bound = 1e-12")
+    });
+    let o = madrc(&["compare", &s, "--out", "o"], tmp.path());
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("every one of the"), "{}", stderr(&o));
+}
+
+/// Class: a CSV larger than the disk is refused before the run, naming the fields and the flag;
+/// `--record-every K` writes every K-th row (and the last) with the metrics of every sample.
+#[test]
+fn outputs_larger_than_the_disk_are_refused_and_can_be_thinned() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = paper_with(tmp.path(), "huge.toml", |t| {
+        t.replace("duration = 60.0", "duration = 999000.0")
+    });
+    // 1e9 rows, about 220 GB: more than any disk of the test machines has free, and far more
+    // than the memory file system (/dev/shm, half the RAM) the output is asked for on.
+    let shm = format!("/dev/shm/madrc-test-{}", std::process::id());
+    let t = Instant::now();
+    let o = madrc(&["simulate", &s, "--out", &shm], tmp.path());
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("simulation.duration") && e.contains("GB free") && e.contains("--record-every"),
+        "{e}"
+    );
+    assert!(t.elapsed() < Duration::from_secs(10));
+    assert!(!Path::new(&shm).exists() || tmp_files(Path::new(&shm)).is_empty());
+    let _ = fs::remove_dir_all(&shm);
+    let all = madrc(&["simulate", "--out", "all"], tmp.path());
+    assert!(all.status.success());
+    let thin = madrc(
+        &["simulate", "--out", "thin", "--record-every", "10"],
+        tmp.path(),
+    );
+    assert!(thin.status.success(), "{}", stderr(&thin));
+    let rows = |d: &str| {
+        fs::read_to_string(tmp.path().join(d).join("trajectory.csv"))
+            .unwrap()
+            .lines()
+            .count()
+    };
+    assert_eq!(rows("all"), 60_001);
+    // 6000 rows at k = 0, 10, .., 59 990, the last sample (k = 59 999) and the header.
+    assert_eq!(rows("thin"), 6_002);
+    let metrics = |d: &str| {
+        let v: serde_json::Value =
+            serde_json::from_slice(&fs::read(tmp.path().join(d).join("summary.json")).unwrap())
+                .unwrap();
+        v["metrics"].clone()
+    };
+    assert_eq!(metrics("all"), metrics("thin"));
+    let bad = madrc(
+        &["simulate", "--out", "x", "--record-every", "0"],
+        tmp.path(),
+    );
+    assert_eq!(bad.status.code(), Some(2));
+}
+
+/// Class: the tuner's horizon is bounded by what a run can do (1e308 was accepted and ran on).
+#[test]
+fn the_tuners_horizon_is_bounded() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = madrc(
+        &["compare", "--tune", "--horizon", "1e308", "--out", "o"],
+        tmp.path(),
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--horizon"), "{}", stderr(&o));
+}
