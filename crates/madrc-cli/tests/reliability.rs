@@ -584,3 +584,26 @@ fn the_tuners_horizon_is_bounded() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("--horizon"), "{}", stderr(&o));
 }
+
+/// Class: messages are short and name the right field: a TOML error does not echo a 400 KB
+/// line, and a tiny `ts` is blamed on `simulation.ts`, not on the duration.
+#[test]
+fn messages_are_bounded_and_name_the_field() {
+    let tmp = tempfile::tempdir().unwrap();
+    fs::write(
+        tmp.path().join("long.toml"),
+        format!("[plant]\norder = 3\nb = {}\u{1b}[2J\n", "x".repeat(400_000)),
+    )
+    .unwrap();
+    let o = madrc(&["simulate", "long.toml", "--out", "o"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(e.len() < 1000, "{} bytes of stderr", e.len());
+    assert!(!e.contains('\u{1b}'));
+    let s = paper_with(tmp.path(), "tiny.toml", |t| {
+        t.replace("ts = 0.001", "ts = 1e-300")
+    });
+    let o = madrc(&["simulate", &s, "--out", "o"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("simulation.ts"), "{}", stderr(&o));
+}

@@ -68,6 +68,28 @@ fn trim(s: String) -> String {
     }
 }
 
+/// At most `n` characters of an outside text (an FMU's log, a parser's quote of a file), control
+/// characters escaped, `...` where it was cut: what may go into a message or a terminal.
+///
+/// ```
+/// assert_eq!(madrc::human::clip_to("ab\u{1b}[2Jcdef", 6), "ab\\u{1b}[2J...");
+/// ```
+pub fn clip_to(s: &str, n: usize) -> String {
+    let mut out = String::new();
+    for (i, c) in s.chars().enumerate() {
+        if i == n {
+            out.push_str("...");
+            break;
+        }
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

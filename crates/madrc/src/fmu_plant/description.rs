@@ -105,22 +105,7 @@ pub fn clip(s: &str) -> String {
     clip_to(s, 80)
 }
 
-/// [`clip`] to `n` characters.
-pub fn clip_to(s: &str, n: usize) -> String {
-    let mut out = String::new();
-    for (i, c) in s.chars().enumerate() {
-        if i == n {
-            out.push_str("...");
-            break;
-        }
-        if c.is_control() {
-            out.extend(c.escape_default());
-        } else {
-            out.push(c);
-        }
-    }
-    out
-}
+pub use crate::human::clip_to;
 
 #[cfg(test)]
 mod tests {

@@ -177,6 +177,18 @@ impl Scenario {
             ));
         }
         if s.duration / s.ts > 1.0e9 {
+            // Blame the field that is out of its usual range: a sample time below 1 us, or else
+            // the duration.
+            if s.ts < 1e-6 {
+                return Err(invalid(
+                    "simulation.ts",
+                    s.ts,
+                    format!(
+                        "at least simulation.duration / 1e9 = {:e} s (at most 1e9 samples)",
+                        s.duration / 1e9
+                    ),
+                ));
+            }
             return Err(invalid(
                 "simulation.duration",
                 s.duration,

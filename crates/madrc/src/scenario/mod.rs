@@ -172,7 +172,15 @@ impl Scenario {
     pub fn from_toml(text: &str, path: &str) -> Result<Self, ScenarioError> {
         toml::from_str(text).map_err(|e| ScenarioError::Parse {
             path: path.to_string(),
-            message: e.to_string().trim_end().to_string(),
+            // The parser quotes the offending line: at most 160 characters of each line of its
+            // message, control characters escaped (a 400 KB line is not echoed).
+            message: e
+                .to_string()
+                .trim_end()
+                .lines()
+                .map(|l| crate::human::clip_to(l, 160))
+                .collect::<Vec<_>>()
+                .join("\n"),
         })
     }
 
