@@ -308,7 +308,7 @@ pub(crate) fn run_tuned(
     if samples > HORIZON_SAMPLES {
         return Err(bad(
             "horizon",
-            &horizon,
+            horizon,
             &format!(
                 "at most {HORIZON_SAMPLES:e} samples of Ts = {} s ({} s): every design the tuner tries is simulated over the horizon on each plant of the box",
                 madrc::human::sig(model.settings.ts, 6),
