@@ -281,6 +281,7 @@ fn check_out(out: &Path) -> Result<(), Failure> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     install_signal_handler();
+    madrc::fmu_plant::watchdog::at_forced_exit(madrc::output::remove_staged_files);
     let out_dir = match &cli.command {
         Command::Simulate { out, .. }
         | Command::Analyze { out, .. }

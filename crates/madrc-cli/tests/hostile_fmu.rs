@@ -402,6 +402,11 @@ fn an_fmu_that_ends_the_process_is_named_and_its_folder_swept() {
     let f = plant_fmu(dir, "abort.fmu", 3);
     let o = simulate(dir, &scenario(dir, &f, ""), "out");
     assert_eq!(o.status.code(), None, "killed by SIGABRT");
+    assert!(
+        stderr(&o).contains("abort.fmu: the plant FMU ended the process with a fatal signal"),
+        "{}",
+        stderr(&o)
+    );
     assert_eq!(left(dir).len(), 1);
     let g = plant_fmu(dir, "good.fmu", 0);
     let o = simulate(dir, &scenario(dir, &g, ""), "out");

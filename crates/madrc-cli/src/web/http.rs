@@ -176,11 +176,17 @@ pub fn parse_head(buf: &[u8], limits: &Limits) -> Result<Head, Refusal> {
     })
 }
 
-/// At most 60 characters of a client's text, control characters escaped.
+/// At most 60 characters of a client's text, control characters escaped (the escaped text at
+/// most 80 characters).
 pub fn clip(s: &str) -> String {
-    let mut out: String = s.chars().take(60).flat_map(char::escape_debug).collect();
-    if s.chars().count() > 60 {
-        out.push_str("...");
+    let mut out = String::new();
+    for (i, c) in s.chars().enumerate() {
+        let piece: String = c.escape_debug().collect();
+        if i == 60 || out.len() + piece.len() > 80 {
+            out.push_str("...");
+            break;
+        }
+        out.push_str(&piece);
     }
     out
 }

@@ -30,7 +30,7 @@ pub fn parse_description(xml: &str) -> Result<Description, String> {
             nodes_limit: 4_000_000,
         },
     )
-    .map_err(|e| format!("modelDescription.xml: {e}"))?;
+    .map_err(|e| format!("modelDescription.xml: {}", clip_to(&e.to_string(), 200)))?;
     let root = doc.root_element();
     let version = root.attribute("fmiVersion").unwrap_or("");
     if version != "2.0" {

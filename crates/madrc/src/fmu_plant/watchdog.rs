@@ -2,7 +2,9 @@
 //! call that runs past `[plant.fmu] step_timeout` ends the process with exit 1 and a message
 //! naming the FMU, the call and the time (FMI 2.0 gives no way to interrupt a call, and a thread
 //! left inside one would hold the FMU for ever). Staged outputs and unpacked folders are removed
-//! first. A call that ends the process itself (the FMU's `exit`) is named at exit.
+//! first. A call that ends the process itself is named: its `exit` at exit, a fatal signal
+//! (`abort`, a segmentation fault, a bus error, an illegal instruction, a floating-point trap)
+//! by a handler that writes a prepared line and hands the signal to the handler before it.
 
 use std::ffi::c_int;
 use std::sync::atomic::{AtomicPtr, AtomicU64, AtomicUsize, Ordering};
@@ -43,6 +45,59 @@ pub struct Watch {
     call: AtomicUsize,
     /// The calling thread's token.
     thread: AtomicU64,
+    /// The line a fatal signal inside a call writes (prepared: a signal handler cannot format).
+    fatal: Vec<u8>,
+}
+
+/// The signals a faulty FMU ends the process with.
+const FATAL: [c_int; 5] = [
+    libc::SIGSEGV,
+    libc::SIGBUS,
+    libc::SIGABRT,
+    libc::SIGILL,
+    libc::SIGFPE,
+];
+
+/// The actions before [`on_fatal`] was installed, by signal number (< 32).
+static mut PREVIOUS: [std::mem::MaybeUninit<libc::sigaction>; 32] =
+    [const { std::mem::MaybeUninit::uninit() }; 32];
+
+/// Writes the FMU's line if a call is in progress, then restores the action before this one
+/// and returns: the fault repeats (or `abort` raises again) under that action.
+extern "C" fn on_fatal(sig: c_int) {
+    let p = ACTIVE.load(Ordering::Acquire);
+    if !p.is_null() {
+        // SAFETY: a watch is never freed (WATCHES holds every one for the process's life).
+        let w = unsafe { &*p };
+        if w.started.load(Ordering::Acquire) != 0 {
+            // SAFETY: write(2) is async-signal-safe; the buffer lives as long as the watch.
+            unsafe { libc::write(2, w.fatal.as_ptr().cast(), w.fatal.len()) };
+        }
+    }
+    if (0..32).contains(&sig) {
+        // SAFETY: PREVIOUS[sig] was written by install_fatal before this handler was installed
+        // for sig; sigaction is async-signal-safe.
+        unsafe {
+            let prev = std::ptr::addr_of!(PREVIOUS[sig as usize]).cast::<libc::sigaction>();
+            libc::sigaction(sig, prev, std::ptr::null_mut());
+        }
+    }
+}
+
+/// Installs [`on_fatal`] for the [`FATAL`] signals (once, from [`Watch::new`] under its lock).
+fn install_fatal() {
+    for sig in FATAL {
+        // SAFETY: a zeroed sigaction with a plain handler (no SA_SIGINFO) and an empty mask is
+        // valid; PREVIOUS[sig] is written before the new action can run, and only here.
+        unsafe {
+            let mut act: libc::sigaction = std::mem::zeroed();
+            act.sa_sigaction = on_fatal as extern "C" fn(c_int) as usize;
+            act.sa_flags = libc::SA_NODEFER;
+            libc::sigemptyset(&mut act.sa_mask);
+            let prev = std::ptr::addr_of_mut!(PREVIOUS[sig as usize]).cast::<libc::sigaction>();
+            libc::sigaction(sig, &act, prev);
+        }
+    }
 }
 
 fn base() -> Instant {
@@ -59,6 +114,24 @@ fn token() -> u64 {
 }
 
 static WATCHES: Mutex<Vec<Arc<Watch>>> = Mutex::new(Vec::new());
+/// What the host runs before the watchdog ends the process, or at an FMU's `exit`: the command
+/// line removes its staged outputs ([`at_forced_exit`]).
+static CLEANUP: Mutex<Vec<fn()>> = Mutex::new(Vec::new());
+
+/// Registers `f` to run before the process is ended for a plant FMU (a call past its
+/// `step_timeout`, or the FMU's own `exit` inside a call): the command line registers the
+/// removal of its staged output files.
+pub fn at_forced_exit(f: fn()) {
+    CLEANUP.lock().unwrap_or_else(|e| e.into_inner()).push(f);
+}
+
+fn cleanup() {
+    if let Ok(v) = CLEANUP.try_lock() {
+        for f in v.iter() {
+            f();
+        }
+    }
+}
 /// The watch whose call is in progress (for the exit message).
 static ACTIVE: AtomicPtr<Watch> = AtomicPtr::new(std::ptr::null_mut());
 
@@ -69,8 +142,13 @@ extern "C" {
 impl Watch {
     /// A watch for the FMU `what`, timed by the watchdog thread (started with the first).
     pub fn new(what: String) -> Arc<Watch> {
+        let fatal = format!(
+            "error: {what}: the plant FMU ended the process with a fatal signal (abort, a fault) inside an FMI call\n"
+        )
+        .into_bytes();
         let w = Arc::new(Watch {
             what,
+            fatal,
             started: AtomicU64::new(0),
             limit: AtomicU64::new(u64::MAX),
             time: AtomicU64::new(0),
@@ -79,6 +157,7 @@ impl Watch {
         });
         let mut all = WATCHES.lock().unwrap_or_else(|e| e.into_inner());
         if all.is_empty() {
+            install_fatal();
             let _ = base();
             let _ = std::thread::Builder::new()
                 .name("madrc-fmu-watchdog".into())
@@ -136,7 +215,7 @@ fn hung(w: &Watch, limit: f64) -> ! {
         w.what,
         w.describe()
     );
-    crate::output::remove_staged_files();
+    cleanup();
     super::remove_extracted();
     // SAFETY: _exit ends the process at once, without running atexit handlers or the FMU's
     // library destructors while a thread is still inside the FMU.
@@ -160,6 +239,6 @@ pub(super) fn name_at_exit() {
             w.what,
             w.describe()
         );
-        crate::output::remove_staged_files();
+        cleanup();
     }
 }
