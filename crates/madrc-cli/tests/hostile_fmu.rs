@@ -91,7 +91,10 @@ enum Entry {
     Link(&'static str, &'static str),
 }
 
-fn fmu(path: &Path, entries: Vec<Entry>) {
+/// An archive at `path`: `xml` as its modelDescription.xml, then `entries`.
+fn fmu(path: &Path, xml: String, entries: Vec<Entry>) {
+    let entries =
+        std::iter::once(Entry::File("modelDescription.xml", xml.into_bytes())).chain(entries);
     let f = std::fs::File::create(path).unwrap();
     let mut z = zip::ZipWriter::new(f);
     let opt = zip::write::SimpleFileOptions::default()
@@ -116,13 +119,8 @@ fn plant_fmu(dir: &Path, name: &str, mode: u32) -> PathBuf {
     let p = dir.join(name);
     fmu(
         &p,
-        vec![
-            Entry::File(
-                "modelDescription.xml",
-                description("plant", VARS).into_bytes(),
-            ),
-            Entry::File("binaries/linux64/plant.so", compile(dir, mode)),
-        ],
+        description("plant", VARS),
+        vec![Entry::File("binaries/linux64/plant.so", compile(dir, mode))],
     );
     p
 }
@@ -169,6 +167,17 @@ fn simulate(dir: &Path, toml: &Path, out: &str) -> Output {
             dir.join(out).to_str().unwrap(),
         ],
     )
+}
+
+/// A run of the paper scenario on the FMU `f` is refused as bad input (exit 2) with a message
+/// holding every one of `want`.
+fn refused(dir: &Path, f: &Path, extra: &str, want: &[&str]) {
+    let o = simulate(dir, &scenario(dir, f, extra), "out");
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{}: {e}", f.display());
+    for w in want {
+        assert!(e.contains(w), "{}: no `{w}` in: {e}", f.display());
+    }
 }
 
 fn stderr(o: &Output) -> String {
@@ -255,33 +264,23 @@ fn links_in_the_archive_are_refused() {
     let f = dir.join("link.fmu");
     fmu(
         &f,
+        description("plant", VARS),
         vec![
-            Entry::File(
-                "modelDescription.xml",
-                description("plant", VARS).into_bytes(),
-            ),
             Entry::File("binaries/linux64/real.so", so.clone()),
             Entry::Link("binaries/linux64/plant.so", "real.so"),
         ],
     );
-    let o = simulate(dir, &scenario(dir, &f, ""), "out");
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("symbolic link"), "{}", stderr(&o));
+    refused(dir, &f, "", &["symbolic link"]);
     let f = dir.join("rlink.fmu");
     fmu(
         &f,
+        description("plant", VARS),
         vec![
-            Entry::File(
-                "modelDescription.xml",
-                description("plant", VARS).into_bytes(),
-            ),
             Entry::File("binaries/linux64/plant.so", so),
             Entry::Link("resources/passwd", "/etc/passwd"),
         ],
     );
-    let o = simulate(dir, &scenario(dir, &f, ""), "out");
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("resources/passwd") && stderr(&o).contains("symbolic link"));
+    refused(dir, &f, "", &["resources/passwd", "symbolic link"]);
     assert!(left(dir).is_empty(), "{:?}", left(dir));
 }
 
@@ -294,41 +293,20 @@ fn archives_past_the_limits_are_refused_naming_the_limit() {
     let f = dir.join("bomb.fmu");
     fmu(
         &f,
+        description("plant", VARS),
         vec![
-            Entry::File(
-                "modelDescription.xml",
-                description("plant", VARS).into_bytes(),
-            ),
             Entry::File("binaries/linux64/plant.so", so.clone()),
             Entry::File("resources/zeros.bin", vec![0u8; 600 << 20]),
         ],
     );
-    let o = simulate(dir, &scenario(dir, &f, ""), "out");
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(
-        stderr(&o).contains("resources/zeros.bin") && stderr(&o).contains("512 MiB"),
-        "{}",
-        stderr(&o)
-    );
+    refused(dir, &f, "", &["resources/zeros.bin", "512 MiB"]);
     assert!(left(dir).is_empty(), "{:?}", left(dir));
     // A 70 MB description.
     let mut xml = description("plant", VARS);
     xml.push_str(&format!("<!--{}-->", " ".repeat(70 << 20)));
     let f = dir.join("bigxml.fmu");
-    fmu(
-        &f,
-        vec![
-            Entry::File("modelDescription.xml", xml.into_bytes()),
-            Entry::File("binaries/linux64/plant.so", so),
-        ],
-    );
-    let o = simulate(dir, &scenario(dir, &f, ""), "out");
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(
-        stderr(&o).contains("modelDescription.xml") && stderr(&o).contains("64 MiB"),
-        "{}",
-        stderr(&o)
-    );
+    fmu(&f, xml, vec![Entry::File("binaries/linux64/plant.so", so)]);
+    refused(dir, &f, "", &["modelDescription.xml", "64 MiB"]);
 }
 
 #[test]
@@ -351,14 +329,10 @@ fn ambiguous_descriptions_are_refused() {
         let f = dir.join(name);
         fmu(
             &f,
-            vec![
-                Entry::File("modelDescription.xml", description("plant", &vars).into_bytes()),
-                Entry::File("binaries/linux64/plant.so", so.clone()),
-            ],
+            description("plant", &vars),
+            vec![Entry::File("binaries/linux64/plant.so", so.clone())],
         );
-        let o = simulate(dir, &scenario(dir, &f, ""), "out");
-        assert_eq!(o.status.code(), Some(2), "{name}: {}", stderr(&o));
-        assert!(stderr(&o).contains(want), "{name}: {}", stderr(&o));
+        refused(dir, &f, "", &[want]);
     }
 }
 
@@ -380,9 +354,7 @@ fn a_step_that_never_returns_ends_the_run_at_the_timeout() {
     assert!(secs < 5.0, "{secs} s");
     assert!(left(dir).is_empty(), "{:?}", left(dir));
     assert!(!dir.join("out").exists() || std::fs::read_dir(dir.join("out")).unwrap().count() == 0);
-    let bad = simulate(dir, &scenario(dir, &f, "step_timeout = -1.0"), "out");
-    assert_eq!(bad.status.code(), Some(2));
-    assert!(stderr(&bad).contains("plant.fmu.step_timeout"));
+    refused(dir, &f, "step_timeout = -1.0", &["plant.fmu.step_timeout"]);
 }
 
 #[test]
@@ -436,9 +408,7 @@ fn a_folder_as_the_fmu_path_is_named_as_such() {
     let dir = d.path();
     let folder = dir.join("unpacked.fmu");
     std::fs::create_dir_all(&folder).unwrap();
-    let o = simulate(dir, &scenario(dir, &folder, ""), "out");
-    assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("names a folder"), "{}", stderr(&o));
+    refused(dir, &folder, "", &["names a folder"]);
 }
 
 #[test]
