@@ -3,9 +3,9 @@
 //! `Content-Length` and at most [`Limits::body`] bytes, read in chunks of [`CHUNK`] bytes
 //! against a deadline.
 //!
-//! Written by hand rather than taken from a crate: tiny_http (used before) allocates a buffer of
-//! the client's `Content-Length` when the request is dropped unread, spawns a thread per
-//! connection and has no read deadline; hyper would bring an async runtime to a server whose
+//! Written by hand rather than taken from a crate: with tiny_http (used before) the process
+//! aborted after answering a request of `Content-Length: 99999999999` (an allocation of that
+//! size), every connection had a thread of its own and reads had no deadline; hyper would bring an async runtime to a server whose
 //! work is synchronous and CPU-bound. What is parsed here is small and fuzzed
 //! (`fuzz/fuzz_targets/http_request.rs`). The file depends on `std` only, so that the fuzz
 //! target can include it as it is.

@@ -1,4 +1,4 @@
-//! `madrc tune`: a local tuning page. A small HTTP server (tiny_http) on 127.0.0.1 serves one
+//! `madrc tune`: a local tuning page. A small HTTP server of its own ([`http`], [`server`]) on 127.0.0.1 serves one
 //! page (its script and the vendored uPlot chart library are compiled into the binary) and a
 //! JSON API that only translates to the library:
 //!
