@@ -129,7 +129,7 @@ def _rezip(src, dst, drop=(), replace=None):
 def test_every_failure_has_its_message(work):
     d, with_fmu = work
     cases = []
-    cases.append((with_fmu("missing.toml", "nowhere.fmu"), "nowhere.fmu", "cannot read"))
+    cases.append((with_fmu("missing.toml", "nowhere.fmu"), "nowhere.fmu", "no such file"))
     _rezip(d / "madrc-plant.fmu", d / "me.fmu", replace=lambda x: x.replace(
         "<CoSimulation modelIdentifier", "<ModelExchange modelIdentifier"))
     cases.append((with_fmu("me.toml", "me.fmu"), "me.fmu", "model-exchange FMU"))
