@@ -121,7 +121,8 @@ impl Watch<'_> {
 }
 
 /// The client has closed its end (a read would see end of file or a reset). A client that sends
-/// more bytes after its request is still there.
+/// more bytes after its request is still there. A client that only half-closes (shuts down its
+/// sending side, then waits for the answer) is taken as gone; browsers and curl do not do that.
 fn peer_closed(stream: &TcpStream) -> bool {
     if stream
         .set_read_timeout(Some(Duration::from_millis(1)))
