@@ -196,26 +196,35 @@ fn watchdog() {
     loop {
         std::thread::sleep(Duration::from_millis(20));
         let now = base().elapsed().as_nanos() as u64 + 1;
-        let all = WATCHES.lock().unwrap_or_else(|e| e.into_inner()).clone();
-        for w in all {
+        let all = WATCHES.lock().unwrap_or_else(|e| e.into_inner());
+        for w in all.iter() {
             let started = w.started.load(Ordering::Acquire);
             let limit = w.limit.load(Ordering::Relaxed);
             if started != 0 && now.saturating_sub(started) > limit {
-                hung(&w, limit as f64 / 1e9);
+                hung(w, limit as f64 / 1e9);
             }
         }
     }
 }
 
-fn hung(w: &Watch, limit: f64) -> ! {
+/// Says on stderr what `w`'s FMU did in its call (`what`, with `{}` for the call and the time),
+/// then runs the host's [`at_forced_exit`] cleanup.
+fn end_of(w: &Watch, what: &str) {
     use std::io::Write;
     let _ = writeln!(
         std::io::stderr().lock(),
-        "error: {}: the plant FMU did not return from {} within plant.fmu.step_timeout = {limit} s; madrc ends the process (exit 1; nothing written, earlier output kept)",
+        "error: {}: the plant FMU {}",
         w.what,
-        w.describe()
+        what.replacen("{}", &w.describe(), 1)
     );
     cleanup();
+}
+
+fn hung(w: &Watch, limit: f64) -> ! {
+    end_of(
+        w,
+        &format!("did not return from {{}} within plant.fmu.step_timeout = {limit} s; madrc ends the process (exit 1; nothing written, earlier output kept)"),
+    );
     super::remove_extracted();
     // SAFETY: _exit ends the process at once, without running atexit handlers or the FMU's
     // library destructors while a thread is still inside the FMU.
@@ -232,13 +241,6 @@ pub(super) fn name_at_exit() {
     // SAFETY: a watch is never freed (WATCHES holds every one for the process's life).
     let w = unsafe { &*p };
     if w.started.load(Ordering::Acquire) != 0 && w.thread.load(Ordering::Relaxed) == token() {
-        use std::io::Write;
-        let _ = writeln!(
-            std::io::stderr().lock(),
-            "error: {}: the plant FMU ended the process in {} (it called exit)",
-            w.what,
-            w.describe()
-        );
-        cleanup();
+        end_of(w, "ended the process in {} (it called exit)");
     }
 }
