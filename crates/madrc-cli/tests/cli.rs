@@ -912,6 +912,26 @@ fn valve_cylinder_bad_input() {
             "simulation.integrator",
         ),
         ("load_force = 0.0", "load_forse = 0.0", "load_forse"),
+        (
+            "load_force = 0.0",
+            "load_force = 0.0\noperating_position = 0.8",
+            "plant.valve_cylinder.operating_position",
+        ),
+        (
+            "load_force = 0.0",
+            "load_force = 0.0\noverlap_negative = -0.02",
+            "plant.valve_cylinder.overlap_negative",
+        ),
+        (
+            "load_force = 0.0",
+            "load_force = 0.0\ninitial_pressure_1 = -5.0",
+            "plant.valve_cylinder.initial_pressure_1",
+        ),
+        (
+            "load_force = 0.0",
+            "load_force = 0.0\n[plant.valve_cylinder.supply]\npump_flow = 0.0\nrelief_pressure = 2.1e7\nrelief_gradient = 1e-9\nvolume = 1e-3",
+            "plant.valve_cylinder.supply.pump_flow",
+        ),
     ] {
         fs::write(tmp.path().join("bad.toml"), text.replace(from, to)).unwrap();
         let o = madrc(&["simulate", "bad.toml", "--out", "o"], tmp.path());

@@ -61,7 +61,17 @@ fn request(port: u16, raw: &[u8]) -> (u16, String) {
     let mut s = TcpStream::connect(("127.0.0.1", port)).expect("connects");
     // A server that never answers fails the test instead of hanging it.
     s.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
-    s.write_all(raw).expect("writes");
+    // A server may answer and close before a refused body is all sent: the answer is then read
+    // after a failed write.
+    if let Err(e) = s.write_all(raw) {
+        assert!(
+            matches!(
+                e.kind(),
+                std::io::ErrorKind::BrokenPipe | std::io::ErrorKind::ConnectionReset
+            ),
+            "writes: {e}"
+        );
+    }
     let mut out = Vec::new();
     let _ = s.read_to_end(&mut out);
     let text = String::from_utf8_lossy(&out).into_owned();

@@ -41,6 +41,17 @@ pub enum Reference {
         #[serde(default)]
         offset: f64,
     },
+    /// An ideal step: `initial` before `time`, `final` from `time` on [m, m, s]. Its derivatives
+    /// are taken as zero (the controller sees the jump in y* alone, as a set-point change).
+    Step {
+        /// Level before the step [m].
+        initial: f64,
+        /// Level from `time` on [m].
+        #[serde(rename = "final")]
+        final_value: f64,
+        /// Time of the step [s].
+        time: f64,
+    },
     /// `c0 + c1 t + c2 t^2 + ..` with `coefficients = [c0, c1, ..]` [m/s^i].
     Polynomial {
         /// Coefficients in ascending powers of t.
@@ -92,6 +103,15 @@ impl Reference {
                 ("duration".into(), *duration),
                 ("height".into(), *height),
                 ("offset".into(), *offset),
+            ],
+            Reference::Step {
+                initial,
+                final_value,
+                time,
+            } => vec![
+                ("initial".into(), *initial),
+                ("final".into(), *final_value),
+                ("time".into(), *time),
             ],
             Reference::Polynomial { coefficients } => coefficients
                 .iter()
@@ -158,6 +178,16 @@ impl Reference {
                     out[0] += offset;
                 }
             }
+            Reference::Step {
+                initial,
+                final_value,
+                time,
+            } => {
+                out.iter_mut().for_each(|o| *o = 0.0);
+                if let Some(o) = out.first_mut() {
+                    *o = if t >= *time { *final_value } else { *initial };
+                }
+            }
             Reference::Polynomial { coefficients } => poly_derivatives(coefficients, t, out),
         }
     }
@@ -185,6 +215,20 @@ impl Reference {
                 .map(|k| {
                     amplitude.abs() * frequency.abs().powi(k as i32)
                         + if k == 0 { offset.abs() } else { 0.0 }
+                })
+                .collect(),
+            // The jump has no bounded derivative.
+            Reference::Step {
+                initial,
+                final_value,
+                ..
+            } => (0..=n)
+                .map(|k| {
+                    if k == 0 {
+                        initial.abs().max(final_value.abs())
+                    } else {
+                        f64::INFINITY
+                    }
                 })
                 .collect(),
             _ => {
@@ -490,5 +534,22 @@ mod tests {
         assert_eq!(s.value(0.0), 1.0);
         assert_eq!(s.value(5.0), 3.0);
         assert!((s.value(1.5) - 2.0).abs() < 1e-12);
+    }
+
+    /// The ideal step: its levels on either side of `time` (the step belongs to the later
+    /// level), no derivative, and an unbounded derivative bound.
+    #[test]
+    fn ideal_step() {
+        let r: Reference =
+            toml::from_str("kind = \"step\"\ninitial = 0.2\nfinal = 0.7\ntime = 1.0")
+                .expect("parses");
+        let mut d = [9.0; 3];
+        r.derivatives(0.999, &mut d);
+        assert_eq!(d, [0.2, 0.0, 0.0]);
+        r.derivatives(1.0, &mut d);
+        assert_eq!(d, [0.7, 0.0, 0.0]);
+        let b = r.derivative_bounds(2, 3.0);
+        assert_eq!(b[0], 0.7);
+        assert!(b[1].is_infinite());
     }
 }

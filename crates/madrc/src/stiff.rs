@@ -31,7 +31,7 @@ pub const LOCAL_PER_GLOBAL: f64 = 1e-3;
 /// absolute tolerance per state by the plant's own scales.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StiffSettings {
-    /// Absolute tolerance of `[y, v, p1, p2, x_v, v_v]` in their units.
+    /// Absolute tolerance of `[y, v, p1, p2, x_v, v_v, p_s]` in their units.
     pub atol: [f64; DIM],
     /// Relative tolerance [-].
     pub rtol: f64,
@@ -59,6 +59,7 @@ impl StiffSettings {
                 tolerance * pa,
                 tolerance * xv,
                 tolerance * xv * p.spool_frequency,
+                tolerance * pa,
             ],
             rtol: tolerance,
         }
@@ -183,8 +184,9 @@ where
     fn output(&self) -> f64 {
         self.plant.output(&self.y)
     }
-    /// `[y, y', y'', p1, p2, x_v, v_v]`: the first three as for eq. (1) (y'' from the right-hand
-    /// side), then the pressures [Pa] and the spool [m, m/s].
+    /// `[y, y', y'', p1, p2, x_v, v_v, p_s]`: the first three as for eq. (1) (y'' from the
+    /// right-hand side), then the acting chamber pressures [Pa], the spool [m, m/s] and the
+    /// supply pressure [Pa].
     fn state(&self) -> [f64; MAX_ORDER] {
         let mut d = [0.0; DIM];
         self.plant.deriv(self.t, &self.y, self.u, &mut d);
@@ -193,6 +195,9 @@ where
         s[1] = self.y[1];
         s[2] = d[1];
         s[3..DIM + 1].copy_from_slice(&self.y[2..]);
+        for i in [3, 4, 7] {
+            s[i] = self.plant.pressure(s[i]);
+        }
         s
     }
     fn advance(&mut self, t0: f64, t1: f64, u: f64) -> Result<(), SimError> {

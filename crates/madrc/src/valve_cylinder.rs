@@ -4,16 +4,59 @@
 //! friction, a load force and end stops (the equations of `shared/HYDRAULICS.md`, after Merritt,
 //! "Hydraulic Control Systems", 1967, and Jelali and Kroll, "Hydraulic Servo-systems", 2003).
 //!
-//! The state is `[y, v, p1, p2, x_v, v_v]`: the piston's displacement y = x - x_op [m] from the
-//! operating position x_op (so the paper's references apply unchanged), its velocity [m/s], the
-//! chamber pressures [Pa] and the spool's position [m] and velocity [m/s].
+//! The state is `[y, v, p1, p2, x_v, v_v, p_s]`: the piston's displacement y = x - x_op [m] from
+//! the operating position x_op (so the paper's references apply unchanged), its velocity [m/s],
+//! the chamber pressure states [Pa], the spool's position [m] and velocity [m/s], and the supply
+//! pressure state [Pa] (constant unless a [`SupplyCircuit`] is given).
+//!
+//! # Cavitation
+//! A chamber (or the supply volume) whose pressure falls to the cavitation pressure p_cav fills
+//! the volume it loses with released gas and vapour at p_cav, and refills that void before its
+//! pressure rises again: the discrete vapour cavity model of column separation (Wylie and Streeter,
+//! "Fluid Transients in Systems", 1993), in a lumped volume; Hopsan's volumes likewise clamp the
+//! pressure at zero and keep their wave variable, so that they refill. The pressure state p~ then
+//! reads below p_cav by the void's share: V_void = V (p_cav - p~) / beta_e, and the pressure that
+//! acts is p = max(p~, p_cav). Above p_cav, p~' = beta_e / V (Q - V') (liquid of density
+//! rho0 exp(p / beta_e)); below, p~' = beta_e / V (Q - V') + (p_cav - p~) V' / V, which makes
+//! the liquid volume V - V_void change by exactly the inflow Q. Mass is kept either way, and a
+//! chamber refills as soon as its net inflow returns.
 //! [`ValveCylinder::reduce`] derives the eq. (1) model of the same plant at the operating point.
 
 use crate::plant::{DeadZone, EhaPhysical, Plant};
 use serde::{Deserialize, Serialize};
 
 /// State dimension of the valve-cylinder plant.
-pub const DIM: usize = 6;
+pub const DIM: usize = 7;
+
+/// A supply circuit in place of a constant supply pressure: a fixed-displacement pump feeding a
+/// supply volume that a relief valve (linear above its cracking pressure) bleeds to tank; the
+/// servo valve draws from that volume, so that a fast stroke can be flow-limited. SI units.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SupplyCircuit {
+    /// Pump delivery Q_p [m^3/s] (displacement times shaft speed).
+    pub pump_flow: f64,
+    /// Relief valve cracking pressure p_cr [Pa].
+    pub relief_pressure: f64,
+    /// Relief valve flow gradient above cracking K_r [m^3/(s Pa)]: Q_r = K_r max(p_s - p_cr, 0).
+    pub relief_gradient: f64,
+    /// Supply volume (pump line, hoses, accumulator-free) V_s [m^3].
+    pub volume: f64,
+    /// Supply pressure at t = 0 [Pa]; absent: `supply_pressure`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_pressure: Option<f64>,
+}
+
+impl SupplyCircuit {
+    /// Field names (as in `[plant.valve_cylinder.supply]`) and their units.
+    pub const FIELDS: [(&'static str, &'static str); 5] = [
+        ("pump_flow", "m^3/s"),
+        ("relief_pressure", "Pa"),
+        ("relief_gradient", "m^3/(s Pa)"),
+        ("volume", "m^3"),
+        ("initial_pressure", "Pa"),
+    ];
+}
 
 /// Physical parameters of the valve-cylinder, SI units. The default set and the source of each
 /// value are listed in `docs/VALVE-CYLINDER.md`.
@@ -28,9 +71,10 @@ pub struct ValveCylinderParams {
     pub spool_gain: f64,
     /// Spool stroke limit x_v,max [m]: the spool command and the metering position saturate here.
     pub spool_stroke: f64,
-    /// Overlap of the positive metering edges d+ [m] (dead-zone for x_v > 0).
+    /// Overlap of the positive metering edges (P to A, B to T) d+ [m]: they open for x_v > d+.
+    /// Negative for an underlapped valve (both edge pairs open about the centre).
     pub overlap_positive: f64,
-    /// Overlap of the negative metering edges d- [m] (dead-zone for x_v < 0).
+    /// Overlap of the negative metering edges (P to B, A to T) d- [m]: they open for x_v < -d-.
     pub overlap_negative: f64,
     /// Discharge coefficient C_d [-].
     pub discharge_coefficient: f64,
@@ -38,9 +82,10 @@ pub struct ValveCylinderParams {
     pub area_gradient: f64,
     /// Oil density rho [kg/m^3].
     pub density: f64,
-    /// Pressure drop below which the orifice flow is laminar (linear in dp) [Pa].
+    /// Pressure drop below which the orifice flow is laminar (linear in dp) [Pa]; 0 for a purely
+    /// turbulent orifice.
     pub laminar_pressure: f64,
-    /// Supply pressure Ps [Pa].
+    /// Supply pressure Ps [Pa] (with a [`SupplyCircuit`], its initial value unless given there).
     pub supply_pressure: f64,
     /// Tank pressure pT [Pa].
     pub tank_pressure: f64,
@@ -50,7 +95,8 @@ pub struct ValveCylinderParams {
     pub annulus_area: f64,
     /// Cylinder stroke [m]; the piston moves in [0, stroke].
     pub stroke: f64,
-    /// Operating position x_op [m] in [0, stroke]: y = x - x_op, and the spring's rest position.
+    /// Operating position x_op [m] in [0, stroke]: y = x - x_op, and the spring's rest position
+    /// (0 or the stroke: the piston starts resting on an end stop).
     pub operating_position: f64,
     /// Dead volume of chamber 1 (hoses, valve ports) V01 [m^3].
     pub dead_volume_1: f64,
@@ -58,9 +104,9 @@ pub struct ValveCylinderParams {
     pub dead_volume_2: f64,
     /// Effective bulk modulus beta_e [Pa].
     pub bulk_modulus: f64,
-    /// Pressure scale of the gas release near zero absolute pressure p_c [Pa]: the bulk modulus
-    /// is beta_e (1 - exp(-p/p_c)), so a pressure approaches zero but never crosses it.
-    pub cavitation_pressure: f64,
+    /// Cavitation (vapour and gas release) pressure p_cav [Pa], absolute: no pressure falls below
+    /// it; a chamber that loses more oil fills with vapour at p_cav and refills (module docs).
+    pub vapour_pressure: f64,
     /// Internal (cross-piston) leakage C_il [m^3/(s Pa)].
     pub internal_leakage: f64,
     /// External leakage of each chamber C_el [m^3/(s Pa)].
@@ -87,6 +133,17 @@ pub struct ValveCylinderParams {
     pub stop_stiffness: f64,
     /// Damping of the end stops while in contact [N s/m].
     pub stop_damping: f64,
+    /// Chamber 1 pressure at t = 0 [Pa]; absent: the rest state's (see
+    /// [`ValveCylinder::rest_state`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub initial_pressure_1: Option<f64>,
+    /// Chamber 2 pressure at t = 0 [Pa]; absent: the rest state's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub initial_pressure_2: Option<f64>,
+    /// `[plant.valve_cylinder.supply]`: a pump, relief valve and supply volume in place of the
+    /// constant supply pressure; absent: constant `supply_pressure`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub supply: Option<SupplyCircuit>,
 }
 
 impl Default for ValveCylinderParams {
@@ -115,7 +172,7 @@ impl Default for ValveCylinderParams {
             dead_volume_1: 3.0e-4,
             dead_volume_2: 3.0e-4,
             bulk_modulus: 1.0e9,
-            cavitation_pressure: 1.0e5,
+            vapour_pressure: 0.0,
             internal_leakage: 1.0e-11,
             external_leakage: 0.0,
             mass: 100.0,
@@ -129,6 +186,9 @@ impl Default for ValveCylinderParams {
             load_time: 0.0,
             stop_stiffness: 1.0e8,
             stop_damping: 1.0e5,
+            initial_pressure_1: None,
+            initial_pressure_2: None,
+            supply: None,
         }
     }
 }
@@ -155,7 +215,7 @@ impl ValveCylinderParams {
         ("dead_volume_1", "m^3"),
         ("dead_volume_2", "m^3"),
         ("bulk_modulus", "Pa"),
-        ("cavitation_pressure", "Pa"),
+        ("vapour_pressure", "Pa"),
         ("internal_leakage", "m^3/(s Pa)"),
         ("external_leakage", "m^3/(s Pa)"),
         ("mass", "kg"),
@@ -198,7 +258,7 @@ impl ValveCylinderParams {
             "dead_volume_1" => &mut self.dead_volume_1,
             "dead_volume_2" => &mut self.dead_volume_2,
             "bulk_modulus" => &mut self.bulk_modulus,
-            "cavitation_pressure" => &mut self.cavitation_pressure,
+            "vapour_pressure" => &mut self.vapour_pressure,
             "internal_leakage" => &mut self.internal_leakage,
             "external_leakage" => &mut self.external_leakage,
             "mass" => &mut self.mass,
@@ -225,16 +285,18 @@ impl ValveCylinderParams {
             .collect()
     }
 
-    /// The first parameter outside its allowed range, as `(field, value, what is allowed)`.
+    /// The first parameter outside its allowed range, as `(field, value, what is allowed)`
+    /// (`field` as written in the scenario, below `[plant.valve_cylinder]`).
     pub fn check(&self) -> Option<(&'static str, f64, String)> {
         let mut p = *self;
         for (name, _) in Self::FIELDS {
             let v = *p.field_mut(name).expect("every listed field exists");
             let nonneg = matches!(
                 name,
-                "overlap_positive"
-                    | "overlap_negative"
+                "laminar_pressure"
                     | "tank_pressure"
+                    | "operating_position"
+                    | "vapour_pressure"
                     | "internal_leakage"
                     | "external_leakage"
                     | "spring"
@@ -244,7 +306,7 @@ impl ValveCylinderParams {
                     | "load_time"
                     | "stop_damping"
             );
-            let signed = name == "load_force";
+            let signed = matches!(name, "load_force" | "overlap_positive" | "overlap_negative");
             let ok = v.is_finite() && (signed || if nonneg { v >= 0.0 } else { v > 0.0 });
             if !ok {
                 let allowed = if signed {
@@ -265,17 +327,24 @@ impl ValveCylinderParams {
                 format!("<= piston_area = {} m^2", self.piston_area),
             );
         }
-        if self.operating_position >= self.stroke {
+        if self.operating_position > self.stroke {
             return rel(
                 "operating_position",
                 self.operating_position,
-                format!("< stroke = {} m", self.stroke),
+                format!("<= stroke = {} m", self.stroke),
             );
         }
         if self.tank_pressure >= self.supply_pressure {
             return rel(
                 "tank_pressure",
                 self.tank_pressure,
+                format!("< supply_pressure = {} Pa", self.supply_pressure),
+            );
+        }
+        if self.vapour_pressure >= self.supply_pressure {
+            return rel(
+                "vapour_pressure",
+                self.vapour_pressure,
                 format!("< supply_pressure = {} Pa", self.supply_pressure),
             );
         }
@@ -290,8 +359,64 @@ impl ValveCylinderParams {
             ("overlap_positive", self.overlap_positive),
             ("overlap_negative", self.overlap_negative),
         ] {
-            if v >= self.spool_stroke {
-                return rel(name, v, format!("< spool_stroke = {} m", self.spool_stroke));
+            if v.abs() >= self.spool_stroke {
+                return rel(
+                    name,
+                    v,
+                    format!(
+                        "in (-spool_stroke, spool_stroke) = ({0}, {0}) m (negative: underlap)",
+                        self.spool_stroke
+                    ),
+                );
+            }
+        }
+        let pressures = [
+            ("initial_pressure_1", self.initial_pressure_1),
+            ("initial_pressure_2", self.initial_pressure_2),
+        ];
+        for (name, v) in pressures {
+            if let Some(v) = v {
+                if !(v.is_finite() && v >= self.vapour_pressure) {
+                    return rel(
+                        name,
+                        v,
+                        format!(
+                            "finite and >= vapour_pressure = {} Pa (absolute)",
+                            self.vapour_pressure
+                        ),
+                    );
+                }
+            }
+        }
+        if let Some(c) = &self.supply {
+            let positive = [
+                ("supply.pump_flow", c.pump_flow),
+                ("supply.relief_gradient", c.relief_gradient),
+                ("supply.volume", c.volume),
+            ];
+            for (name, v) in positive {
+                if !(v.is_finite() && v > 0.0) {
+                    return rel(name, v, "finite and > 0".into());
+                }
+            }
+            if !(c.relief_pressure.is_finite() && c.relief_pressure > self.tank_pressure) {
+                return rel(
+                    "supply.relief_pressure",
+                    c.relief_pressure,
+                    format!("finite and > tank_pressure = {} Pa", self.tank_pressure),
+                );
+            }
+            if let Some(v) = c.initial_pressure {
+                if !(v.is_finite() && v >= self.vapour_pressure) {
+                    return rel(
+                        "supply.initial_pressure",
+                        v,
+                        format!(
+                            "finite and >= vapour_pressure = {} Pa (absolute)",
+                            self.vapour_pressure
+                        ),
+                    );
+                }
             }
         }
         None
@@ -323,7 +448,8 @@ impl ValveCylinderParams {
 
 /// Signed square root with a laminar region: `sign(dp) sqrt(|dp|)` for |dp| >= p_tr, and the
 /// line `dp / sqrt(p_tr)` below it (continuous at p_tr), so the right-hand side stays smooth
-/// where the pressure drop changes sign.
+/// where the pressure drop changes sign. `p_tr = 0` gives the pure square-root law (finite
+/// everywhere, `sg(0) = 0`).
 #[inline]
 fn sg(dp: f64, p_tr: f64) -> f64 {
     if dp.abs() >= p_tr {
@@ -425,17 +551,48 @@ impl ValveCylinder {
         }
     }
 
-    /// The state at rest at displacement `y0` [m]: zero velocity, spool centred, and chamber
-    /// pressures that balance the spring and the load force at t = 0 with `p1 + p2 = Ps + pT`
-    /// (the mean a zero-lapped valve holds at rest).
+    /// Supply pressure at t = 0 [Pa]: the supply circuit's initial pressure, else
+    /// `supply_pressure`.
+    pub fn initial_supply_pressure(&self) -> f64 {
+        let p = &self.params;
+        p.supply
+            .and_then(|c| c.initial_pressure)
+            .unwrap_or(p.supply_pressure)
+    }
+
+    /// The state at rest at displacement `y0` [m]: zero velocity, spool centred, the supply at
+    /// [`Self::initial_supply_pressure`], and the chamber pressures given as
+    /// `initial_pressure_1` and `_2`, else those that balance the spring and the load force at
+    /// t = 0 with `p1 + p2 = p_s + pT` (the mean a zero-lapped valve holds at rest).
     pub fn rest_state(&self, y0: f64) -> [f64; DIM] {
         let p = &self.params;
         let force = p.spring * y0 + self.load(0.0);
+        let ps = self.initial_supply_pressure();
         // A1 p1 - A2 p2 = force, p1 + p2 = Ps + pT.
-        let sum = p.supply_pressure + p.tank_pressure;
+        let sum = ps + p.tank_pressure;
         let p2 = (p.piston_area * sum - force) / (p.piston_area + p.annulus_area);
         let p1 = sum - p2;
-        [y0, 0.0, p1, p2, 0.0, 0.0]
+        [
+            y0,
+            0.0,
+            p.initial_pressure_1.unwrap_or(p1),
+            p.initial_pressure_2.unwrap_or(p2),
+            0.0,
+            0.0,
+            ps,
+        ]
+    }
+
+    /// The pressure [Pa] that acts for a pressure state `s` [Pa]: `max(s, p_cav)` (module docs).
+    #[inline]
+    pub fn pressure(&self, s: f64) -> f64 {
+        s.max(self.params.vapour_pressure)
+    }
+
+    /// Void volume [m^3] of vapour and released gas in a volume `v` [m^3] of pressure state `s`.
+    #[inline]
+    pub fn void_volume(&self, s: f64, v: f64) -> f64 {
+        (self.params.vapour_pressure - s).max(0.0) * v / self.params.bulk_modulus
     }
 
     /// Friction force F_f(v) [N]: Stribeck curve with a smooth sign, plus viscous friction.
@@ -447,31 +604,42 @@ impl ValveCylinder {
         dry * (v / p.friction_smoothing).tanh() + p.viscous_friction * v
     }
 
-    /// The chamber flows `(Q1, Q2)` [m^3/s] into chambers 1 and 2 at metering opening `xe` [m].
+    /// The metering openings `(x_pos, x_neg)` [m] at spool position `xv` [m] (stroke-limited):
+    /// of the positive edges (P to A, B to T), `max(x_v - d+, 0)`, and of the negative edges
+    /// (P to B, A to T), `max(-x_v - d-, 0)`. With an underlap (d < 0) both are open about the
+    /// centre.
     #[inline]
-    pub fn flows(&self, xe: f64, p1: f64, p2: f64) -> (f64, f64) {
-        let p = &self.params;
-        let (ps, pt, tr) = (p.supply_pressure, p.tank_pressure, p.laminar_pressure);
-        let k = self.kq * xe;
-        if xe >= 0.0 {
-            (k * sg(ps - p1, tr), -k * sg(p2 - pt, tr))
-        } else {
-            (k * sg(p1 - pt, tr), -k * sg(ps - p2, tr))
-        }
-    }
-
-    /// The metering opening x_e [m] of spool position `xv` [m]: the stroke limit, then the overlap.
-    #[inline]
-    pub fn opening(&self, xv: f64) -> f64 {
+    pub fn openings(&self, xv: f64) -> (f64, f64) {
         let p = &self.params;
         let xv = xv.clamp(-p.spool_stroke, p.spool_stroke);
-        if xv > p.overlap_positive {
-            xv - p.overlap_positive
-        } else if xv < -p.overlap_negative {
-            xv + p.overlap_negative
-        } else {
-            0.0
-        }
+        (
+            (xv - p.overlap_positive).max(0.0),
+            (-xv - p.overlap_negative).max(0.0),
+        )
+    }
+
+    /// The flows through the four metering edges `[P->A, A->T, P->B, B->T]` [m^3/s] at spool
+    /// position `xv` [m] and chamber, supply pressures `p1`, `p2`, `ps` [Pa] (acting pressures,
+    /// not states): `K_q x sg(dp)` per edge, positive in the direction named.
+    #[inline]
+    pub fn edge_flows(&self, xv: f64, p1: f64, p2: f64, ps: f64) -> [f64; 4] {
+        let p = &self.params;
+        let (pt, tr) = (p.tank_pressure, p.laminar_pressure);
+        let (xp, xn) = self.openings(xv);
+        let (kp, kn) = (self.kq * xp, self.kq * xn);
+        [
+            kp * sg(ps - p1, tr),
+            kn * sg(p1 - pt, tr),
+            kn * sg(ps - p2, tr),
+            kp * sg(p2 - pt, tr),
+        ]
+    }
+
+    /// The chamber flows `(Q1, Q2)` [m^3/s] into chambers 1 and 2 (see [`Self::edge_flows`]).
+    #[inline]
+    pub fn flows(&self, xv: f64, p1: f64, p2: f64, ps: f64) -> (f64, f64) {
+        let e = self.edge_flows(xv, p1, p2, ps);
+        (e[0] - e[1], e[2] - e[3])
     }
 
     /// Merritt's symmetric reduction at the operating point, with the assumptions it makes:
@@ -499,8 +667,9 @@ impl ValveCylinder {
             valve_gain: p.discharge_coefficient * p.area_gradient * p.spool_gain / p.density.sqrt(),
         };
         let dead_zone = DeadZone {
-            left: -p.overlap_negative / p.spool_gain,
-            right: p.overlap_positive / p.spool_gain,
+            // An underlap has no dead-zone (its null-point gain is larger; not modelled here).
+            left: -p.overlap_negative.max(0.0) / p.spool_gain,
+            right: p.overlap_positive.max(0.0) / p.spool_gain,
             slope_left: 1.0,
             slope_right: 1.0,
         };
@@ -576,30 +745,47 @@ impl Plant for ValveCylinder {
         DIM
     }
 
-    /// `[y, y', p1', p2', x_v', v_v']` from the equations of the module docs; the command u [V]
-    /// drives the spool (the overlap is in the flow, not in the command).
+    /// `[y, y', p1~', p2~', x_v', v_v', p_s~']` from the equations of the module docs; the command
+    /// u [V] drives the spool (the overlap is in the flow, not in the command).
     fn deriv(&self, t: f64, s: &[f64], u: f64, ds: &mut [f64]) {
         let p = &self.params;
-        let (y, v, p1, p2, xv, vv) = (s[0], s[1], s[2], s[3], s[4], s[5]);
+        let (y, v, xv, vv) = (s[0], s[1], s[4], s[5]);
+        let (p1, p2, ps) = (
+            self.pressure(s[2]),
+            self.pressure(s[3]),
+            self.pressure(s[6]),
+        );
         let x = p.operating_position + y;
         // Spool: second order towards the saturated command.
         let cmd = (p.spool_gain * u).clamp(-p.spool_stroke, p.spool_stroke);
         let wv = p.spool_frequency;
         ds[4] = vv;
         ds[5] = wv * wv * (cmd - xv) - 2.0 * p.spool_damping * wv * vv;
-        // Orifices and continuity.
-        let (q1, q2) = self.flows(self.opening(xv), p1, p2);
+        // Orifices and continuity, with the void term below the cavitation pressure.
+        let e = self.edge_flows(xv, p1, p2, ps);
         let (v1, v2) = p.volumes(x);
-        let beta = |pr: f64| {
-            if pr > 0.0 {
-                p.bulk_modulus * (1.0 - (-pr / p.cavitation_pressure).exp())
+        let (dv1, dv2) = (p.piston_area * v, -p.annulus_area * v);
+        let pc = p.vapour_pressure;
+        let void = |st: f64, vol: f64, dvol: f64| {
+            if st < pc {
+                (pc - st) * dvol / vol
             } else {
                 0.0
             }
         };
+        let beta = p.bulk_modulus;
         let leak = p.internal_leakage * (p1 - p2);
-        ds[2] = beta(p1) / v1 * (q1 - p.piston_area * v - leak - p.external_leakage * p1);
-        ds[3] = beta(p2) / v2 * (q2 + p.annulus_area * v + leak - p.external_leakage * p2);
+        let q1 = e[0] - e[1] - leak - p.external_leakage * p1;
+        let q2 = e[2] - e[3] + leak - p.external_leakage * p2;
+        ds[2] = beta / v1 * (q1 - dv1) + void(s[2], v1, dv1);
+        ds[3] = beta / v2 * (q2 - dv2) + void(s[3], v2, dv2);
+        ds[6] = match &p.supply {
+            None => 0.0,
+            Some(c) => {
+                let relief = c.relief_gradient * (ps - c.relief_pressure).max(0.0);
+                beta / c.volume * (c.pump_flow - relief - e[0] - e[2])
+            }
+        };
         // Motion, with end stops as stiff damped contacts.
         let stop = if x < 0.0 {
             -p.stop_stiffness * x - p.stop_damping * v
@@ -656,7 +842,10 @@ mod tests {
     fn orifice_flow_law() {
         let plant = ValveCylinder::new(ValveCylinderParams::default());
         let p = &plant.params;
-        let (q1, q2) = plant.flows(1e-3, 0.5e7, 0.5e7);
+        let mut p0 = *p;
+        p0.overlap_positive = 0.0;
+        let plant = ValveCylinder::new(p0);
+        let (q1, q2) = plant.flows(1e-3, 0.5e7, 0.5e7, p.supply_pressure);
         let want = p.orifice_coefficient() * 1e-3 * (1.5e7f64).sqrt();
         assert!(
             (q1 / want - 1.0).abs() < 1e-12
@@ -678,11 +867,19 @@ mod tests {
             ..Default::default()
         };
         let plant = ValveCylinder::new(p);
-        assert_eq!(plant.opening(0.5e-4), 0.0);
-        assert_eq!(plant.opening(-2.5e-4), 0.0);
-        assert!((plant.opening(5e-4) - 4e-4).abs() < 1e-15);
-        assert!((plant.opening(-5e-4) + 2e-4).abs() < 1e-15);
-        assert!((plant.opening(1.0) - (p.spool_stroke - 1e-4)).abs() < 1e-15);
+        assert_eq!(plant.openings(0.5e-4), (0.0, 0.0));
+        assert_eq!(plant.openings(-2.5e-4), (0.0, 0.0));
+        assert!((plant.openings(5e-4).0 - 4e-4).abs() < 1e-15 && plant.openings(5e-4).1 == 0.0);
+        assert!((plant.openings(-5e-4).1 - 2e-4).abs() < 1e-15 && plant.openings(-5e-4).0 == 0.0);
+        assert!((plant.openings(1.0).0 - (p.spool_stroke - 1e-4)).abs() < 1e-15);
+        // An underlap opens both edge pairs about the centre.
+        let under = ValveCylinder::new(ValveCylinderParams {
+            overlap_positive: -1e-4,
+            overlap_negative: -1e-4,
+            ..Default::default()
+        });
+        let (a, b) = under.openings(0.0);
+        assert!((a - 1e-4).abs() < 1e-18 && (b - 1e-4).abs() < 1e-18);
     }
 
     /// Symmetric, at mid-stroke: the reduction keeps w_h and gives Merritt's flow gain.

@@ -158,20 +158,20 @@ fn refusal(r: Refusal) -> Response {
     error(r.status, r.message)
 }
 
-/// Writes `r` and closes the connection, first reading (at most 64 KiB, at most 200 ms) what the
-/// client still sends, so that its unread bytes do not turn the close into a reset that loses
-/// the answer.
+/// Writes `r` and closes the connection, first reading (at most 2 MiB, twice the body limit, and
+/// at most 500 ms) what the client still sends, so that its unread bytes do not turn the close
+/// into a reset that loses the answer (a refused oversized body is read to its end).
 fn answer(mut stream: TcpStream, r: &Response) {
     let _ = stream.set_write_timeout(Some(Duration::from_secs(10)));
     if r.write_to(&mut stream).is_err() {
         return;
     }
     let _ = stream.shutdown(Shutdown::Write);
-    let _ = stream.set_read_timeout(Some(Duration::from_millis(200)));
-    let end = Instant::now() + Duration::from_millis(200);
+    let _ = stream.set_read_timeout(Some(Duration::from_millis(100)));
+    let end = Instant::now() + Duration::from_millis(500);
     let mut sink = [0u8; http::CHUNK];
     let mut drained = 0;
-    while drained < 1 << 16 && Instant::now() < end {
+    while drained < 2 << 20 && Instant::now() < end {
         match stream.read(&mut sink) {
             Ok(0) | Err(_) => break,
             Ok(n) => drained += n,

@@ -438,14 +438,15 @@ impl Scenario {
                         "[y0, 0, 0] with [plant.valve_cylinder] (it starts at rest at y0)",
                     ));
                 }
-                let half = params
-                    .operating_position
-                    .min(params.stroke - params.operating_position);
-                if x0[0].abs() >= half {
+                let (lo, hi) = (
+                    -params.operating_position,
+                    params.stroke - params.operating_position,
+                );
+                if !(lo..=hi).contains(&x0[0]) {
                     return Err(invalid(
                         "plant.initial_state[0]",
                         x0[0],
-                        format!("|y0| < {half} m (inside the stroke about the operating position)"),
+                        format!("in [{lo}, {hi}] m (the stroke, about the operating position)"),
                     ));
                 }
                 Some(ValveModel::new(params, x0[0], valve_tolerance))

@@ -146,7 +146,7 @@ pub struct ValveModel {
     pub stiff: crate::stiff::StiffSettings,
     /// The position accuracy they were derived from [m].
     pub tolerance: f64,
-    /// Initial state `[y, v, p1, p2, x_v, v_v]`: at rest at the initial position.
+    /// Initial state `[y, v, p1, p2, x_v, v_v, p_s]`: at rest at the initial position.
     pub x0: [f64; crate::valve_cylinder::DIM],
 }
 

@@ -167,6 +167,11 @@ pub(super) fn validate_reference(r: &Reference) -> Result<(), FieldError> {
     if let Reference::SmoothStep { duration, .. } = r {
         positive("reference.duration", *duration)?;
     }
+    if let Reference::Step { time, .. } = r {
+        if !(time.is_finite() && *time >= 0.0) {
+            return Err(invalid("reference.time", *time, "finite and >= 0 [s]"));
+        }
+    }
     for (name, v) in r.fields() {
         if !v.is_finite() {
             return Err(invalid(format!("reference.{name}"), v, "a finite number"));

@@ -50,6 +50,7 @@ mod analysis_sign;
 mod analysis_spectra;
 mod baselines;
 mod controller;
+mod hopsan;
 mod measurement_faults;
 mod montecarlo;
 mod scenario_files;

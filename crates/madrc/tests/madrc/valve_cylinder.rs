@@ -109,7 +109,7 @@ fn reduction_matches_the_full_plant_when_its_assumptions_hold() {
     p.static_friction = 0.0;
     p.external_leakage = 0.0;
     p.laminar_pressure = 1.0;
-    p.cavitation_pressure = 1.0;
+    p.vapour_pressure = 0.0;
     s.plant.valve_cylinder = Some(p);
     s.simulation.duration = 20.0;
     let m = s.build().unwrap();
