@@ -237,6 +237,9 @@ fn text(name: &str, r: &Report) -> String {
 
 pub(crate) fn run(path: Option<&Path>, json: bool, out: &Path) -> Result<(), Failure> {
     let (name, scenario, model) = load(path)?;
+    model
+        .madrc("`madrc analyze` (the paper's analysis of the modified ADRC)")
+        .map_err(|e| Failure::Input(anyhow::anyhow!("{name}: {e}")))?;
     // Progress of the robust check on a terminal.
     let bar = if std::io::stderr().is_terminal() {
         indicatif::ProgressBar::new(0)

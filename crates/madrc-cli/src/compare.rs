@@ -287,6 +287,9 @@ pub(crate) fn run_tuned(
     a: &TuneArgs,
 ) -> Result<(), Failure> {
     let (name, scenario, model) = load(path)?;
+    model
+        .madrc("`madrc compare --tune` (it tunes the modified ADRC from the scenario's)")
+        .map_err(|e| Failure::Input(anyhow::anyhow!("{name}: {e}")))?;
     let opts = madrc::tune::FairOptions {
         tune: madrc::tune::TuneOptions {
             seed: a.seed,

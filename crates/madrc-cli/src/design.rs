@@ -19,7 +19,10 @@ pub(crate) fn run(
     let bounds: Bounds = toml::from_str(&text)
         .map_err(|e| Failure::Input(anyhow::anyhow!("{name}: {}", e.to_string().trim_end())))?;
     let practical_input = if practical {
-        let (_, sc, model) = load(scenario)?;
+        let (sname, sc, model) = load(scenario)?;
+        model
+            .madrc("`madrc design --practical`")
+            .map_err(|e| Failure::Input(anyhow::anyhow!("{sname}: {e}")))?;
         Some((sc, model))
     } else {
         None

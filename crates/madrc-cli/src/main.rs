@@ -456,7 +456,8 @@ pub(crate) fn load(path: Option<&Path>) -> Result<(String, Scenario, Model), Fai
 /// the writer is 8 chunks behind (memory stays bounded).
 const BUFFERED_SAMPLES: u64 = 1_000_000;
 
-/// Bytes of a trajectory.csv row, as measured (208 on the paper scenario), rounded up.
+/// Bytes of a trajectory.csv row, as measured (208 on the paper scenario), rounded up; each plant
+/// column adds at most 25.
 const CSV_ROW_BYTES: u64 = 220;
 
 /// Free bytes on the file system that holds `path` (or its nearest existing ancestor).
@@ -480,11 +481,13 @@ fn simulate(path: Option<&Path>, out: &Path, record_every: u64) -> Result<(), Fa
     let (name, _scenario, model) = load(path)?;
     let all_steps = model.settings.steps();
     let steps = all_steps.div_ceil(record_every);
-    let estimate = (steps + 1).saturating_mul(CSV_ROW_BYTES);
+    let columns = output::plant_columns(&model);
+    let row_bytes = CSV_ROW_BYTES + 25 * columns.len() as u64;
+    let estimate = (steps + 1).saturating_mul(row_bytes);
     if let Some(free) = free_bytes(out) {
         if estimate > free / 10 * 9 {
             let gb = |b: u64| madrc::human::sig(b as f64 / 1e9, 3);
-            let k = (all_steps + 1).saturating_mul(CSV_ROW_BYTES) / (free / 2).max(1) + 1;
+            let k = (all_steps + 1).saturating_mul(row_bytes) / (free / 2).max(1) + 1;
             return Err(Failure::Input(anyhow::anyhow!(
                 "{name}: simulation.duration = {} s at simulation.ts = {} s is {all_steps} samples: trajectory.csv would take about {} GB, and {} has {} GB free; allowed a run that fits, or --record-every {k} or more",
                 madrc::human::sig(model.settings.duration, 6),
@@ -504,7 +507,8 @@ fn simulate(path: Option<&Path>, out: &Path, record_every: u64) -> Result<(), Fa
     let mut staged = Staged::new(out).map_err(|e| Failure::Run(e.into()))?;
     staged.declare_family(&madrc::artifacts::SIMULATE_FAMILY);
     let csv = staged.path("trajectory.csv");
-    let writer = output::TrajectoryWriter::create(&csv).map_err(|e| Failure::Run(e.into()))?;
+    let writer =
+        output::TrajectoryWriter::create_with(&csv, columns).map_err(|e| Failure::Run(e.into()))?;
     // The rows are formatted and written on a thread of their own while the run goes on.
     let mut recorder = output::Recorder::spawn(writer, steps, keep_every, stream)
         .map_err(|e| Failure::Run(e.into()))?;

@@ -894,6 +894,40 @@ fn commands_run_on_the_valve_cylinder() {
     assert!(!tmp.path().join("p.fmu").exists());
 }
 
+/// Hopsan's position servo as a user runs it: a PID scenario on the valve-cylinder with a
+/// supply circuit, starting on the end stop; `trajectory.csv` carries the plant's states (the
+/// chamber that empties while braking reads 0 Pa, then refills), `summary.json` their units.
+#[test]
+fn trajectory_carries_the_valve_cylinders_states() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/hopsan-position-servo.toml");
+    let text = fs::read_to_string(p)
+        .unwrap()
+        .replace("duration = 3.0", "duration = 0.3");
+    fs::write(tmp.path().join("servo.toml"), text).unwrap();
+    let o = madrc(&["simulate", "servo.toml", "--out", "sim"], tmp.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = fs::read_to_string(tmp.path().join("sim/trajectory.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header = lines.next().unwrap();
+    assert!(
+        header.ends_with(",y_meas [m],v [m/s],p1 [Pa],p2 [Pa],x_v [m],p_s [Pa]"),
+        "{header}"
+    );
+    let p1: Vec<f64> = lines
+        .map(|l| l.split(',').nth(11).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(p1.len(), 3001);
+    let empty = p1
+        .iter()
+        .position(|p| *p == 0.0)
+        .expect("chamber 1 empties");
+    assert!(p1[empty..].iter().any(|p| *p > 5e6), "and refills");
+    let sm = summary(&tmp.path().join("sim"));
+    assert_eq!(sm["units"]["trajectory_columns"]["p_s"], "Pa");
+}
+
 /// Bad valve-cylinder input is one message naming the file, the field, the value and the range.
 #[test]
 fn valve_cylinder_bad_input() {

@@ -24,6 +24,9 @@ pub enum Phase {
 
 /// Why a scenario cannot be an FMU of `kind`, if it cannot.
 pub fn check_supported(kind: Kind, model: &Model, scenario: &Scenario) -> Result<(), String> {
+    if kind == Kind::Controller {
+        model.madrc("the controller FMU (it runs the modified ADRC)")?;
+    }
     if kind == Kind::Plant && model.valve.is_some() {
         return Err("[plant.valve_cylinder]: the plant FMU runs eq. (1) only; export the controller, or the eq. (1) reduction (`madrc scenario reduce` prints it as a scenario)".into());
     }

@@ -38,11 +38,23 @@ fn columns_of(samples: &[Sample]) -> [Vec<f64>; 10] {
     c
 }
 
-fn arrays<'py>(py: Python<'py>, samples: &[Sample]) -> PyResult<Bound<'py, PyDict>> {
+/// The trajectory's columns, then the plant's own states (`trajectory.csv`'s plant columns:
+/// the valve-cylinder's v, p1, p2, x_v and p_s with a supply circuit) under a `plant` dict.
+fn arrays<'py>(
+    py: Python<'py>,
+    samples: &[Sample],
+    model: &madrc::scenario::Model,
+) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     for (name, col) in COLUMNS.iter().zip(columns_of(samples)) {
         d.set_item(*name, PyArray1::from_vec(py, col))?;
     }
+    let plant = PyDict::new(py);
+    for (name, _, index) in madrc::output::plant_columns(model) {
+        let col: Vec<f64> = samples.iter().map(|s| s.state[*index]).collect();
+        plant.set_item(*name, PyArray1::from_vec(py, col))?;
+    }
+    d.set_item("plant", plant)?;
     Ok(d)
 }
 
@@ -76,7 +88,7 @@ pub fn simulate<'py>(
     })?;
     match res {
         Ok(outcome) => {
-            let d = arrays(py, &samples)?;
+            let d = arrays(py, &samples, model)?;
             let summary = madrc::artifacts::simulate_summary(&scenario.name, model, &outcome, wall);
             d.set_item("summary", summary.to_string())?;
             Ok(d)
@@ -97,7 +109,7 @@ pub fn simulate<'py>(
             v.setattr(
                 "partial",
                 if record {
-                    arrays(py, &samples)?.into_any()
+                    arrays(py, &samples, model)?.into_any()
                 } else {
                     py.None().into_bound(py)
                 },
@@ -113,6 +125,9 @@ pub fn analyze(py: Python<'_>, scenario: &RawScenario) -> PyResult<(String, bool
     let model = &scenario.model;
     py.detach(|| {
         guard(|| {
+            model
+                .madrc("madrc.analyze (the paper's analysis of the modified ADRC)")
+                .map_err(|e| PyValueError::new_err(format!("{}: {e}", scenario.name)))?;
             let (r, _) = madrc::report::analyze(&scenario.scenario, model);
             let js = madrc::artifacts::report_json(&r)
                 .map_err(|e| PyValueError::new_err(e.to_string()))?;

@@ -159,15 +159,16 @@ impl Controller {
                 }
             };
             let section = ControllerSection {
-                gamma,
-                k0,
-                b_sign,
+                gamma: Some(gamma),
+                k0: Some(k0),
+                b_sign: Some(b_sign),
                 w0,
                 observer_gains,
                 discretization,
                 u_max,
                 u_min,
                 rate_max,
+                ..Default::default()
             };
             let spec = section.spec(order as usize).map_err(scenario_error)?;
             Self::build(spec, ts, precision)
@@ -180,7 +181,11 @@ impl Controller {
         let scenario = raw_of(scenario)?;
         guard(|| {
             let m = scenario.model.clone();
-            Self::build(m.controller, m.settings.ts, m.precision)
+            let spec = m
+                .madrc("madrc.Controller (the modified ADRC)")
+                .map_err(scenario_error)?
+                .clone();
+            Self::build(spec, m.settings.ts, m.precision)
         })
     }
 

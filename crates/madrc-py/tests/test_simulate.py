@@ -1,4 +1,5 @@
 """simulate: the command line's numbers, to the last digit."""
+import pathlib
 import threading
 import time
 
@@ -7,6 +8,8 @@ import pytest
 
 import madrc
 from conftest import read_json
+
+SCENARIOS = pathlib.Path(__file__).resolve().parents[3] / "scenarios"
 
 METRICS = [
     "rms_error", "max_abs_error", "rms_error_second_half", "max_abs_error_second_half", "iae",
@@ -95,3 +98,25 @@ def test_simulate_releases_the_gil():
         done.set()
         t.join()
     assert during > 0.5 * baseline, (during, baseline)
+
+
+def test_valve_cylinder_states_equal_the_command_lines_csv(cli, tmp_path):
+    """Hopsan's position servo (a PID scenario on the valve-cylinder with a supply circuit):
+    `plant` holds the chamber and supply pressures, the spool and the velocity, the same numbers
+    as trajectory.csv's plant columns; the chamber that empties while braking reads 0 Pa."""
+    path = SCENARIOS / "hopsan-position-servo.toml"
+    text = path.read_text().replace("duration = 3.0", "duration = 0.3")
+    f = tmp_path / "servo.toml"
+    f.write_text(text)
+    cli("simulate", f, "--out", tmp_path / "out")
+    csv = tmp_path / "out" / "trajectory.csv"
+    header = csv.read_text().splitlines()[0].split(",")
+    want = np.loadtxt(csv, delimiter=",", skiprows=1)
+    r = madrc.simulate(madrc.Scenario.load(str(f)))
+    assert sorted(r.plant) == ["p1", "p2", "p_s", "v", "x_v"]
+    for name, values in r.plant.items():
+        j = [h.split(" ")[0] for h in header].index(name)
+        assert np.array_equal(values, want[:, j]), name
+    empty = int(np.argmax(r.plant["p1"] == 0.0))
+    assert r.plant["p1"][empty] == 0.0 and r.plant["p1"][empty:].max() > 5e6
+    assert madrc.simulate(madrc.Scenario.paper()).plant == {}

@@ -511,7 +511,13 @@ pub fn simulate_summary(
     let m = &outcome.metrics;
     let units: serde_json::Map<String, serde_json::Value> = TRAJECTORY_COLUMNS
         .iter()
-        .map(|(c, u)| (c.to_string(), serde_json::Value::from(*u)))
+        .copied()
+        .chain(
+            crate::output::plant_columns(model)
+                .iter()
+                .map(|(c, u, _)| (*c, *u)),
+        )
+        .map(|(c, u)| (c.to_string(), serde_json::Value::from(u)))
         .collect();
     serde_json::json!({
         "scenario": name,

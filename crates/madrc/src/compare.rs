@@ -13,7 +13,8 @@
 //!   back-calculation gain `1 / sqrt(Ti Td)` (Astrom & Hagglund); the scenario's magnitude limits.
 
 use crate::analysis::poly;
-use crate::controller::{AnyLadrc, Controller, PidController};
+use crate::controller::Controller;
+use crate::family::{Built, Design, Family};
 use crate::metrics::Metrics;
 use crate::plant::NthOrderPlant;
 use crate::scenario::Model;
@@ -28,7 +29,7 @@ pub const B0_FACTORS: [f64; 5] = [1.0, 0.25, 0.5, 2.0, 4.0];
 /// A controller of the comparison.
 #[derive(Clone, Debug)]
 pub enum Candidate {
-    /// The scenario's modified ADRC.
+    /// The scenario's own controller, of its family (by default the modified ADRC).
     Madrc,
     /// Linear ADRC with `b0 = factor * b`.
     Ladrc(f64),
@@ -43,6 +44,15 @@ impl Candidate {
         v.extend(B0_FACTORS.iter().map(|&f| Candidate::Ladrc(f)));
         v.push(Candidate::Pid);
         v
+    }
+
+    /// Row label (the first row names the scenario's family when it is not the modified ADRC).
+    pub fn label_for(&self, model: &Model) -> String {
+        match (self, model.family()) {
+            (Candidate::Madrc, Family::Madrc) => self.label(),
+            (Candidate::Madrc, f) => format!("the scenario's {}", f.label()),
+            _ => self.label(),
+        }
     }
 
     /// Row label.
@@ -190,43 +200,57 @@ fn run_with<C: Controller>(
     }
 }
 
+/// The candidate as a [`Design`] of its family, built: the scenario's own controller, or the
+/// rules of the module docs (the LADRC's `w_c` is the scenario's gamma, or its `wc` when the
+/// scenario is an LADRC).
+pub fn candidate(model: &Model, c: &Candidate) -> Result<Built, String> {
+    match c {
+        Candidate::Madrc => model.built(),
+        Candidate::Ladrc(f) => {
+            let mut cfg = ladrc_config(model, *f);
+            if let (false, Some(d)) = (cfg.w_c.is_finite(), &model.design) {
+                if d.family == Family::Ladrc {
+                    (cfg.w_c, cfg.w_o) = (d.gains[0], 10.0 * d.gains[0]);
+                }
+            }
+            if !cfg.w_c.is_finite() {
+                return Err(model
+                    .madrc("the LADRC rule (w_c = the modified ADRC's gamma)")
+                    .unwrap_err());
+            }
+            Design {
+                family: Family::Ladrc,
+                gains: vec![cfg.w_c, cfg.w_o, cfg.b0.abs()],
+            }
+            .build(model)
+        }
+        Candidate::Pid => {
+            let p = pid_config(model)?;
+            Design {
+                family: Family::Pid,
+                gains: vec![p.kp, p.ki, p.kd, p.kd / (p.kp * p.tf)],
+            }
+            .build(model)
+        }
+    }
+}
+
 /// Runs one candidate on `plant` (the scenario's, or one with another b).
 pub fn run_candidate(model: &Model, plant: &NthOrderPlant, c: &Candidate, trace: bool) -> Row {
     let ts = model.settings.ts;
     // Margins only for the main table (`trace`), on the plant under test linearised.
     let margins = |ctrl: &dyn Fn() -> crate::analysis::margins::Margins| trace.then(ctrl);
     let (a, b) = (plant.a().to_vec(), plant.b_nominal());
-    let ((metrics, outcome, error_trace), m) = match c {
-        Candidate::Madrc => {
-            match crate::controller::AnyMadrc::<f64>::build(&model.controller, ts) {
-                Ok(ctrl) => (
-                    run_with(model, plant, &ctrl, trace),
-                    margins(&|| crate::analysis::margins::controller_margins(&a, b, &ctrl, ts)),
-                ),
-                Err(e) => ((None, format!("not built: {e}"), Vec::new()), None),
-            }
-        }
-        Candidate::Ladrc(f) => {
-            match AnyLadrc::build(model.plant.a().len(), &ladrc_config(model, *f), ts) {
-                Ok(ctrl) => (
-                    run_with(model, plant, &ctrl, trace),
-                    margins(&|| crate::analysis::margins::controller_margins(&a, b, &ctrl, ts)),
-                ),
-                Err(e) => ((None, format!("not built: {e}"), Vec::new()), None),
-            }
-        }
-        Candidate::Pid => match pid_config(model)
-            .and_then(|p| PidController::build(&p, ts).map_err(|e| e.to_string()))
-        {
-            Ok(ctrl) => (
-                run_with(model, plant, &ctrl, trace),
-                margins(&|| crate::analysis::margins::controller_margins(&a, b, &ctrl, ts)),
-            ),
-            Err(e) => ((None, format!("not built: {e}"), Vec::new()), None),
-        },
+    let built = candidate(model, c);
+    let ((metrics, outcome, error_trace), m) = match built {
+        Ok(ctrl) => (
+            run_with(model, plant, &ctrl, trace),
+            margins(&|| crate::analysis::margins::controller_margins(&a, b, &ctrl, ts)),
+        ),
+        Err(e) => ((None, format!("not built: {e}"), Vec::new()), None),
     };
     Row {
-        controller: c.label(),
+        controller: c.label_for(model),
         metrics,
         outcome,
         error_trace,

@@ -200,9 +200,9 @@ pub fn design(
             robust::practical_design(&nominal, &bx, &base, &model.reference, horizon, &opt);
         rep.practical_controller_toml = rep.practical.as_ref().map(|p| {
             section_toml(&ControllerSection {
-                gamma: p.gamma,
-                k0: p.k0,
-                b_sign: bounds.b_sign,
+                gamma: Some(p.gamma),
+                k0: Some(p.k0),
+                b_sign: Some(bounds.b_sign),
                 w0: Some(p.w0),
                 ..section.clone()
             })

@@ -31,6 +31,7 @@ pub mod artifacts;
 pub mod compare;
 pub mod controller;
 pub mod design;
+pub mod family;
 pub mod fmu_plant;
 pub mod human;
 pub mod integrate;

@@ -426,6 +426,28 @@ impl Sampler {
         finish(i, draw, res, &mut trace.es, env)
     }
 
+    /// Simulates run `i` on its eq. (1) plant under any controller, alone (what
+    /// [`Sampler::run_group`] does in lanes for the modified ADRC).
+    pub fn run_plain<C: crate::controller::Controller>(
+        &self,
+        i: usize,
+        ctrl: &C,
+        env: &mut Envelope,
+        stride: usize,
+    ) -> Run {
+        self.run_stepped(i, env, stride, |draw, settings, sink| {
+            let plant = self.plant(draw);
+            sim::simulate(
+                &plant,
+                ctrl,
+                &self.model.reference,
+                settings,
+                &draw.x0,
+                sink,
+            )
+        })
+    }
+
     /// Simulates run `i` on the scenario's valve-cylinder with the run's
     /// `[uncertainty.valve_cylinder]` draws, initial position and noise.
     pub fn run_valve<C: crate::controller::Controller>(
@@ -716,7 +738,16 @@ pub fn run_range(
 ) -> Outcome {
     let runs = range.end;
     let sampler = Sampler::new(scenario, model, seed);
-    let ctrl = AnyMadrc::<f64>::build(&model.controller, model.settings.ts)
+    // The modified ADRC runs in lanes; another family (`[controller] family`) run by run.
+    let ctrl = match &model.design {
+        None => Some(
+            AnyMadrc::<f64>::build(&model.controller, model.settings.ts)
+                .expect("the controller was validated when the model was built"),
+        ),
+        Some(_) => None,
+    };
+    let built = model
+        .built()
         .expect("the controller was validated when the model was built");
     let steps = model.settings.steps() as usize;
     let stride = steps.div_ceil(ENVELOPE_POINTS).max(1);
@@ -750,13 +781,19 @@ pub fn run_range(
                     match (&model.plant_fmu, &model.valve) {
                         (Some(fmu), _) => rows.extend(
                             g.iter()
-                                .map(|&i| sampler.run_fmu(i, fmu, &ctrl, &mut env, stride)),
+                                .map(|&i| sampler.run_fmu(i, fmu, &built, &mut env, stride)),
                         ),
                         (None, Some(v)) => rows.extend(
                             g.iter()
-                                .map(|&i| sampler.run_valve(i, v, &ctrl, &mut env, stride)),
+                                .map(|&i| sampler.run_valve(i, v, &built, &mut env, stride)),
                         ),
-                        (None, None) => rows.extend(sampler.run_group(&g, &ctrl, &mut env, stride)),
+                        (None, None) => match &ctrl {
+                            Some(c) => rows.extend(sampler.run_group(&g, c, &mut env, stride)),
+                            None => rows.extend(
+                                g.iter()
+                                    .map(|&i| sampler.run_plain(i, &built, &mut env, stride)),
+                            ),
+                        },
                     }
                     (rows, env)
                 },

@@ -177,21 +177,65 @@ pub const TRAJECTORY_COLUMNS: [(&str, &str); 10] = [
     ("y_meas", "m"),
 ];
 
+/// A plant state column of `trajectory.csv`: name, unit and index into [`Sample::state`].
+pub type PlantColumn = (&'static str, &'static str, usize);
+
+/// The valve-cylinder's own states after the ten columns (`Sample::state` as its stiff stepper
+/// reports it: `[y, y', y'', p1, p2, x_v, v_v, p_s]`).
+pub const VALVE_COLUMNS: [PlantColumn; 4] = [
+    ("v", "m/s", 1),
+    ("p1", "Pa", 3),
+    ("p2", "Pa", 4),
+    ("x_v", "m", 5),
+];
+
+/// [`VALVE_COLUMNS`] and the supply pressure, for a valve-cylinder with a supply circuit.
+pub const VALVE_SUPPLY_COLUMNS: [PlantColumn; 5] = [
+    ("v", "m/s", 1),
+    ("p1", "Pa", 3),
+    ("p2", "Pa", 4),
+    ("x_v", "m", 5),
+    ("p_s", "Pa", 7),
+];
+
+/// The plant columns `trajectory.csv` carries for `model`: the valve-cylinder's states, none
+/// for eq. (1) (whose state is y and its derivatives) or an FMU.
+pub fn plant_columns(model: &crate::scenario::Model) -> &'static [PlantColumn] {
+    match &model.valve {
+        Some(v) if v.plant.params.supply.is_some() => &VALVE_SUPPLY_COLUMNS,
+        Some(_) => &VALVE_COLUMNS,
+        None => &[],
+    }
+}
+
 /// `trajectory.csv` written as the samples come, so that a long simulation need not hold them:
-/// a header row of [`TRAJECTORY_COLUMNS`] as `name [unit]`, then one row per sample.
+/// a header row of [`TRAJECTORY_COLUMNS`] and the plant's columns as `name [unit]`, then one
+/// row per sample.
 pub struct TrajectoryWriter {
     w: BufWriter<fs::File>,
     path: PathBuf,
     error: Option<io::Error>,
+    extra: &'static [PlantColumn],
 }
 
 impl TrajectoryWriter {
-    /// Creates the file and writes the header.
+    /// Creates the file and writes the header (the ten columns).
     pub fn create(path: &Path) -> Result<Self, OutputError> {
+        Self::create_with(path, &[])
+    }
+
+    /// Creates the file and writes the header: the ten columns, then `extra` (at most 5).
+    pub fn create_with(path: &Path, extra: &'static [PlantColumn]) -> Result<Self, OutputError> {
+        assert!(
+            extra.len() <= MAX_EXTRA,
+            "at most {MAX_EXTRA} plant columns"
+        );
         let f = fs::File::create(path).map_err(io_err(path))?;
         let mut w = BufWriter::with_capacity(1 << 20, f);
         let header: Vec<String> = TRAJECTORY_COLUMNS
             .iter()
+            .map(|(name, unit)| (*name, *unit))
+            .chain(extra.iter().map(|(name, unit, _)| (*name, *unit)))
             .map(|(name, unit)| format!("{name} [{unit}]"))
             .collect();
         writeln!(w, "{}", header.join(",")).map_err(io_err(path))?;
@@ -199,6 +243,7 @@ impl TrajectoryWriter {
             w,
             path: path.to_path_buf(),
             error: None,
+            extra,
         })
     }
 
@@ -208,7 +253,7 @@ impl TrajectoryWriter {
             return;
         }
         let mut row = [0u8; ROW_BYTES];
-        let len = format_row(s, &mut row, &mut [Text::default(); 10]);
+        let len = format_row(s, &mut row, &mut [Text::default(); 10], self.extra);
         if let Err(e) = self.w.write_all(&row[..len]) {
             self.error = Some(e);
         }
@@ -229,6 +274,7 @@ impl TrajectoryWriter {
         // rows, and the buffer goes to the file in one write (the buffered header flushed
         // first): no copy of the text on the way.
         let mut bufs: Vec<(Vec<u8>, usize)> = Vec::new();
+        let extra = self.extra;
         if let Err(e) = self.w.flush() {
             self.error = Some(e);
             return;
@@ -241,7 +287,7 @@ impl TrajectoryWriter {
             bufs[..parts.len()]
                 .par_iter_mut()
                 .zip(parts.par_iter())
-                .for_each(|((buf, used), part)| *used = format_rows(part, buf));
+                .for_each(|((buf, used), part)| *used = format_rows(part, buf, extra));
             for (b, used) in &bufs[..parts.len()] {
                 if let Err(e) = self.w.get_mut().write_all(&b[..*used]) {
                     self.error = Some(e);
@@ -257,7 +303,7 @@ impl TrajectoryWriter {
         if self.error.is_some() {
             return;
         }
-        let used = format_rows(part, buf);
+        let used = format_rows(part, buf, self.extra);
         if let Err(e) = self
             .w
             .flush()
@@ -281,14 +327,14 @@ const CHUNK: usize = 2048;
 
 /// The rows of `part` (at most [`CHUNK`] samples) into `buf`, which has room for [`CHUNK`] rows of
 /// [`ROW_BYTES`]; returns the bytes written.
-fn format_rows(part: &[Sample], buf: &mut [u8]) -> usize {
+fn format_rows(part: &[Sample], buf: &mut [u8], extra: &[PlantColumn]) -> usize {
     let mut used = 0;
     let mut texts = [Text::default(); 10];
     for s in part {
         let row: &mut [u8; ROW_BYTES] = (&mut buf[used..used + ROW_BYTES])
             .try_into()
             .expect("a chunk's buffer has room for its rows");
-        used += format_row(s, row, &mut texts);
+        used += format_row(s, row, &mut texts, extra);
     }
     used
 }
@@ -462,9 +508,12 @@ impl Drop for Recorder {
     }
 }
 
-/// Longest row of `trajectory.csv` [bytes]: ten numbers of at most 24 bytes and their
-/// separators, and the room [`lower_exp_into`] may overwrite past the last.
-const ROW_BYTES: usize = 10 * 25 + 64;
+/// Most plant columns after the ten.
+const MAX_EXTRA: usize = 5;
+
+/// Longest row of `trajectory.csv` [bytes]: ten numbers and the plant's columns, each at most 24
+/// bytes and a separator, and the room [`lower_exp_into`] may overwrite past the last.
+const ROW_BYTES: usize = (10 + MAX_EXTRA) * 25 + 64;
 
 /// One row of `trajectory.csv` into `row`; returns its length.
 ///
@@ -472,7 +521,12 @@ const ROW_BYTES: usize = 10 * 25 + 64;
 /// `y_meas` is `y` without noise or delay, and `omega_hat` is `-u_dot` whenever no limit acted
 /// (law (21)). The copies are of bit-equal values, so the text is the one [`lower_exp`] writes.
 /// `texts` is scratch space, reused from row to row.
-fn format_row(s: &Sample, row: &mut [u8; ROW_BYTES], texts: &mut [Text; 10]) -> usize {
+fn format_row(
+    s: &Sample,
+    row: &mut [u8; ROW_BYTES],
+    texts: &mut [Text; 10],
+    extra: &[PlantColumn],
+) -> usize {
     let mut num = zmij::Buffer::new();
     let values = s.columns();
     let copy_y = values[9].to_bits() == values[1].to_bits();
@@ -496,7 +550,18 @@ fn format_row(s: &Sample, row: &mut [u8; ROW_BYTES], texts: &mut [Text; 10]) -> 
             len += text.lay_out(row, len);
         }
         span[i] = (start, len);
-        row[len] = if i == 9 { b'\n' } else { b',' };
+        row[len] = if i == 9 && extra.is_empty() {
+            b'\n'
+        } else {
+            b','
+        };
+        len += 1;
+    }
+    for (k, (_, _, index)) in extra.iter().enumerate() {
+        let mut text = Text::default();
+        text.take(s.state[*index], &mut num);
+        len += text.lay_out(row, len);
+        row[len] = if k + 1 == extra.len() { b'\n' } else { b',' };
         len += 1;
     }
     len
@@ -945,7 +1010,7 @@ mod writer_tests {
         let mut texts = [Text::default(); 10];
         for x in &samples {
             let mut row = [0u8; ROW_BYTES];
-            let len = format_row(x, &mut row, &mut texts);
+            let len = format_row(x, &mut row, &mut texts, &[]);
             let want: Vec<String> = x
                 .columns()
                 .iter()
@@ -963,6 +1028,34 @@ mod writer_tests {
         }
         // The copies were exercised: most paper samples have omega_hat = -u_dot.
         assert!(copied > paper.len() / 2, "{copied} of {}", paper.len());
+    }
+
+    /// The plant's columns follow the ten, each the shortest text that parses back to its
+    /// `Sample::state` entry, and the row still ends in one newline.
+    #[test]
+    fn plant_columns_follow_the_ten() {
+        let mut x = paper_samples(0.01)[3];
+        x.state = [0.1, -2.5e-3, 7.0, 1.25e7, 0.0, -3.3e-4, 12.0, 2.185e7];
+        let mut row = [0u8; ROW_BYTES];
+        let len = format_row(
+            &x,
+            &mut row,
+            &mut [Text::default(); 10],
+            &VALVE_SUPPLY_COLUMNS,
+        );
+        let text = std::str::from_utf8(&row[..len]).unwrap();
+        assert!(
+            text.ends_with('\n') && text.matches('\n').count() == 1,
+            "{text:?}"
+        );
+        let cells: Vec<f64> = text
+            .trim_end()
+            .split(',')
+            .map(|c| c.parse().unwrap())
+            .collect();
+        assert_eq!(cells.len(), 15);
+        assert_eq!(cells[..10], x.columns());
+        assert_eq!(cells[10..], [-2.5e-3, 1.25e7, 0.0, -3.3e-4, 2.185e7]);
     }
 }
 

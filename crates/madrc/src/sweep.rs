@@ -20,7 +20,7 @@ pub struct Param {
 }
 
 /// Names accepted by [`Param::parse`].
-pub const NAMES: &str = "k0, gamma, w0, b, a0 .. a(n-1), dead_zone, noise_std, eha.FIELD \
+pub const NAMES: &str = "k0, gamma, w0 (modified ADRC), kp, ki, kd, n (PID), wc, wo, b0 (LADRC), b, a0 .. a(n-1), dead_zone, noise_std, eha.FIELD \
      (bulk_modulus, volume, leakage, mass, spring, damper, area, supply_pressure, valve_gain), \
      fmu.NAME (a Real parameter of a plant FMU), valve_cylinder.FIELD (a parameter of \
      [plant.valve_cylinder], SI)";
@@ -76,7 +76,12 @@ impl Param {
     pub fn unit(&self, n: usize) -> String {
         match self.name.as_str() {
             "k0" => "V/m".into(),
-            "gamma" | "w0" => "rad/s".into(),
+            "gamma" | "w0" | "wc" | "wo" => "rad/s".into(),
+            "kp" => "V/m".into(),
+            "ki" => "V/(m s)".into(),
+            "kd" => "V s/m".into(),
+            "n" => "-".into(),
+            "b0" => b_unit(n),
             "b" => b_unit(n),
             "dead_zone" => "V".into(),
             "noise_std" => "m".into(),
@@ -136,8 +141,15 @@ impl Param {
                     })?;
                 f.start.insert(field[4..].to_string(), v);
             }
-            "k0" => s.controller.k0 = v,
-            "gamma" => s.controller.gamma = v,
+            "k0" => s.controller.k0 = Some(v),
+            "gamma" => s.controller.gamma = Some(v),
+            "kp" => s.controller.kp = Some(v),
+            "ki" => s.controller.ki = Some(v),
+            "kd" => s.controller.kd = Some(v),
+            "n" => s.controller.n = Some(v),
+            "wc" => s.controller.wc = Some(v),
+            "wo" => s.controller.wo = Some(v),
+            "b0" => s.controller.b0 = Some(v),
             "w0" => {
                 s.controller.w0 = Some(v);
                 s.controller.observer_gains = None;

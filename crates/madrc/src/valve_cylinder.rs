@@ -476,6 +476,26 @@ pub struct Assumption {
     pub holds: bool,
 }
 
+/// Where the loop holds the plant at rest: the spool position that feeds the leakage, the
+/// chamber pressures that then balance the force, and the gain there against the null point's.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct OperatingPoint {
+    /// Command holding the piston at rest [V].
+    pub u: f64,
+    /// Spool position [m].
+    pub x_v: f64,
+    /// Chamber pressures [Pa].
+    pub p1: f64,
+    /// Chamber 2 pressure [Pa].
+    pub p2: f64,
+    /// Load flow gain there, `d((Q1 - Q2)/2)/du` [m^3/(s V)].
+    pub flow_gain: f64,
+    /// Its b, `4 beta_e A flow_gain / (V_t m)` [m/(s^3 V)].
+    pub b: f64,
+    /// The null-point reduction's b(0, v) [m/(s^3 V)], for comparison.
+    pub b_null_point: f64,
+}
+
 /// The eq. (1) model of a valve-cylinder at its operating point (Merritt's symmetric reduction).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Reduction {
@@ -485,6 +505,9 @@ pub struct Reduction {
     pub dead_zone: DeadZone,
     /// The assumptions the reduction makes, and whether this plant meets them.
     pub assumptions: Vec<Assumption>,
+    /// The operating point the loop really uses at rest (the null-point model above is
+    /// linearised at a centred spool), when the steady state is found.
+    pub operating_point: Option<OperatingPoint>,
 }
 
 impl Reduction {
@@ -507,6 +530,22 @@ impl Reduction {
             crate::human::sig(self.dead_zone.left, 6),
             crate::human::sig(self.dead_zone.right, 6)
         );
+        match &self.operating_point {
+            None => s.push_str("operating point at rest: the null point (no leakage to feed)\n"),
+            Some(o) => {
+                let _ = writeln!(
+                s,
+                "operating point at rest: u = {} [V], x_v = {} [m], p1 = {} [Pa], p2 = {} [Pa]; b there {} [m/(s^3 V)] against {} at the null point ({:+.1} %)",
+                crate::human::sig(o.u, 4),
+                crate::human::sig(o.x_v, 4),
+                crate::human::sig(o.p1, 5),
+                crate::human::sig(o.p2, 5),
+                crate::human::sig(o.b, 5),
+                crate::human::sig(o.b_null_point, 5),
+                100.0 * (o.b / o.b_null_point - 1.0)
+            );
+            }
+        }
         s.push_str("assumptions:\n");
         for a in &self.assumptions {
             let _ = writeln!(
@@ -731,12 +770,100 @@ impl ValveCylinder {
                 0.005,
                 false,
             ),
+            // The Stribeck curve's steepest fall, (F_s - F_c) sqrt(2) e^(-1/2) / v_s at
+            // v = v_s / sqrt(2), against the viscous friction: above 1, slow sliding has
+            // negative damping (stick-slip; the plant is open-loop unstable there).
+            mk(
+                "damped slow sliding",
+                (p.static_friction - p.coulomb_friction)
+                    * std::f64::consts::SQRT_2
+                    * (-0.5f64).exp()
+                    / p.stribeck_velocity
+                    / p.viscous_friction.max(f64::MIN_POSITIVE),
+                "max Stribeck slope / sigma_2",
+                1.0,
+                false,
+            ),
         ];
+        let operating_point = self.operating_point().map(|(x_v, p1, p2)| {
+            let ps = self.initial_supply_pressure();
+            let load = |x: f64| {
+                let (q1, q2) = self.flows(x, p1, p2, ps);
+                0.5 * (q1 - q2)
+            };
+            let h = 1e-6 * p.spool_stroke;
+            let flow_gain = (load(x_v + h) - load(x_v - h)) / (2.0 * h) * p.spool_gain;
+            let g = 4.0 * eha.bulk_modulus * eha.area / (eha.volume * eha.mass);
+            OperatingPoint {
+                u: x_v / p.spool_gain,
+                x_v,
+                p1,
+                p2,
+                flow_gain,
+                b: g * flow_gain,
+                b_null_point: eha.gain_at_rest(),
+            }
+        });
         Reduction {
             eha,
             dead_zone,
             assumptions,
+            operating_point,
         }
+    }
+
+    /// The steady state at the operating position with the piston at rest: `(x_v [m], p1, p2
+    /// [Pa])` with the valve's flows feeding the leakage and `A1 p1 - A2 p2` balancing the load
+    /// at t = 0 (nested bisections; each residual is monotone in its unknown). `None` without
+    /// leakage (a centred spool holds it: the null point is the operating point) and when no
+    /// spool position in the stroke holds it.
+    pub fn operating_point(&self) -> Option<(f64, f64, f64)> {
+        let p = &self.params;
+        let ps = self.initial_supply_pressure();
+        let force = self.load(0.0);
+        let p2_of = |p1: f64| (p.piston_area * p1 - force) / p.annulus_area;
+        let leak = |p1: f64, p2: f64| p.internal_leakage * (p1 - p2);
+        if p.internal_leakage == 0.0 && p.external_leakage == 0.0 {
+            // Any centred spool holds it: the null point is the operating point.
+            return None;
+        }
+        let bisect = |mut lo: f64, mut hi: f64, f: &dyn Fn(f64) -> f64| -> Option<f64> {
+            let (flo, fhi) = (f(lo), f(hi));
+            if !(flo.is_finite() && fhi.is_finite()) || flo.signum() == fhi.signum() {
+                return None;
+            }
+            for _ in 0..200 {
+                let mid = 0.5 * (lo + hi);
+                if f(mid).signum() == flo.signum() {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            Some(0.5 * (lo + hi))
+        };
+        // For a chamber 1 pressure (chamber 2's follows from the force), the spool position that
+        // feeds chamber 1's leakage; then chamber 2's balance, over the pressures in [pT, Ps].
+        let stroke = p.spool_stroke;
+        let xv_of = |p1: f64| {
+            let p2 = p2_of(p1);
+            bisect(-stroke, stroke, &|xv: f64| {
+                self.flows(xv, p1, p2, ps).0 - leak(p1, p2) - p.external_leakage * p1
+            })
+        };
+        let chamber2 = |p1: f64| match xv_of(p1) {
+            Some(xv) => {
+                let p2 = p2_of(p1);
+                self.flows(xv, p1, p2, ps).1 + leak(p1, p2) - p.external_leakage * p2
+            }
+            None => f64::NAN,
+        };
+        let pt = p.tank_pressure;
+        let lo = ((force + p.annulus_area * pt) / p.piston_area).max(pt);
+        let hi = ((force + p.annulus_area * ps) / p.piston_area).min(ps);
+        let span = hi - lo;
+        let p1 = bisect(lo + 1e-9 * span, hi - 1e-9 * span, &chamber2)?;
+        Some((xv_of(p1)?, p1, p2_of(p1)))
     }
 }
 
@@ -896,5 +1023,34 @@ mod tests {
             (4.0 * r.eha.bulk_modulus * r.eha.area.powi(2) / (r.eha.volume * r.eha.mass)).sqrt();
         assert!((wh / p.hydraulic_frequency() - 1.0).abs() < 1e-12);
         assert!(r.assumptions[0].holds && !r.assumptions[2].holds);
+    }
+
+    /// The operating point is a steady state of the full plant: at its spool position and
+    /// pressures, with u holding the spool there, every derivative vanishes; for the default
+    /// plant the leakage across the piston puts it at -0.37 V, outside the 0.2 V overlap, where
+    /// b is 4.4 % below the null point's.
+    #[test]
+    fn operating_point_is_a_steady_state() {
+        let plant = ValveCylinder::new(ValveCylinderParams::default());
+        let r = plant.reduce(5e-3);
+        let o = r.operating_point.expect("found");
+        let mut s = plant.rest_state(0.0);
+        (s[2], s[3], s[4]) = (o.p1, o.p2, o.x_v);
+        let mut d = [0.0; DIM];
+        plant.deriv(0.0, &s, o.u, &mut d);
+        // Scales: 1 Pa/s of a 1e7 Pa pressure, 1e-9 m/s^2.
+        assert!(
+            d[1].abs() < 1e-9 && d[2].abs() < 1.0 && d[3].abs() < 1.0,
+            "{d:?}"
+        );
+        assert!(d[4] == 0.0 && d[5].abs() < 1e-6, "{d:?}");
+        assert!((o.u + 0.370).abs() < 0.001, "u = {} V", o.u);
+        assert!((o.b / o.b_null_point - 1.0 + 0.044).abs() < 0.002);
+        // Without leakage the null point is the operating point.
+        let tight = ValveCylinder::new(ValveCylinderParams {
+            internal_leakage: 0.0,
+            ..Default::default()
+        });
+        assert!(tight.reduce(5e-3).operating_point.is_none());
     }
 }

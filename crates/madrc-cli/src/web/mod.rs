@@ -276,11 +276,49 @@ fn controls(s: &Scenario, m: &Model) -> serde_json::Value {
     };
     let b = m.plant.b_nominal().abs();
     let dz = m.plant.dead_zone().map_or(0.0, |d| d.right);
-    let mut v = vec![
-        serde_json::json!({"name": "k0", "label": "K0", "unit": "V/m (eq. 31)", "value": c.k0, "min": c.k0 / 100.0, "max": c.k0 * 100.0, "log": true}),
-        serde_json::json!({"name": "gamma", "label": "gamma", "unit": "rad/s (eq. 10)", "value": c.gamma, "min": c.gamma / 20.0, "max": c.gamma * 20.0, "log": true}),
-        serde_json::json!({"name": "w0", "label": "w0", "unit": "rad/s (eq. 18; moving it replaces explicit gains)", "value": w0, "min": w0 / 20.0, "max": w0 * 20.0, "log": true}),
-    ];
+    // One slider per gain of the scenario's family, a decade or more either side.
+    let gain = |name: &str, label: &str, unit: &str, value: f64, span: f64| {
+        let (lo, hi) = (value / span, value * span);
+        serde_json::json!({"name": name, "label": label, "unit": unit, "value": value,
+            "min": lo.min(hi), "max": lo.max(hi), "log": value > 0.0})
+    };
+    let mut v = match &m.design {
+        None => vec![
+            gain("k0", "K0", "V/m (eq. 31)", c.k0, 100.0),
+            gain("gamma", "gamma", "rad/s (eq. 10)", c.gamma, 20.0),
+            gain(
+                "w0",
+                "w0",
+                "rad/s (eq. 18; moving it replaces explicit gains)",
+                w0,
+                20.0,
+            ),
+        ],
+        Some(d) => d
+            .family
+            .gain_names()
+            .iter()
+            .zip(&d.gains)
+            .zip(match d.family {
+                madrc::family::Family::Pid => ["kp", "ki", "kd", "n"].as_slice(),
+                _ => ["wc", "wo", "b0"].as_slice(),
+            })
+            .map(|((label, value), name)| {
+                let value = if *name == "b0" {
+                    value * m.plant.b_nominal().signum()
+                } else {
+                    *value
+                };
+                // A zero gain (a PI's kd) gets a range from zero.
+                if value == 0.0 {
+                    serde_json::json!({"name": name, "label": label, "unit": "", "value": 0.0,
+                        "min": 0.0, "max": 1.0, "log": false})
+                } else {
+                    gain(name, label, "", value, 20.0)
+                }
+            })
+            .collect(),
+    };
     if let Some(vc) = &s.plant.valve_cylinder {
         // The valve-cylinder's physical fields in place of eq. (1)'s b and dead-zone.
         for (name, label, value, lo, hi) in [
@@ -382,6 +420,8 @@ fn handle(req: &Request, watch: &Watch, base: &Scenario, port: u16) -> Reply {
             let (r, stopped) = watch.run(|stop| {
                 if path == "/api/simulate" {
                     simulate(&s, &m, stop)
+                } else if let Err(e) = m.madrc("the analysis") {
+                    error(400, e)
                 } else {
                     let (r, _) = madrc::report::analyze(&s, &m);
                     match madrc::artifacts::report_json(&r) {

@@ -282,7 +282,9 @@ COLUMNS = {
 class SimulationResult:
     """One run of :func:`simulate`: numpy arrays ``t`` [s], ``y`` [m], ``y_ref`` [m], ``e`` [m],
     ``u`` [V], ``u_dot`` [V/s], ``z`` [V], ``z_hat`` [V], ``omega_hat`` [V/s^n], ``y_meas`` [m]
-    (one entry per sample, the columns of ``trajectory.csv``), and ``summary``, the dict of
+    (one entry per sample, the columns of ``trajectory.csv``), ``plant``, a dict of the plant's
+    own states where it has them (the valve-cylinder's ``v`` [m/s], ``p1``, ``p2`` [Pa], ``x_v``
+    [m], and ``p_s`` [Pa] with a supply circuit; empty for eq. (1)), and ``summary``, the dict of
     ``summary.json`` (metrics with their units under ``summary["units"]``)."""
 
     units = COLUMNS
@@ -290,6 +292,7 @@ class SimulationResult:
     def __init__(self, arrays, summary):
         for k in COLUMNS:
             setattr(self, k, arrays[k])
+        self.plant = dict(arrays.get("plant", {}))
         self.summary = summary
 
     def to_pandas(self):

@@ -25,15 +25,14 @@ impl Scenario {
                 valve_cylinder: None,
             },
             controller: ControllerSection {
-                gamma: 15.0,
-                k0: 2.7,
-                b_sign: 1.0,
-                w0: None,
+                gamma: Some(15.0),
+                k0: Some(2.7),
+                b_sign: Some(1.0),
                 observer_gains: Some(vec![400.0, 6.0e4, 4.0e6, 1.0e8]),
                 discretization: DiscretizationName::Zoh,
                 u_max: Some(10.0),
                 u_min: Some(-10.0),
-                rate_max: None,
+                ..Default::default()
             },
             reference: Reference::paper(),
             simulation: SimulationSection {

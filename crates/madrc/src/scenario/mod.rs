@@ -10,6 +10,7 @@
 //! sets). The section types are re-exported here.
 
 use crate::controller::{AnyMadrc, ControllerSpec, Observer, SpecError};
+use crate::family::{Design, Family};
 use crate::integrate::Method;
 use crate::plant::{DeadZone, EhaPhysical, GainLaw, NthOrderPlant, SwitchedPlant, MAX_ORDER};
 use crate::reference::Reference;
@@ -116,8 +117,12 @@ pub enum ScenarioError {
 pub struct Model {
     /// Plant.
     pub plant: NthOrderPlant,
-    /// Controller configuration.
+    /// The modified ADRC's configuration: the scenario's controller with `family = "madrc"`;
+    /// with another family, its limits and order, and the modified ADRC's gains when the
+    /// scenario gives them too (else NaN: see [`Model::madrc`]).
     pub controller: ControllerSpec,
+    /// The scenario's controller when its family is not the modified ADRC (LADRC or PID).
+    pub design: Option<Design>,
     /// Reference.
     pub reference: Reference,
     /// Simulation settings.

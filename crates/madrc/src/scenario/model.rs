@@ -93,14 +93,47 @@ impl Model {
         }
     }
 
-    /// Runs with the controller in arithmetic `T`.
+    /// Runs with the controller in arithmetic `T` (the modified ADRC; another family runs in
+    /// f64).
     pub fn run_as<T: num_traits::Float + Send + Sync>(
         &self,
         sink: impl FnMut(&Sample),
     ) -> Result<Outcome, SimError> {
+        if self.design.is_some() {
+            let ctrl = self.built().map_err(SimError::Design)?;
+            return self.simulate(&ctrl, &self.settings, sink);
+        }
         let ctrl = AnyMadrc::<T>::build(&self.controller, self.settings.ts)
             .map_err(|e| SimError::Design(e.to_string()))?;
         self.simulate(&ctrl, &self.settings, sink)
+    }
+
+    /// The scenario's controller, of its family, built at its sample time (f64).
+    pub fn built(&self) -> Result<crate::family::Built, String> {
+        match &self.design {
+            Some(d) => d.build(self),
+            None => AnyMadrc::<f64>::build(&self.controller, self.settings.ts)
+                .map(crate::family::Built::Madrc)
+                .map_err(|e| e.to_string()),
+        }
+    }
+
+    /// The scenario's family.
+    pub fn family(&self) -> Family {
+        self.design.as_ref().map_or(Family::Madrc, |d| d.family)
+    }
+
+    /// The modified ADRC's specification, for a command (named by `what`) that needs one: an
+    /// error naming the missing fields when the scenario's family is another and it gives no
+    /// modified ADRC's gains.
+    pub fn madrc(&self, what: &str) -> Result<&ControllerSpec, String> {
+        if self.controller.gamma.is_finite() {
+            return Ok(&self.controller);
+        }
+        Err(format!(
+            "controller.family = \"{}\": {what} needs the modified ADRC; give its gains in [controller] too (gamma, k0, b_sign and w0) or use family = \"madrc\"",
+            self.family().name()
+        ))
     }
 
     /// Runs `ctrl` on the scenario's simulated plant (its FMU, its valve-cylinder, its plant with a
@@ -130,6 +163,10 @@ impl Model {
         stop: &std::sync::atomic::AtomicBool,
         sink: impl FnMut(&Sample),
     ) -> Result<Outcome, SimError> {
+        if self.design.is_some() {
+            let ctrl = self.built().map_err(SimError::Design)?;
+            return self.simulate_in(&ctrl, &self.settings, Some(stop), sink);
+        }
         macro_rules! as_t {
             ($t:ty) => {{
                 let ctrl = AnyMadrc::<$t>::build(&self.controller, self.settings.ts)

@@ -279,21 +279,30 @@ pub enum GainLawName {
     ValveFlow,
 }
 
-/// `[controller]`: the modified ADRC (section 4) and its limits.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// `[controller]`: the controller family (by default the modified ADRC of section 4), its gains
+/// and its limits.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerSection {
-    /// Filter pole gamma [rad/s]: `(s + gamma)^n` gives alpha (eq. 10).
-    pub gamma: f64,
-    /// Output gain magnitude K0 > 0; `beta = K0 sign(b)` (eq. 31).
-    pub k0: f64,
-    /// sign(b): 1 or -1 (Assumption 3).
-    pub b_sign: f64,
+    /// Controller family: `"madrc"` (the default: the paper's modified ADRC, fields `gamma` to
+    /// `observer_gains`), `"ladrc"` (`wc`, `wo`, `b0`) or `"pid"` (`kp`, `ki`, `kd`, `n`). The
+    /// limits and `discretization` apply to each.
+    #[serde(default, skip_serializing_if = "Family::is_madrc")]
+    pub family: Family,
+    /// Filter pole gamma [rad/s]: `(s + gamma)^n` gives alpha (eq. 10). Modified ADRC.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gamma: Option<f64>,
+    /// Output gain magnitude K0 > 0; `beta = K0 sign(b)` (eq. 31). Modified ADRC.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k0: Option<f64>,
+    /// sign(b): 1 or -1 (Assumption 3). Modified ADRC.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub b_sign: Option<f64>,
     /// ESO bandwidth w0 [rad/s]: gains placed at `(s + w0)^(n+1)` for A_m as in eq. (17).
-    /// Exactly one of `w0` and `observer_gains`.
+    /// Exactly one of `w0` and `observer_gains`. Modified ADRC.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub w0: Option<f64>,
-    /// ESO gains `[L1, .., L(n+1)]` used verbatim.
+    /// ESO gains `[L1, .., L(n+1)]` used verbatim. Modified ADRC.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub observer_gains: Option<Vec<f64>>,
     /// `"zoh"` (exact zero-order hold, default) or `"euler"` (forward Euler).
@@ -308,6 +317,27 @@ pub struct ControllerSection {
     /// Rate limit on |u_dot| [V/s] (absent: none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rate_max: Option<f64>,
+    /// PID proportional gain Kp [V/m], > 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kp: Option<f64>,
+    /// PID integral gain Ki [V/(m s)], >= 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ki: Option<f64>,
+    /// PID derivative gain Kd [V s/m], >= 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kd: Option<f64>,
+    /// PID derivative filter N [-], > 0: `Tf = Kd / (Kp N)` (absent: 10).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub n: Option<f64>,
+    /// LADRC controller bandwidth w_c [rad/s], > 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wc: Option<f64>,
+    /// LADRC observer bandwidth w_o [rad/s], > 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wo: Option<f64>,
+    /// LADRC input gain b0 [m/(s^n V)], nonzero, of the sign of b.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub b0: Option<f64>,
 }
 
 impl ControllerSection {
@@ -319,15 +349,11 @@ impl ControllerSection {
         // as 37400.0 (far below any design tolerance).
         let round = |x: f64| -> f64 { format!("{x:.11e}").parse().unwrap_or(x) };
         ControllerSection {
-            gamma: round(a.gamma),
-            k0: round(a.k0),
-            b_sign: a.beta.signum(),
+            gamma: Some(round(a.gamma)),
+            k0: Some(round(a.k0)),
+            b_sign: Some(a.beta.signum()),
             w0: Some(round(a.w0)),
-            observer_gains: None,
-            discretization: Default::default(),
-            u_max: None,
-            u_min: None,
-            rate_max: None,
+            ..Default::default()
         }
     }
 }

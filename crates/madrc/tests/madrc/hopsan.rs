@@ -102,36 +102,17 @@ fn four_three_valve_flows_match_hopsan() {
     );
 }
 
-/// The shipped scenario of Hopsan's Position Servo with Hopsan's PI on the spool.
-fn position_servo(tolerance: f64) -> (madrc::scenario::Model, madrc::controller::PidController) {
+/// The shipped scenario of Hopsan's Position Servo (`family = "pid"`: Hopsan's PI on the
+/// spool), run at a position accuracy `tolerance` [m].
+fn servo_run(tolerance: f64) -> Vec<madrc::sim::Sample> {
     let p =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/hopsan-position-servo.toml");
     let mut s = Scenario::load(&p).expect("valid").0;
     s.simulation.tolerance = Some(tolerance);
     let m = s.build().expect("builds");
-    let pi = madrc::controller::PidController::build(
-        &madrc_core::baseline::PidConfig {
-            kp: 0.0264249,
-            ki: 0.000672426,
-            kd: 0.0,
-            tf: 1.0,
-            kb: 0.0,
-            limits: madrc_core::Limits {
-                u_min: f64::NEG_INFINITY,
-                u_max: f64::INFINITY,
-                rate_max: f64::INFINITY,
-            },
-        },
-        m.settings.ts,
-    )
-    .expect("builds");
-    (m, pi)
-}
-
-fn servo_run(tolerance: f64) -> Vec<madrc::sim::Sample> {
-    let (m, pi) = position_servo(tolerance);
+    assert_eq!(m.family(), madrc::family::Family::Pid);
     let mut v = Vec::new();
-    m.simulate(&pi, &m.settings, |s| v.push(*s)).expect("runs");
+    m.run(|s| v.push(*s)).expect("runs");
     v
 }
 

@@ -50,6 +50,7 @@ mod analysis_sign;
 mod analysis_spectra;
 mod baselines;
 mod controller;
+mod families;
 mod hopsan;
 mod measurement_faults;
 mod montecarlo;

@@ -110,7 +110,7 @@ fn divergence_is_where_y_leaves_the_bound() {
     s.plant.dead_zone = None;
     s.controller.u_max = None;
     s.controller.u_min = None;
-    s.controller.k0 = 500.0;
+    s.controller.k0 = Some(500.0);
     s.simulation.divergence_bound = 0.01;
     let model = s.build().unwrap();
     let mut last = Vec::new();

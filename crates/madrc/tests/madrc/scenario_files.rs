@@ -36,8 +36,8 @@ mod properties {
                     (a, b),
                 )| {
                     let mut s = Scenario::paper();
-                    s.controller.gamma = gamma;
-                    s.controller.k0 = k0;
+                    s.controller.gamma = Some(gamma);
+                    s.controller.k0 = Some(k0);
                     if let Some(w) = w0 {
                         s.controller.w0 = Some(w);
                         s.controller.observer_gains = None;
@@ -102,8 +102,8 @@ mod properties {
         fn each_invalid_mutation_names_its_field(which in 0usize..8, v in prop_oneof![Just(f64::NAN), Just(-1.0), Just(0.0), Just(f64::NEG_INFINITY)]) {
             let mut s = Scenario::paper();
             let field = match which {
-                0 => { s.controller.gamma = v; "controller.gamma" }
-                1 => { s.controller.k0 = v; "controller.k0" }
+                0 => { s.controller.gamma = Some(v); "controller.gamma" }
+                1 => { s.controller.k0 = Some(v); "controller.k0" }
                 2 => { s.simulation.ts = v; "simulation.ts" }
                 3 => { s.simulation.duration = v; "simulation.duration" }
                 4 => { s.simulation.divergence_bound = v; "simulation.divergence_bound" }

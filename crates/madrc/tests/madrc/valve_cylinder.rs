@@ -140,7 +140,12 @@ fn reduction_matches_the_full_plant_when_its_assumptions_hold() {
         .collect();
     assert_eq!(
         broken,
-        ["symmetric cylinder", "fast valve", "no dry friction"]
+        [
+            "symmetric cylinder",
+            "fast valve",
+            "no dry friction",
+            "damped slow sliding"
+        ]
     );
     let d2 = max_dy(&run(&tm), &run(&t.reduced().unwrap().build().unwrap()));
     assert!(d2 > 100.0 * d, "{d2:e} vs {d:e}");
