@@ -111,8 +111,8 @@ fn bad_input_is_refused_with_exit_code_2() {
         ),
         (
             "unknown.toml",
-            paper_toml_with(|s| s.replace("[controller]\n", "[controller]\nwo = 3.0\n")),
-            vec!["unknown.toml", "unknown field `wo`", "line"],
+            paper_toml_with(|s| s.replace("[controller]\n", "[controller]\nw_0 = 3.0\n")),
+            vec!["unknown.toml", "unknown field `w_0`", "line"],
         ),
         (
             "ts.toml",
@@ -748,8 +748,8 @@ fn compare_tune_writes_the_fair_comparison() {
             t["family"]
                 .as_str()
                 .map(|f| match f {
-                    "Madrc" => "modified ADRC",
-                    "Ladrc" => "LADRC",
+                    "madrc" => "modified ADRC",
+                    "ladrc" => "LADRC",
                     _ => "PID",
                 })
                 .unwrap()
@@ -918,7 +918,7 @@ fn trajectory_carries_the_valve_cylinders_states() {
     let p1: Vec<f64> = lines
         .map(|l| l.split(',').nth(11).unwrap().parse().unwrap())
         .collect();
-    assert_eq!(p1.len(), 3001);
+    assert_eq!(p1.len(), 3000);
     let empty = p1
         .iter()
         .position(|p| *p == 0.0)

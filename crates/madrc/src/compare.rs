@@ -222,7 +222,11 @@ pub fn candidate(model: &Model, c: &Candidate) -> Result<Built, String> {
                 family: Family::Ladrc,
                 gains: vec![cfg.w_c, cfg.w_o, cfg.b0.abs()],
             }
-            .build(model)
+            .build_with(
+                &model.controller,
+                model.plant.b_nominal(),
+                model.settings.ts,
+            )
         }
         Candidate::Pid => {
             let p = pid_config(model)?;
@@ -230,7 +234,11 @@ pub fn candidate(model: &Model, c: &Candidate) -> Result<Built, String> {
                 family: Family::Pid,
                 gains: vec![p.kp, p.ki, p.kd, p.kd / (p.kp * p.tf)],
             }
-            .build(model)
+            .build_with(
+                &model.controller,
+                model.plant.b_nominal(),
+                model.settings.ts,
+            )
         }
     }
 }

@@ -2,13 +2,12 @@
 //! [`Design`] (the family and its gains) built into one [`Controller`] ([`Built`]). A scenario's
 //! `[controller] family`, `compare`'s candidates and the tuner's members are all built here.
 
-use crate::compare;
 use crate::controller::{
     AnyLadrc, AnyLadrcState, AnyMadrc, AnyMadrcState, Controller, ControllerSpec, Observer,
     PidController, StepReport,
 };
-use crate::scenario::Model;
 use madrc_core::baseline::{LadrcConfig, PidConfig, PidState};
+use madrc_core::Limits;
 use serde::{Deserialize, Serialize};
 
 /// A controller family; in a scenario `[controller] family = "madrc" | "ladrc" | "pid"`.
@@ -137,91 +136,32 @@ impl Controller for Built {
     }
 }
 
-/// A PID start where Ziegler-Nichols has no ultimate point (orders 1 and 2): the ideal PID's
-/// closed loop with the plant's a and b placed at (s + gamma)^3 (order 2: `b Kd = 3 g - a1`,
-/// `b Kp = 3 g^2 - a0`, `b Ki = g^3`; order 1: a PI at (s + g)^2 with a small Kd), N = 10.
-fn pid_pole_placement(model: &Model) -> Result<Vec<f64>, String> {
-    let (a, b) = (model.plant.a(), model.plant.b_nominal().abs());
-    let g = model.controller.gamma;
-    let v = match a.len() {
-        1 => {
-            let kp = (2.0 * g - a[0]) / b;
-            vec![kp, g * g / b, 0.01 * kp / g, 10.0]
-        }
-        2 => vec![
-            (3.0 * g * g - a[0]) / b,
-            g * g * g / b,
-            (3.0 * g - a[1]) / b,
-            10.0,
-        ],
-        n => {
-            return Err(format!(
-                "PID: no Ziegler-Nichols ultimate point for this order-{n} plant (no -180 deg phase crossing), \
-                 and pole placement is for orders 1 and 2"
-            ))
-        }
-    };
-    if v.iter().all(|x| x.is_finite() && *x > 0.0) {
-        Ok(v)
-    } else {
-        Err(format!(
-            "PID: pole placement at -gamma = -{g} rad/s needs positive gains; got {v:?} (raise gamma)"
-        ))
-    }
-}
-
 impl Design {
-    /// The untuned member of `family` for the scenario: the scenario's own modified ADRC (w0 from
-    /// its first observer gain, `L1 = (n + 1) w0`), and LADRC and PID by [`crate::compare`]'s
-    /// rules (LADRC with b0 = b nominal; PID by Ziegler-Nichols, or by pole placement at -gamma
-    /// for plants of order 1 and 2, which have no ultimate point).
-    pub fn untuned(model: &Model, family: Family) -> Result<Design, String> {
-        let spec = &model.controller;
-        let n = spec.order as f64;
-        let gains = match family {
-            Family::Madrc => {
-                let w0 = match &spec.observer {
-                    Observer::Bandwidth(w0) => *w0,
-                    Observer::Explicit(l) => l[0] / (n + 1.0),
-                };
-                vec![spec.gamma, spec.k0, w0]
-            }
-            Family::Ladrc => {
-                let c = compare::ladrc_config(model, 1.0);
-                vec![c.w_c, c.w_o, c.b0.abs()]
-            }
-            Family::Pid => match compare::pid_config(model) {
-                Ok(c) => vec![c.kp, c.ki, c.kd, c.kd / (c.kp * c.tf)],
-                Err(_) => pid_pole_placement(model)?,
-            },
-        };
-        Ok(Design { family, gains })
-    }
-
-    /// The modified ADRC's specification (only for [`Family::Madrc`]).
-    pub fn madrc_spec(&self, model: &Model) -> ControllerSpec {
-        let mut spec = model.controller.clone();
+    /// The modified ADRC's specification (only for [`Family::Madrc`]): `base` (a scenario's,
+    /// for its order, limits and discretisation) with this design's gamma, K0 and w0.
+    pub fn madrc_spec_from(&self, base: &ControllerSpec) -> ControllerSpec {
+        let mut spec = base.clone();
         spec.gamma = self.gains[0];
         spec.k0 = self.gains[1];
         spec.observer = Observer::Bandwidth(self.gains[2]);
         spec
     }
 
-    /// The LADRC configuration (only for [`Family::Ladrc`]); b0 takes the sign of b.
-    pub fn ladrc_config(&self, model: &Model) -> LadrcConfig {
+    /// The LADRC configuration (only for [`Family::Ladrc`]); b0 takes the sign `b_sign` of b.
+    pub fn ladrc_config_for(&self, b_sign: f64, limits: Limits) -> LadrcConfig {
         LadrcConfig {
-            b0: self.gains[2] * model.plant.b_nominal().signum(),
+            b0: self.gains[2] * b_sign.signum(),
             w_c: self.gains[0],
             w_o: self.gains[1],
             feedforward: true,
-            limits: model.controller.limits,
+            limits,
         }
     }
 
     /// The PID configuration (only for [`Family::Pid`]): derivative filter `Tf = Td / N`
     /// (1 s, unused, without a derivative), back-calculation with the tracking time
     /// `Tt = sqrt(Ti Td)` (Astrom and Hagglund), `Tt = Ti` for a PI, none without an integrator.
-    pub fn pid_config(&self, model: &Model) -> PidConfig {
+    pub fn pid_config_for(&self, limits: Limits) -> PidConfig {
         let (kp, ki, kd, nf) = (self.gains[0], self.gains[1], self.gains[2], self.gains[3]);
         let (ti, td) = (kp / ki, kd / kp);
         let tt = if td > 0.0 { (ti * td).sqrt() } else { ti };
@@ -235,18 +175,20 @@ impl Design {
             } else {
                 0.0
             },
-            limits: model.controller.limits,
+            limits,
         }
     }
 
-    /// Discretises the design at the scenario's sample time.
-    pub fn build(&self, model: &Model) -> Result<Built, String> {
-        let ts = model.settings.ts;
+    /// Discretises the design at `ts` [s]: `base` gives the order, limits and discretisation
+    /// (and the modified ADRC's other settings), `b_sign` the sign of the plant's b.
+    pub fn build_with(&self, base: &ControllerSpec, b_sign: f64, ts: f64) -> Result<Built, String> {
         match self.family {
-            Family::Madrc => AnyMadrc::build(&self.madrc_spec(model), ts).map(Built::Madrc),
-            Family::Ladrc => AnyLadrc::build(model.controller.order, &self.ladrc_config(model), ts)
-                .map(Built::Ladrc),
-            Family::Pid => PidController::build(&self.pid_config(model), ts)
+            Family::Madrc => AnyMadrc::build(&self.madrc_spec_from(base), ts).map(Built::Madrc),
+            Family::Ladrc => {
+                AnyLadrc::build(base.order, &self.ladrc_config_for(b_sign, base.limits), ts)
+                    .map(Built::Ladrc)
+            }
+            Family::Pid => PidController::build(&self.pid_config_for(base.limits), ts)
                 .map(Built::Pid)
                 .map_err(Into::into),
         }

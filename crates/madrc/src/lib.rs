@@ -16,7 +16,7 @@
 //! | analysis | [`analysis`] (the paper's formulas, the real loop's poles, robust checks) |
 //! | exact linear loops | [`linear`] |
 //! | plants that step themselves | [`fmu_plant`] (FMUs loaded at run time), [`stiff`] (the valve-cylinder under diffsol) |
-//! | simulation | [`sim`] |
+//! | simulation, controller families | [`sim`], [`family`] (the modified ADRC, LADRC and PID as one [`family::Design`]) |
 //! | controllers, integrators, the valve-cylinder | [`controller`], [`integrate`], [`valve_cylinder`] |
 //! | plants and metrics | [`plant`], [`metrics`] |
 //! | foundations | [`uncertainty`], [`numeric`], [`spectrum`], [`signal`], [`reference`], [`human`] |

@@ -37,7 +37,96 @@ use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
+use crate::controller::{ControllerSpec, Observer};
 pub use crate::family::{Built, BuiltState, Design, Family};
+use madrc_core::baseline::{LadrcConfig, PidConfig};
+
+/// A PID start where Ziegler-Nichols has no ultimate point (orders 1 and 2): the ideal PID's
+/// closed loop with the plant's a and b placed at (s + gamma)^3 (order 2: `b Kd = 3 g - a1`,
+/// `b Kp = 3 g^2 - a0`, `b Ki = g^3`; order 1: a PI at (s + g)^2 with a small Kd), N = 10.
+fn pid_pole_placement(model: &Model) -> Result<Vec<f64>, String> {
+    let (a, b) = (model.plant.a(), model.plant.b_nominal().abs());
+    let g = model.controller.gamma;
+    let v = match a.len() {
+        1 => {
+            let kp = (2.0 * g - a[0]) / b;
+            vec![kp, g * g / b, 0.01 * kp / g, 10.0]
+        }
+        2 => vec![
+            (3.0 * g * g - a[0]) / b,
+            g * g * g / b,
+            (3.0 * g - a[1]) / b,
+            10.0,
+        ],
+        n => {
+            return Err(format!(
+                "PID: no Ziegler-Nichols ultimate point for this order-{n} plant (no -180 deg phase crossing), \
+                 and pole placement is for orders 1 and 2"
+            ))
+        }
+    };
+    if v.iter().all(|x| x.is_finite() && *x > 0.0) {
+        Ok(v)
+    } else {
+        Err(format!(
+            "PID: pole placement at -gamma = -{g} rad/s needs positive gains; got {v:?} (raise gamma)"
+        ))
+    }
+}
+
+impl Design {
+    /// The untuned member of `family` for the scenario: the scenario's own modified ADRC (w0 from
+    /// its first observer gain, `L1 = (n + 1) w0`), and LADRC and PID by [`crate::compare`]'s
+    /// rules (LADRC with b0 = b nominal; PID by Ziegler-Nichols, or by pole placement at -gamma
+    /// for plants of order 1 and 2, which have no ultimate point).
+    pub fn untuned(model: &Model, family: Family) -> Result<Design, String> {
+        let spec = &model.controller;
+        let n = spec.order as f64;
+        let gains = match family {
+            Family::Madrc => {
+                let w0 = match &spec.observer {
+                    Observer::Bandwidth(w0) => *w0,
+                    Observer::Explicit(l) => l[0] / (n + 1.0),
+                };
+                vec![spec.gamma, spec.k0, w0]
+            }
+            Family::Ladrc => {
+                let c = compare::ladrc_config(model, 1.0);
+                vec![c.w_c, c.w_o, c.b0.abs()]
+            }
+            Family::Pid => match compare::pid_config(model) {
+                Ok(c) => vec![c.kp, c.ki, c.kd, c.kd / (c.kp * c.tf)],
+                Err(_) => pid_pole_placement(model)?,
+            },
+        };
+        Ok(Design { family, gains })
+    }
+
+    /// The modified ADRC's specification (only for [`Family::Madrc`]) on the scenario's.
+    pub fn madrc_spec(&self, model: &Model) -> ControllerSpec {
+        self.madrc_spec_from(&model.controller)
+    }
+
+    /// The LADRC configuration (only for [`Family::Ladrc`]); b0 takes the sign of b.
+    pub fn ladrc_config(&self, model: &Model) -> LadrcConfig {
+        self.ladrc_config_for(model.plant.b_nominal(), model.controller.limits)
+    }
+
+    /// The PID configuration (only for [`Family::Pid`]), [`Design::pid_config_for`] with the
+    /// scenario's limits.
+    pub fn pid_config(&self, model: &Model) -> PidConfig {
+        self.pid_config_for(model.controller.limits)
+    }
+
+    /// Discretises the design at the scenario's sample time.
+    pub fn build(&self, model: &Model) -> Result<Built, String> {
+        self.build_with(
+            &model.controller,
+            model.plant.b_nominal(),
+            model.settings.ts,
+        )
+    }
+}
 
 /// What the tuner minimises over, and under which limits.
 #[derive(Clone, Debug)]

@@ -16,7 +16,7 @@ const LAYERS: &[&[&str]] = &[
     ],
     &["plant", "metrics"],
     &["integrate", "controller", "valve_cylinder"],
-    &["sim"],
+    &["sim", "family"],
     &["fmu_plant", "stiff"],
     &["linear"],
     &["analysis"],

@@ -520,8 +520,12 @@ impl Scenario {
             physical: self.plant.eha,
         };
         if let Some(d) = &model.design {
-            d.build(&model)
-                .map_err(|e| invalid("controller", e, "a buildable design"))?;
+            d.build_with(
+                &model.controller,
+                model.plant.b_nominal(),
+                model.settings.ts,
+            )
+            .map_err(|e| invalid("controller", e, "a buildable design"))?;
         }
         Ok(model)
     }

@@ -111,7 +111,7 @@ impl Model {
     /// The scenario's controller, of its family, built at its sample time (f64).
     pub fn built(&self) -> Result<crate::family::Built, String> {
         match &self.design {
-            Some(d) => d.build(self),
+            Some(d) => d.build_with(&self.controller, self.plant.b_nominal(), self.settings.ts),
             None => AnyMadrc::<f64>::build(&self.controller, self.settings.ts)
                 .map(crate::family::Built::Madrc)
                 .map_err(|e| e.to_string()),
