@@ -495,7 +495,8 @@ pub fn simulate_files(
         "summary.json",
         serde_json::to_string_pretty(&summary)?.as_bytes(),
     )?;
-    let fig = crate::output::tracking_figure(samples, &format!("madrc: tracking, {name}"));
+    let fig =
+        crate::output::tracking_figure_of(samples, &format!("madrc: tracking, {name}"), model);
     staged.figure("tracking", &fig)?;
     Ok(())
 }

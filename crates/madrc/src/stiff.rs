@@ -88,9 +88,26 @@ pub fn with_stepper<R>(
 ) -> Result<R, SimError> {
     let u = Cell::new(0.0);
     let evals = Cell::new(0u64);
+    // Without a supply circuit the supply pressure is a constant: the solver integrates the
+    // first six states only.
+    let n = if plant.params.supply.is_some() {
+        DIM
+    } else {
+        DIM - 1
+    };
+    let full = move |x: &[f64]| {
+        let mut s = x0;
+        s[..n].copy_from_slice(&x[..n]);
+        s
+    };
+    let deriv = move |t: f64, x: &[f64], uval: f64, dx: &mut [f64]| {
+        let mut d = [0.0; DIM];
+        plant.deriv(t, &full(x), uval, &mut d);
+        dx[..n].copy_from_slice(&d[..n]);
+    };
     let rhs = |x: &[f64], _p: &[f64], t: f64, dx: &mut [f64]| {
         evals.set(evals.get() + 1);
-        plant.deriv(t, x, u.get(), dx);
+        deriv(t, x, u.get(), dx);
     };
     // Jacobian-vector products by forward differences along v: the Newton iterations only need
     // an approximate Jacobian (the embedded error estimate, not the Jacobian, sets the accuracy).
@@ -103,23 +120,23 @@ pub fn with_stepper<R>(
         let scale: f64 = x.iter().zip(v).map(|(a, b)| a.abs() * b.abs()).sum::<f64>() / norm;
         let h = f64::EPSILON.sqrt() * (1.0 + scale) / norm;
         let mut xp = [0.0; DIM];
-        for i in 0..DIM {
+        for i in 0..n {
             xp[i] = x[i] + h * v[i];
         }
         let (mut f0, mut f1) = ([0.0; DIM], [0.0; DIM]);
         evals.set(evals.get() + 2);
-        plant.deriv(t, x, u.get(), &mut f0);
-        plant.deriv(t, &xp, u.get(), &mut f1);
-        for i in 0..DIM {
+        deriv(t, x, u.get(), &mut f0);
+        deriv(t, &xp, u.get(), &mut f1);
+        for i in 0..n {
             jv[i] = (f1[i] - f0[i]) / h;
         }
     };
     let problem = OdeBuilder::<Mat>::new()
         .rtol(settings.rtol)
-        .atol(settings.atol)
+        .atol(settings.atol[..n].to_vec())
         .h0(1e-6)
         .rhs_implicit(rhs, jac)
-        .init(move |_p, _t, y| y.copy_from_slice(&x0), DIM)
+        .init(move |_p, _t, y| y.copy_from_slice(&x0[..n]), n)
         .build()
         .map_err(|e| SimError::Plant(format!("the stiff integrator cannot be set up: {e}")))?;
     let mut solver = problem
@@ -135,12 +152,12 @@ pub fn with_stepper<R>(
         {
             let st = solver.state_mut();
             let mut x = [0.0; DIM];
-            for (i, xi) in x.iter_mut().enumerate() {
+            for (i, xi) in x.iter_mut().enumerate().take(n) {
                 *xi = st.y.get_index(i);
             }
             let mut d = [0.0; DIM];
-            plant.deriv(*st.t, &x, uval, &mut d);
-            for (i, di) in d.iter().enumerate() {
+            deriv(*st.t, &x, uval, &mut d);
+            for (i, di) in d.iter().enumerate().take(n) {
                 st.dy.set_index(i, *di);
             }
         }
@@ -152,7 +169,7 @@ pub fn with_stepper<R>(
             }
         }
         let st = solver.state();
-        for (i, yi) in y.iter_mut().enumerate() {
+        for (i, yi) in y.iter_mut().enumerate().take(n) {
             *yi = st.y.get_index(i);
         }
         let s = solver.get_statistics();
