@@ -218,28 +218,17 @@ pub fn candidate(model: &Model, c: &Candidate) -> Result<Built, String> {
                     .madrc("the LADRC rule (w_c = the modified ADRC's gamma)")
                     .unwrap_err());
             }
-            Design {
-                family: Family::Ladrc,
-                gains: vec![cfg.w_c, cfg.w_o, cfg.b0.abs()],
-            }
-            .build_with(
+            Design::of_ladrc(&cfg).build_with(
                 &model.controller,
                 model.plant.b_nominal(),
                 model.settings.ts,
             )
         }
-        Candidate::Pid => {
-            let p = pid_config(model)?;
-            Design {
-                family: Family::Pid,
-                gains: vec![p.kp, p.ki, p.kd, p.kd / (p.kp * p.tf)],
-            }
-            .build_with(
-                &model.controller,
-                model.plant.b_nominal(),
-                model.settings.ts,
-            )
-        }
+        Candidate::Pid => Design::of_pid(&pid_config(model)?).build_with(
+            &model.controller,
+            model.plant.b_nominal(),
+            model.settings.ts,
+        ),
     }
 }
 

@@ -137,6 +137,22 @@ impl Controller for Built {
 }
 
 impl Design {
+    /// The LADRC of `cfg` as a design: `[w_c, w_o, |b0|]` (b0's sign is b's when built).
+    pub fn of_ladrc(cfg: &LadrcConfig) -> Self {
+        Design {
+            family: Family::Ladrc,
+            gains: vec![cfg.w_c, cfg.w_o, cfg.b0.abs()],
+        }
+    }
+
+    /// The PID of `cfg` as a design: `[Kp, Ki, Kd, N]` with `N = Kd / (Kp Tf)`.
+    pub fn of_pid(cfg: &PidConfig) -> Self {
+        Design {
+            family: Family::Pid,
+            gains: vec![cfg.kp, cfg.ki, cfg.kd, cfg.kd / (cfg.kp * cfg.tf)],
+        }
+    }
+
     /// The modified ADRC's specification (only for [`Family::Madrc`]): `base` (a scenario's,
     /// for its order, limits and discretisation) with this design's gamma, K0 and w0.
     pub fn madrc_spec_from(&self, base: &ControllerSpec) -> ControllerSpec {

@@ -90,12 +90,9 @@ impl Design {
                 };
                 vec![spec.gamma, spec.k0, w0]
             }
-            Family::Ladrc => {
-                let c = compare::ladrc_config(model, 1.0);
-                vec![c.w_c, c.w_o, c.b0.abs()]
-            }
+            Family::Ladrc => Design::of_ladrc(&compare::ladrc_config(model, 1.0)).gains,
             Family::Pid => match compare::pid_config(model) {
-                Ok(c) => vec![c.kp, c.ki, c.kd, c.kd / (c.kp * c.tf)],
+                Ok(c) => Design::of_pid(&c).gains,
                 Err(_) => pid_pole_placement(model)?,
             },
         };

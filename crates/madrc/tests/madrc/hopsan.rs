@@ -25,6 +25,37 @@ fn reference(name: &str) -> Vec<Vec<f64>> {
         .collect()
 }
 
+/// One classic RK4 step of length `h` [s] of the plant's own right-hand side under the command
+/// `u(t)` [V], advancing only the states `moving` (the others held).
+fn rk4_step(
+    plant: &ValveCylinder,
+    t: f64,
+    s: &mut [f64; DIM],
+    u: impl Fn(f64) -> f64,
+    h: f64,
+    moving: std::ops::Range<usize>,
+) {
+    let f = |t: f64, s: &[f64; DIM]| {
+        let mut d = [0.0; DIM];
+        plant.deriv(t, s, u(t), &mut d);
+        d
+    };
+    let add = |a: &[f64; DIM], k: &[f64; DIM], c: f64| {
+        let mut o = *a;
+        for i in moving.clone() {
+            o[i] += c * k[i];
+        }
+        o
+    };
+    let k1 = f(t, s);
+    let k2 = f(t + h / 2.0, &add(s, &k1, h / 2.0));
+    let k3 = f(t + h / 2.0, &add(s, &k2, h / 2.0));
+    let k4 = f(t + h, &add(s, &k3, h));
+    for i in moving {
+        s[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    }
+}
+
 /// Hopsan's 4/3 servo valve: C_q 0.67, rho 890 kg/m^3, spool diameter 10 mm fully ported
 /// (w = pi d), stroke 10 mm.
 fn hopsan_valve() -> ValveCylinderParams {
@@ -68,25 +99,7 @@ fn four_three_valve_flows_match_hopsan() {
     let command = |t: f64| -1e-3 + 2e-3 * t.clamp(0.0, 1.0);
     for row in r.iter().skip(2) {
         while t < row[0] - 1e-12 {
-            let f = |t: f64, s: &[f64; DIM]| {
-                let mut d = [0.0; DIM];
-                plant.deriv(t, s, command(t), &mut d);
-                d
-            };
-            let add = |a: &[f64; DIM], k: &[f64; DIM], c: f64| {
-                let mut o = *a;
-                for i in 4..6 {
-                    o[i] += c * k[i];
-                }
-                o
-            };
-            let k1 = f(t, &s);
-            let k2 = f(t + h / 2.0, &add(&s, &k1, h / 2.0));
-            let k3 = f(t + h / 2.0, &add(&s, &k2, h / 2.0));
-            let k4 = f(t + h, &add(&s, &k3, h));
-            for i in 4..6 {
-                s[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-            }
+            rk4_step(&plant, t, &mut s, command, h, 4..6);
             t += h;
         }
         let e = plant.edge_flows(s[4], pa, pb, ps);
@@ -227,25 +240,7 @@ fn a_cavitating_chamber_keeps_mass_and_energy_and_refills() {
     let h = 1e-6;
     let (mut void_seen, mut refilled, mut t) = (false, false, 0.0);
     for _ in 0..400_000 {
-        let f = |t: f64, s: &[f64; DIM]| {
-            let mut d = [0.0; DIM];
-            plant.deriv(t, s, 0.0, &mut d);
-            d
-        };
-        let add = |a: &[f64; DIM], k: &[f64; DIM], c: f64| {
-            let mut o = *a;
-            for i in 0..DIM {
-                o[i] += c * k[i];
-            }
-            o
-        };
-        let k1 = f(t, &s);
-        let k2 = f(t + h / 2.0, &add(&s, &k1, h / 2.0));
-        let k3 = f(t + h / 2.0, &add(&s, &k2, h / 2.0));
-        let k4 = f(t + h, &add(&s, &k3, h));
-        for i in 0..DIM {
-            s[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-        }
+        rk4_step(&plant, t, &mut s, |_| 0.0, h, 0..DIM);
         t += h;
         void_seen |= s[2] < -1e5;
         refilled |= void_seen && s[2] > 1e6;
