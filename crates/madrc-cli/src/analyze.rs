@@ -2,6 +2,7 @@
 
 use crate::{load, print, Failure};
 use madrc::artifacts;
+use madrc::family_report::{analyze_family, FamilyReport};
 use madrc::human::{num, sig};
 use madrc::output::Staged;
 use madrc::report::{self, Report};
@@ -43,6 +44,44 @@ fn trusted(t: bool) -> &'static str {
     } else {
         " (NOT TRUSTED: a pole's estimated error reaches across the stability boundary)"
     }
+}
+
+/// The two lines of a loop's margins.
+fn margins_lines(s: &mut String, label: &str, m: &madrc::analysis::margins::Margins) {
+    let opt = |v: Option<[f64; 2]>, unit: &str| match v {
+        Some([x, w]) => format!("{} {unit} at {} rad/s", sig(x, 5), sig(w, 5)),
+        None => "none".into(),
+    };
+    let _ = writeln!(
+            s,
+            "margins, {label} (broken at the plant input = at the output){}: gain {}; lower gain {}; phase {}; delay {}{}",
+            if m.closed_loop_stable == Some(false) {
+                " [closed loop UNSTABLE: not margins]"
+            } else {
+                ""
+            },
+            opt(m.gain_margin, "x"),
+            opt(m.gain_margin_lower, "x"),
+            opt(m.phase_margin_deg, "deg"),
+            opt(m.delay_margin_s, "s"),
+            m.delay_margin_samples
+                .map(|d| format!(" ({} samples)", sig(d, 5)))
+                .unwrap_or_default()
+        );
+    let _ = writeln!(
+            s,
+            "  disk margin {} at {} rad/s (gain x{} .. x{}, phase +-{} deg); Ms {} at {} rad/s; Mt {} at {} rad/s; bandwidth {}",
+            sig(m.disk_margin[0], 4),
+            sig(m.disk_margin[1], 4),
+            sig(m.disk_gain_range[0], 4),
+            sig(m.disk_gain_range[1], 4),
+            sig(m.disk_phase_deg, 4),
+            sig(m.ms[0], 4),
+            sig(m.ms[1], 4),
+            sig(m.mt[0], 4),
+            sig(m.mt[1], 4),
+            m.bandwidth.map_or("above the range".into(), |b| format!("{} rad/s", sig(b, 4)))
+        );
 }
 
 fn text(name: &str, r: &Report) -> String {
@@ -147,44 +186,11 @@ fn text(name: &str, r: &Report) -> String {
             num(e.rms_u), num(e.rms_diff_as_written), num(e.rms_diff_rescaled)
         );
     }
-    let opt = |v: Option<[f64; 2]>, unit: &str| match v {
-        Some([x, w]) => format!("{} {unit} at {} rad/s", sig(x, 5), sig(w, 5)),
-        None => "none".into(),
-    };
     for (label, m) in [
         ("sampled-data loop at Ts", &r.margins.sampled),
         ("continuous loop", &r.margins.continuous),
     ] {
-        let _ = writeln!(
-            s,
-            "margins, {label} (broken at the plant input = at the output){}: gain {}; lower gain {}; phase {}; delay {}{}",
-            if m.closed_loop_stable == Some(false) {
-                " [closed loop UNSTABLE: not margins]"
-            } else {
-                ""
-            },
-            opt(m.gain_margin, "x"),
-            opt(m.gain_margin_lower, "x"),
-            opt(m.phase_margin_deg, "deg"),
-            opt(m.delay_margin_s, "s"),
-            m.delay_margin_samples
-                .map(|d| format!(" ({} samples)", sig(d, 5)))
-                .unwrap_or_default()
-        );
-        let _ = writeln!(
-            s,
-            "  disk margin {} at {} rad/s (gain x{} .. x{}, phase +-{} deg); Ms {} at {} rad/s; Mt {} at {} rad/s; bandwidth {}",
-            sig(m.disk_margin[0], 4),
-            sig(m.disk_margin[1], 4),
-            sig(m.disk_gain_range[0], 4),
-            sig(m.disk_gain_range[1], 4),
-            sig(m.disk_phase_deg, 4),
-            sig(m.ms[0], 4),
-            sig(m.ms[1], 4),
-            sig(m.mt[0], 4),
-            sig(m.mt[1], 4),
-            m.bandwidth.map_or("above the range".into(), |b| format!("{} rad/s", sig(b, 4)))
-        );
+        margins_lines(&mut s, label, m);
     }
     if let Some(w) = &r.margins.worst_over_box {
         let show = |v: &Option<(f64, madrc::analysis::robust::PlantPoint)>, unit: &str| match v {
@@ -235,8 +241,97 @@ fn text(name: &str, r: &Report) -> String {
     s
 }
 
+/// The text of a LADRC or PID scenario's analysis.
+fn family_text(name: &str, r: &FamilyReport) -> String {
+    let mut s = String::new();
+    let gains: Vec<String> = r
+        .gains
+        .iter()
+        .map(|(n, g)| format!("{n} = {}", sig(*g, 6)))
+        .collect();
+    let _ = writeln!(
+        s,
+        "{name}: {} ({}), linearised loop (b constant = {} m/(s^n V)), Ts = {} s",
+        r.family,
+        gains.join(", "),
+        sig(r.plant_b, 6),
+        sig(r.ts, 6)
+    );
+    if let Some(note) = &r.analysed_plant {
+        let _ = writeln!(s, "  analysed plant: {note}");
+    }
+    let _ = writeln!(
+        s,
+        "closed loop, sampled data (z): {}",
+        pole_list(&r.closed_loop_poles_sampled, None)
+    );
+    let _ = writeln!(
+        s,
+        "  stable: {} (max |z| = {})",
+        r.stable_sampled,
+        sig(r.max_abs_sampled, 9)
+    );
+    let _ = writeln!(
+        s,
+        "stable range of b, sampled [m/(s^n V)]: {}",
+        range(&r.stable_b_range_sampled)
+    );
+    margins_lines(&mut s, "sampled-data loop at Ts", &r.margins);
+    if let Some(rb) = &r.robust {
+        let a: Vec<String> = rb.worst_a.iter().map(|x| sig(*x, 6)).collect();
+        let _ = writeln!(
+            s,
+            "robust over {} ({} points): {} unstable; worst max |z| = {} at a = [{}], b = {}",
+            rb.over,
+            rb.points_checked,
+            rb.unstable,
+            sig(rb.worst_max_abs, 9),
+            a.join(", "),
+            sig(rb.worst_b, 6)
+        );
+    }
+    let _ = writeln!(
+        s,
+        "  (the paper's analysis, eq. 20-56, is of the modified ADRC; this is the {} loop's own)",
+        r.family
+    );
+    s
+}
+
+fn run_family(
+    name: &str,
+    scenario: &madrc::scenario::Scenario,
+    model: &madrc::scenario::Model,
+    json: bool,
+    out: &Path,
+) -> Result<(), Failure> {
+    let r = analyze_family(scenario, model)
+        .map_err(|e| Failure::Input(anyhow::anyhow!("{name}: {e}")))?;
+    let js = madrc::artifacts::family_report_json(&r).map_err(|e| Failure::Run(e.into()))?;
+    let mut st = Staged::new(out).map_err(|e| Failure::Run(e.into()))?;
+    st.write("analysis.json", js.as_bytes())
+        .and_then(|()| st.commit().map(|_| ()))
+        .map_err(|e| Failure::Run(e.into()))?;
+    let shown = if json {
+        js + "\n"
+    } else {
+        family_text(name, &r) + &format!("outputs in {}\n", out.display())
+    };
+    print(&shown).map_err(|e| Failure::Run(e.into()))?;
+    if !r.stable_sampled {
+        return Err(Failure::Run(anyhow::anyhow!(
+            "{name}: the sampled-data loop is unstable (max |z| = {})",
+            r.max_abs_sampled
+        )));
+    }
+    Ok(())
+}
+
 pub(crate) fn run(path: Option<&Path>, json: bool, out: &Path) -> Result<(), Failure> {
     let (name, scenario, model) = load(path)?;
+    if !model.family().is_madrc() {
+        return run_family(&name, &scenario, &model, json, out);
+    }
     model
         .madrc("`madrc analyze` (the paper's analysis of the modified ADRC)")
         .map_err(|e| Failure::Input(anyhow::anyhow!("{name}: {e}")))?;

@@ -1,7 +1,7 @@
-//! `madrc fmu`: the scenario's controller or plant as an FMI 2.0 co-simulation FMU.
+//! `madrc fmu`: the scenario's controller or plant as an FMI 2.0 or 3.0 co-simulation FMU.
 
 use crate::{load, print, Failure};
-use madrc_fmu::description::Kind;
+use madrc_fmu::description::{FmiVersion, Kind};
 use std::path::{Path, PathBuf};
 
 /// The FMU binary: `$MADRC_FMU_BINARY`, or `libmadrc_fmu.so` beside this executable.
@@ -22,14 +22,16 @@ fn binary() -> Result<(PathBuf, Vec<u8>), Failure> {
     Ok((path, bytes))
 }
 
-pub(crate) fn run(path: Option<&Path>, plant: bool, out: &Path) -> Result<(), Failure> {
+pub(crate) fn run(path: Option<&Path>, plant: bool, fmi: &str, out: &Path) -> Result<(), Failure> {
+    let version = FmiVersion::parse(fmi)
+        .ok_or_else(|| Failure::Input(anyhow::anyhow!("--fmi `{fmi}`: allowed 2 or 3")))?;
     crate::check_out_file(out)?;
     let (name, scenario, model) = load(path)?;
     let kind = if plant { Kind::Plant } else { Kind::Controller };
     madrc_fmu::instance::check_supported(kind, &model, &scenario)
         .map_err(|e| Failure::Input(anyhow::anyhow!("{name}: {e}")))?;
     let (_, so) = binary()?;
-    let bytes = madrc_fmu::package::fmu_bytes(kind, &scenario, &name, &model, &so)
+    let bytes = madrc_fmu::package::fmu_bytes(kind, version, &scenario, &name, &model, &so)
         .map_err(|e| Failure::Run(e.into()))?;
     let dir = out
         .parent()
@@ -47,8 +49,10 @@ pub(crate) fn run(path: Option<&Path>, plant: bool, out: &Path) -> Result<(), Fa
     let noise =
         model.settings.measurement.noise_std > 0.0 || model.settings.measurement.quantization > 0.0;
     print(&format!(
-        "{name}: {} FMU (FMI 2.0 co-simulation, linux64) in {}{}\n",
+        "{name}: {} FMU (FMI {} co-simulation, {}) in {}{}\n",
         kind.name(),
+        version.name(),
+        version.platform(),
         out.display(),
         if noise {
             "; note: [measurement] noise and quantisation are not inside the FMU (the master's sensor model adds them)"

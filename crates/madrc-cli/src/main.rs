@@ -143,21 +143,26 @@ enum Command {
         #[arg(long, default_value = "madrc-out")]
         out: PathBuf,
     },
-    /// The scenario's controller (or with --plant its plant) as an FMI 2.0 co-simulation FMU for
+    /// The scenario's controller (or with --plant its plant) as an FMI 2.0 (or --fmi 3: 3.0) co-simulation FMU for
     /// Simulink, OpenModelica, Dymola or any FMI master (linux64).
     ///
-    /// Controller: inputs y, y_ref [m]; outputs u [V], z, z_hat [V], omega_hat; the design
-    /// (gamma, k0, b_sign, ts, limits, the ESO gains L1..) as parameters, tunable before
-    /// initialisation. Its doStep from t_k computes u(k) from the inputs set at t_k and holds
-    /// it; communication steps must be multiples of Ts. Plant: input u [V]; outputs y [m] and
-    /// the state; doStep integrates with u held, as `madrc simulate`. The FMU's binary is
-    /// `libmadrc_fmu.so`, built beside `madrc` by `cargo build --release`.
+    /// Controller (any family): inputs y, y_ref [m]; outputs u [V] (and the modified ADRC's z,
+    /// z_hat [V], omega_hat); the design (ts, limits, the family's gains) as parameters,
+    /// tunable before initialisation. It samples at t_start + k Ts; at an instant, u read after
+    /// the inputs are set is u(k) of them (direct feedthrough); doStep of any length commits
+    /// the samples it crosses. Plant: input u [V]; outputs y [m] and the state (the
+    /// valve-cylinder's v, p1, p2, x_v); doStep of any length integrates with u held, as
+    /// `madrc simulate`. The FMU's binary is `libmadrc_fmu.so`, built beside `madrc` by
+    /// `cargo build --release`.
     Fmu {
         /// Scenario TOML file; without it, the built-in paper scenario.
         scenario: Option<PathBuf>,
         /// Export the plant instead of the controller.
         #[arg(long)]
         plant: bool,
+        /// FMI version: 2 (2.0) or 3 (3.0), co-simulation either way.
+        #[arg(long, default_value = "2")]
+        fmi: String,
         /// The FMU file to write.
         #[arg(long)]
         out: PathBuf,
@@ -365,8 +370,9 @@ fn main() -> ExitCode {
         Command::Fmu {
             scenario,
             plant,
+            fmi,
             out,
-        } => fmu::run(scenario.as_deref(), plant, &out),
+        } => fmu::run(scenario.as_deref(), plant, &fmi, &out),
         Command::Tune {
             scenario,
             port,

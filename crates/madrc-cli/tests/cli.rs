@@ -978,3 +978,41 @@ fn valve_cylinder_bad_input() {
         }
     }
 }
+
+/// `madrc analyze` of a LADRC scenario: its own loop's analysis in `analysis.json` (family, gains,
+/// sampled poles and their radius, the stable range of b, margins, the box), exit code 0.
+#[test]
+fn analyze_of_a_ladrc_scenario() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = madrc::scenario::Scenario::paper().to_toml();
+    let a = text.find("[controller]").unwrap();
+    let b = text[a..].find("\n[").map(|i| a + i).unwrap();
+    let scen = format!(
+        "{}[controller]\nfamily = \"ladrc\"\nwc = 15.0\nwo = 150.0\nb0 = 100.0\nu_max = 10.0\nu_min = -10.0\n{}",
+        &text[..a],
+        &text[b..]
+    );
+    fs::write(tmp.path().join("l.toml"), scen).unwrap();
+    let o = madrc(&["analyze", "l.toml", "--json", "--out", "out"], tmp.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["family"], "ladrc");
+    assert_eq!(v["gains"][2][1].as_f64(), Some(100.0));
+    let poles = v["closed_loop_poles_sampled"].as_array().unwrap();
+    let radius = poles
+        .iter()
+        .map(|p| p[0].as_f64().unwrap().hypot(p[1].as_f64().unwrap()))
+        .fold(0.0, f64::max);
+    assert_eq!(v["max_abs_sampled"].as_f64(), Some(radius));
+    assert!(radius < 1.0 && v["stable_sampled"] == true);
+    let [lo, hi] = [0, 1].map(|i| v["stable_b_range_sampled"][i].as_f64().unwrap());
+    let b0 = v["plant_b"].as_f64().unwrap();
+    assert!(lo < b0 && b0 < hi);
+    assert!(v["margins"]["gain_margin"].is_array());
+    let saved: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(tmp.path().join("out/analysis.json")).unwrap())
+            .unwrap();
+    assert_eq!(saved, v);
+    let text = madrc(&["analyze", "l.toml", "--out", "out2"], tmp.path());
+    assert!(String::from_utf8_lossy(&text.stdout).contains("ladrc (w_c [rad/s] = 15"));
+}

@@ -1,6 +1,7 @@
 //! The variables of each FMU kind and their `modelDescription.xml` (FMI 2.0, co-simulation).
 
 use madrc::controller::{AnyMadrc, Observer};
+use madrc::family::Family;
 use madrc::scenario::Model;
 
 /// Which FMU.
@@ -40,6 +41,42 @@ impl Kind {
     }
 }
 
+/// The FMI version of an FMU.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FmiVersion {
+    /// FMI 2.0 co-simulation.
+    V2,
+    /// FMI 3.0 co-simulation.
+    V3,
+}
+
+impl FmiVersion {
+    /// `2` or `3` (as `madrc fmu --fmi` takes it).
+    pub fn parse(s: &str) -> Option<FmiVersion> {
+        match s.trim() {
+            "2" | "2.0" => Some(FmiVersion::V2),
+            "3" | "3.0" => Some(FmiVersion::V3),
+            _ => None,
+        }
+    }
+
+    /// `2.0` or `3.0`.
+    pub fn name(self) -> &'static str {
+        match self {
+            FmiVersion::V2 => "2.0",
+            FmiVersion::V3 => "3.0",
+        }
+    }
+
+    /// The binaries folder of this platform (x86-64 Linux).
+    pub fn platform(self) -> &'static str {
+        match self {
+            FmiVersion::V2 => "linux64",
+            FmiVersion::V3 => "x86_64-linux",
+        }
+    }
+}
+
 /// FMI causality of a variable.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Causality {
@@ -51,6 +88,99 @@ pub enum Causality {
     Parameter,
 }
 
+/// A unit: its name in `UnitDefinitions` and its SI base-unit exponents `[m, s, kg, A, rad]`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Unit {
+    /// Name, Modelica style (`m/s2`, `V/(m.s)`); `1` for a dimensionless number.
+    pub name: String,
+    /// Exponents of m, s, kg, A, rad.
+    pub base: [i32; 5],
+}
+
+impl Unit {
+    fn new(name: impl Into<String>, base: [i32; 5]) -> Self {
+        Unit {
+            name: name.into(),
+            base,
+        }
+    }
+
+    /// Dimensionless.
+    pub fn one() -> Self {
+        Unit::new("1", [0; 5])
+    }
+
+    fn power(base: &str, i: usize) -> String {
+        match i {
+            0 => String::new(),
+            1 => format!("/{base}"),
+            _ => format!("/{base}{i}"),
+        }
+    }
+
+    /// m/s^i: the unit of y^(i).
+    pub fn metre_per_second(i: usize) -> Self {
+        Unit::new(
+            format!("m{}", Unit::power("s", i)),
+            [1, -(i as i32), 0, 0, 0],
+        )
+    }
+
+    /// V/s^i.
+    pub fn volt_per_second(i: usize) -> Self {
+        Unit::new(
+            format!("V{}", Unit::power("s", i)),
+            [2, -3 - i as i32, 1, -1, 0],
+        )
+    }
+
+    /// 1/s^i.
+    pub fn per_second(i: usize) -> Self {
+        Unit::new(
+            format!("1{}", Unit::power("s", i)),
+            [0, -(i as i32), 0, 0, 0],
+        )
+    }
+
+    /// Pa.
+    pub fn pascal() -> Self {
+        Unit::new("Pa", [-1, -2, 1, 0, 0])
+    }
+
+    /// s.
+    pub fn second() -> Self {
+        Unit::new("s", [0, 1, 0, 0, 0])
+    }
+
+    /// rad/s.
+    pub fn radian_per_second() -> Self {
+        Unit::new("rad/s", [0, -1, 0, 0, 1])
+    }
+
+    /// The PID gains' units: V/m (`kp`), V/(m s) (`ki`), V s/m (`kd`).
+    pub fn pid_gain(which: usize) -> Self {
+        match which {
+            0 => Unit::new("V/m", [1, -3, 1, -1, 0]),
+            1 => Unit::new("V/(m.s)", [1, -4, 1, -1, 0]),
+            _ => Unit::new("V.s/m", [1, -2, 1, -1, 0]),
+        }
+    }
+
+    /// m/(s^n V): the unit of an n-th order plant's control gain b.
+    pub fn control_gain(n: usize) -> Self {
+        Unit::new(format!("m/(s{n}.V)"), [-1, 3 - n as i32, -1, 1, 0])
+    }
+
+    fn of(name: &str) -> Self {
+        match name {
+            "m/s" => Unit::metre_per_second(1),
+            "Pa" => Unit::pascal(),
+            "m" => Unit::metre_per_second(0),
+            _ => Unit::one(),
+        }
+    }
+}
+
 /// One Real variable.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Var {
@@ -60,15 +190,15 @@ pub struct Var {
     pub vr: u32,
     /// Causality.
     pub causality: Causality,
-    /// SI unit, as in `UnitDefinitions`.
-    pub unit: &'static str,
-    /// Start value.
+    /// SI unit.
+    pub unit: Unit,
+    /// Start value (unused for an output the FMU calculates from its inputs).
     pub start: f64,
     /// What it is.
     pub description: String,
 }
 
-/// Value references of the controller FMU.
+/// Value references common to the controller FMUs of every family.
 pub mod controller_vr {
     /// Measured output y [m] (input).
     pub const Y: u32 = 0;
@@ -76,28 +206,12 @@ pub mod controller_vr {
     pub const Y_REF: u32 = 1;
     /// Valve command u [V] (output).
     pub const U: u32 = 2;
-    /// New output z (eq. 7) [V] (output).
+    /// New output z (eq. 7) [V] (output; modified ADRC only).
     pub const Z: u32 = 3;
-    /// ESO estimate of z [V] (output).
+    /// ESO estimate of z [V] (output; modified ADRC only).
     pub const Z_HAT: u32 = 4;
-    /// Estimated total disturbance (eq. 14) [V/s^n] (output).
+    /// Estimated total disturbance (eq. 14) [V/s^n] (output; modified ADRC only).
     pub const OMEGA_HAT: u32 = 5;
-    /// Filter pole gamma [rad/s] (parameter).
-    pub const GAMMA: u32 = 6;
-    /// Output gain K0 (parameter).
-    pub const K0: u32 = 7;
-    /// sign(b) (parameter).
-    pub const B_SIGN: u32 = 8;
-    /// Sample time Ts [s] (parameter).
-    pub const TS: u32 = 9;
-    /// Lowest command [V] (parameter; -1e300 for none).
-    pub const U_MIN: u32 = 10;
-    /// Highest command [V] (parameter; 1e300 for none).
-    pub const U_MAX: u32 = 11;
-    /// Rate limit [V/s] (parameter; 1e300 for none).
-    pub const RATE_MAX: u32 = 12;
-    /// The first ESO gain L1; L(i+1) is `L1 + i` (parameters).
-    pub const L1: u32 = 13;
 }
 
 /// Value references of the plant FMU.
@@ -108,7 +222,8 @@ pub mod plant_vr {
     pub const Y: u32 = 1;
     /// Sample interval of the integration, Ts [s] (parameter).
     pub const TS: u32 = 2;
-    /// The state `x_i = y^(i)`: `X0 + i` (outputs).
+    /// The first state output: `x_i = y^(i)` at `X0 + i` for eq. (1); the valve-cylinder's `v`,
+    /// `p1`, `p2`, `x_v` (and `p_s`) from here.
     pub const X0: u32 = 3;
 }
 
@@ -123,10 +238,10 @@ fn finite(x: f64) -> f64 {
     }
 }
 
-fn var(name: &str, vr: u32, causality: Causality, unit: &'static str, start: f64, d: &str) -> Var {
+fn var(name: &str, causality: Causality, unit: Unit, start: f64, d: &str) -> Var {
     Var {
         name: name.into(),
-        vr,
+        vr: 0,
         causality,
         unit,
         start,
@@ -134,23 +249,24 @@ fn var(name: &str, vr: u32, causality: Causality, unit: &'static str, start: f64
     }
 }
 
-fn state_unit(i: usize) -> &'static str {
-    match i {
-        0 => "m",
-        1 => "m/s",
-        2 => "m/s2",
-        _ => "1",
-    }
+/// The valve-cylinder plant FMU's outputs after y: `trajectory.csv`'s plant columns, as
+/// (name, unit, index into [`madrc::sim::Stepper::state`]).
+pub fn valve_outputs(model: &Model) -> &'static [madrc::output::PlantColumn] {
+    madrc::output::plant_columns(model)
 }
 
-/// The variables of `kind` for the built scenario `model`, in value-reference order (a value
-/// reference is the variable's index, which the instance relies on; a test checks it).
-pub fn variables(kind: Kind, model: &Model) -> Vec<Var> {
-    use controller_vr as cv;
-    use plant_vr as pv;
-    use Causality::*;
-    match kind {
-        Kind::Controller => {
+/// The parameters (name, unit, start, description) of the scenario's controller family, after
+/// `ts` and the limits.
+fn family_parameters(model: &Model) -> Vec<(String, Unit, f64, String)> {
+    let n = model.controller.order;
+    let design = || {
+        model
+            .design
+            .as_ref()
+            .expect("a scenario of another family than the modified ADRC has a design")
+    };
+    match model.family() {
+        Family::Madrc => {
             let c = &model.controller;
             let gains = match &c.observer {
                 Observer::Explicit(l) => l.clone(),
@@ -158,144 +274,250 @@ pub fn variables(kind: Kind, model: &Model) -> Vec<Var> {
                     .map(|d| d.observer_gains())
                     .unwrap_or_default(),
             };
-            let mut v = vec![
-                var("y", cv::Y, Input, "m", 0.0, "measured output y(t_k)"),
-                var("y_ref", cv::Y_REF, Input, "m", 0.0, "reference y*(t_k)"),
-                var(
-                    "u",
-                    cv::U,
-                    Output,
-                    "V",
-                    0.0,
-                    "valve command u(k), held over [t_k, t_k + Ts)",
-                ),
-                var(
-                    "z",
-                    cv::Z,
-                    Output,
-                    "V",
-                    0.0,
-                    "new output z = beta e + u_f (eq. 7)",
-                ),
-                var(
-                    "z_hat",
-                    cv::Z_HAT,
-                    Output,
-                    "V",
-                    0.0,
-                    "ESO estimate of z (eq. 18)",
-                ),
-                var(
-                    "omega_hat",
-                    cv::OMEGA_HAT,
-                    Output,
-                    "1",
-                    0.0,
-                    "estimated total disturbance (eq. 14) [V/s^n]",
-                ),
-                var(
-                    "gamma",
-                    cv::GAMMA,
-                    Parameter,
-                    "rad/s",
+            let mut p = vec![
+                (
+                    "gamma".into(),
+                    Unit::radian_per_second(),
                     c.gamma,
-                    "filter pole gamma (eq. 10)",
+                    "filter pole gamma (eq. 10)".into(),
                 ),
-                var(
-                    "k0",
-                    cv::K0,
-                    Parameter,
-                    "1",
+                (
+                    "k0".into(),
+                    Unit::one(),
                     c.k0,
-                    "output gain magnitude K0 (eq. 31)",
+                    "output gain magnitude K0 (eq. 31)".into(),
                 ),
-                var(
-                    "b_sign",
-                    cv::B_SIGN,
-                    Parameter,
-                    "1",
+                (
+                    "b_sign".into(),
+                    Unit::one(),
                     c.b_sign,
-                    "sign of the control gain b, 1 or -1",
-                ),
-                var(
-                    "ts",
-                    cv::TS,
-                    Parameter,
-                    "s",
-                    model.settings.ts,
-                    "sample time Ts",
-                ),
-                var(
-                    "u_min",
-                    cv::U_MIN,
-                    Parameter,
-                    "V",
-                    finite(c.limits.u_min),
-                    "lowest command (-1e300: none)",
-                ),
-                var(
-                    "u_max",
-                    cv::U_MAX,
-                    Parameter,
-                    "V",
-                    finite(c.limits.u_max),
-                    "highest command (1e300: none)",
-                ),
-                var(
-                    "rate_max",
-                    cv::RATE_MAX,
-                    Parameter,
-                    "V/s",
-                    finite(c.limits.rate_max),
-                    "largest |u_dot| (1e300: none)",
+                    "sign of the control gain b, 1 or -1".into(),
                 ),
             ];
             for (i, l) in gains.iter().enumerate() {
-                v.push(var(
-                    &format!("L{}", i + 1),
-                    cv::L1 + i as u32,
-                    Parameter,
-                    "1",
+                p.push((
+                    format!("L{}", i + 1),
+                    Unit::per_second(i + 1),
                     *l,
-                    &format!("ESO gain L{} [1/s^{}] (eq. 18)", i + 1, i + 1),
+                    format!("ESO gain L{} (eq. 18)", i + 1),
+                ));
+            }
+            p
+        }
+        Family::Ladrc => {
+            let d = design();
+            vec![
+                (
+                    "wc".into(),
+                    Unit::radian_per_second(),
+                    d.gains[0],
+                    "controller bandwidth w_c".into(),
+                ),
+                (
+                    "wo".into(),
+                    Unit::radian_per_second(),
+                    d.gains[1],
+                    "observer bandwidth w_o".into(),
+                ),
+                (
+                    "b0".into(),
+                    Unit::control_gain(n),
+                    d.gains[2] * model.plant.b_nominal().signum(),
+                    "control gain estimate b0 (its sign is the plant's)".into(),
+                ),
+            ]
+        }
+        Family::Pid => {
+            let d = design();
+            vec![
+                (
+                    "kp".into(),
+                    Unit::pid_gain(0),
+                    d.gains[0],
+                    "proportional gain".into(),
+                ),
+                (
+                    "ki".into(),
+                    Unit::pid_gain(1),
+                    d.gains[1],
+                    "integral gain".into(),
+                ),
+                (
+                    "kd".into(),
+                    Unit::pid_gain(2),
+                    d.gains[2],
+                    "derivative gain".into(),
+                ),
+                (
+                    "n".into(),
+                    Unit::one(),
+                    d.gains[3],
+                    "derivative filter N (Tf = kd / (kp N))".into(),
+                ),
+            ]
+        }
+    }
+}
+
+/// How many derivatives of the reference the scenario's controller reads (LADRC's feed-forward
+/// reads n; the modified ADRC and PID none).
+pub fn reference_order(model: &Model) -> usize {
+    use madrc::controller::Controller;
+    model.built().map_or(0, |c| c.reference_order())
+}
+
+/// The variables of `kind` for the built scenario `model`, in value-reference order (a value
+/// reference is the variable's index, which the instance relies on; a test checks it).
+pub fn variables(kind: Kind, model: &Model) -> Vec<Var> {
+    use Causality::*;
+    let mut v = match kind {
+        Kind::Controller => {
+            let c = &model.controller;
+            let n = c.order;
+            let mut v = vec![
+                var(
+                    "y",
+                    Input,
+                    Unit::metre_per_second(0),
+                    0.0,
+                    "measured output y(t_k)",
+                ),
+                var(
+                    "y_ref",
+                    Input,
+                    Unit::metre_per_second(0),
+                    0.0,
+                    "reference y*(t_k)",
+                ),
+                var(
+                    "u",
+                    Output,
+                    Unit::volt_per_second(0),
+                    0.0,
+                    "valve command u(k) of the inputs at t_k, held over [t_k, t_k + Ts)",
+                ),
+            ];
+            if model.family().is_madrc() {
+                v.push(var(
+                    "z",
+                    Output,
+                    Unit::volt_per_second(0),
+                    0.0,
+                    "new output z = beta e + u_f (eq. 7)",
+                ));
+                v.push(var(
+                    "z_hat",
+                    Output,
+                    Unit::volt_per_second(0),
+                    0.0,
+                    "ESO estimate of z (eq. 18)",
+                ));
+                v.push(var(
+                    "omega_hat",
+                    Output,
+                    Unit::volt_per_second(n),
+                    0.0,
+                    "estimated total disturbance (eq. 14)",
+                ));
+            }
+            v.push(var(
+                "ts",
+                Parameter,
+                Unit::second(),
+                model.settings.ts,
+                "sample time Ts",
+            ));
+            v.push(var(
+                "u_min",
+                Parameter,
+                Unit::volt_per_second(0),
+                finite(c.limits.u_min),
+                "lowest command (-1e300: none)",
+            ));
+            v.push(var(
+                "u_max",
+                Parameter,
+                Unit::volt_per_second(0),
+                finite(c.limits.u_max),
+                "highest command (1e300: none)",
+            ));
+            v.push(var(
+                "rate_max",
+                Parameter,
+                Unit::volt_per_second(1),
+                finite(c.limits.rate_max),
+                "largest |u_dot| (1e300: none)",
+            ));
+            for (name, unit, start, d) in family_parameters(model) {
+                v.push(var(&name, Parameter, unit, start, &d));
+            }
+            for i in 1..=reference_order(model) {
+                v.push(var(
+                    &format!("y_ref_d{i}"),
+                    Input,
+                    Unit::metre_per_second(i),
+                    0.0,
+                    &format!("derivative {i} of the reference y*(t_k), for the reference feed-forward (0 when not connected)"),
                 ));
             }
             v
         }
         Kind::Plant => {
-            let n = model.plant.a().len();
             let mut v = vec![
                 var(
                     "u",
-                    pv::U,
                     Input,
-                    "V",
+                    Unit::volt_per_second(0),
                     0.0,
                     "valve command, held over each step",
                 ),
-                var("y", pv::Y, Output, "m", model.x0[0], "position y"),
+                var(
+                    "y",
+                    Output,
+                    Unit::metre_per_second(0),
+                    model.x0[0],
+                    "position y",
+                ),
                 var(
                     "ts",
-                    pv::TS,
                     Parameter,
-                    "s",
+                    Unit::second(),
                     model.settings.ts,
-                    "sample interval of the integration (RK4 substeps per Ts as in the scenario)",
+                    "sample interval: the integration's intervals end at the instants k Ts",
                 ),
             ];
-            for i in 0..n {
-                v.push(var(
-                    &format!("x{i}"),
-                    pv::X0 + i as u32,
-                    Output,
-                    state_unit(i),
-                    model.x0[i],
-                    &format!("state y^({i})"),
-                ));
+            match &model.valve {
+                Some(vm) => {
+                    let s = madrc::stiff::reported_state(&vm.plant, 0.0, &vm.x0, 0.0);
+                    for (name, unit, i) in valve_outputs(model) {
+                        v.push(var(
+                            name,
+                            Output,
+                            Unit::of(unit),
+                            s[*i],
+                            &format!("valve-cylinder state {name} [{unit}]"),
+                        ));
+                    }
+                }
+                None => {
+                    for i in 0..model.plant.a().len() {
+                        v.push(var(
+                            &format!("x{i}"),
+                            Output,
+                            Unit::metre_per_second(i),
+                            model.x0[i],
+                            &format!("state y^({i})"),
+                        ));
+                    }
+                }
             }
             v
         }
+    };
+    for (i, x) in v.iter_mut().enumerate() {
+        x.vr = i as u32;
     }
+    v
 }
 
 /// A GUID for the scenario and kind: FNV-1a over both, written as a UUID. (Six lines by hand:
@@ -324,12 +546,27 @@ fn escape(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
+/// How close to a sample instant k Ts a master's time must be to be that instant, in units of
+/// Ts: a master that adds its step to its clock drifts (OMSimulator reaches 59.99999999995 s after
+/// 60 000 steps of 1 ms, 5e-8 Ts), and this absorbs such drift over long runs.
+pub const SNAP: f64 = 1e-4;
+
 /// What the FMU's description says of its timing.
 pub fn timing(kind: Kind) -> &'static str {
     match kind {
-        Kind::Controller => "madrc modified ADRC (sampled). doStep from t_k computes u(k) from the inputs y, y_ref set at t_k (as madrc's controller does at sample k) and holds it as its output; a communication step of m Ts runs m samples on the same inputs. Steps that are not a multiple of Ts are refused with fmi2Error. Parameters are tunable until fmi2ExitInitializationMode.",
-        Kind::Plant => "madrc plant. doStep from t_k integrates over [t_k, t_k + h) with the input u held, by the scenario's integrator (RK4 with its substeps per Ts, or Dormand-Prince), as madrc simulate does; h must be a multiple of Ts.",
+        Kind::Controller => "madrc controller (sampled at the instants t_k = t_start + k Ts; a master time within 1e-4 Ts of t_k is t_k). Direct feedthrough: at a sample instant, u (and z, z_hat, omega_hat) read after the inputs y, y_ref are set is u(k) of those inputs; between instants it is held. fmi2DoStep over [t, t + h) of any length commits the samples t_k in [t, t + h) (those after t on the inputs last set) and holds u. So a master that sets y(t_k), y_ref(t_k), reads u and sets it into the plant at each communication point runs madrc's sampled loop. Parameters are tunable until fmi2ExitInitializationMode.",
+        Kind::Plant => "madrc plant. fmi2DoStep over [t, t + h) of any length integrates with the input u held, ending its intervals at the sample instants t_k = t_start + k Ts it crosses (a time within 1e-4 Ts of t_k is t_k) by the scenario's integrator, as madrc simulate does. Its outputs depend on no input (no direct feedthrough).",
     }
+}
+
+/// The model's name: the scenario's file stem (`paper` for `scenarios/paper.toml`), so that no
+/// path reaches the description.
+pub fn model_name(kind: Kind, name: &str) -> String {
+    let stem = std::path::Path::new(name)
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("scenario");
+    format!("madrc_{}_{stem}", kind.name())
 }
 
 /// `modelDescription.xml` of `kind` for the scenario `name` built as `model`.
@@ -339,7 +576,7 @@ pub fn model_description(kind: Kind, name: &str, model: &Model, guid: &str) -> S
     x += "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n";
     x += &format!(
         "<fmiModelDescription fmiVersion=\"2.0\" modelName=\"{}\" guid=\"{guid}\" description=\"{}\" generationTool=\"madrc {}\" variableNamingConvention=\"flat\" numberOfEventIndicators=\"0\">\n",
-        escape(&format!("madrc {} ({name})", kind.name())),
+        escape(&model_name(kind, name)),
         escape(timing(kind)),
         env!("CARGO_PKG_VERSION"),
     );
@@ -347,31 +584,7 @@ pub fn model_description(kind: Kind, name: &str, model: &Model, guid: &str) -> S
         "  <CoSimulation modelIdentifier=\"{}\" canHandleVariableCommunicationStepSize=\"true\" canInterpolateInputs=\"false\" maxOutputDerivativeOrder=\"0\" canRunAsynchronuously=\"false\" canBeInstantiatedOnlyOncePerProcess=\"false\" canNotUseMemoryManagementFunctions=\"true\" canGetAndSetFMUstate=\"false\" canSerializeFMUstate=\"false\" providesDirectionalDerivative=\"false\"/>\n",
         kind.model_identifier()
     );
-    let mut units: Vec<&str> = vars.iter().map(|v| v.unit).filter(|u| *u != "1").collect();
-    units.sort();
-    units.dedup();
-    x += "  <UnitDefinitions>\n";
-    for u in &units {
-        // The SI base-unit exponents of each unit used.
-        let (m, s, kg, a, rad) = match *u {
-            "m" => (1, 0, 0, 0, 0),
-            "m/s" => (1, -1, 0, 0, 0),
-            "m/s2" => (1, -2, 0, 0, 0),
-            "s" => (0, 1, 0, 0, 0),
-            "V" => (2, -3, 1, -1, 0),
-            "V/s" => (2, -4, 1, -1, 0),
-            "rad/s" => (0, -1, 0, 0, 1),
-            _ => (0, 0, 0, 0, 0),
-        };
-        let mut attrs = String::new();
-        for (k, e) in [("m", m), ("s", s), ("kg", kg), ("A", a), ("rad", rad)] {
-            if e != 0 {
-                attrs += &format!(" {k}=\"{e}\"");
-            }
-        }
-        x += &format!("    <Unit name=\"{u}\"><BaseUnit{attrs}/></Unit>\n");
-    }
-    x += "  </UnitDefinitions>\n";
+    x += &unit_definitions(&vars);
     x += "  <DefaultExperiment startTime=\"0.0\" ";
     x += &format!(
         "stopTime=\"{}\" stepSize=\"{}\"/>\n",
@@ -381,7 +594,10 @@ pub fn model_description(kind: Kind, name: &str, model: &Model, guid: &str) -> S
     for v in &vars {
         let (causality, variability, initial) = match v.causality {
             Causality::Input => ("input", "continuous", None),
-            Causality::Output if kind == Kind::Controller => ("output", "discrete", Some("exact")),
+            // The controller's outputs follow its inputs at a sample instant (feedthrough).
+            Causality::Output if kind == Kind::Controller => {
+                ("output", "discrete", Some("calculated"))
+            }
             Causality::Output => ("output", "continuous", Some("exact")),
             Causality::Parameter => ("parameter", "fixed", Some("exact")),
         };
@@ -392,22 +608,150 @@ pub fn model_description(kind: Kind, name: &str, model: &Model, guid: &str) -> S
             escape(&v.description),
             initial.map_or(String::new(), |i| format!(" initial=\"{i}\"")),
         );
-        let unit = if v.unit == "1" {
+        let start = if initial == Some("calculated") {
             String::new()
         } else {
-            format!(" unit=\"{}\"", v.unit)
+            format!(" start=\"{:e}\"", v.start)
         };
-        x += &format!("      <Real{unit} start=\"{:e}\"/>\n", v.start);
+        x += &format!("      <Real unit=\"{}\"{start}/>\n", escape(&v.unit.name));
         x += "    </ScalarVariable>\n";
     }
     x += "  </ModelVariables>\n";
+    let (outputs, depends) = output_dependencies(kind, &vars);
+    let outputs: Vec<usize> = outputs.iter().map(|i| i + 1).collect();
+    let depends = depends
+        .iter()
+        .map(|i| (i + 1).to_string())
+        .collect::<Vec<_>>()
+        .join(" ");
     x += "  <ModelStructure>\n    <Outputs>\n";
+    for i in &outputs {
+        x += &format!("      <Unknown index=\"{i}\" dependencies=\"{depends}\"/>\n");
+    }
+    x += "    </Outputs>\n";
+    if kind == Kind::Controller {
+        x += "    <InitialUnknowns>\n";
+        for i in &outputs {
+            x += &format!("      <Unknown index=\"{i}\"/>\n");
+        }
+        x += "    </InitialUnknowns>\n";
+    }
+    x += "  </ModelStructure>\n</fmiModelDescription>\n";
+    x
+}
+
+/// The unit definitions of `vars` (FMI 2.0 and 3.0 write them alike).
+fn unit_definitions(vars: &[Var]) -> String {
+    let mut units: Vec<&Unit> = vars.iter().map(|v| &v.unit).collect();
+    units.sort_by(|a, b| a.name.cmp(&b.name));
+    units.dedup();
+    let mut x = String::from("  <UnitDefinitions>\n");
+    for u in &units {
+        let mut attrs = String::new();
+        for (k, e) in ["m", "s", "kg", "A", "rad"].iter().zip(u.base) {
+            if e != 0 {
+                attrs += &format!(" {k}=\"{e}\"");
+            }
+        }
+        x += &format!(
+            "    <Unit name=\"{}\"><BaseUnit{attrs}/></Unit>\n",
+            escape(&u.name)
+        );
+    }
+    x += "  </UnitDefinitions>\n";
+    x
+}
+
+/// Which variables the outputs depend on: the controller's on its inputs (direct feedthrough at
+/// a sample instant), the plant's on none. Positions in `vars`.
+fn output_dependencies(kind: Kind, vars: &[Var]) -> (Vec<usize>, Vec<usize>) {
+    let of = |c: Causality| -> Vec<usize> {
+        vars.iter()
+            .enumerate()
+            .filter(|(_, v)| v.causality == c)
+            .map(|(i, _)| i)
+            .collect()
+    };
+    let depends = match kind {
+        Kind::Controller => of(Causality::Input),
+        Kind::Plant => Vec::new(),
+    };
+    (of(Causality::Output), depends)
+}
+
+/// The FMI 3.0 value reference of the variable at position `i` (0 is `time`).
+pub fn vr3(i: usize) -> u32 {
+    i as u32 + 1
+}
+
+/// `modelDescription.xml` (FMI 3.0 co-simulation) of `kind` for the scenario `name` built as
+/// `model`: the variables of [`variables`] as `Float64`, value reference = position + 1, after
+/// the independent variable `time` (0). No clocks: the sampling is the FMI 2.0 FMU's (see
+/// [`timing`]), which every co-simulation master can run, while clocked co-simulation needs
+/// event mode, which few masters implement.
+pub fn model_description_3(kind: Kind, name: &str, model: &Model, token: &str) -> String {
+    let vars = variables(kind, model);
+    let mut x = String::new();
+    x += "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n";
+    x += &format!(
+        "<fmiModelDescription fmiVersion=\"3.0\" modelName=\"{}\" instantiationToken=\"{token}\" description=\"{}\" generationTool=\"madrc {}\" variableNamingConvention=\"flat\">\n",
+        escape(&model_name(kind, name)),
+        escape(timing(kind)),
+        env!("CARGO_PKG_VERSION"),
+    );
+    x += &format!(
+        "  <CoSimulation modelIdentifier=\"{}\" canHandleVariableCommunicationStepSize=\"true\" canBeInstantiatedOnlyOncePerProcess=\"false\" canGetAndSetFMUState=\"false\" canSerializeFMUState=\"false\" providesDirectionalDerivatives=\"false\" providesAdjointDerivatives=\"false\" providesPerElementDependencies=\"false\" hasEventMode=\"false\" providesIntermediateUpdate=\"false\" canReturnEarlyAfterIntermediateUpdate=\"false\" providesEvaluateDiscreteStates=\"false\"/>\n",
+        kind.model_identifier()
+    );
+    let mut all = vars.clone();
+    all.push(var("time", Causality::Input, Unit::second(), 0.0, ""));
+    x += &unit_definitions(&all);
+    x += &format!(
+        "  <DefaultExperiment startTime=\"0.0\" stopTime=\"{}\" stepSize=\"{}\"/>\n",
+        model.settings.duration, model.settings.ts
+    );
+    x += "  <ModelVariables>\n";
+    x += "    <Float64 name=\"time\" valueReference=\"0\" causality=\"independent\" variability=\"continuous\" unit=\"s\" description=\"simulation time\"/>\n";
     for (i, v) in vars.iter().enumerate() {
-        if v.causality == Causality::Output {
-            x += &format!("      <Unknown index=\"{}\"/>\n", i + 1);
+        let (causality, variability, initial) = match v.causality {
+            Causality::Input => ("input", "continuous", None),
+            Causality::Output if kind == Kind::Controller => {
+                ("output", "discrete", Some("calculated"))
+            }
+            Causality::Output => ("output", "continuous", Some("exact")),
+            Causality::Parameter => ("parameter", "fixed", Some("exact")),
+        };
+        let start = if initial == Some("calculated") {
+            String::new()
+        } else {
+            format!(" start=\"{:e}\"", v.start)
+        };
+        x += &format!(
+            "    <Float64 name=\"{}\" valueReference=\"{}\" description=\"{}\" causality=\"{causality}\" variability=\"{variability}\"{} unit=\"{}\"{start}/>\n",
+            escape(&v.name),
+            vr3(i),
+            escape(&v.description),
+            initial.map_or(String::new(), |i| format!(" initial=\"{i}\"")),
+            escape(&v.unit.name),
+        );
+    }
+    x += "  </ModelVariables>\n";
+    let (outputs, depends) = output_dependencies(kind, &vars);
+    let depends: Vec<String> = depends.iter().map(|i| vr3(*i).to_string()).collect();
+    x += "  <ModelStructure>\n";
+    for i in &outputs {
+        x += &format!(
+            "    <Output valueReference=\"{}\" dependencies=\"{}\"/>\n",
+            vr3(*i),
+            depends.join(" ")
+        );
+    }
+    if kind == Kind::Controller {
+        for i in &outputs {
+            x += &format!("    <InitialUnknown valueReference=\"{}\"/>\n", vr3(*i));
         }
     }
-    x += "    </Outputs>\n  </ModelStructure>\n</fmiModelDescription>\n";
+    x += "  </ModelStructure>\n</fmiModelDescription>\n";
     x
 }
 
@@ -437,9 +781,12 @@ mod tests {
                     "{kind:?} {n}"
                 );
             }
+            let c = variables(Kind::Controller, &m);
+            assert_eq!(c[controller_vr::U as usize].name, "u");
+            assert_eq!(c[controller_vr::OMEGA_HAT as usize].name, "omega_hat");
             assert_eq!(
-                variables(Kind::Controller, &m).len(),
-                controller_vr::L1 as usize + n + 1
+                c.last().map(|v| v.name.clone()),
+                Some(format!("L{}", n + 1))
             );
             assert_eq!(variables(Kind::Plant, &m).len(), plant_vr::X0 as usize + n);
         }

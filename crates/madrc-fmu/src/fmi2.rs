@@ -6,16 +6,14 @@
 //! component is null or a pointer `fmi2Instantiate` returned and `fmi2FreeInstance` has not
 //! freed, and array arguments hold the number of elements passed beside them.
 
-use crate::description::Kind;
+use crate::guard::{text, Logs};
 use crate::instance::Instance;
-use std::ffi::{c_char, c_int, c_uint, c_void, CStr, CString};
+use std::ffi::{c_char, c_int, c_uint, c_void, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
 type Component = *mut c_void;
 type Status = c_int;
-const OK: Status = 0;
-const ERROR: Status = 3;
-const FATAL: Status = 4;
+use crate::guard::{ERROR, OK};
 const CO_SIMULATION: c_int = 1;
 
 /// `fmi2CallbackLogger`: (environment, instance name, status, category, format, ...).
@@ -46,7 +44,7 @@ struct Fmu {
     logging: bool,
 }
 
-impl Fmu {
+impl crate::guard::Logs for Fmu {
     fn log(&self, status: Status, category: &str, msg: &str) {
         if status == OK && !self.logging {
             return;
@@ -67,37 +65,15 @@ impl Fmu {
             };
         }
     }
-
-    fn result(&self, what: &str, r: Result<(), String>) -> Status {
-        match r {
-            Ok(()) => OK,
-            Err(e) => {
-                self.log(ERROR, "logStatusError", &format!("{what}: {e}"));
-                ERROR
-            }
-        }
-    }
 }
 
 /// Runs `f` on the instance behind `c`; a null instance is `fmi2Error`, a panic `fmi2Fatal`.
+///
+/// # Safety
+/// `c` is null or a live component (the module's contract).
 unsafe fn with(c: Component, f: impl FnOnce(&mut Fmu) -> Status) -> Status {
-    if c.is_null() {
-        return ERROR;
-    }
-    // SAFETY: a non-null component is one fmi2Instantiate returned (Box<Fmu>) and not freed:
-    // the FMI contract of every function taking an fmi2Component.
-    let fmu = unsafe { &mut *c.cast::<Fmu>() };
-    match catch_unwind(AssertUnwindSafe(|| f(fmu))) {
-        Ok(s) => s,
-        Err(_) => {
-            fmu.log(
-                FATAL,
-                "logStatusFatal",
-                "internal error in madrc (a panic, caught)",
-            );
-            FATAL
-        }
-    }
+    // SAFETY: the module's contract.
+    unsafe { crate::guard::with::<Fmu>(c, f) }
 }
 
 /// A path from an `fmuResourceLocation` URI (`file:///p`, `file://localhost/p`, `file:/p`),
@@ -131,28 +107,10 @@ fn resource_path(uri: &str) -> Option<std::path::PathBuf> {
     Some(std::path::PathBuf::from(String::from_utf8(out).ok()?))
 }
 
-fn read_resources(uri: &str, guid: &str) -> Result<(Kind, String), String> {
+fn read_resources(uri: &str, guid: &str) -> Result<(crate::description::Kind, String), String> {
     let dir = resource_path(uri)
         .ok_or_else(|| format!("fmuResourceLocation `{uri}`: allowed a file: URI on this host"))?;
-    let read = |f: &str| {
-        std::fs::read_to_string(dir.join(f))
-            .map_err(|e| format!("{}: cannot read: {e}", dir.join(f).display()))
-    };
-    let kind_text = read("kind")?;
-    let kind = Kind::parse(&kind_text).ok_or_else(|| {
-        format!(
-            "resources/kind = `{}`: allowed controller or plant",
-            kind_text.trim()
-        )
-    })?;
-    let want = read("guid")?;
-    if want.trim() != guid {
-        return Err(format!(
-            "fmuGUID `{guid}` is not this FMU's `{}` (a modelDescription.xml of another FMU?)",
-            want.trim()
-        ));
-    }
-    Ok((kind, read("scenario.toml")?))
+    crate::guard::read_resources_in(&dir, guid, "fmuGUID")
 }
 
 /// Logs through `functions` before an instance exists.
@@ -180,14 +138,6 @@ fn early_log(functions: *const CallbackFunctions, name: *const c_char, msg: &str
             )
         };
     }
-}
-
-fn text(p: *const c_char) -> String {
-    if p.is_null() {
-        return String::new();
-    }
-    // SAFETY: FMI strings are NUL-terminated.
-    unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
 }
 
 /// `fmi2GetTypesPlatform`.
@@ -282,17 +232,21 @@ pub unsafe extern "C" fn fmi2SetDebugLogging(
     })
 }
 
-/// `fmi2SetupExperiment`: accepted (the FMU has no tolerance or stop time of its own).
+/// `fmi2SetupExperiment`: the start time, from which the sample instants are counted (the FMU
+/// has no tolerance or stop time of its own).
 #[no_mangle]
 pub unsafe extern "C" fn fmi2SetupExperiment(
     c: Component,
     _tol_defined: c_int,
     _tol: f64,
-    _start: f64,
+    start: f64,
     _stop_defined: c_int,
     _stop: f64,
 ) -> Status {
-    with(c, |_| OK)
+    with(c, |f| {
+        let r = f.inst.setup_experiment(start);
+        f.result("fmi2SetupExperiment", r)
+    })
 }
 
 /// `fmi2EnterInitializationMode`.
@@ -569,7 +523,7 @@ pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(
     unsupported(c, "fmi2GetRealOutputDerivatives")
 }
 
-/// `fmi2DoStep`: from `t` over `h`, a multiple of Ts (otherwise fmi2Error with a logged message).
+/// `fmi2DoStep`: from `t` over any `h >= 0` (see the crate's timing).
 #[no_mangle]
 pub unsafe extern "C" fn fmi2DoStep(c: Component, t: f64, h: f64, _no_set_prior: c_int) -> Status {
     with(c, |f| {

@@ -14,20 +14,25 @@
 //! - `fmi2`: the exported C functions, each a thin translation to [`instance`] under a panic
 //!   guard.
 //!
-//! Timing (documented in each FMU's description): the controller's `doStep` from t_k computes
-//! u(k) from the inputs set at t_k, as madrc's controller does at sample k, and holds it as its
-//! output; the plant's `doStep` from t_k integrates over [t_k, t_k + h) with its input held, as
-//! `madrc simulate` does. A master that sets y(t_k) and y*(t_k), steps the controller, reads u,
-//! then steps the plant reproduces `madrc simulate`.
+//! Timing (documented in each FMU's description and docs/FMI.md): both kinds count the sample
+//! instants t_k = t_start + k Ts from the start time (a time within 1e-4 Ts of t_k is t_k) and
+//! accept a `doStep` of any length. The controller's outputs at an instant are those of the
+//! inputs set then (direct feedthrough, declared in `ModelStructure`); its `doStep` commits the
+//! samples it crosses and holds u. The plant integrates its step with u held, its intervals
+//! ending at the instants, and its outputs depend on no input. A master that reads y, sets it
+//! into the controller, reads u and sets it into the plant before stepping both reproduces
+//! `madrc simulate`.
 //!
-//! Supported: FMI 2.0 co-simulation, Real variables, fixed communication steps that are
-//! multiples of Ts. Not supported: FMI 3.0, model exchange, get/set/serialize FMU state,
-//! directional derivatives, input derivatives, asynchronous steps.
+//! Supported: FMI 2.0 co-simulation, Real variables, any communication step. Not supported:
+//! FMI 3.0, model exchange, get/set/serialize FMU state, directional derivatives, input
+//! derivatives, asynchronous steps.
 #![warn(missing_docs)]
 // Units are written in square brackets, as in `[V]` or `[m/s]`; they are not links.
 #![allow(rustdoc::broken_intra_doc_links)]
 
 pub mod description;
 mod fmi2;
+mod fmi3;
+mod guard;
 pub mod instance;
 pub mod package;

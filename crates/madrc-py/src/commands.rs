@@ -125,13 +125,8 @@ pub fn analyze(py: Python<'_>, scenario: &RawScenario) -> PyResult<(String, bool
     let model = &scenario.model;
     py.detach(|| {
         guard(|| {
-            model
-                .madrc("madrc.analyze (the paper's analysis of the modified ADRC)")
-                .map_err(|e| PyValueError::new_err(format!("{}: {e}", scenario.name)))?;
-            let (r, _) = madrc::report::analyze(&scenario.scenario, model);
-            let js = madrc::artifacts::report_json(&r)
-                .map_err(|e| PyValueError::new_err(e.to_string()))?;
-            Ok((js, r.stable_sampled))
+            madrc::artifacts::analysis_json(&scenario.scenario, model)
+                .map_err(|e| PyValueError::new_err(format!("{}: {e}", scenario.name)))
         })
     })
 }

@@ -169,3 +169,34 @@ def test_nan_measurement_holds_the_command():
     o = c.step_full(float("nan"), 0.0)
     assert o["measurement_ok"] is False and np.isfinite(o["u"])
     assert np.all(np.isfinite(c.state))
+
+
+def test_python_control_closed_loop_of_a_pi_has_analyzes_poles(tmp_path):
+    """`analyze` of a PID scenario against python-control: the paper's plant (b constant) under
+    a PI, u(k) = kp e(k) + i(k), i(k+1) = i(k) + ki Ts e(k), closed in python-control, has the
+    poles madrc reports (madrc's also hold the unused derivative filter and the stored y)."""
+    control = pytest.importorskip("control")
+    from conftest import constant_b_toml
+
+    text = constant_b_toml()
+    head, rest = text.split("[controller]\n", 1)
+    kp, ki = 40.0, 200.0
+    text = head + f'[controller]\nfamily = "pid"\nkp = {kp!r}\nki = {ki!r}\nkd = 0.0\n' + \
+        rest[rest.index("\n["):]
+    p = tmp_path / "pi.toml"
+    p.write_text(text)
+    s = madrc.Scenario.load(p)
+    rep = madrc.analyze(s)
+    assert rep.family == "pid"
+    a0, a1, a2 = (float(v) for v in rep.plant_a)
+    plant = control.ss(
+        [[0, 1, 0], [0, 0, 1], [-a0, -a1, -a2]], [[0], [0], [float(rep.plant_b)]],
+        [[1, 0, 0]], [[0]])
+    ts = s.simulation.ts
+    pd = control.c2d(plant, ts, "zoh")
+    pi = control.tf([kp, ki * ts - kp], [1, -1], ts)
+    loop = control.feedback(pd, pi)
+    got = np.array([complex(re, im) for re, im in rep.closed_loop_poles_sampled])
+    for z in loop.poles():
+        assert np.min(np.abs(got - z)) < 1e-6 * max(1.0, abs(z)), (z, got)
+    assert rep.stable_sampled == bool(np.all(np.abs(loop.poles()) < 1))

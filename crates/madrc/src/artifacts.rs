@@ -14,6 +14,33 @@ use crate::sweep::{self, Param};
 use std::fmt::Write as _;
 use std::io::Write as _;
 
+/// `madrc analyze --json` of a scenario of any family, as the front ends without figures (the
+/// tuning page, Python) give it: the JSON text and whether the sampled-data loop is stable. The
+/// modified ADRC gets the paper's analysis ([`report::analyze`]), LADRC and PID their loop's
+/// ([`crate::family_report::analyze_family`]).
+pub fn analysis_json(
+    scenario: &crate::scenario::Scenario,
+    model: &Model,
+) -> Result<(String, bool), String> {
+    if model.family().is_madrc() {
+        model.madrc("the analysis")?;
+        let (r, _) = report::analyze(scenario, model);
+        Ok((
+            report_json(&r).map_err(|e| e.to_string())?,
+            r.stable_sampled,
+        ))
+    } else {
+        let r = crate::family_report::analyze_family(scenario, model)?;
+        let js = family_report_json(&r).map_err(|e| e.to_string())?;
+        Ok((js, r.stable_sampled))
+    }
+}
+
+/// A LADRC or PID analysis as `analysis.json` and `madrc analyze --json` print it.
+pub fn family_report_json(r: &crate::family_report::FamilyReport) -> Result<String, OutputError> {
+    Ok(serde_json::to_string_pretty(r)?)
+}
+
 /// The analysis report as `analysis.json` and `madrc analyze --json` print it.
 pub fn report_json(r: &report::Report) -> Result<String, OutputError> {
     Ok(serde_json::to_string_pretty(r)?)

@@ -11,7 +11,7 @@
 //! |---|---|
 //! | files and design | [`artifacts`] (what each command writes), [`design`] (`madrc design`) |
 //! | tuning | [`tune`] (every family tuned alike: `madrc compare --tune`) |
-//! | commands | [`report`] (`madrc analyze`), [`compare`], [`montecarlo`], [`sweep`], [`models`], [`output`] |
+//! | commands | [`report`] (`madrc analyze`), [`family_report`] (`analyze` of LADRC and PID), [`compare`], [`montecarlo`], [`sweep`], [`models`], [`output`] |
 //! | file format and figures | [`scenario`], [`plot`] |
 //! | analysis | [`analysis`] (the paper's formulas, the real loop's poles, robust checks) |
 //! | exact linear loops | [`linear`] |
@@ -32,6 +32,7 @@ pub mod compare;
 pub mod controller;
 pub mod design;
 pub mod family;
+pub mod family_report;
 pub mod fmu_plant;
 pub mod human;
 pub mod integrate;

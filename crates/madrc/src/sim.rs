@@ -146,7 +146,7 @@ impl Faults {
 
 /// The divergence test after each sample interval: a non-finite state, or |y| beyond the bound.
 #[inline(always)]
-pub(crate) fn check_state<P: Plant + ?Sized>(
+pub fn check_state<P: Plant + ?Sized>(
     plant: &P,
     x: &[f64],
     t1: f64,

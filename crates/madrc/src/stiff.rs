@@ -78,13 +78,49 @@ struct Run<'p, F> {
     stats: Stats,
 }
 
-/// Runs `f` with a [`Stepper`] of `plant` from state `x0` under `settings`. The solver borrows the
-/// problem it was built from, so both live in this call's frame.
+/// A [`Stepper`] of the valve-cylinder that also gives its raw state, to start another run
+/// where this one ended (the plant FMU builds one per communication step).
+pub trait StiffRun: Stepper {
+    /// The raw state `[y, v, p1~, p2~, x_v, v_v, p_s~]` (pressure states below the vapour
+    /// pressure carry the void, [`ValveCylinder::pressure`]).
+    fn raw(&self) -> [f64; DIM];
+}
+
+/// Runs `f` with a [`Stepper`] of `plant` from state `x0` at t = 0 under `settings`. The solver
+/// borrows the problem it was built from, so both live in this call's frame.
 pub fn with_stepper<R>(
     plant: &ValveCylinder,
     settings: StiffSettings,
     x0: [f64; DIM],
     f: impl FnOnce(&mut dyn Stepper) -> R,
+) -> Result<R, SimError> {
+    with_run(plant, settings, 0.0, x0, |run| f(run))
+}
+
+/// The reported state `[y, y', y'', p1, p2, x_v, v_v, p_s]` of the raw state `x` at time `t` [s]
+/// under the command `u` [V]: the first three as for eq. (1) (y'' from the right-hand side), then
+/// the acting chamber pressures [Pa], the spool [m, m/s] and the supply pressure [Pa].
+pub fn reported_state(plant: &ValveCylinder, t: f64, x: &[f64; DIM], u: f64) -> [f64; MAX_ORDER] {
+    let mut d = [0.0; DIM];
+    plant.deriv(t, x, u, &mut d);
+    let mut s = [0.0; MAX_ORDER];
+    s[0] = x[0];
+    s[1] = x[1];
+    s[2] = d[1];
+    s[3..DIM + 1].copy_from_slice(&x[2..]);
+    for i in [3, 4, 7] {
+        s[i] = plant.pressure(s[i]);
+    }
+    s
+}
+
+/// [`with_stepper`] from time `t0` [s], giving a [`StiffRun`].
+pub fn with_run<R>(
+    plant: &ValveCylinder,
+    settings: StiffSettings,
+    t0: f64,
+    x0: [f64; DIM],
+    f: impl FnOnce(&mut dyn StiffRun) -> R,
 ) -> Result<R, SimError> {
     let u = Cell::new(0.0);
     let evals = Cell::new(0u64);
@@ -135,6 +171,7 @@ pub fn with_stepper<R>(
         .rtol(settings.rtol)
         .atol(settings.atol[..n].to_vec())
         .h0(1e-6)
+        .t0(t0)
         .rhs_implicit(rhs, jac)
         .init(move |_p, _t, y| y.copy_from_slice(&x0[..n]), n)
         .build()
@@ -183,7 +220,7 @@ pub fn with_stepper<R>(
     let mut run = Run {
         plant,
         y: x0,
-        t: 0.0,
+        t: t0,
         u: 0.0,
         step,
         stats: Stats::default(),
@@ -205,17 +242,7 @@ where
     /// right-hand side), then the acting chamber pressures [Pa], the spool [m, m/s] and the
     /// supply pressure [Pa].
     fn state(&self) -> [f64; MAX_ORDER] {
-        let mut d = [0.0; DIM];
-        self.plant.deriv(self.t, &self.y, self.u, &mut d);
-        let mut s = [0.0; MAX_ORDER];
-        s[0] = self.y[0];
-        s[1] = self.y[1];
-        s[2] = d[1];
-        s[3..DIM + 1].copy_from_slice(&self.y[2..]);
-        for i in [3, 4, 7] {
-            s[i] = self.plant.pressure(s[i]);
-        }
-        s
+        reported_state(self.plant, self.t, &self.y, self.u)
     }
     fn advance(&mut self, t0: f64, t1: f64, u: f64) -> Result<(), SimError> {
         let before = self.y;
@@ -237,5 +264,14 @@ where
     }
     fn stats(&self) -> Stats {
         self.stats
+    }
+}
+
+impl<F> StiffRun for Run<'_, F>
+where
+    F: FnMut(f64, f64, &mut [f64; DIM]) -> Result<Stats, String>,
+{
+    fn raw(&self) -> [f64; DIM] {
+        self.y
     }
 }

@@ -27,6 +27,7 @@ const LAYERS: &[&[&str]] = &[
         "sweep",
         "compare",
         "report",
+        "family_report",
         "output",
     ],
     &["tune"],

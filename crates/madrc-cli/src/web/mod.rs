@@ -420,13 +420,10 @@ fn handle(req: &Request, watch: &Watch, base: &Scenario, port: u16) -> Reply {
             let (r, stopped) = watch.run(|stop| {
                 if path == "/api/simulate" {
                     simulate(&s, &m, stop)
-                } else if let Err(e) = m.madrc("the analysis") {
-                    error(400, e)
                 } else {
-                    let (r, _) = madrc::report::analyze(&s, &m);
-                    match madrc::artifacts::report_json(&r) {
-                        Ok(js) => reply(200, "application/json", js),
-                        Err(e) => error(500, e),
+                    match madrc::artifacts::analysis_json(&s, &m) {
+                        Ok((js, _)) => reply(200, "application/json", js),
+                        Err(e) => error(400, e),
                     }
                 }
             });

@@ -326,8 +326,10 @@ def simulate(scenario=None, record=True):
 def analyze(scenario=None):
     """``madrc analyze --json`` as a :class:`Record`: observer and closed-loop poles (each pole
     ``[re, im]``, continuous [rad/s] and sampled [-]), the stable range of b, the paper's P(s),
-    Lemma 1, Theorem 1, eq. (56), robust stability and the margins. An unstable loop is reported
-    (``stable_sampled`` False), not raised."""
+    Lemma 1, Theorem 1, eq. (56), robust stability and the margins. A LADRC or PID scenario
+    (``[controller] family``) gets its own loop's analysis: ``family``, ``gains``, the sampled
+    closed-loop poles, the stable range of b, the margins and the box. An unstable loop is
+    reported (``stable_sampled`` False), not raised."""
     s = _scenario(scenario)
     text, _stable = _madrc.analyze(s._raw)
     return _from_json(text)

@@ -125,3 +125,66 @@ fn family_fields_are_validated() {
         .to_string()
         .contains("simulation.precision"));
 }
+
+/// `analyze` of a PID scenario: a PI on a first-order plant `y' = -a0 y + b u` has, in closed
+/// loop, the poles of `[[phi - gamma kp, gamma], [-ki Ts, 1]]` (the plant's exact ZOH
+/// `phi = exp(-a0 Ts)`, `gamma = b (1 - phi) / a0`; the integrator by forward Euler), beside the
+/// unused derivative filter's `Tf / (Tf + Ts)` and two delays' 0.
+#[test]
+fn the_analysis_of_a_pi_loop_has_its_exact_poles() {
+    let (a0, b, kp, ki) = (4.0, 20.0, 0.5, 10.0);
+    let mut s = with_controller(&format!("family = \"pid\"\nkp = {kp}\nki = {ki}\nkd = 0.0"));
+    s.plant.eha = None;
+    s.plant.dead_zone = None;
+    s.plant.b_law = None;
+    s.plant.order = 1;
+    s.plant.a = Some(vec![a0]);
+    s.plant.b = Some(b);
+    s.plant.initial_state = None;
+    s.uncertainty = None;
+    let m = s.build().expect("a first-order PI scenario");
+    let r = madrc::family_report::analyze_family(&s, &m).expect("analysed");
+    let ts = m.settings.ts;
+    let phi = (-a0 * ts).exp();
+    let g = b * (1.0 - phi) / a0;
+    // The 2 x 2 block's eigenvalues: z^2 - tr z + det = 0.
+    let (tr, det) = (phi - g * kp + 1.0, phi - g * kp + g * ki * ts);
+    let disc = tr * tr - 4.0 * det;
+    let want: Vec<[f64; 2]> = if disc >= 0.0 {
+        vec![
+            [(tr + disc.sqrt()) / 2.0, 0.0],
+            [(tr - disc.sqrt()) / 2.0, 0.0],
+        ]
+    } else {
+        vec![
+            [tr / 2.0, (-disc).sqrt() / 2.0],
+            [tr / 2.0, -(-disc).sqrt() / 2.0],
+        ]
+    };
+    let filter = 1.0 / (1.0 + ts); // Tf = 1 s without a derivative
+    for w in want.iter().chain([[filter, 0.0], [0.0, 0.0]].iter()) {
+        assert!(
+            r.closed_loop_poles_sampled
+                .iter()
+                .any(|p| (p[0] - w[0]).hypot(p[1] - w[1]) < 1e-7),
+            "{w:?} not among {:?}",
+            r.closed_loop_poles_sampled
+        );
+    }
+    // Five states: the plant's y, the integrator, the filter, the stored y and the held u (the
+    // last two delays, poles at 0).
+    assert_eq!(r.closed_loop_poles_sampled.len(), 5);
+    let at_zero = r
+        .closed_loop_poles_sampled
+        .iter()
+        .filter(|p| p[0].hypot(p[1]) < 1e-9);
+    assert_eq!(at_zero.count(), 2);
+    assert!(r.stable_sampled && r.family == "pid");
+    // The stable range of b: the loop's radius crosses 1 at its upper end.
+    let [lo, hi] = r.stable_b_range_sampled.expect("stable");
+    assert!(lo < b && b < hi, "{lo} {hi}");
+    let radius = |bb: f64| {
+        madrc::analysis::margins::controller_closed_radius(&[a0], bb, &m.built().unwrap(), ts)
+    };
+    assert!(radius(hi * 0.999) < 1.0 && radius(hi * 1.001) >= 1.0);
+}
