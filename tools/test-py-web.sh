@@ -21,6 +21,9 @@ fi
 cargo build --release --workspace
 VIRTUAL_ENV="$PWD/$venv" PATH="$PWD/$venv/bin:$PATH" \
     "$venv/bin/maturin" develop --release --quiet --manifest-path crates/madrc-py/Cargo.toml
+# The FMUs under test carry the shared library users ship: stripped, for glibc 2.17.
+MADRC_FMU_BINARY="$(bash tools/build-portable-fmu.sh)"
+export MADRC_FMU_BINARY
 MADRC_BIN="$PWD/target/release/madrc" "$venv/bin/python" -m pytest -q crates/madrc-py/tests crates/madrc-fmu/tests
 
 # The tuning page in a real browser: Debian's Chromium (apt) driven by Playwright (npm, pinned in

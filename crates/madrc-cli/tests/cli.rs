@@ -884,14 +884,18 @@ fn commands_run_on_the_valve_cylinder() {
     let runs = fs::read_to_string(tmp.path().join("mc/runs.csv")).unwrap();
     assert_eq!(runs.lines().count(), 5, "{runs}");
 
+    // The plant FMU of the valve-cylinder: its pressures among the outputs (the loop through
+    // it is tested under FMPy, crates/madrc-fmu/tests/test_fmu.py).
     let o = madrc(&["fmu", &s, "--plant", "--out", "p.fmu"], tmp.path());
-    assert_eq!(o.status.code(), Some(2));
-    assert!(
-        stderr(&o).contains("[plant.valve_cylinder]"),
-        "{}",
-        stderr(&o)
-    );
-    assert!(!tmp.path().join("p.fmu").exists());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let f = fs::File::open(tmp.path().join("p.fmu")).unwrap();
+    let mut z = zip::ZipArchive::new(f).unwrap();
+    let mut xml = String::new();
+    std::io::Read::read_to_string(&mut z.by_name("modelDescription.xml").unwrap(), &mut xml)
+        .unwrap();
+    for name in ["\"p1\"", "\"p2\"", "\"x_v\"", "\"v\""] {
+        assert!(xml.contains(&format!("name={name}")), "{name}");
+    }
 }
 
 /// Hopsan's position servo as a user runs it: a PID scenario on the valve-cylinder with a
@@ -1003,7 +1007,8 @@ fn analyze_of_a_ladrc_scenario() {
         .iter()
         .map(|p| p[0].as_f64().unwrap().hypot(p[1].as_f64().unwrap()))
         .fold(0.0, f64::max);
-    assert_eq!(v["max_abs_sampled"].as_f64(), Some(radius));
+    let max_abs = v["max_abs_sampled"].as_f64().unwrap();
+    assert!((max_abs - radius).abs() <= 1e-15 * radius, "{max_abs} {radius}");
     assert!(radius < 1.0 && v["stable_sampled"] == true);
     let [lo, hi] = [0, 1].map(|i| v["stable_b_range_sampled"][i].as_f64().unwrap());
     let b0 = v["plant_b"].as_f64().unwrap();

@@ -4,6 +4,7 @@ and the closed loop of the two FMUs stepped at Ts through FMPy's API reproduces
 import os
 import shutil
 import subprocess
+import sys
 import zipfile
 
 import numpy as np
@@ -468,3 +469,56 @@ def test_the_fmi3_fmu_refuses_what_it_does_not_provide(fmus3):
         shutil.rmtree(unzipped, ignore_errors=True)
     with pytest.raises(Exception):
         _slave(str(d / "controller3.fmu"), "g3", guid="{00000000-0000-0000-0000-000000000000}")
+
+
+def test_a_second_checker_finds_the_fmus_compliant(fmus3):
+    """fmu-manipulation-toolbox's `fmutool -check` (its schema and semantic checks of FMI 2.0 and
+    3.0), beside FMPy's validation."""
+    d = fmus3
+    tool = os.path.join(os.path.dirname(sys.executable), "fmutool")
+    if not os.path.exists(tool):
+        pytest.fail(f"fmutool is needed at {tool} (crates/madrc-py/requirements-test.txt)")
+    for f, version in [("controller.fmu", "2"), ("plant.fmu", "2"),
+                       ("controller3.fmu", "3"), ("plant3.fmu", "3")]:
+        p = subprocess.run([tool, "-input", str(d / f), "-check"], capture_output=True, text=True)
+        out = p.stdout + p.stderr
+        assert p.returncode == 0, out
+        assert f"seems to be compliant with FMI-{version}.0" in out, out
+        assert f"No semantic error against the FMI-{version} standard" in out, out
+
+
+def _elf_sections(elf):
+    """The section names of a 64-bit little-endian ELF file's bytes (its section header table
+    and the string table it names)."""
+    import struct
+    assert elf[:4] == b"\x7fELF" and elf[4] == 2 and elf[5] == 1
+    shoff, = struct.unpack_from("<Q", elf, 0x28)
+    shentsize, shnum, shstrndx = struct.unpack_from("<HHH", elf, 0x3A)
+
+    def header(i):
+        name, _, _, _, offset, size = struct.unpack_from("<IIQQQQ", elf, shoff + i * shentsize)
+        return name, offset, size
+    _, stroff, strsize = header(shstrndx)
+    strings = elf[stroff:stroff + strsize]
+    return [strings[n:strings.index(b"\0", n)].decode() for n, _, _ in map(header, range(shnum))]
+
+
+def test_the_shipped_library_is_stripped_small_and_needs_glibc_2_17_at_most(fmus3):
+    """The FMUs' shared library (tools/build-portable-fmu.sh: cargo-zigbuild against glibc 2.17):
+    its highest GLIBC symbol version, no symbol table or debug info, a few MB."""
+    if not os.environ.get("MADRC_FMU_BINARY"):
+        pytest.fail("run with MADRC_FMU_BINARY=$(bash tools/build-portable-fmu.sh), as "
+                    "tools/test-py-web.sh does")
+    import re
+    d = fmus3
+    for f, inner in [("controller.fmu", "binaries/linux64/madrc_controller.so"),
+                     ("plant3.fmu", "binaries/x86_64-linux/madrc_plant.so")]:
+        with zipfile.ZipFile(d / f) as z:
+            so = z.read(inner)
+        versions = {tuple(map(int, m)) for m in re.findall(rb"GLIBC_(\d+)\.(\d+)", so)}
+        assert versions and max(versions) <= (2, 17), sorted(versions)
+        sections = _elf_sections(so)
+        assert ".dynsym" in sections and ".symtab" not in sections, sections
+        assert not any(n.startswith(".debug") for n in sections), sections
+        assert len(so) < 5e6, len(so)
+        assert so.count(b"fmi3DoStep") >= 1 and so.count(b"fmi2DoStep") >= 1
