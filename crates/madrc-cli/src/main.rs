@@ -164,8 +164,13 @@ enum Command {
         #[arg(long, default_value = "2")]
         fmi: String,
         /// The FMU file to write.
-        #[arg(long)]
-        out: PathBuf,
+        #[arg(long, required_unless_present = "ssp", conflicts_with = "ssp")]
+        out: Option<PathBuf>,
+        /// Instead of one FMU, the whole loop as an SSP 1.0 file: a reference FMU, the
+        /// controller FMU and the plant FMU (the scenario's `[plant.fmu]` when it has one),
+        /// connected, with the reference also as a table (resources/reference.csv).
+        #[arg(long, conflicts_with = "plant")]
+        ssp: Option<PathBuf>,
     },
     /// A local tuning page: move a gain, see the loop (y and y*, e, u, the poles, the stable
     /// range of b, the metrics), download the scenario that reproduces the view.
@@ -293,7 +298,9 @@ fn main() -> ExitCode {
         | Command::Compare { out, .. }
         | Command::Montecarlo { out, .. }
         | Command::Sweep { out, .. } => Some(out.clone()),
-        Command::Design { out: Some(f), .. } | Command::Fmu { out: f, .. } => {
+        Command::Design { out: Some(f), .. }
+        | Command::Fmu { out: Some(f), .. }
+        | Command::Fmu { ssp: Some(f), .. } => {
             if f.is_dir() {
                 eprintln!(
                     "error: --out `{}`: is a directory: allowed a file path",
@@ -369,10 +376,18 @@ fn main() -> ExitCode {
         } => montecarlo::sweep(scenario.as_deref(), &params, &metric, jobs, &out),
         Command::Fmu {
             scenario,
+            ssp: Some(ssp),
+            fmi,
+            ..
+        } => fmu::run_ssp(scenario.as_deref(), &fmi, &ssp),
+        Command::Fmu {
+            scenario,
             plant,
             fmi,
-            out,
+            out: Some(out),
+            ..
         } => fmu::run(scenario.as_deref(), plant, &fmi, &out),
+        Command::Fmu { .. } => unreachable!("clap requires --out or --ssp"),
         Command::Tune {
             scenario,
             port,

@@ -1008,7 +1008,10 @@ fn analyze_of_a_ladrc_scenario() {
         .map(|p| p[0].as_f64().unwrap().hypot(p[1].as_f64().unwrap()))
         .fold(0.0, f64::max);
     let max_abs = v["max_abs_sampled"].as_f64().unwrap();
-    assert!((max_abs - radius).abs() <= 1e-15 * radius, "{max_abs} {radius}");
+    assert!(
+        (max_abs - radius).abs() <= 1e-15 * radius,
+        "{max_abs} {radius}"
+    );
     assert!(radius < 1.0 && v["stable_sampled"] == true);
     let [lo, hi] = [0, 1].map(|i| v["stable_b_range_sampled"][i].as_f64().unwrap());
     let b0 = v["plant_b"].as_f64().unwrap();

@@ -9,9 +9,12 @@ use madrc::scenario::Model;
 pub enum Kind {
     /// The scenario's modified ADRC: inputs y, y_ref; outputs u, z, z_hat, omega_hat.
     Controller,
-    /// The scenario's plant (eq. 1 EHA or eq. 3 constant-b plant): input u; outputs y and the
-    /// state.
+    /// The scenario's plant (eq. 1 EHA or eq. 3 constant-b plant, or the valve-cylinder): input
+    /// u; outputs y and the state.
     Plant,
+    /// The scenario's reference: outputs y* and the derivatives the controller reads; no input
+    /// (the loop's source in an SSP, `madrc fmu --ssp`).
+    Reference,
 }
 
 impl Kind {
@@ -20,6 +23,7 @@ impl Kind {
         match self {
             Kind::Controller => "controller",
             Kind::Plant => "plant",
+            Kind::Reference => "reference",
         }
     }
 
@@ -28,6 +32,7 @@ impl Kind {
         match s.trim() {
             "controller" => Some(Kind::Controller),
             "plant" => Some(Kind::Plant),
+            "reference" => Some(Kind::Reference),
             _ => None,
         }
     }
@@ -37,6 +42,7 @@ impl Kind {
         match self {
             Kind::Controller => "madrc_controller",
             Kind::Plant => "madrc_plant",
+            Kind::Reference => "madrc_reference",
         }
     }
 }
@@ -462,6 +468,25 @@ pub fn variables(kind: Kind, model: &Model) -> Vec<Var> {
             }
             v
         }
+        Kind::Reference => {
+            let mut r = vec![0.0; reference_order(model) + 1];
+            model.reference.derivatives(0.0, &mut r);
+            let mut v = vec![var(
+                "ts",
+                Parameter,
+                Unit::second(),
+                model.settings.ts,
+                "sample interval: a time within 1e-4 Ts of k Ts is k Ts",
+            )];
+            for (i, r0) in r.iter().enumerate() {
+                let (name, d) = match i {
+                    0 => ("y_ref".to_string(), "reference y*(t)".to_string()),
+                    _ => (format!("y_ref_d{i}"), format!("derivative {i} of y*(t)")),
+                };
+                v.push(var(&name, Output, Unit::metre_per_second(i), *r0, &d));
+            }
+            v
+        }
         Kind::Plant => {
             let mut v = vec![
                 var(
@@ -555,6 +580,7 @@ pub const SNAP: f64 = 1e-4;
 pub fn timing(kind: Kind) -> &'static str {
     match kind {
         Kind::Controller => "madrc controller (sampled at the instants t_k = t_start + k Ts; a master time within 1e-4 Ts of t_k is t_k). Direct feedthrough: at a sample instant, u (and z, z_hat, omega_hat) read after the inputs y, y_ref are set is u(k) of those inputs; between instants it is held. fmi2DoStep over [t, t + h) of any length commits the samples t_k in [t, t + h) (those after t on the inputs last set) and holds u. So a master that sets y(t_k), y_ref(t_k), reads u and sets it into the plant at each communication point runs madrc's sampled loop. Parameters are tunable until fmi2ExitInitializationMode.",
+        Kind::Reference => "madrc reference: y*(t) and the derivatives the controller reads, exact (as madrc simulate forms them) at the time reached by fmi2DoStep; no inputs.",
         Kind::Plant => "madrc plant. fmi2DoStep over [t, t + h) of any length integrates with the input u held, ending its intervals at the sample instants t_k = t_start + k Ts it crosses (a time within 1e-4 Ts of t_k is t_k) by the scenario's integrator, as madrc simulate does. Its outputs depend on no input (no direct feedthrough).",
     }
 }
@@ -674,7 +700,7 @@ fn output_dependencies(kind: Kind, vars: &[Var]) -> (Vec<usize>, Vec<usize>) {
     };
     let depends = match kind {
         Kind::Controller => of(Causality::Input),
-        Kind::Plant => Vec::new(),
+        Kind::Plant | Kind::Reference => Vec::new(),
     };
     (of(Causality::Output), depends)
 }

@@ -304,6 +304,9 @@ impl Instance {
         if !(ts.is_finite() && ts > 0.0) {
             return Err(format!("parameters: `ts` = {ts}: finite and > 0"));
         }
+        if self.kind == Kind::Reference {
+            self.show_reference(self.now);
+        }
         if self.kind == Kind::Controller {
             let ctrl = self.build_controller()?;
             let state = ctrl.new_state();
@@ -326,7 +329,7 @@ impl Instance {
 
     fn ts(&self) -> f64 {
         match self.kind {
-            Kind::Controller => self.value("ts"),
+            Kind::Controller | Kind::Reference => self.value("ts"),
             Kind::Plant => self.values[pv::TS as usize],
         }
     }
@@ -365,6 +368,10 @@ impl Instance {
                 Ok(())
             }
             Kind::Plant => self.step_plant(t, t + h),
+            Kind::Reference => {
+                self.show_reference(t + h);
+                Ok(())
+            }
         };
         self.now = t + h;
         if r.is_err() {
@@ -389,6 +396,17 @@ impl Instance {
         if let Some(o) = s.held {
             self.show(&o);
         }
+    }
+
+    /// The reference FMU's outputs at `t` [s] (at the sample instant when `t` is one, formed as
+    /// `madrc simulate` forms it).
+    fn show_reference(&mut self, t: f64) {
+        let k = self.samples_at(t);
+        let t = if k.fract() == 0.0 { self.instant(k) } else { t };
+        let n = self.vars.len() - 1;
+        let mut r = vec![0.0; n];
+        self.model.reference.derivatives(t, &mut r);
+        self.values[1..].copy_from_slice(&r);
     }
 
     /// y* and its derivatives as set now [m, m/s, ..].

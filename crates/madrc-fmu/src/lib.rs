@@ -10,6 +10,7 @@
 //! - [`description`]: the variables (value references, units, causality) and the
 //!   `modelDescription.xml` of each kind, and the GUID;
 //! - [`package`]: the zip laid out as the standard says;
+//! - [`ssp`]: the loop (reference, controller, plant) as an SSP 1.0 file;
 //! - [`instance`]: one FMU instance in safe Rust (parameters, inputs, outputs, `doStep`);
 //! - `fmi2`: the exported C functions, each a thin translation to [`instance`] under a panic
 //!   guard.
@@ -36,3 +37,4 @@ mod fmi3;
 mod guard;
 pub mod instance;
 pub mod package;
+pub mod ssp;

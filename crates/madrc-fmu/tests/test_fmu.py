@@ -522,3 +522,35 @@ def test_the_shipped_library_is_stripped_small_and_needs_glibc_2_17_at_most(fmus
         assert not any(n.startswith(".debug") for n in sections), sections
         assert len(so) < 5e6, len(so)
         assert so.count(b"fmi3DoStep") >= 1 and so.count(b"fmi2DoStep") >= 1
+
+
+def _ssp_y(path, stop, ts):
+    """plant.y of FMPy's SSP simulation (its own fixed-step Jacobi master: outputs read after
+    each step, so row k holds y(t_(k+1)))."""
+    from fmpy.ssp.ssd import read_ssd
+    from fmpy.ssp.simulation import simulate_ssp
+    ssd = read_ssd(str(path))  # validated against the SSP 1.0 schema
+    assert {c.name for c in ssd.system.elements} == {"reference", "controller", "plant"}
+    r = simulate_ssp(str(path), stop_time=stop, step_size=ts)
+    return r["plant.y"]
+
+
+def test_the_loop_as_an_ssp_runs_in_fmpy_as_madrc_simulate(fmus):
+    """`madrc fmu --ssp`: reference, controller and plant FMUs connected in an SSP 1.0 file. FMPy
+    reads outputs only after a step, which for the modified ADRC is exact (its u(k) does not
+    depend on y(t_k))."""
+    d, scenario = fmus
+    run("fmu", scenario, "--ssp", d / "loop.ssp")
+    with zipfile.ZipFile(d / "loop.ssp") as z:
+        names = set(z.namelist())
+        table = z.read("resources/reference.csv").decode().splitlines()
+    assert {"SystemStructure.ssd", "resources/reference.fmu", "resources/controller.fmu",
+            "resources/plant.fmu", "resources/reference.csv"} <= names
+    want = np.loadtxt(d / "sim" / "trajectory.csv", delimiter=",", skiprows=1)
+    # Every sample to the stop time (one row more than trajectory.csv, which ends before it).
+    assert table[0] == "time,y_ref" and len(table) == len(want) + 2
+    got = [float(r.split(",")[1]) for r in table[1:len(want) + 1]]
+    assert np.allclose(got, want[:, 2], atol=1e-15)
+    y = _ssp_y(d / "loop.ssp", 10.0, 1e-3)
+    n = min(len(y), len(want) - 1)
+    assert n >= 9999 and np.max(np.abs(y[:n] - want[1:n + 1, 1])) < 1e-9

@@ -191,3 +191,24 @@ def test_extracted_fmus_are_removed_at_exit(work, tmp_path):
     assert p.returncode == 0, p.stderr
     assert p.stdout.strip() == "1"  # extracted while it runs
     assert list(tmp.iterdir()) == []
+
+
+@pytest.mark.parametrize("scenario", ["own.toml", "python.toml"])
+def test_the_ssp_of_a_scenario_with_its_own_plant_fmu_carries_that_fmu(work, scenario):
+    """`madrc fmu S --ssp` of a `[plant.fmu]` scenario: the SSP holds the user's FMU (madrc's own
+    exported plant, or the pythonfmu plant) as its plant, and FMPy's SSP simulation of it
+    reproduces the built-in loop."""
+    from test_fmu import _ssp_y
+    d, _ = work
+    out = d / f"{scenario}.ssp"
+    madrc("fmu", d / scenario, "--ssp", out, preload=True)
+    with zipfile.ZipFile(out) as z:
+        fmu = z.read("resources/plant.fmu")
+        ssd = z.read("SystemStructure.ssd").decode()
+    source = "madrc-plant.fmu" if scenario == "own.toml" else "EhaPlant.fmu"
+    assert fmu == (d / source).read_bytes()
+    assert 'startElement="plant" startConnector="y"' in ssd
+    want = traj(d / "builtin")
+    y = _ssp_y(out, 2.0, 1e-3)
+    n = min(len(y), len(want) - 1)
+    assert n >= 1999 and np.max(np.abs(y[:n] - want[1:n + 1, 1])) < 1e-9
