@@ -8,8 +8,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 venv=target/zig-venv
-want="ziglang==0.17.0 cargo-zigbuild==0.24.0"
-if [ ! -x "$venv/bin/cargo-zigbuild" ] || [ "$(cat "$venv/pins" 2>/dev/null)" != "$want" ]; then
+want="ziglang==0.17.0 cargo-zigbuild==0.24.0 maturin==1.16.0"
+if [ ! -x "$venv/bin/cargo-zigbuild" ] || [ ! -x "$venv/bin/maturin" ] || [ "$(cat "$venv/pins" 2>/dev/null)" != "$want" ]; then
     rm -rf "$venv"
     python3 -m venv "$venv"
     # shellcheck disable=SC2086
