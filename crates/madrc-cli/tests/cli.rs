@@ -885,8 +885,14 @@ fn commands_run_on_the_valve_cylinder() {
     assert_eq!(runs.lines().count(), 5, "{runs}");
 
     // The plant FMU of the valve-cylinder: its pressures among the outputs (the loop through
-    // it is tested under FMPy, crates/madrc-fmu/tests/test_fmu.py).
-    let o = madrc(&["fmu", &s, "--plant", "--out", "p.fmu"], tmp.path());
+    // it is tested under FMPy, crates/madrc-fmu/tests/test_fmu.py). Only the description is
+    // read here, so any file stands in for the FMU's shared library.
+    let o = Command::new(env!("CARGO_BIN_EXE_madrc"))
+        .args(["fmu", &s, "--plant", "--out", "p.fmu"])
+        .env("MADRC_FMU_BINARY", env!("CARGO_BIN_EXE_madrc"))
+        .current_dir(tmp.path())
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let f = fs::File::open(tmp.path().join("p.fmu")).unwrap();
     let mut z = zip::ZipArchive::new(f).unwrap();
