@@ -166,13 +166,13 @@ pub(crate) fn run_ssp(path: Option<&Path>, fmi: &str, out: &Path) -> Result<(), 
         },
         plant,
     ];
-    let stem = madrc_fmu::description::model_name(Kind::Controller, &name);
     let ssd = ssp::ssd(
-        stem.trim_start_matches("madrc_controller_"),
+        &madrc_fmu::description::ident_stem(&name),
         &parts,
         &connections,
         &units,
         model.settings.duration,
+        model.settings.ts,
     );
     // The reference as a table: y* at every sample [s, m].
     let ts = model.settings.ts;

@@ -585,14 +585,22 @@ pub fn timing(kind: Kind) -> &'static str {
     }
 }
 
-/// The model's name: the scenario's file stem (`paper` for `scenarios/paper.toml`), so that no
-/// path reaches the description.
+/// The model's name: `madrc_<kind>_<stem>`, the stem being the scenario's file stem (`paper` for
+/// `scenarios/paper.toml`) as an identifier (other characters become `_`), so that no path
+/// reaches the description and tools that need identifiers (OMSimulator) accept it.
 pub fn model_name(kind: Kind, name: &str) -> String {
+    format!("madrc_{}_{}", kind.name(), ident_stem(name))
+}
+
+/// The file stem of `name` as an identifier: letters, digits and `_`.
+pub fn ident_stem(name: &str) -> String {
     let stem = std::path::Path::new(name)
         .file_stem()
         .and_then(|s| s.to_str())
         .unwrap_or("scenario");
-    format!("madrc_{}_{stem}", kind.name())
+    stem.chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect()
 }
 
 /// `modelDescription.xml` of `kind` for the scenario `name` built as `model`.

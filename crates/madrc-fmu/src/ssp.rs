@@ -32,17 +32,20 @@ fn escape(s: &str) -> String {
 }
 
 /// `SystemStructure.ssd` of the system `name` of `parts` and `connections`, run from 0 to
-/// `stop` [s]. `units` are (name, SI base-unit exponents of m, s, kg, A, rad).
+/// `stop` [s] with communication step `step` [s] (a vendor annotation that OMSimulator needs to
+/// know the system is a co-simulation with a fixed-step master; others ignore it). `units` are
+/// (name, SI base-unit exponents of m, s, kg, A, rad).
 pub fn ssd(
     name: &str,
     parts: &[Part],
     connections: &[Connection],
     units: &[(String, [i32; 5])],
     stop: f64,
+    step: f64,
 ) -> String {
     let mut x = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
     x += &format!(
-        "<ssd:SystemStructureDescription xmlns:ssc=\"http://ssp-standard.org/SSP1/SystemStructureCommon\" xmlns:ssd=\"http://ssp-standard.org/SSP1/SystemStructureDescription\" xmlns:ssv=\"http://ssp-standard.org/SSP1/SystemStructureParameterValues\" version=\"1.0\" name=\"{}\" generationTool=\"madrc {}\">\n",
+        "<ssd:SystemStructureDescription xmlns:ssc=\"http://ssp-standard.org/SSP1/SystemStructureCommon\" xmlns:ssd=\"http://ssp-standard.org/SSP1/SystemStructureDescription\" xmlns:ssv=\"http://ssp-standard.org/SSP1/SystemStructureParameterValues\" xmlns:oms=\"https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd\" version=\"1.0\" name=\"{}\" generationTool=\"madrc {}\">\n",
         escape(name),
         env!("CARGO_PKG_VERSION")
     );
@@ -85,7 +88,11 @@ pub fn ssd(
             escape(cb)
         );
     }
-    x += "    </ssd:Connections>\n  </ssd:System>\n  <ssd:Units>\n";
+    x += "    </ssd:Connections>\n";
+    x += "    <ssd:Annotations>\n      <ssc:Annotation type=\"org.openmodelica\">\n        <oms:Annotations>\n          <oms:SimulationInformation>\n";
+    x += &format!("            <oms:FixedStepMaster description=\"oms-ma\" stepSize=\"{step:e}\" relativeTolerance=\"1e-4\"/>\n");
+    x += "          </oms:SimulationInformation>\n        </oms:Annotations>\n      </ssc:Annotation>\n    </ssd:Annotations>\n";
+    x += "  </ssd:System>\n  <ssd:Units>\n";
     for (u, base) in units {
         let mut attrs = String::new();
         for (k, e) in ["m", "s", "kg", "A", "rad"].iter().zip(base) {

@@ -68,7 +68,7 @@ def test_both_fmus_validate(fmus):
     assert names["gamma"].causality == "parameter" and names["gamma"].unit == "rad/s"
     assert md.coSimulation.modelIdentifier == "madrc_controller"
     # No path in the model's name.
-    assert md.modelName == "madrc_controller_paper-10s"
+    assert md.modelName == "madrc_controller_paper_10s"
 
 
 def test_every_variable_has_a_unit_and_the_dependencies_are_declared(fmus):
@@ -544,6 +544,10 @@ def test_the_loop_as_an_ssp_runs_in_fmpy_as_madrc_simulate(fmus):
     with zipfile.ZipFile(d / "loop.ssp") as z:
         names = set(z.namelist())
         table = z.read("resources/reference.csv").decode().splitlines()
+        ssd = z.read("SystemStructure.ssd").decode()
+    # OMSimulator reads the system's kind and step from its vendor annotation (ignored by others).
+    assert '<oms:FixedStepMaster description="oms-ma" stepSize="1e-3"' in ssd
+    assert 'name="paper_10s"' in ssd
     assert {"SystemStructure.ssd", "resources/reference.fmu", "resources/controller.fmu",
             "resources/plant.fmu", "resources/reference.csv"} <= names
     want = np.loadtxt(d / "sim" / "trajectory.csv", delimiter=",", skiprows=1)
