@@ -274,6 +274,15 @@ pub unsafe extern "C" fn fmi3Reset(c: Inst) -> Status {
     })
 }
 
+/// The array arguments of a Float64 getter or setter: none NULL, and one value per value
+/// reference (every variable is a scalar).
+fn scalars(null: bool, nvr: usize, n_values: usize) -> Result<(), String> {
+    if null || n_values != nvr {
+        return Err(format!("{nvr} value references, {n_values} values, or a NULL array: allowed equal counts (every variable is a scalar)"));
+    }
+    Ok(())
+}
+
 /// `fmi3GetFloat64`: scalars only, so `nValues` equals `nValueReferences`.
 ///
 /// # Safety
@@ -290,11 +299,8 @@ pub unsafe extern "C" fn fmi3GetFloat64(
         if nvr == 0 {
             return OK;
         }
-        if vr.is_null() || values.is_null() || n_values != nvr {
-            return f.result(
-                "fmi3GetFloat64",
-                Err(format!("{nvr} value references, {n_values} values, or a NULL array: allowed equal counts (every variable is a scalar)")),
-            );
+        if let Err(e) = scalars(vr.is_null() || values.is_null(), nvr, n_values) {
+            return f.result("fmi3GetFloat64", Err(e));
         }
         // SAFETY: the arrays have nvr elements (FMI contract, n_values == nvr checked).
         let (vrs, out) = unsafe {
@@ -333,11 +339,8 @@ pub unsafe extern "C" fn fmi3SetFloat64(
         if nvr == 0 {
             return OK;
         }
-        if vr.is_null() || values.is_null() || n_values != nvr {
-            return f.result(
-                "fmi3SetFloat64",
-                Err(format!("{nvr} value references, {n_values} values, or a NULL array: allowed equal counts (every variable is a scalar)")),
-            );
+        if let Err(e) = scalars(vr.is_null() || values.is_null(), nvr, n_values) {
+            return f.result("fmi3SetFloat64", Err(e));
         }
         // SAFETY: the arrays have nvr elements (FMI contract, n_values == nvr checked).
         let (vrs, vals) = unsafe {

@@ -91,6 +91,8 @@ pub struct Instance {
     plant: PlantState,
     /// Value references of y_ref and its derivatives (the controller's reference inputs).
     reference: Vec<usize>,
+    /// Value reference of `ts` (every kind has it), read at every step.
+    ts_vr: usize,
 }
 
 fn unlimited(x: f64) -> f64 {
@@ -117,6 +119,10 @@ impl Instance {
             .filter(|v| v.name == "y_ref" || v.name.starts_with("y_ref_d"))
             .map(|v| v.vr as usize)
             .collect();
+        let ts_vr = vars
+            .iter()
+            .position(|v| v.name == "ts")
+            .ok_or("internal: an FMU without `ts`")?;
         let mut inst = Instance {
             kind,
             model,
@@ -128,6 +134,7 @@ impl Instance {
             controller: None,
             plant: PlantState::Valve { x: [0.0; DIM] },
             reference,
+            ts_vr,
         };
         inst.reset();
         Ok(inst)
@@ -328,10 +335,7 @@ impl Instance {
     }
 
     fn ts(&self) -> f64 {
-        match self.kind {
-            Kind::Controller | Kind::Reference => self.value("ts"),
-            Kind::Plant => self.values[pv::TS as usize],
-        }
+        self.values[self.ts_vr]
     }
 
     /// Time `t` [s] in samples from the start, snapped to a whole number within [`SNAP`].
@@ -383,13 +387,17 @@ impl Instance {
     /// Commits the samples before `end` (on the inputs set now) and holds the last one's u.
     fn step_controller(&mut self, end: f64) {
         let last = self.samples_at(end);
-        let (y, r) = (self.values[cv::Y as usize], self.reference_now());
+        let (y, r, m) = (
+            self.values[cv::Y as usize],
+            self.reference_now(),
+            self.reference.len(),
+        );
         let s = self
             .controller
             .as_mut()
             .expect("the controller is built when initialisation ends");
         while (s.next as f64) < last {
-            s.held = Some(s.ctrl.step(&mut s.state, y, &r));
+            s.held = Some(s.ctrl.step(&mut s.state, y, &r[..m]));
             s.next += 1;
         }
         s.preview = None;
@@ -409,15 +417,24 @@ impl Instance {
         self.values[1..].copy_from_slice(&r);
     }
 
-    /// y* and its derivatives as set now [m, m/s, ..].
-    fn reference_now(&self) -> Vec<f64> {
-        self.reference.iter().map(|&i| self.values[i]).collect()
+    /// y* and its derivatives as set now [m, m/s, ..], in the first `self.reference.len()`
+    /// entries (at most the order + 1; no allocation per sample).
+    fn reference_now(&self) -> [f64; MAX_ORDER + 1] {
+        let mut r = [0.0; MAX_ORDER + 1];
+        for (o, &i) in r.iter_mut().zip(&self.reference) {
+            *o = self.values[i];
+        }
+        r
     }
 
     /// At a sample instant not yet committed, that sample's outputs of the current inputs.
     fn preview(&mut self) {
         let at = self.samples_at(self.now);
-        let (y, r) = (self.values[cv::Y as usize], self.reference_now());
+        let (y, r, m) = (
+            self.values[cv::Y as usize],
+            self.reference_now(),
+            self.reference.len(),
+        );
         let Some(s) = self.controller.as_mut() else {
             return;
         };
@@ -426,7 +443,7 @@ impl Instance {
         }
         let o = *s.preview.get_or_insert_with(|| {
             let mut st = s.state.clone();
-            s.ctrl.step(&mut st, y, &r)
+            s.ctrl.step(&mut st, y, &r[..m])
         });
         self.show(&o);
     }
