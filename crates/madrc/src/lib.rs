@@ -28,6 +28,8 @@
 
 pub mod analysis;
 pub mod artifacts;
+pub mod certification;
+pub mod certify;
 pub mod compare;
 pub mod controller;
 pub mod design;

@@ -288,13 +288,18 @@ pub fn continuous_loop_broken(
     (al, bl, c)
 }
 
+/// The probe of [`identify`]: 2^-30.
+const PROBE: f64 = 1.0 / 1073741824.0;
+
 /// A discrete controller's linear map at sample time, identified exactly from its step function
 /// (it is linear below its limits): `x(k+1) = A x(k) + B y(k)`, `u(k) = C x(k) + D y(k)`, with the
-/// reference at zero. Probed with inputs of size 1e-9, far below any limit; exact to rounding.
+/// reference at zero. Probed with inputs of 2^-30 (about 9.3e-10), far below any limit: a power of
+/// two scales every product exactly, so each entry is the float coefficient the step applies
+/// (what [`crate::certify`] proves things about), not a finite-difference estimate.
 pub fn identify<C: crate::controller::Controller>(
     ctrl: &C,
 ) -> (DMatrix<f64>, DVector<f64>, DVector<f64>, f64) {
-    let h = 1e-9;
+    let h = PROBE;
     let zero_state = ctrl.state_vector(&ctrl.new_state());
     let dim = zero_state.len();
     let r = vec![0.0; ctrl.reference_order() + 1];
@@ -327,7 +332,7 @@ pub fn identify_with_reference<C: crate::controller::Controller>(
     ctrl: &C,
 ) -> (DMatrix<f64>, DMatrix<f64>, DVector<f64>, [f64; 2]) {
     let (a, by, c, dy) = identify(ctrl);
-    let h = 1e-9;
+    let h = PROBE;
     let dim = by.len();
     let mut s = ctrl.new_state();
     let mut r = vec![0.0; ctrl.reference_order() + 1];

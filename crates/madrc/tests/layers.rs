@@ -20,6 +20,7 @@ const LAYERS: &[&[&str]] = &[
     &["fmu_plant", "stiff"],
     &["linear"],
     &["analysis"],
+    &["certify"],
     &["scenario", "plot"],
     &[
         "models",
@@ -28,6 +29,7 @@ const LAYERS: &[&[&str]] = &[
         "compare",
         "report",
         "family_report",
+        "certification",
         "output",
     ],
     &["tune"],
