@@ -59,6 +59,31 @@ enum Command {
         #[arg(long, default_value = "madrc-out")]
         out: PathBuf,
     },
+    /// Robust stability proven over the whole `[uncertainty]` box (default: the built-in
+    /// paper-uncertain scenario): `certified` (every pole of the sampled loop inside a proven
+    /// radius below 1 for every plant of the box), `counterexample` (a plant of the box with
+    /// radius >= 1, exit 1) or `undecided` (the budget ran out). Interval arithmetic under
+    /// outward rounding, branch and bound over sub-boxes; writes certificate.json (re-checked by
+    /// `--check` and by tools/check_certificate.py) and certify.json. See docs/CERTIFY.md.
+    Certify {
+        /// Scenario TOML file with an [uncertainty] box; without it, the paper's box.
+        scenario: Option<PathBuf>,
+        /// Print the report as JSON instead of text.
+        #[arg(long)]
+        json: bool,
+        /// Output directory for certificate.json and certify.json.
+        #[arg(long, default_value = "madrc-out")]
+        out: PathBuf,
+        /// Re-verify a certificate file instead (no search): exit 0 valid, 1 invalid.
+        #[arg(long, value_name = "CERT.json")]
+        check: Option<PathBuf>,
+        /// Sub-boxes examined at most before the verdict is undecided.
+        #[arg(long, default_value_t = 200_000)]
+        max_boxes: usize,
+        /// Bisection steps of the robust stability margin (0: margin from the verdict alone).
+        #[arg(long, default_value_t = 5)]
+        margin_steps: usize,
+    },
     /// Algorithm 1 from parameter bounds, optionally beside a practical robust design.
     Design {
         /// Bounds TOML file (order, h_max, d_max, h_rate_max, d_rate_max, a_max, b_min, b_sign, ...).
@@ -219,6 +244,7 @@ enum ScenarioAction {
 }
 
 mod analyze;
+mod certify;
 mod compare;
 mod design;
 mod fmu;
@@ -295,6 +321,9 @@ fn main() -> ExitCode {
     let out_dir = match &cli.command {
         Command::Simulate { out, .. }
         | Command::Analyze { out, .. }
+        | Command::Certify {
+            out, check: None, ..
+        }
         | Command::Compare { out, .. }
         | Command::Montecarlo { out, .. }
         | Command::Sweep { out, .. } => Some(out.clone()),
@@ -334,6 +363,27 @@ fn main() -> ExitCode {
             json,
             out,
         } => analyze::run(scenario.as_deref(), json, &out),
+        Command::Certify {
+            check: Some(cert),
+            json,
+            ..
+        } => certify::check(&cert, json),
+        Command::Certify {
+            scenario,
+            json,
+            out,
+            check: None,
+            max_boxes,
+            margin_steps,
+        } => certify::run(
+            scenario.as_deref(),
+            json,
+            &out,
+            &certify::Budget {
+                max_boxes,
+                margin_steps,
+            },
+        ),
         Command::Design {
             bounds,
             practical,

@@ -281,7 +281,7 @@ pub fn margin(p: &Problem, opts: &Options, first: &Outcome, steps: usize) -> Mar
         hi = cap;
     }
     for _ in 0..steps {
-        if hi - lower <= 0.01 * hi {
+        if hi - lower <= 0.03 * hi {
             break;
         }
         let s = if lower == 0.0 && hi > 1.0 && first.verdict != Verdict::Certified {
