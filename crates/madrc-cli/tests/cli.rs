@@ -1030,3 +1030,55 @@ fn analyze_of_a_ladrc_scenario() {
     let text = madrc(&["analyze", "l.toml", "--out", "out2"], tmp.path());
     assert!(String::from_utf8_lossy(&text.stdout).contains("ladrc (w_c [rad/s] = 15"));
 }
+
+/// `madrc certify`: exit 0 with a certificate that `--check` accepts; exit 2 naming
+/// `[uncertainty]` for a scenario without a box; exit 1 for the built-in paper box (the paper's
+/// gains are unstable at a corner); `--check` of a damaged file is exit 1.
+#[test]
+fn certify_exit_codes_and_the_check() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/paper-uncertain.toml"),
+    )
+    .unwrap();
+    let a = text.find("[controller]").unwrap();
+    let b = a + text[a..].find("\n\n").unwrap();
+    let s = format!(
+        "{}[controller]\ngamma = 84.1\nk0 = 0.412\nb_sign = 1.0\nw0 = 600.0\n{}",
+        &text[..a],
+        &text[b..]
+    );
+    fs::write(tmp.path().join("s.toml"), s).unwrap();
+    let o = madrc(
+        &["certify", "s.toml", "--json", "--out", "c", "--margin-steps", "0"],
+        tmp.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["verdict"], "certified");
+    assert!(r["worst_radius_bound"].as_f64().unwrap() < 1.0);
+    assert!(r["counterexample"].is_null());
+    assert_eq!(r["margin"]["lower"], 1.0);
+    let o = madrc(&["certify", "--check", "c/certificate.json"], tmp.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("VALID certified"));
+
+    let o = madrc(&["certify", "../../scenarios/paper.toml"], Path::new(env!("CARGO_MANIFEST_DIR")));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("[uncertainty]"), "{}", stderr(&o));
+
+    let o = madrc(&["certify", "--json", "--out", "p", "--margin-steps", "0"], tmp.path());
+    assert_eq!(o.status.code(), Some(1));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["verdict"], "counterexample");
+    assert!(r["counterexample"]["spectral_radius"].as_f64().unwrap() > 1.0);
+
+    let mut c: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(tmp.path().join("c/certificate.json")).unwrap())
+            .unwrap();
+    c["bounds"][3][1] = 400.0.into();
+    fs::write(tmp.path().join("bad.json"), c.to_string()).unwrap();
+    let o = madrc(&["certify", "--check", "bad.json"], tmp.path());
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("INVALID"), "{}", stderr(&o));
+}
