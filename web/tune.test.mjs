@@ -2,11 +2,12 @@
 // no browser download). Starts `madrc tune --port 0`, moves the K0 slider, waits for the plot to
 // redraw, and checks that the rms error the page shows equals `madrc simulate` of the scenario
 // the page downloads; a bad value shows the library's message beside its field and keeps the
-// last good plot. Writes a screenshot to target/tune-page.png (docs/tune-page.png is one).
+// last good plot; the certify button shows the proof's verdict over the scenario's box (the
+// paper's box: its counterexample, as `madrc certify` finds it). Writes a screenshot to target/tune-page.png (docs/tune-page.png is one).
 //
 //   node web/tune.test.mjs        (MADRC_BIN names the binary; default target/release/madrc)
 import { chromium } from "playwright-core";
-import { spawn, execFileSync } from "node:child_process";
+import { spawn, spawnSync, execFileSync } from "node:child_process";
 import { mkdtempSync, readFileSync } from "node:fs";
 import { tmpdir } from "node:os";
 import { join, dirname } from "node:path";
@@ -17,17 +18,24 @@ const root = join(dirname(fileURLToPath(import.meta.url)), "..");
 const bin = process.env.MADRC_BIN || join(root, "target", "release", "madrc");
 const chromiumPath = process.env.CHROMIUM || "/usr/bin/chromium";
 
-const server = spawn(bin, ["tune", "--port", "0"], { stdio: ["ignore", "pipe", "inherit"] });
-const url = await new Promise((resolve, reject) => {
-  let out = "";
-  server.stdout.on("data", (d) => {
-    out += d;
-    const m = out.match(/http:\/\/127\.0\.0\.1:\d+\//);
-    if (m) resolve(m[0]);
+function start(args) {
+  const server = spawn(bin, ["tune", "--port", "0", ...args], { stdio: ["ignore", "pipe", "inherit"] });
+  const url = new Promise((resolve, reject) => {
+    let out = "";
+    server.stdout.on("data", (d) => {
+      out += d;
+      const m = out.match(/http:\/\/127\.0\.0\.1:\d+\//);
+      if (m) resolve(m[0]);
+    });
+    server.on("exit", (c) => reject(new Error(`madrc tune exited ${c}`)));
+    setTimeout(() => reject(new Error("no URL from madrc tune")), 20000);
   });
-  server.on("exit", (c) => reject(new Error(`madrc tune exited ${c}`)));
-  setTimeout(() => reject(new Error("no URL from madrc tune")), 20000);
-});
+  return [server, url];
+}
+const [server, urlPromise] = start([]);
+const url = await urlPromise;
+const [boxServer, boxUrlPromise] = start([join(root, "scenarios", "paper-uncertain.toml")]);
+const boxUrl = await boxUrlPromise;
 
 const browser = await chromium.launch({
   executablePath: chromiumPath,
@@ -65,12 +73,36 @@ try {
   const summary = JSON.parse(readFileSync(join(dir, "out", "summary.json"), "utf8"));
   assert.equal(shown, Number(summary.rms_error).toPrecision(6), "the page's rms error is the CLI's");
 
+  // Certify: the built-in paper scenario has no [uncertainty] box, and the page says so.
+  await page.click("#certify");
+  await page.waitForFunction(() => document.getElementById("certified").dataset.verdict !== "");
+  assert.equal(await page.getAttribute("#certified", "data-verdict"), "error");
+  assert.match(await page.textContent("#certified"), /\[uncertainty\]/);
+
   // A bad value: the message beside the field, the last good plot kept.
   await page.fill("#n-k0", "-1");
   await page.press("#n-k0", "Enter");
   await page.waitForFunction(() => document.getElementById("err-k0").textContent.length > 0);
   assert.match(await page.textContent("#err-k0"), /controller\.k0/);
   assert.equal(await page.textContent("#m-rms_error"), shown);
+
+  // The paper's box with the paper's gains: the proof finds the unstable corner, and its plant
+  // is the command line's counterexample.
+  const boxPage = await browser.newPage({ viewport: { width: 1400, height: 1000 } });
+  boxPage.on("pageerror", (e) => { console.error("page error:", e); failed = true; });
+  await boxPage.goto(boxUrl);
+  await boxPage.waitForSelector('#status[data-updates="1"]', { timeout: 20000 });
+  await boxPage.click("#certify");
+  await boxPage.waitForFunction(() => document.getElementById("certified").dataset.verdict !== "", null, { timeout: 60000 });
+  assert.equal(await boxPage.getAttribute("#certified", "data-verdict"), "counterexample");
+  // Exit 1: a counterexample.
+  const run = spawnSync(bin, ["certify", join(root, "scenarios", "paper-uncertain.toml"), "--json",
+    "--margin-steps", "0", "--out", join(dir, "certify")], { encoding: "utf8" });
+  assert.equal(run.status, 1);
+  const cli = JSON.parse(run.stdout);
+  const seen = await boxPage.textContent("#certified");
+  assert.match(seen, new RegExp(cli.counterexample.spectral_radius.toPrecision(6).replace(".", "\\.")));
+  await boxPage.close();
 
   await page.screenshot({ path: join(root, "target", "tune-page.png"), fullPage: false });
   console.log(`tune page: rms_error ${shown} m equals madrc simulate of the downloaded scenario; redraw ${latency} ms after the slider moved (in the page; ${elapsed} ms seen through Playwright)`);
@@ -80,5 +112,6 @@ try {
 } finally {
   await browser.close();
   server.kill();
+  boxServer.kill();
 }
 process.exit(failed ? 1 : 0);

@@ -1050,7 +1050,15 @@ fn certify_exit_codes_and_the_check() {
     );
     fs::write(tmp.path().join("s.toml"), s).unwrap();
     let o = madrc(
-        &["certify", "s.toml", "--json", "--out", "c", "--margin-steps", "0"],
+        &[
+            "certify",
+            "s.toml",
+            "--json",
+            "--out",
+            "c",
+            "--margin-steps",
+            "0",
+        ],
         tmp.path(),
     );
     assert!(o.status.success(), "{}", stderr(&o));
@@ -1063,11 +1071,17 @@ fn certify_exit_codes_and_the_check() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(String::from_utf8_lossy(&o.stdout).contains("VALID certified"));
 
-    let o = madrc(&["certify", "../../scenarios/paper.toml"], Path::new(env!("CARGO_MANIFEST_DIR")));
+    let o = madrc(
+        &["certify", "../../scenarios/paper.toml"],
+        Path::new(env!("CARGO_MANIFEST_DIR")),
+    );
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("[uncertainty]"), "{}", stderr(&o));
 
-    let o = madrc(&["certify", "--json", "--out", "p", "--margin-steps", "0"], tmp.path());
+    let o = madrc(
+        &["certify", "--json", "--out", "p", "--margin-steps", "0"],
+        tmp.path(),
+    );
     assert_eq!(o.status.code(), Some(1));
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(r["verdict"], "counterexample");

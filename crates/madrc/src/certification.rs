@@ -206,7 +206,16 @@ pub fn with_controller(
 
 /// Runs the proof.
 pub fn certify(p: &Problem, opts: &Options) -> Result<(Outcome, Certificate), String> {
-    let o = certify::certify(&p.ctrl, &p.params, &p.bounds, p.ts, opts)?;
+    certify_until(p, opts, &std::sync::atomic::AtomicBool::new(false))
+}
+
+/// [`certify`], ending "undecided" once `stop` is set.
+pub fn certify_until(
+    p: &Problem,
+    opts: &Options,
+    stop: &std::sync::atomic::AtomicBool,
+) -> Result<(Outcome, Certificate), String> {
+    let o = certify::certify_until(&p.ctrl, &p.params, &p.bounds, p.ts, opts, stop)?;
     let cert = Certificate::new(&o, &p.ctrl, &p.params, &p.bounds, p.ts, p.design.clone());
     Ok((o, cert))
 }

@@ -161,8 +161,37 @@ async function main() {
     a.download = "madrc-tuned.toml";
     a.click();
   });
+  document.getElementById("certify").addEventListener("click", certify);
   state.pending = "status";
   send();
+}
+
+// The current gains proven (or refuted) over the scenario's whole box: POST /api/certify.
+async function certify() {
+  const out = document.getElementById("certified");
+  out.dataset.verdict = "";
+  out.textContent = "certifying...";
+  const body = JSON.stringify({ toml: state.base, set: state.set });
+  try {
+    const r = await fetch("/api/certify", { method: "POST", body, headers: { "Content-Type": "application/json" } });
+    const js = await r.json();
+    if (!r.ok) {
+      out.textContent = js.error;
+      out.dataset.verdict = "error";
+      return;
+    }
+    out.dataset.verdict = js.verdict;
+    if (js.verdict === "certified") {
+      out.textContent = `CERTIFIED: every sampled-loop pole |z| < ${js.worst_radius_bound.toPrecision(6)} for every plant of the box (${js.boxes} sub-boxes proven)`;
+    } else if (js.verdict === "counterexample") {
+      const c = js.counterexample;
+      out.textContent = `UNSTABLE in the box: a = [${c.a.map(fmt).join(", ")}], b = ${fmt(c.b)} gives |z| = ${c.spectral_radius.toPrecision(6)}`;
+    } else {
+      out.textContent = `undecided: ${(100 * js.certified_fraction).toFixed(2)} % of the box proven before the budget ran out`;
+    }
+  } catch (e) {
+    out.textContent = "request failed: " + e;
+  }
 }
 
 main();

@@ -8,7 +8,9 @@
 //!   where NAME is a `madrc sweep` parameter) run as `madrc simulate` runs it: the summary, the
 //!   trajectory (at most 2000 points for the plots), the loop's poles and stable range of b, and
 //!   the TOML that reproduces it;
-//! - `POST /api/analyze`: the same scenario through `madrc analyze --json`.
+//! - `POST /api/analyze`: the same scenario through `madrc analyze --json`;
+//! - `POST /api/certify`: the same scenario through `madrc certify --json` (robust stability
+//!   proven over its `[uncertainty]` box, a budget of [`CERTIFY_BOXES`] sub-boxes, no margin).
 //!
 //! Safe by default (docs/RELIABILITY.md, "The tuning server"):
 //! - bound to loopback; a request whose Host is not the loopback address or `localhost` with the
@@ -35,6 +37,9 @@ use madrc::sweep::Param;
 use server::{error, Stop, Watch};
 use std::path::Path;
 use std::time::Duration;
+
+/// Sub-boxes a page's certification may examine.
+pub(crate) const CERTIFY_BOXES: usize = 50_000;
 
 /// Largest request body [bytes].
 pub(crate) const BODY_LIMIT: usize = 1 << 20;
@@ -232,6 +237,37 @@ fn scenario_of(text: &str, base: &Scenario) -> Result<(Scenario, Model), Reply> 
     Ok((s, m))
 }
 
+/// The page's scenario certified over its box: `madrc certify --json`'s report.
+fn certify(s: &Scenario, m: &Model, stop: &std::sync::atomic::AtomicBool) -> Reply {
+    use madrc::certification;
+    let p = match certification::problem(s, m) {
+        Ok(p) => p,
+        Err(r) => return error(400, format!("{}: {}", r.section, r.message)),
+    };
+    let opts = madrc::certify::Options {
+        max_boxes: CERTIFY_BOXES,
+        ..Default::default()
+    };
+    match certification::certify_until(&p, &opts, stop) {
+        Ok((o, cert)) => {
+            let margin = certification::Margin {
+                lower: if o.verdict == madrc::certify::Verdict::Certified {
+                    1.0
+                } else {
+                    0.0
+                },
+                upper: None,
+                cap: 1.0,
+            };
+            match serde_json::to_value(certification::report(&p, &o, &cert, margin)) {
+                Ok(v) => json(200, &v),
+                Err(e) => error(500, e.to_string()),
+            }
+        }
+        Err(e) => error(400, e),
+    }
+}
+
 fn simulate(s: &Scenario, m: &Model, stop: &std::sync::atomic::AtomicBool) -> Reply {
     let steps = m.settings.steps() as usize;
     let stride = steps.div_ceil(PLOT_POINTS).max(1);
@@ -392,7 +428,7 @@ fn handle(req: &Request, watch: &Watch, base: &Scenario, port: u16) -> Reply {
             Ok(m) => json(200, &controls(base, &m)),
             Err(e) => error(400, e),
         },
-        ("POST", "/api/simulate") | ("POST", "/api/analyze") => {
+        ("POST", "/api/simulate") | ("POST", "/api/analyze") | ("POST", "/api/certify") => {
             if let Err(e) = content_type_ok(req) {
                 return error(415, e);
             }
@@ -420,6 +456,8 @@ fn handle(req: &Request, watch: &Watch, base: &Scenario, port: u16) -> Reply {
             let (r, stopped) = watch.run(|stop| {
                 if path == "/api/simulate" {
                     simulate(&s, &m, stop)
+                } else if path == "/api/certify" {
+                    certify(&s, &m, stop)
                 } else {
                     match madrc::artifacts::analysis_json(&s, &m) {
                         Ok((js, _)) => reply(200, "application/json", js),
@@ -453,7 +491,9 @@ fn handle(req: &Request, watch: &Watch, base: &Scenario, port: u16) -> Reply {
         (_, "/" | "/index.html" | "/app.js" | "/uplot.js" | "/uplot.css" | "/api/scenario") => {
             error(405, "method not allowed: GET only")
         }
-        (_, "/api/simulate" | "/api/analyze") => error(405, "method not allowed: POST only"),
+        (_, "/api/simulate" | "/api/analyze" | "/api/certify") => {
+            error(405, "method not allowed: POST only")
+        }
         _ => error(404, format!("no page `{}`", http::clip(path))),
     }
 }

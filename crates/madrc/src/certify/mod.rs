@@ -23,7 +23,7 @@ pub mod interval;
 mod search;
 pub mod zoh;
 
-pub use search::{certify, Options, Outcome, Verdict};
+pub use search::{certify, certify_until, worst_plant, Node, Options, Outcome, Verdict};
 
 use crate::controller::Controller;
 use exact::{enclose, rational, transfer};

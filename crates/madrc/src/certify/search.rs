@@ -5,6 +5,7 @@ use super::{
     leaf_partition, radius_at, winding, ControllerMatrices, Loop, Params, Partition, PlantPolys,
 };
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Budgets and the circle of the proof.
 #[derive(Clone, Debug)]
@@ -206,14 +207,40 @@ enum Run {
     Raise(Vec<f64>, f64),
 }
 
+/// A stop flag never set.
+static NEVER: AtomicBool = AtomicBool::new(false);
+
 /// Certifies, over the box `bounds` of `params` (each `[lo, hi]`), that the sampled loop of
 /// `ctrl` at `ts` has all poles in `|z| < rho`, or finds a plant with radius >= 1.
+///
+/// ```
+/// use madrc::certify::{certify, ControllerMatrices, Options, Params, Verdict};
+/// // y' + 20 y = b u under u = -5 y, sampled at 10 ms: stable for b below 19.98.
+/// let ctrl = ControllerMatrices { a: vec![], b: vec![], c: vec![], d: -5.0 };
+/// let params = Params::Plant { order: 1 };
+/// let o = certify(&ctrl, &params, &[[20.0, 20.0], [1.0, 19.0]], 0.01, &Options::default()).unwrap();
+/// assert_eq!(o.verdict, Verdict::Certified);
+/// let o = certify(&ctrl, &params, &[[20.0, 20.0], [1.0, 21.0]], 0.01, &Options::default()).unwrap();
+/// assert_eq!(o.verdict, Verdict::Counterexample);
+/// ```
 pub fn certify(
     ctrl: &ControllerMatrices,
     params: &Params,
     bounds: &[[f64; 2]],
     ts: f64,
     opts: &Options,
+) -> Result<Outcome, String> {
+    certify_until(ctrl, params, bounds, ts, opts, &NEVER)
+}
+
+/// [`certify`], ending "undecided" at the next batch of sub-boxes once `stop` is set.
+pub fn certify_until(
+    ctrl: &ControllerMatrices,
+    params: &Params,
+    bounds: &[[f64; 2]],
+    ts: f64,
+    opts: &Options,
+    stop: &AtomicBool,
 ) -> Result<Outcome, String> {
     params.validate(bounds.len())?;
     if !ctrl.is_valid() {
@@ -241,7 +268,7 @@ pub fn certify(
     };
     let mut seen = worst.clone();
     for _ in 0..12 {
-        match run(ctrl, params, bounds, ts, &lp, rho, opts, &seen) {
+        match run(ctrl, params, bounds, ts, &lp, rho, opts, &seen, stop) {
             Run::Done(o) => return Ok(o),
             Run::Raise(p, r) => {
                 let (p, r) = climb(ctrl, params, bounds, ts, p, r);
@@ -295,6 +322,7 @@ fn run(
     rho: f64,
     opts: &Options,
     worst: &(Vec<f64>, f64),
+    stop: &AtomicBool,
 ) -> Run {
     let root: Vec<Iv> = bounds.iter().map(|b| Iv::new(b[0], b[1])).collect();
     let full: Vec<f64> = bounds.iter().map(|b| b[1] - b[0]).collect();
@@ -318,6 +346,16 @@ fn run(
     let mut boxes = 0usize;
     let mut proven = 0.0f64;
     while !queue.is_empty() {
+        if stop.load(Ordering::Relaxed) {
+            for id in queue.drain(..) {
+                if let Slot::Pending(bx, _) =
+                    std::mem::replace(&mut slots[id], Slot::Open(Vec::new()))
+                {
+                    slots[id] = Slot::Open(bx);
+                }
+            }
+            break;
+        }
         let batch: Vec<usize> = queue.drain(..queue.len().min(256)).collect();
         let results: Vec<(Option<Partition>, f64)> = batch
             .par_iter()
