@@ -259,6 +259,36 @@ fn fair_table(name: &str, f: &madrc::tune::Fair) -> String {
                 "; NOT robustly stable"
             }
         );
+        if let Some(c) = &t.certification {
+            let cuts = if c.added_plants.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    "; {} tunings, {} destabilising plants added to the stability set",
+                    c.rounds,
+                    c.added_plants.len()
+                )
+            };
+            let line = match (c.verdict.as_str(), &c.counterexample) {
+                ("certified", _) => format!(
+                    "proven over the whole box (madrc certify): every pole |z| < {}{cuts}",
+                    madrc::human::sig(c.worst_radius_bound.unwrap_or(1.0), 7)
+                ),
+                ("counterexample", Some(x)) => format!(
+                    "NOT certified: unstable at a = {:?}, b = {} (|z| = {}){cuts}",
+                    x.a.iter()
+                        .map(|v| madrc::human::sig(*v, 7))
+                        .collect::<Vec<_>>(),
+                    madrc::human::sig(x.b, 7),
+                    madrc::human::sig(x.spectral_radius, 7)
+                ),
+                ("undecided", _) => {
+                    format!("NOT certified: the proof's budget ran out (undecided){cuts}")
+                }
+                (_, _) => format!("not certifiable: {}", c.note.as_deref().unwrap_or("")),
+            };
+            let _ = writeln!(s, "  {:<15}{line}", "");
+        }
     }
     let _ = writeln!(
         s,

@@ -136,9 +136,57 @@ fn report_text(name: &str, r: &madrc::design::DesignReport) -> String {
         for (label, x, y) in rows {
             let _ = writeln!(s, "{:<28}{:>18}{:>18}", label, col(x), col(y));
         }
+        if let Some(c) = &r.algorithm1_certification {
+            let _ = writeln!(s, "{:<28}{}", "Algorithm 1 over the box:", verdict(c));
+        }
+        if let Some(c) = &r.practical_certification {
+            let _ = writeln!(s, "{:<28}{}", "practical over the box:", verdict(c));
+        }
         if let Some(t) = &r.practical_controller_toml {
             let _ = writeln!(s, "\npractical design:\n{}", t.trim_end());
         }
     }
+    if let Some(c) = &r.corrected {
+        let _ = writeln!(s, "\nAlgorithm 1 corrected (docs/CERTIFY.md):");
+        for (k, step) in c.steps.iter().enumerate() {
+            let _ = writeln!(s, "  {}. {step}", k + 1);
+        }
+        let _ = writeln!(
+            s,
+            "  rms error nominal {}; {}\n{}",
+            c.evaluation
+                .rms_error_nominal
+                .map_or("unstable".into(), |v| format!("{} m", sig(v, 5))),
+            verdict(&c.certification),
+            c.controller_toml.trim_end()
+        );
+    }
     s
+}
+
+/// A proof's verdict in one line.
+fn verdict(c: &madrc::design::Certification) -> String {
+    let cuts = if c.added_plants.is_empty() {
+        String::new()
+    } else {
+        format!(
+            " ({} searches, {} destabilising plants added)",
+            c.rounds,
+            c.added_plants.len()
+        )
+    };
+    match (c.verdict.as_str(), &c.counterexample) {
+        ("certified", _) => format!(
+            "CERTIFIED, every pole |z| < {}{cuts}",
+            sig(c.worst_radius_bound.unwrap_or(1.0), 7)
+        ),
+        ("counterexample", Some(x)) => format!(
+            "NOT certified: unstable at a = {}, b = {} (|z| = {}){cuts}",
+            list(&x.a, 7),
+            sig(x.b, 7),
+            sig(x.spectral_radius, 7)
+        ),
+        ("undecided", _) => format!("NOT certified: undecided within the budget{cuts}"),
+        (v, _) => format!("{v}: {}", c.note.as_deref().unwrap_or("")),
+    }
 }

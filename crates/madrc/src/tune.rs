@@ -449,6 +449,113 @@ pub struct Tuned {
     pub evaluation: Evaluation,
     /// Designs evaluated.
     pub evaluations: usize,
+    /// The proof over the scenario's box (`madrc certify`) after the cutting planes; `None`
+    /// until [`certified`] ran.
+    pub certification: Option<Certification>,
+}
+
+/// A tuned design proven over the scenario's whole box: each failed proof adds its
+/// destabilising plant to the tuner's stability set and the family is retuned from its last
+/// design (a cutting plane), until the proof holds or [`CUT_ROUNDS`] tunings are spent.
+#[derive(Clone, Debug, Serialize)]
+pub struct Certification {
+    /// `"certified"`, `"counterexample"` (rounds spent), `"undecided"` or `"not certifiable"`.
+    pub verdict: String,
+    /// The certified bound on the sampled loop's spectral radius over the box.
+    pub worst_radius_bound: Option<f64>,
+    /// The last destabilising plant, when not certified.
+    pub counterexample: Option<crate::certify::certificate::PlantRecord>,
+    /// Plants the failed proofs added to the stability set, in order.
+    pub added_plants: Vec<PlantPoint>,
+    /// Tunings run (1 when the first design was certified).
+    pub rounds: usize,
+    /// Why the scenario cannot be certified, for `"not certifiable"`.
+    pub note: Option<String>,
+}
+
+/// Tunings at most in [`certified`]'s cutting-plane loop.
+pub const CUT_ROUNDS: usize = 4;
+
+/// Sub-boxes a tuned design's proof may examine.
+pub const CERTIFY_BOXES: usize = 100_000;
+
+/// Tunes `start`'s family on `p` and proves the result over the scenario's box, retuning with
+/// each counterexample added to the stability set; returns the tuned design with its
+/// [`Certification`] and the problem with the added plants.
+pub fn certified(
+    scenario: &crate::scenario::Scenario,
+    p: &Problem,
+    start: Design,
+    opts: &TuneOptions,
+    progress: &(dyn Fn(usize) + Sync),
+    stop: &AtomicBool,
+) -> Result<(Tuned, Problem), String> {
+    use crate::certification;
+    let base = match certification::problem(scenario, &p.model) {
+        Ok(b) => b,
+        Err(r) => {
+            let mut t = tune_inner(p, start, opts, progress, stop)?;
+            t.certification = Some(Certification {
+                verdict: "not certifiable".into(),
+                worst_radius_bound: None,
+                counterexample: None,
+                added_plants: Vec::new(),
+                rounds: 1,
+                note: Some(format!("{}: {}", r.section, r.message)),
+            });
+            return Ok((t, p.clone()));
+        }
+    };
+    let mut q = p.clone();
+    let mut start = start;
+    let mut added = Vec::new();
+    let copts = crate::certify::Options {
+        max_boxes: CERTIFY_BOXES,
+        ..Default::default()
+    };
+    for round in 1..=CUT_ROUNDS {
+        let mut t = tune_inner(&q, start.clone(), opts, progress, stop)?;
+        let built = t.design.build(&q.model)?;
+        let spec = if t.family == Family::Madrc {
+            t.design.madrc_spec(&q.model)
+        } else {
+            q.model.controller.clone()
+        };
+        let prob = certification::with_controller(&base, &built, &spec, Some(&t.design));
+        let (o, cert) = certification::certify_until(&prob, &copts, stop)?;
+        if stop.load(Ordering::Relaxed) {
+            return Err(INTERRUPTED.into());
+        }
+        let done = match o.verdict {
+            crate::certify::Verdict::Certified => Some("certified"),
+            crate::certify::Verdict::Undecided => Some("undecided"),
+            crate::certify::Verdict::Counterexample if round == CUT_ROUNDS => {
+                Some("counterexample")
+            }
+            crate::certify::Verdict::Counterexample => None,
+        };
+        if let Some(verdict) = done {
+            t.certification = Some(Certification {
+                verdict: verdict.into(),
+                worst_radius_bound: (verdict == "certified").then_some(o.rho),
+                counterexample: cert.counterexample.clone(),
+                added_plants: added.clone(),
+                rounds: round,
+                note: None,
+            });
+            return Ok((t, q));
+        }
+        if let Some(c) = &cert.counterexample {
+            let point = PlantPoint {
+                a: c.a.clone(),
+                b: c.b,
+            };
+            q.stability_points.push(point.clone());
+            added.push(point);
+        }
+        start = t.design;
+    }
+    unreachable!("the last round returns")
 }
 
 struct Cost<'a> {
@@ -605,6 +712,7 @@ fn tune_inner(
         design,
         evaluation,
         evaluations: count.load(Ordering::Relaxed),
+        certification: None,
     })
 }
 
@@ -921,20 +1029,24 @@ pub fn fair_until(
     p.sensor_u_limit = opts.sensor_u_limit;
     p.ms_max = opts.ms_max;
     let mut tuned = Vec::new();
+    let mut problems = Vec::new();
     for f in Family::ALL {
         let label = f.label();
         let start = Design::untuned(&p.model, f)?;
-        tuned.push(tune_inner(
+        let (t, q) = certified(
+            scenario,
             &p,
             start,
             &opts.tune,
             &|k| progress(label, k),
             stop,
-        )?);
+        )?;
+        tuned.push(t);
+        problems.push(q);
     }
     let levels = pareto_levels(&tuned, opts.pareto_points);
     let mut pareto = Vec::new();
-    for t in &tuned {
+    for (t, p) in tuned.iter().zip(&problems) {
         let label = format!("{} (Pareto)", t.family.label());
         let mut front = vec![ParetoPoint {
             sensor_u_limit: opts.sensor_u_limit,

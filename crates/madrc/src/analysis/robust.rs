@@ -479,8 +479,9 @@ pub struct Practical {
 
 /// Searches K0, gamma and w0 for the smallest RMS tracking error of `reference` on the nominal
 /// linearised plant, subject to sampled-data robust stability with decay rate `sigma` over the box
-/// (vertices during the search; vertices and a dense grid for the design returned). A coarse
-/// log-spaced grid is followed by a coordinate pattern search around the best feasible point.
+/// (vertices and the plants `extra` during the search; vertices, `extra` and a dense grid for the
+/// design returned). A coarse log-spaced grid is followed by a coordinate pattern search around
+/// the best feasible point.
 pub fn practical_design(
     nominal: &PlantPoint,
     bx: &ParameterBox,
@@ -488,6 +489,7 @@ pub fn practical_design(
     reference: &crate::reference::Reference,
     horizon: f64,
     opt: &PracticalOptions,
+    extra: &[PlantPoint],
 ) -> Option<Practical> {
     let n = nominal.a.len();
     let ts = opt.ts;
@@ -509,7 +511,11 @@ pub fn practical_design(
         }
         let s = spec_of(g, k, w);
         let rb = robust_check(bx, &s, ts, 0);
-        if rb.worst_sampled > zmax {
+        if rb.worst_sampled > zmax
+            || extra
+                .iter()
+                .any(|p| sampled_margin(&p.a, p.b, &s, ts) > zmax)
+        {
             return None;
         }
         Some(nominal_rms(nominal, &s, ts, &r))
@@ -554,10 +560,16 @@ pub fn practical_design(
     }
     // Final verification on the dense grid; back off K0 until it holds.
     let mut s = spec_of(g, k, w);
-    let mut rb = robust_check(bx, &s, ts, opt.grid);
-    while rb.worst_sampled > zmax && s.k0 > 1e-6 {
+    let worst = |s: &ControllerSpec| {
+        extra
+            .iter()
+            .map(|p| sampled_margin(&p.a, p.b, s, ts))
+            .fold(robust_check(bx, s, ts, opt.grid).worst_sampled, f64::max)
+    };
+    let mut rb = worst(&s);
+    while rb > zmax && s.k0 > 1e-6 {
         s.k0 *= 0.9;
-        rb = robust_check(bx, &s, ts, opt.grid);
+        rb = worst(&s);
         j = nominal_rms(nominal, &s, ts, &r);
     }
     Some(Practical {
@@ -565,7 +577,7 @@ pub fn practical_design(
         k0: s.k0,
         w0: w,
         rms_error_nominal: j,
-        worst_abs_z: rb.worst_sampled,
+        worst_abs_z: rb,
         candidates: count,
     })
 }
