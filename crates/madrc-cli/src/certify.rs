@@ -15,6 +15,7 @@ use std::time::Instant;
 pub(crate) struct Budget {
     pub max_boxes: usize,
     pub margin_steps: usize,
+    pub gain_margin: bool,
 }
 
 fn text(name: &str, r: &Report, seconds: f64, margin_seconds: f64) -> String {
@@ -65,6 +66,16 @@ fn text(name: &str, r: &Report, seconds: f64, margin_seconds: f64) -> String {
             .map(|u| sig(u, 4))
             .unwrap_or_else(|| format!("none found up to {}", sig(m.cap, 4)))
     );
+    if let Some(g) = &r.gain_margin {
+        let _ = writeln!(
+            s,
+            "upper gain margin over the whole box: b may grow by x{} at every plant (certified){}",
+            sig(g.lower, 4),
+            g.upper
+                .map(|u| format!("; a destabilising plant at x{}", sig(u, 4)))
+                .unwrap_or_default()
+        );
+    }
     let _ = writeln!(
         s,
         "verdict in {:.2} s ({} sub-boxes), margin in {:.2} s; certificate {}",
@@ -113,8 +124,14 @@ pub(crate) fn run(
     };
     let t = Instant::now();
     let margin = certification::margin(&p, &margin_opts, &o, budget.margin_steps);
+    let gain = if budget.gain_margin {
+        certification::gain_margin(&p, &margin_opts, budget.margin_steps.max(3))
+    } else {
+        None
+    };
     let margin_seconds = t.elapsed().as_secs_f64();
     let mut r = certification::report(&p, &o, &cert, margin);
+    r.gain_margin = gain;
     let cert_json = serde_json::to_string(&cert).map_err(|e| Failure::Run(e.into()))?;
     r.certificate = Some(out.join("certificate.json").display().to_string());
     let js = serde_json::to_string_pretty(&r).map_err(|e| Failure::Run(e.into()))?;

@@ -83,6 +83,10 @@ enum Command {
         /// Bisection steps of the robust stability margin (0: margin from the verdict alone).
         #[arg(long, default_value_t = 5)]
         margin_steps: usize,
+        /// Also the certified upper gain margin over the box (b scaled up until the proof fails;
+        /// a box of a and b).
+        #[arg(long)]
+        gain_margin: bool,
     },
     /// Algorithm 1 from parameter bounds, optionally beside a practical robust design.
     Design {
@@ -375,6 +379,7 @@ fn main() -> ExitCode {
             check: None,
             max_boxes,
             margin_steps,
+            gain_margin,
         } => certify::run(
             scenario.as_deref(),
             json,
@@ -382,6 +387,7 @@ fn main() -> ExitCode {
             &certify::Budget {
                 max_boxes,
                 margin_steps,
+                gain_margin,
             },
         ),
         Command::Design {

@@ -136,7 +136,11 @@ pub fn plant_box(
             ));
         }
         for (f, b) in fields.iter().zip(&bounds) {
-            if !(b[0] > 0.0) && f != "leakage" && f != "spring" && f != "damper" {
+            if b[0].partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater)
+                && f != "leakage"
+                && f != "spring"
+                && f != "damper"
+            {
                 return Err(refuse(
                     "[uncertainty.eha]",
                     format!("`{f}`.lo = {}: allowed > 0", b[0]),
@@ -312,6 +316,70 @@ pub fn margin(p: &Problem, opts: &Options, first: &Outcome, steps: usize) -> Mar
     Margin { lower, upper, cap }
 }
 
+/// The upper gain margin over the whole box: the loop gain (b, for a plant of eq. 1) may rise by
+/// `lower` at every plant of the box and the loop stays stable (certified); at `upper` a
+/// destabilising plant was found. Only for a box of a and b.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct GainMargin {
+    /// Certified factor on b [1].
+    pub lower: f64,
+    /// Factor with a destabilising plant found, if any up to 64.
+    pub upper: Option<f64>,
+}
+
+/// [`GainMargin`] by doubling then bisection (`steps` proofs after the doubling), each proof with
+/// `opts`' budget; `None` for a physical box.
+pub fn gain_margin(p: &Problem, opts: &Options, steps: usize) -> Option<GainMargin> {
+    let Params::Plant { order } = p.params else {
+        return None;
+    };
+    let opts = Options {
+        rho: Some(1.0),
+        ..opts.clone()
+    };
+    let at = |k: f64| {
+        let mut b = p.bounds.clone();
+        let [lo, hi] = b[order];
+        b[order] = if hi > 0.0 { [lo, hi * k] } else { [lo * k, hi] };
+        certify::certify(&p.ctrl, &p.params, &b, p.ts, &opts).map(|o| o.verdict)
+    };
+    let (mut lower, mut upper) = (1.0, None);
+    if at(1.0) != Ok(Verdict::Certified) {
+        return Some(GainMargin {
+            lower: 0.0,
+            upper: None,
+        });
+    }
+    let mut k = 2.0;
+    while k <= 64.0 {
+        match at(k) {
+            Ok(Verdict::Certified) => lower = k,
+            Ok(Verdict::Counterexample) => {
+                upper = Some(k);
+                break;
+            }
+            _ => break,
+        }
+        k *= 2.0;
+    }
+    let mut hi = upper.unwrap_or(k.min(64.0));
+    for _ in 0..steps {
+        if hi <= lower * 1.02 {
+            break;
+        }
+        let m = (lower * hi).sqrt();
+        match at(m) {
+            Ok(Verdict::Certified) => lower = m,
+            Ok(Verdict::Counterexample) => {
+                upper = Some(m);
+                hi = m;
+            }
+            _ => hi = m,
+        }
+    }
+    Some(GainMargin { lower, upper })
+}
+
 /// What `madrc certify --json` prints.
 #[derive(Clone, Debug, Serialize)]
 pub struct Report {
@@ -327,6 +395,8 @@ pub struct Report {
     pub worst_found: PlantRecord,
     /// The robust stability margin.
     pub margin: Margin,
+    /// The upper gain margin over the box (`--gain-margin`, a box of a and b).
+    pub gain_margin: Option<GainMargin>,
     /// The certified fraction of the box's volume.
     pub certified_fraction: f64,
     /// The smallest undecided sub-box, when undecided.
@@ -346,6 +416,7 @@ pub fn report(p: &Problem, o: &Outcome, cert: &Certificate, margin: Margin) -> R
         worst_radius_bound: (o.verdict == Verdict::Certified).then_some(o.rho),
         worst_found: cert.worst_found.clone(),
         margin,
+        gain_margin: None,
         certified_fraction: o.certified_fraction,
         smallest_undecided: o.smallest_undecided.clone(),
         boxes: o.boxes,

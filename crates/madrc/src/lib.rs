@@ -11,8 +11,9 @@
 //! |---|---|
 //! | files and design | [`artifacts`] (what each command writes), [`design`] (`madrc design`) |
 //! | tuning | [`tune`] (every family tuned alike: `madrc compare --tune`) |
-//! | commands | [`report`] (`madrc analyze`), [`family_report`] (`analyze` of LADRC and PID), [`compare`], [`montecarlo`], [`sweep`], [`models`], [`output`] |
+//! | commands | [`report`] (`madrc analyze`), [`family_report`] (`analyze` of LADRC and PID), [`certification`] (`madrc certify`), [`compare`], [`montecarlo`], [`sweep`], [`models`], [`output`] |
 //! | file format and figures | [`scenario`], [`plot`] |
+//! | proofs | [`certify`] (robust stability over a box, by interval arithmetic) |
 //! | analysis | [`analysis`] (the paper's formulas, the real loop's poles, robust checks) |
 //! | exact linear loops | [`linear`] |
 //! | plants that step themselves | [`fmu_plant`] (FMUs loaded at run time), [`stiff`] (the valve-cylinder under diffsol) |

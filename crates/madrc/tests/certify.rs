@@ -36,8 +36,8 @@ const TUNED: &str =
 /// counterexample beyond b*.
 #[test]
 fn a_static_gain_on_a_first_order_plant_meets_its_analytic_boundary() {
-    let (a0, k, ts) = (20.0, 5.0, 0.01);
-    let e = (-a0 * ts as f64).exp();
+    let (a0, k, ts): (f64, f64, f64) = (20.0, 5.0, 0.01);
+    let e = (-a0 * ts).exp();
     let b_star = a0 * (1.0 + e) / (k * (1.0 - e));
     let ctrl = ControllerMatrices {
         a: vec![],

@@ -348,7 +348,7 @@ fn cover(f: impl Fn(f64, f64) -> Cx) -> Option<Vec<f64>> {
             continue;
         }
         let tm = t0 + 0.5 * (t1 - t0);
-        if !(tm > t0 && tm < t1) || !f(tm, tm).excludes_zero() {
+        if !(tm > t0 && tm < t1 && f(tm, tm).excludes_zero()) {
             return None;
         }
         stack.push((tm, t1));
@@ -380,7 +380,7 @@ pub fn check_partition(
             ));
         }
         for (k, w) in t.windows(2).enumerate() {
-            if !(w[0] < w[1]) {
+            if w[0].partial_cmp(&w[1]) != Some(std::cmp::Ordering::Less) {
                 return Err(format!(
                     "chart {chart}, piece {k}: breakpoints not increasing"
                 ));

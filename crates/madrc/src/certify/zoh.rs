@@ -186,7 +186,7 @@ mod tests {
     fn a_first_order_plant_has_its_closed_form() {
         let (a0, ts) = (20.0, 1e-3);
         let (d, q) = plant_delta(&[Iv::point(a0)], ts);
-        let e = (-a0 * ts as f64).exp();
+        let e = (-a0 * ts).exp();
         assert!(
             d[0].contains((1.0 - e) / ts) && d[0].width() < 1e-11,
             "{d:?}"
@@ -217,7 +217,7 @@ mod tests {
         let ts = 1e-3;
         let (d, _) = plant_delta(&[Iv::new(10.0, 30.0)], ts);
         for a0 in [10.0, 30.0, 17.0] {
-            let e = (-a0 * ts as f64).exp();
+            let e = (-a0 * ts).exp();
             assert!(d[0].contains((1.0 - e) / ts));
         }
     }
