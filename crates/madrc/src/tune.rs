@@ -477,7 +477,7 @@ pub struct Certification {
 pub const CUT_ROUNDS: usize = 4;
 
 /// Sub-boxes a tuned design's proof may examine.
-pub const CERTIFY_BOXES: usize = 100_000;
+pub const CERTIFY_BOXES: usize = 50_000;
 
 /// Tunes `start`'s family on `p` and proves the result over the scenario's box, retuning with
 /// each counterexample added to the stability set; returns the tuned design with its

@@ -216,3 +216,57 @@ fn scenarios_without_a_box_are_refused() {
     let e = certification::problem(&s, &m).unwrap_err();
     assert_eq!(e.section, "[uncertainty]");
 }
+
+/// `madrc design` on the paper's bounds and box: Algorithm 1's design has a destabilising plant
+/// and its controller alone is already unstable at Ts = 1 ms (the inner loop of filter, ESO and
+/// held command: docs/CERTIFY.md); the practical design and Algorithm 1 corrected are certified,
+/// and the corrected gains' proof re-checks and bounds the radius at random plants of the box.
+#[test]
+fn algorithm1_fails_and_its_correction_is_certified() {
+    use madrc::analysis::paper::Bounds;
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let bounds: Bounds = toml::from_str(
+        &std::fs::read_to_string(root.join("scenarios/bounds/paper-eha.toml")).unwrap(),
+    )
+    .unwrap();
+    let (s, m) = Scenario::load(&root.join("scenarios/paper-uncertain.toml"))
+        .map_err(|e| e.to_string())
+        .unwrap();
+    let r = madrc::design::design(&bounds, Some((&s, &m))).unwrap();
+    let a1 = r.algorithm1_certification.as_ref().unwrap();
+    assert_eq!(a1.verdict, "counterexample");
+    assert!(a1.counterexample.as_ref().unwrap().spectral_radius > 1.5);
+    let mut spec = m.controller.clone();
+    spec.gamma = r.algorithm1.gamma;
+    spec.k0 = r.algorithm1.k0;
+    spec.observer = madrc::controller::Observer::Bandwidth(r.algorithm1.w0);
+    assert!(madrc::design::controller_radius(&spec, m.settings.ts) > 1.1);
+    assert_eq!(
+        r.practical_certification.as_ref().unwrap().verdict,
+        "certified"
+    );
+    let c = r.corrected.as_ref().unwrap();
+    assert_eq!(c.certification.verdict, "certified", "{:?}", c.steps);
+    assert!(c.w0 <= 0.5 / m.settings.ts && c.k0 <= c.w0 / (10.0 * 0.5 * 200.0) * (1.0 + 1e-12));
+    // The corrected gains as a scenario: certify again, re-check, sample.
+    let mut sc = s.clone();
+    sc.controller.gamma = Some(c.gamma);
+    sc.controller.k0 = Some(c.k0);
+    sc.controller.w0 = Some(c.w0);
+    sc.controller.observer_gains = None;
+    let mc = sc.build().map_err(|e| e.to_string()).unwrap();
+    let p = certification::problem(&sc, &mc).unwrap();
+    let (o, cert) = certification::certify(&p, &Options::default()).unwrap();
+    assert_eq!(o.verdict, Verdict::Certified);
+    assert!(certificate::check(&cert).is_ok());
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    for _ in 0..200 {
+        let x: Vec<f64> = p
+            .bounds
+            .iter()
+            .map(|b| rng.gen_range(b[0]..=b[1]))
+            .collect();
+        let (a, b) = p.params.plant_at(&x);
+        assert!(cf::radius_at(&p.ctrl, &a, b, p.ts) < o.rho);
+    }
+}

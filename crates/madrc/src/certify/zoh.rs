@@ -184,17 +184,21 @@ mod tests {
     /// Q = (1 - e^(-a0 Ts))/(a0 Ts) exactly; the enclosures hold them and are tight.
     #[test]
     fn a_first_order_plant_has_its_closed_form() {
-        let (a0, ts) = (20.0, 1e-3);
+        let (a0, ts): (f64, f64) = (20.0, 1e-3);
         let (d, q) = plant_delta(&[Iv::point(a0)], ts);
-        let e = (-a0 * ts).exp();
+        // 1 - e^(-a0 Ts) by expm1 (to an ulp); the enclosures are a few ulps wide.
+        let one_minus_e: f64 = -(-a0 * ts).exp_m1();
         assert!(
-            d[0].contains((1.0 - e) / ts) && d[0].width() < 1e-11,
+            d[0].widen(1e-13).contains(one_minus_e / ts) && d[0].width() < 1e-11,
             "{d:?}"
         );
+        let q0 = one_minus_e / (a0 * ts);
         assert!(
-            q[0].contains((1.0 - e) / (a0 * ts)) && q[0].width() < 1e-13,
+            q[0].widen(1e-15).contains(q0) && q[0].width() < 1e-13,
             "{q:?}"
         );
+        // And not a loose enclosure that holds anything: 1e-9 off is outside.
+        assert!(!d[0].contains(one_minus_e / ts + 1e-9));
         assert_eq!(d[1], Iv::ONE);
     }
 
