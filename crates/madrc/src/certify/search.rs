@@ -215,12 +215,12 @@ static NEVER: AtomicBool = AtomicBool::new(false);
 ///
 /// ```
 /// use madrc::certify::{certify, ControllerMatrices, Options, Params, Verdict};
-/// // y' + 20 y = b u under u = -5 y, sampled at 10 ms: stable for b below 19.98.
+/// // y' + 20 y = b u under u = -5 y, sampled at 10 ms: stable for b below 40.13.
 /// let ctrl = ControllerMatrices { a: vec![], b: vec![], c: vec![], d: -5.0 };
 /// let params = Params::Plant { order: 1 };
-/// let o = certify(&ctrl, &params, &[[20.0, 20.0], [1.0, 19.0]], 0.01, &Options::default()).unwrap();
+/// let o = certify(&ctrl, &params, &[[20.0, 20.0], [1.0, 39.0]], 0.01, &Options::default()).unwrap();
 /// assert_eq!(o.verdict, Verdict::Certified);
-/// let o = certify(&ctrl, &params, &[[20.0, 20.0], [1.0, 21.0]], 0.01, &Options::default()).unwrap();
+/// let o = certify(&ctrl, &params, &[[20.0, 20.0], [1.0, 41.0]], 0.01, &Options::default()).unwrap();
 /// assert_eq!(o.verdict, Verdict::Counterexample);
 /// ```
 pub fn certify(
