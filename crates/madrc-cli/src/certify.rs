@@ -66,6 +66,31 @@ fn text(name: &str, r: &Report, seconds: f64, margin_seconds: f64) -> String {
             .map(|u| sig(u, 4))
             .unwrap_or_else(|| format!("none found up to {}", sig(m.cap, 4)))
     );
+    match &r.continuous {
+        Some(c) => {
+            let _ = writeln!(
+                s,
+                "continuous loop (unsampled) over the box: {}",
+                match (c.verdict, &c.counterexample) {
+                    ("certified", _) => format!(
+                        "CERTIFIED Hurwitz (largest real part found {} 1/s)",
+                        sig(c.worst_real_part, 5)
+                    ),
+                    ("counterexample", Some((x, re))) => format!(
+                        "COUNTEREXAMPLE at {x:?} (a pole at Re = {} 1/s)",
+                        sig(*re, 5)
+                    ),
+                    _ => "undecided within the budget".to_string(),
+                }
+            );
+        }
+        None => {
+            let _ = writeln!(
+                s,
+                "continuous loop: not available for this family (its sampled map only)"
+            );
+        }
+    }
     if let Some(g) = &r.gain_margin {
         let _ = writeln!(
             s,
@@ -129,9 +154,18 @@ pub(crate) fn run(
     } else {
         None
     };
+    let continuous = p.continuous.as_ref().map(|c| {
+        madrc::certify::continuous::certify_continuous(
+            c,
+            &p.params,
+            &p.bounds,
+            margin_opts.max_boxes,
+        )
+    });
     let margin_seconds = t.elapsed().as_secs_f64();
     let mut r = certification::report(&p, &o, &cert, margin);
     r.gain_margin = gain;
+    r.continuous = continuous;
     let cert_json = serde_json::to_string(&cert).map_err(|e| Failure::Run(e.into()))?;
     r.certificate = Some(out.join("certificate.json").display().to_string());
     let js = serde_json::to_string_pretty(&r).map_err(|e| Failure::Run(e.into()))?;

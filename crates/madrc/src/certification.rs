@@ -23,6 +23,26 @@ pub struct Problem {
     pub design: serde_json::Value,
     /// Which box, in words.
     pub what: String,
+    /// The controller's continuous-time map (the modified ADRC's eqs. 7, 9, 18 and 21
+    /// unsampled), for the continuous loop's proof; `None` for another family.
+    pub continuous: Option<ControllerMatrices>,
+}
+
+/// The modified ADRC of `spec` as a continuous controller `x' = A x + B y`, `u = C x`, state
+/// `[sigma_u, zeta_hat, u]`: the controller block of [`crate::linear::continuous_loop`].
+pub fn continuous_controller(spec: &ControllerSpec) -> ControllerMatrices {
+    let n = spec.order;
+    // Any plant: the controller's rows and its column of y do not depend on it.
+    let sys = crate::linear::continuous_loop(&vec![0.0; n], 1.0, spec);
+    let m = 2 * n + 2;
+    ControllerMatrices {
+        a: (0..m)
+            .map(|i| (0..m).map(|j| sys.a[(n + i, n + j)]).collect())
+            .collect(),
+        b: (0..m).map(|i| sys.a[(n + i, 0)]).collect(),
+        c: (0..m).map(|j| if j == m - 1 { 1.0 } else { 0.0 }).collect(),
+        d: 0.0,
+    }
 }
 
 /// Why a scenario cannot be certified: the section and what is wrong.
@@ -186,6 +206,8 @@ pub fn problem(scenario: &Scenario, model: &Model) -> Result<Problem, Refusal> {
     let ts = model.settings.ts;
     Ok(Problem {
         ctrl: ControllerMatrices::of(&built),
+        continuous: matches!(built, Built::Madrc(_))
+            .then(|| continuous_controller(&model.controller)),
         design: built_json(&built, &model.controller, model.design.as_ref(), ts),
         params,
         bounds,
@@ -203,6 +225,7 @@ pub fn with_controller(
 ) -> Problem {
     Problem {
         ctrl: ControllerMatrices::of(built),
+        continuous: matches!(built, Built::Madrc(_)).then(|| continuous_controller(spec)),
         design: built_json(built, spec, design, p.ts),
         ..p.clone()
     }
@@ -397,6 +420,8 @@ pub struct Report {
     pub margin: Margin,
     /// The upper gain margin over the box (`--gain-margin`, a box of a and b).
     pub gain_margin: Option<GainMargin>,
+    /// The continuous-time loop over the same box (the modified ADRC only).
+    pub continuous: Option<crate::certify::continuous::ContinuousOutcome>,
     /// The certified fraction of the box's volume.
     pub certified_fraction: f64,
     /// The smallest undecided sub-box, when undecided.
@@ -417,6 +442,7 @@ pub fn report(p: &Problem, o: &Outcome, cert: &Certificate, margin: Margin) -> R
         worst_found: cert.worst_found.clone(),
         margin,
         gain_margin: None,
+        continuous: None,
         certified_fraction: o.certified_fraction,
         smallest_undecided: o.smallest_undecided.clone(),
         boxes: o.boxes,

@@ -169,6 +169,7 @@ fn prove(
         ts,
         design: certification::built_json(&built, spec, None, ts),
         what: String::new(),
+        continuous: None,
     };
     let opts = Options {
         max_boxes: crate::tune::CERTIFY_BOXES,

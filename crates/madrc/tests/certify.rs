@@ -270,3 +270,44 @@ fn algorithm1_fails_and_its_correction_is_certified() {
         assert!(cf::radius_at(&p.ctrl, &a, b, p.ts) < o.rho);
     }
 }
+
+/// The continuous loop of the practical design: over the paper's box it is refuted (a corner with
+/// a pole in the right half-plane, which `linear::continuous_loop`'s eigenvalues confirm: the
+/// design is for the sampled loop); over a box of a_i and b within +-10 % it is certified Hurwitz
+/// and the continuous poles at random plants of it have negative real parts.
+#[test]
+fn the_continuous_loop_is_proven_over_the_box() {
+    use madrc::certify::continuous::{certify_continuous, ContinuousLoop};
+    let (s, m) = paper_box_with(PRACTICAL);
+    let p = certification::problem(&s, &m).unwrap();
+    let c = p.continuous.clone().unwrap();
+    let o = certify_continuous(&c, &p.params, &p.bounds, 50_000);
+    assert_eq!(o.verdict, "counterexample", "{o:?}");
+    let (x, re) = o.counterexample.clone().unwrap();
+    let (a, b) = p.params.plant_at(&x);
+    let want = madrc::analysis::robust::continuous_margin(&a, b, &m.controller);
+    assert!(
+        re > 0.0 && (re - want).abs() < 1e-6 * want.abs().max(1.0),
+        "{re} vs {want}"
+    );
+    let small = [
+        [26.0, 30.0],
+        [16000.0, 17500.0],
+        [90.0, 97.0],
+        [90.0, 110.0],
+    ];
+    let o = certify_continuous(&c, &p.params, &small, 50_000);
+    assert_eq!(o.verdict, "certified", "{o:?}");
+    let lp = ContinuousLoop::new(&c, 3);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    for _ in 0..200 {
+        let x: Vec<f64> = small.iter().map(|b| rng.gen_range(b[0]..=b[1])).collect();
+        let (a, b) = p.params.plant_at(&x);
+        let re = lp.max_real_part(&a, b);
+        let want = madrc::analysis::robust::continuous_margin(&a, b, &m.controller);
+        assert!(
+            re < 0.0 && (re - want).abs() < 1e-6 * want.abs().max(1.0),
+            "{x:?}: {re} vs {want}"
+        );
+    }
+}

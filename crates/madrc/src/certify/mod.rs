@@ -18,6 +18,7 @@
 //! real, so the lower half mirrors the upper), so no sine or cosine enters the proof.
 
 pub mod certificate;
+pub mod continuous;
 pub mod exact;
 pub mod interval;
 mod search;
@@ -405,54 +406,7 @@ pub fn check_partition(
 /// of its end values taken in that half-plane; their sum over [0, pi] is pi times the count.
 pub fn winding(lp: &Loop, plant: &PlantPolys, rho: f64, part: &Partition) -> Result<usize, String> {
     check_partition(lp, plant, rho, part)?;
-    let mut total = 0.0f64;
-    let mut slack = 0.0f64;
-    // The half circle in order of angle: chart 0 with t rising, then chart 1 with t falling.
-    let mut pieces: Vec<(usize, f64, f64)> = Vec::new();
-    for w in part[0].windows(2) {
-        pieces.push((0, w[0], w[1]));
-    }
-    for w in part[1].windows(2).rev() {
-        pieces.push((1, w[1], w[0]));
-    }
-    for (chart, ta, tb) in pieces {
-        let (lo, hi) = (ta.min(tb), ta.max(tb));
-        let r = lp.chi(plant, lp.gamma(chart, lo, hi, rho));
-        let ea = lp.chi(plant, lp.gamma(chart, ta, ta, rho));
-        let eb = lp.chi(plant, lp.gamma(chart, tb, tb, rho));
-        // The half-plane holding r, as the centre of its argument range.
-        let centre = if r.re.lo > 0.0 {
-            0.0
-        } else if r.im.lo > 0.0 {
-            std::f64::consts::FRAC_PI_2
-        } else if r.re.hi < 0.0 {
-            std::f64::consts::PI
-        } else {
-            -std::f64::consts::FRAC_PI_2
-        };
-        let arg = |e: &Cx| -> Result<f64, String> {
-            let (x, y) = (e.re.mid(), e.im.mid());
-            let mig = e.mig();
-            if mig <= 0.0 {
-                return Err("an end of a piece encloses 0".into());
-            }
-            // An angle in (centre - pi, centre + pi].
-            let mut a = y.atan2(x) - centre;
-            while a > std::f64::consts::PI {
-                a -= 2.0 * std::f64::consts::PI;
-            }
-            while a <= -std::f64::consts::PI {
-                a += 2.0 * std::f64::consts::PI;
-            }
-            Ok(a)
-        };
-        // The true end value lies in its enclosure: its argument is within asin(rad/mig) <
-        // 2 rad/mig of the midpoint's (rad the enclosure's half diagonal).
-        let err = |e: &Cx| 2.0 * (0.5 * e.re.width().hypot(e.im.width())) / e.mig() + 1e-14;
-        let (aa, ab) = (arg(&ea)?, arg(&eb)?);
-        total += ab - aa;
-        slack += err(&ea) + err(&eb);
-    }
+    let (total, slack) = arg_sum(|ch, t0, t1| lp.chi(plant, lp.gamma(ch, t0, t1, rho)), part)?;
     let k = total / std::f64::consts::PI;
     let count = k.round();
     // The sum is pi times an integer; its error is below slack, so it is that integer when the
@@ -464,6 +418,65 @@ pub fn winding(lp: &Loop, plant: &PlantPolys, rho: f64, part: &Partition) -> Res
         ));
     }
     Ok(count as usize)
+}
+
+/// The change of the argument of `f` along the pieces of `part` (chart 0 with t rising, then
+/// chart 1 with t falling), and a bound on its error: `(total, slack)` [rad]. Each piece's
+/// enclosure lies in an open half-plane (it excludes 0), so the argument's change over the piece
+/// is the difference of its end values taken in that half-plane; the ends' angular errors (below
+/// 2 rad/mig each, rad the half diagonal of their enclosure) make the slack.
+pub(crate) fn arg_sum(
+    f: impl Fn(usize, f64, f64) -> Cx,
+    part: &Partition,
+) -> Result<(f64, f64), String> {
+    let mut total = 0.0f64;
+    let mut slack = 0.0f64;
+    let mut pieces: Vec<(usize, f64, f64)> = Vec::new();
+    for w in part[0].windows(2) {
+        pieces.push((0, w[0], w[1]));
+    }
+    for w in part[1].windows(2).rev() {
+        pieces.push((1, w[1], w[0]));
+    }
+    for (chart, ta, tb) in pieces {
+        let (lo, hi) = (ta.min(tb), ta.max(tb));
+        let r = f(chart, lo, hi);
+        if !r.excludes_zero() {
+            return Err(format!(
+                "chart {chart}, t in [{lo}, {hi}]: the enclosure holds 0"
+            ));
+        }
+        let ea = f(chart, ta, ta);
+        let eb = f(chart, tb, tb);
+        // The half-plane holding r, as the centre of its argument range.
+        let centre = if r.re.lo > 0.0 {
+            0.0
+        } else if r.im.lo > 0.0 {
+            std::f64::consts::FRAC_PI_2
+        } else if r.re.hi < 0.0 {
+            std::f64::consts::PI
+        } else {
+            -std::f64::consts::FRAC_PI_2
+        };
+        let arg = |e: &Cx| -> Result<f64, String> {
+            if e.mig() <= 0.0 {
+                return Err("an end of a piece encloses 0".into());
+            }
+            // An angle in (centre - pi, centre + pi].
+            let mut a = e.im.mid().atan2(e.re.mid()) - centre;
+            while a > std::f64::consts::PI {
+                a -= 2.0 * std::f64::consts::PI;
+            }
+            while a <= -std::f64::consts::PI {
+                a += 2.0 * std::f64::consts::PI;
+            }
+            Ok(a)
+        };
+        let err = |e: &Cx| 2.0 * (0.5 * e.re.width().hypot(e.im.width())) / e.mig() + 1e-14;
+        total += arg(&eb)? - arg(&ea)?;
+        slack += err(&ea) + err(&eb);
+    }
+    Ok((total, slack))
 }
 
 /// The spectral radius of the sampled loop at the plant `(a, b)` (floats, for the search):
