@@ -313,9 +313,6 @@ pub fn margin(p: &Problem, opts: &Options, first: &Outcome, steps: usize) -> Mar
     };
     let mut upper = first.counterexample.as_ref().map(|(x, _)| scale_of(p, x));
     let mut hi = upper.unwrap_or(cap);
-    if first.verdict == Verdict::Certified && upper.is_none() {
-        hi = cap;
-    }
     for _ in 0..steps {
         if hi - lower <= 0.03 * hi {
             break;

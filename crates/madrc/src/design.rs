@@ -148,19 +148,7 @@ fn prove(
 ) -> (Certification, Option<PlantPoint>) {
     let built = match AnyMadrc::<f64>::build(spec, ts) {
         Ok(c) => Built::Madrc(c),
-        Err(e) => {
-            return (
-                Certification {
-                    verdict: "not certifiable".into(),
-                    worst_radius_bound: None,
-                    counterexample: None,
-                    added_plants: Vec::new(),
-                    rounds: 1,
-                    note: Some(e.to_string()),
-                },
-                None,
-            )
-        }
+        Err(e) => return (Certification::refused(e.to_string()), None),
     };
     let p = certification::Problem {
         ctrl: ControllerMatrices::of(&built),
@@ -193,17 +181,7 @@ fn prove(
                 point,
             )
         }
-        Err(e) => (
-            Certification {
-                verdict: "not certifiable".into(),
-                worst_radius_bound: None,
-                counterexample: None,
-                added_plants: Vec::new(),
-                rounds: 1,
-                note: Some(e),
-            },
-            None,
-        ),
+        Err(e) => (Certification::refused(e), None),
     }
 }
 

@@ -473,6 +473,20 @@ pub struct Certification {
     pub note: Option<String>,
 }
 
+impl Certification {
+    /// `"not certifiable"`, for the reason `note`.
+    pub fn refused(note: impl Into<String>) -> Certification {
+        Certification {
+            verdict: "not certifiable".into(),
+            worst_radius_bound: None,
+            counterexample: None,
+            added_plants: Vec::new(),
+            rounds: 1,
+            note: Some(note.into()),
+        }
+    }
+}
+
 /// Tunings at most in [`certified`]'s cutting-plane loop.
 pub const CUT_ROUNDS: usize = 4;
 
@@ -495,14 +509,10 @@ pub fn certified(
         Ok(b) => b,
         Err(r) => {
             let mut t = tune_inner(p, start, opts, progress, stop)?;
-            t.certification = Some(Certification {
-                verdict: "not certifiable".into(),
-                worst_radius_bound: None,
-                counterexample: None,
-                added_plants: Vec::new(),
-                rounds: 1,
-                note: Some(format!("{}: {}", r.section, r.message)),
-            });
+            t.certification = Some(Certification::refused(format!(
+                "{}: {}",
+                r.section, r.message
+            )));
             return Ok((t, p.clone()));
         }
     };

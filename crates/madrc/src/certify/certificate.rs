@@ -77,9 +77,8 @@ pub struct Certificate {
     pub boxes: usize,
 }
 
-fn record(params: &Params, ctrl: &ControllerMatrices, ts: f64, p: &[f64], r: f64) -> PlantRecord {
+fn record(params: &Params, p: &[f64], r: f64) -> PlantRecord {
     let (a, b) = params.plant_at(p);
-    let _ = (ctrl, ts);
     PlantRecord {
         point: p.to_vec(),
         a,
@@ -123,11 +122,11 @@ impl Certificate {
             bounds: bounds.to_vec(),
             winding: outcome.winding.clone(),
             tree,
-            worst_found: record(params, ctrl, ts, &outcome.worst.0, outcome.worst.1),
+            worst_found: record(params, &outcome.worst.0, outcome.worst.1),
             counterexample: outcome
                 .counterexample
                 .as_ref()
-                .map(|(p, r)| record(params, ctrl, ts, p, *r)),
+                .map(|(p, r)| record(params, p, *r)),
             boxes: outcome.boxes,
         }
     }
