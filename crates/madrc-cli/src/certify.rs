@@ -16,6 +16,7 @@ pub(crate) struct Budget {
     pub max_boxes: usize,
     pub margin_steps: usize,
     pub gain_margin: bool,
+    pub ms: bool,
 }
 
 fn text(name: &str, r: &Report, seconds: f64, margin_seconds: f64) -> String {
@@ -101,6 +102,18 @@ fn text(name: &str, r: &Report, seconds: f64, margin_seconds: f64) -> String {
                 .unwrap_or_default()
         );
     }
+    if let Some(b) = &r.ms {
+        let _ = writeln!(
+            s,
+            "peak sensitivity over the whole box: {}; the largest found is {} at {} rad/s, {}",
+            b.bound
+                .map(|m| format!("Ms <= {} (certified)", sig(m, 4)))
+                .unwrap_or_else(|| "no bound proven within the budget".into()),
+            sig(b.found, 5),
+            sig(b.frequency, 4),
+            plant(&b.a, b.b)
+        );
+    }
     let _ = writeln!(
         s,
         "verdict in {:.2} s ({} sub-boxes), margin in {:.2} s; certificate {}",
@@ -154,6 +167,8 @@ pub(crate) fn run(
     } else {
         None
     };
+    let ms = (budget.ms && o.verdict == Verdict::Certified)
+        .then(|| certification::ms_bound(&p, margin_opts.max_boxes));
     let continuous = p.continuous.as_ref().map(|c| {
         madrc::certify::continuous::certify_continuous(
             c,
@@ -165,6 +180,7 @@ pub(crate) fn run(
     let margin_seconds = t.elapsed().as_secs_f64();
     let mut r = certification::report(&p, &o, &cert, margin);
     r.gain_margin = gain;
+    r.ms = ms;
     r.continuous = continuous;
     let cert_json = serde_json::to_string(&cert).map_err(|e| Failure::Run(e.into()))?;
     r.certificate = Some(out.join("certificate.json").display().to_string());

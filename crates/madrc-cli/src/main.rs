@@ -87,6 +87,9 @@ enum Command {
         /// a box of a and b).
         #[arg(long)]
         gain_margin: bool,
+        /// Also a certified upper bound on the peak sensitivity Ms over the box (when certified).
+        #[arg(long)]
+        ms: bool,
     },
     /// Algorithm 1 from parameter bounds, optionally beside a practical robust design.
     Design {
@@ -380,6 +383,7 @@ fn main() -> ExitCode {
             max_boxes,
             margin_steps,
             gain_margin,
+            ms,
         } => certify::run(
             scenario.as_deref(),
             json,
@@ -388,6 +392,7 @@ fn main() -> ExitCode {
                 max_boxes,
                 margin_steps,
                 gain_margin,
+                ms,
             },
         ),
         Command::Design {

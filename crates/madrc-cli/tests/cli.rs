@@ -1033,7 +1033,7 @@ fn analyze_of_a_ladrc_scenario() {
 
 /// `madrc certify`: exit 0 with a certificate that `--check` accepts; exit 2 naming
 /// `[uncertainty]` for a scenario without a box; exit 1 for the built-in paper box (the paper's
-/// gains are unstable at a corner); `--check` of a damaged file is exit 1.
+/// gains are unstable at a corner); `--check` of a damaged file is exit 1; `--ms` bounds Ms.
 #[test]
 fn certify_exit_codes_and_the_check() {
     let tmp = tempfile::tempdir().unwrap();
@@ -1058,12 +1058,24 @@ fn certify_exit_codes_and_the_check() {
             "c",
             "--margin-steps",
             "0",
+            "--ms",
+            "--max-boxes",
+            "100000",
         ],
         tmp.path(),
     );
     assert!(o.status.success(), "{}", stderr(&o));
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(r["verdict"], "certified");
+    // This design sits at the edge of stability (radius 0.9988): a large Ms, bounded above.
+    let (ms, found) = (
+        r["ms"]["bound"].as_f64().unwrap(),
+        r["ms"]["found"].as_f64().unwrap(),
+    );
+    assert!(
+        found > 10.0 && ms >= found && ms <= 2.0 * found * (1.0 + 1e-12),
+        "{ms} {found}"
+    );
     assert!(r["worst_radius_bound"].as_f64().unwrap() < 1.0);
     assert!(r["counterexample"].is_null());
     assert_eq!(r["margin"]["lower"], 1.0);

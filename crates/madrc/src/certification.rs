@@ -2,6 +2,7 @@
 //! its robust stability margin, and what the command reports.
 
 use crate::certify::certificate::{Certificate, PlantRecord};
+use crate::certify::sensitivity::MsBound;
 use crate::certify::{self, ControllerMatrices, Options, Outcome, Params, Verdict};
 use crate::controller::{ControllerSpec, Observer};
 use crate::family::{Built, Design, Family};
@@ -400,6 +401,13 @@ pub fn gain_margin(p: &Problem, opts: &Options, steps: usize) -> Option<GainMarg
     Some(GainMargin { lower, upper })
 }
 
+/// A certified upper bound on the peak sensitivity Ms over `p`'s box, each target's proof within
+/// `max_boxes` sub-boxes; meaningful where `p` is certified stable.
+pub fn ms_bound(p: &Problem, max_boxes: usize) -> MsBound {
+    let lp = certify::Loop::new(&p.ctrl, p.params.order(), p.ts);
+    certify::sensitivity::ms_bound(&lp, &p.params, &p.bounds, max_boxes)
+}
+
 /// What `madrc certify --json` prints.
 #[derive(Clone, Debug, Serialize)]
 pub struct Report {
@@ -417,6 +425,8 @@ pub struct Report {
     pub margin: Margin,
     /// The upper gain margin over the box (`--gain-margin`, a box of a and b).
     pub gain_margin: Option<GainMargin>,
+    /// The certified upper bound on Ms over the box (`--ms`, a certified box).
+    pub ms: Option<MsBound>,
     /// The continuous-time loop over the same box (the modified ADRC only).
     pub continuous: Option<crate::certify::continuous::ContinuousOutcome>,
     /// The certified fraction of the box's volume.
@@ -439,6 +449,7 @@ pub fn report(p: &Problem, o: &Outcome, cert: &Certificate, margin: Margin) -> R
         worst_found: cert.worst_found.clone(),
         margin,
         gain_margin: None,
+        ms: None,
         continuous: None,
         certified_fraction: o.certified_fraction,
         smallest_undecided: o.smallest_undecided.clone(),

@@ -311,3 +311,42 @@ fn the_continuous_loop_is_proven_over_the_box() {
         );
     }
 }
+
+/// The Ms bound over the box of the corrected Algorithm 1 design (gamma 60, K0 0.5, w0 500): the
+/// float search's Ms agrees with the margins module's state-space sensitivity at its plant, and the
+/// certified bound holds above that module's Ms at 200 random plants of the box (a bound that
+/// dropped the box's spread or an arc would fall below some), within a stated gap of the worst.
+#[test]
+fn the_ms_bound_holds_over_the_box() {
+    let (s, m) = paper_box_with(
+        "gamma = 60.0\nk0 = 0.5\nb_sign = 1.0\nw0 = 500.0\nu_max = 10.0\nu_min = -10.0",
+    );
+    let p = certification::problem(&s, &m).unwrap();
+    let r = certification::ms_bound(&p, 20_000);
+    let bound = r.bound.expect("a bound within the budget");
+    let ms_of = |a: &[f64], b: f64| {
+        madrc::analysis::margins::sampled_margins(a, b, &m.controller, p.ts).ms[0]
+    };
+    let at = ms_of(&r.a, r.b);
+    assert!((at - r.found).abs() < 1e-6 * at, "{at} vs {}", r.found);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let mut worst = 0.0f64;
+    for _ in 0..200 {
+        let a: Vec<f64> = p.bounds[..3]
+            .iter()
+            .map(|b| rng.gen_range(b[0]..=b[1]))
+            .collect();
+        let b = rng.gen_range(p.bounds[3][0]..=p.bounds[3][1]);
+        worst = worst.max(ms_of(&a, b));
+    }
+    assert!(
+        worst <= r.found * (1.0 + 1e-9),
+        "sampled {worst} above the search's {}",
+        r.found
+    );
+    assert!(
+        bound >= r.found && bound <= 1.6 * r.found,
+        "{bound} vs {}",
+        r.found
+    );
+}

@@ -22,6 +22,7 @@ pub mod continuous;
 pub mod exact;
 pub mod interval;
 mod search;
+pub mod sensitivity;
 pub mod zoh;
 
 pub use search::{certify, certify_until, worst_plant, Node, Options, Outcome, Verdict};
@@ -272,11 +273,23 @@ impl Loop {
 
     /// `chi(gamma)` over the plants whose delta polynomials are `plant`.
     pub fn chi(&self, plant: &PlantPolys, g: Cx) -> Cx {
+        self.sensitivity(plant, g).1
+    }
+
+    /// `(D_p D_k, chi)` at gamma: the sensitivity `S = 1/(1 + L)` of the loop broken at the
+    /// plant is their quotient.
+    pub fn sensitivity(&self, plant: &PlantPolys, g: Cx) -> (Cx, Cx) {
+        let (open, fed) = self.parts(plant, g);
+        (open, open - fed.scale(plant.b))
+    }
+
+    /// `(D_p D_k, Q N_k)` at gamma: `chi = D_p D_k - b Q N_k`.
+    pub fn parts(&self, plant: &PlantPolys, g: Cx) -> (Cx, Cx) {
         let dp = horner(&plant.d, g);
         let q = horner(&plant.q, g);
         let dk = horner(&self.den_k, g);
         let nk = horner(&self.num_k, g);
-        dp * dk - (q * nk).scale(plant.b)
+        (dp * dk, q * nk)
     }
 
     /// The arc of the circle `|z| = rho` over `t in [t0, t1]` of `chart` (0: angles 0 to pi/2,
@@ -335,13 +348,19 @@ const MAX_PIECES: usize = 4096;
 /// when a piece's midpoint alone already fails (the plants' spread, not the arc, holds zero) or
 /// the pieces run out.
 fn cover(f: impl Fn(f64, f64) -> Cx) -> Option<Vec<f64>> {
+    cover_by(|t0, t1| f(t0, t1).excludes_zero())
+}
+
+/// Covers [0, 1] by pieces on each of which `ok` holds, bisecting those where it does not; `None`
+/// when it fails at a piece's midpoint alone or the pieces run out.
+pub(crate) fn cover_by(ok: impl Fn(f64, f64) -> bool) -> Option<Vec<f64>> {
     let mut out = vec![0.0];
     let mut stack: Vec<(f64, f64)> = (0..PIECES)
         .rev()
         .map(|k| (k as f64 / PIECES as f64, (k + 1) as f64 / PIECES as f64))
         .collect();
     while let Some((t0, t1)) = stack.pop() {
-        if f(t0, t1).excludes_zero() {
+        if ok(t0, t1) {
             out.push(t1);
             if out.len() > MAX_PIECES {
                 return None;
@@ -349,7 +368,7 @@ fn cover(f: impl Fn(f64, f64) -> Cx) -> Option<Vec<f64>> {
             continue;
         }
         let tm = t0 + 0.5 * (t1 - t0);
-        if !(tm > t0 && tm < t1 && f(tm, tm).excludes_zero()) {
+        if !(tm > t0 && tm < t1 && ok(tm, tm)) {
             return None;
         }
         stack.push((tm, t1));

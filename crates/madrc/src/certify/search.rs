@@ -120,6 +120,11 @@ pub fn worst_plant(
     bounds: &[[f64; 2]],
     ts: f64,
 ) -> (Vec<f64>, f64) {
+    worst_of(bounds, &|p: &[f64]| radius(ctrl, params, p, ts))
+}
+
+/// The largest value of `f` over the box in floats, as [`worst_plant`] searches it.
+pub(crate) fn worst_of(bounds: &[[f64; 2]], f: &(dyn Fn(&[f64]) -> f64 + Sync)) -> (Vec<f64>, f64) {
     let d = bounds.len();
     let mut starts: Vec<Vec<f64>> = Vec::new();
     let grid: usize = if 3usize.pow(d as u32) <= 729 { 3 } else { 2 };
@@ -141,7 +146,7 @@ pub fn worst_plant(
     let mut scored: Vec<(Vec<f64>, f64)> = starts
         .into_par_iter()
         .map(|p| {
-            let r = radius(ctrl, params, &p, ts);
+            let r = f(&p);
             (p, r)
         })
         .collect();
@@ -149,7 +154,7 @@ pub fn worst_plant(
     scored.truncate(4);
     scored
         .into_par_iter()
-        .map(|(p, r)| climb(ctrl, params, bounds, ts, p, r))
+        .map(|(p, r)| climb_of(bounds, f, p, r))
         .collect::<Vec<_>>()
         .into_iter()
         .fold((Vec::new(), f64::NEG_INFINITY), |a, b| {
@@ -167,6 +172,16 @@ pub(crate) fn climb(
     params: &Params,
     bounds: &[[f64; 2]],
     ts: f64,
+    p: Vec<f64>,
+    r: f64,
+) -> (Vec<f64>, f64) {
+    climb_of(bounds, &|q: &[f64]| radius(ctrl, params, q, ts), p, r)
+}
+
+/// Pattern search for a larger value of `f` from `p` (where it is `r`) inside `bounds`.
+fn climb_of(
+    bounds: &[[f64; 2]],
+    f: &(dyn Fn(&[f64]) -> f64 + Sync),
     mut p: Vec<f64>,
     mut r: f64,
 ) -> (Vec<f64>, f64) {
@@ -186,7 +201,7 @@ pub(crate) fn climb(
                     continue;
                 }
                 evals += 1;
-                let rq = radius(ctrl, params, &q, ts);
+                let rq = f(&q);
                 if rq > r {
                     p = q;
                     r = rq;
