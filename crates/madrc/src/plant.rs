@@ -56,6 +56,60 @@ pub struct ValveFlowRhs {
     pub k: f64,
 }
 
+impl ValveFlowRhs {
+    /// The constants of the physical set `p`: `a = p.coefficients()`, `pl = [k_s, c, m]/A`,
+    /// `k = 4 be A Kv/(Vt m)`.
+    pub fn of(p: &EhaPhysical) -> Self {
+        ValveFlowRhs {
+            a: p.coefficients(),
+            pl: [p.spring / p.area, p.damper / p.area, p.mass / p.area],
+            ps: p.supply_pressure,
+            k: 4.0 * p.bulk_modulus * p.area * p.valve_gain / (p.volume * p.mass),
+        }
+    }
+
+    /// Load pressure `P_L = pl . Y` [Pa] for `Y = [y, y', y'']`.
+    #[inline]
+    pub fn load_pressure(&self, y: &[f64]) -> f64 {
+        self.pl[0] * y[0] + (self.pl[1] * y[1] + self.pl[2] * y[2])
+    }
+
+    /// The pressure drop across the valve's open path, `max(Ps - sgn(v) P_L, 0)` [Pa] (`Ps` for
+    /// `v = 0`).
+    #[inline]
+    pub fn pressure_drop(&self, y: &[f64], v: f64) -> f64 {
+        let dp = if v > 0.0 {
+            self.ps - self.load_pressure(y)
+        } else if v < 0.0 {
+            self.ps + self.load_pressure(y)
+        } else {
+            self.ps
+        };
+        dp.max(0.0)
+    }
+
+    /// Control gain `b(Y, v) = k sqrt(max(Ps - sgn(v) P_L, 0))` [m/(s^3 V)].
+    pub fn gain(&self, y: &[f64], v: f64) -> f64 {
+        self.k * self.pressure_drop(y, v).sqrt()
+    }
+
+    /// The gain term `b(Y, v) v` [m/s^3], as every kernel forms it: `(k v) sqrt(drop)`.
+    #[inline]
+    pub fn flow(&self, y: &[f64], v: f64) -> f64 {
+        if v == 0.0 {
+            return 0.0;
+        }
+        (self.k * v) * self.pressure_drop(y, v).sqrt()
+    }
+
+    /// `y^(3) = -(a0 y + a1 y' + a2 y'') + b(Y, v) v` [m/s^3], eq. (1) without disturbance.
+    #[inline]
+    pub fn rate(&self, y: &[f64], v: f64) -> f64 {
+        let lin = self.a[0] * y[0] + self.a[1] * y[1] + self.a[2] * y[2];
+        self.flow(y, v) - lin
+    }
+}
+
 /// Spool-overlap dead-zone (the project's EHA model): `DZ(u) = mr (u - dr)` for `u >= dr`, `0` between
 /// the breakpoints, `ml (u - dl)` for `u <= dl`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -204,31 +258,21 @@ impl EhaPhysical {
         })
     }
 
-    /// Load pressure `P_L = (m y'' + c y' + k y) / A` [Pa] for `Y = [y, y', y'']`.
+    /// Load pressure `P_L = (k_s y + c y' + m y'')/A` [Pa] for `Y = [y, y', y'']`
+    /// ([`ValveFlowRhs::load_pressure`]).
     pub fn load_pressure(&self, y: &[f64]) -> f64 {
-        (self.mass * y[2] + self.damper * y[1] + self.spring * y[0]) / self.area
+        ValveFlowRhs::of(self).load_pressure(y)
     }
 
-    /// Control gain `b(Y, v) = (4 be A Kv/(Vt m)) sqrt(max(Ps - sgn(v) P_L, 0))` [m/(s^3 V)].
+    /// Control gain `b(Y, v) = (4 be A Kv/(Vt m)) sqrt(max(Ps - sgn(v) P_L, 0))` [m/(s^3 V)]
+    /// ([`ValveFlowRhs::gain`]).
     pub fn gain(&self, y: &[f64], v: f64) -> f64 {
-        let dp = if v > 0.0 {
-            self.supply_pressure - self.load_pressure(y)
-        } else if v < 0.0 {
-            self.supply_pressure + self.load_pressure(y)
-        } else {
-            self.supply_pressure
-        };
-        self.gain_constant() * dp.max(0.0).sqrt()
-    }
-
-    /// `4 be A Kv/(Vt m)` [m/(s^3 V sqrt(Pa))].
-    fn gain_constant(&self) -> f64 {
-        4.0 * self.bulk_modulus * self.area * self.valve_gain / (self.volume * self.mass)
+        ValveFlowRhs::of(self).gain(y, v)
     }
 
     /// `b(0, v)`, the gain at rest [m/(s^3 V)] (about 99.9 for the default set).
     pub fn gain_at_rest(&self) -> f64 {
-        self.gain_constant() * self.supply_pressure.sqrt()
+        ValveFlowRhs::of(self).gain(&[0.0; 3], 0.0)
     }
 }
 
@@ -263,50 +307,24 @@ pub enum GainLaw {
     ValveFlow(EhaPhysical),
 }
 
-/// `b(Y, v)` of the valve-flow law with its constants folded once:
-/// `b = k sqrt(max(Ps - sgn(v) (c_y y + c_v y' + c_a y''), 0))`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct ValveFlowGain {
-    k: f64,
-    ps: f64,
-    pl: [f64; 3],
-}
-
-impl ValveFlowGain {
-    fn new(p: &EhaPhysical) -> Self {
-        ValveFlowGain {
-            k: p.gain_constant(),
-            ps: p.supply_pressure,
-            pl: [p.spring / p.area, p.damper / p.area, p.mass / p.area],
-        }
-    }
-
-    #[inline]
-    fn times(&self, x: &[f64], v: f64) -> f64 {
-        if v == 0.0 {
-            return 0.0;
-        }
-        let pl = self.pl[0] * x[0] + (self.pl[1] * x[1] + self.pl[2] * x[2]);
-        let dp = if v > 0.0 { self.ps - pl } else { self.ps + pl };
-        // k v does not wait for the square root.
-        (self.k * v) * dp.max(0.0).sqrt()
-    }
-}
-
 /// `y^(n) = -sum a_i y^(i) + g(t) + b DZ(u)`, state `[y, y', .., y^(n-1)]`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct NthOrderPlant {
     n: usize,
     a: [f64; MAX_ORDER],
     gain: GainLaw,
-    valve: Option<ValveFlowGain>,
+    /// The valve-flow law's constants (order 3); `None` for a constant b.
+    valve: Option<ValveFlowRhs>,
+    /// b of a constant-gain plant, or b(0, v) of a valve-flow law at an order other than 3.
+    b: f64,
     dead_zone: Option<DeadZone>,
     disturbance: Vec<Signal>,
 }
 
 impl NthOrderPlant {
     /// Plant with coefficients `a = [a0, .., a(n-1)]` of eq. (1) and a gain law; `1 <= n <= MAX_ORDER`
-    /// (callers validate; longer inputs are truncated).
+    /// (callers validate; longer inputs are truncated). The valve-flow law needs order 3 (scenarios
+    /// enforce it); at another order its gain is the constant b(0, v).
     pub fn new(a: &[f64], gain: GainLaw) -> Self {
         let n = a.len().clamp(1, MAX_ORDER);
         let mut arr = [0.0; MAX_ORDER];
@@ -316,8 +334,15 @@ impl NthOrderPlant {
             a: arr,
             gain,
             valve: match &gain {
-                GainLaw::ValveFlow(p) if n == 3 => Some(ValveFlowGain::new(p)),
+                GainLaw::ValveFlow(p) if n == 3 => Some(ValveFlowRhs {
+                    a: [arr[0], arr[1], arr[2]],
+                    ..ValveFlowRhs::of(p)
+                }),
                 _ => None,
+            },
+            b: match gain {
+                GainLaw::Constant(b) => b,
+                GainLaw::ValveFlow(p) => p.gain_at_rest(),
             },
             dead_zone: None,
             disturbance: Vec::new(),
@@ -452,10 +477,9 @@ impl Plant for NthOrderPlant {
         for i in 0..n {
             lin += self.a[i] * x[i];
         }
-        let bv = match (&self.valve, &self.gain) {
-            (Some(vf), _) => vf.times(x, v),
-            (None, GainLaw::Constant(b)) => b * v,
-            (None, GainLaw::ValveFlow(p)) => p.gain(x, v) * v,
+        let bv = match &self.valve {
+            Some(vf) => vf.flow(x, v),
+            None => self.b * v,
         };
         let mut top = bv - lin;
         if !self.disturbance.is_empty() {
@@ -471,15 +495,7 @@ impl Plant for NthOrderPlant {
     }
 
     fn valve_flow_rhs(&self) -> Option<ValveFlowRhs> {
-        match (&self.valve, self.disturbance.is_empty()) {
-            (Some(vf), true) => Some(ValveFlowRhs {
-                a: [self.a[0], self.a[1], self.a[2]],
-                pl: vf.pl,
-                ps: vf.ps,
-                k: vf.k,
-            }),
-            _ => None,
-        }
+        self.valve.filter(|_| self.disturbance.is_empty())
     }
 }
 
@@ -529,6 +545,41 @@ mod tests {
         assert!((dz.apply(1.05) - 0.5).abs() < 1e-15);
         assert!((dz.apply(-1.1) + 2.0).abs() < 1e-15);
         assert_eq!(dz.apply(-0.1), 0.0);
+    }
+
+    /// The one statement of eq. (1) with b(Y, v): the plant's right-hand side is `ValveFlowRhs`'s
+    /// rate bit for bit at seeded random states and commands of both signs, and that rate is the
+    /// physical formula written from the parameters (HYDRAULICS.md's reduction) to 1e-12.
+    #[test]
+    fn the_plant_states_eq1_through_its_one_right_hand_side() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..200 {
+            let mut p = EhaPhysical::default();
+            p.mass *= rng.gen_range(0.5..2.0);
+            p.bulk_modulus *= rng.gen_range(0.5..2.0);
+            p.valve_gain *= rng.gen_range(0.5..2.0);
+            let plant = NthOrderPlant::eha(p);
+            let rhs = plant.valve_flow_rhs().expect("the valve-flow form");
+            assert_eq!(rhs, ValveFlowRhs::of(&p));
+            let y = [
+                rng.gen_range(-0.05..0.05),
+                rng.gen_range(-0.5..0.5),
+                rng.gen_range(-50.0..50.0),
+            ];
+            let v = rng.gen_range(-10.0..10.0);
+            let mut dx = [0.0; 3];
+            plant.deriv(0.0, &y, v, &mut dx);
+            assert_eq!(dx, [y[1], y[2], rhs.rate(&y, v)]);
+            let pl = (p.spring * y[0] + p.damper * y[1] + p.mass * y[2]) / p.area;
+            let drop = (p.supply_pressure - v.signum() * pl).max(0.0);
+            let b =
+                4.0 * p.bulk_modulus * p.area * p.valve_gain / (p.volume * p.mass) * drop.sqrt();
+            let a = p.coefficients();
+            let want = b * v - (a[0] * y[0] + a[1] * y[1] + a[2] * y[2]);
+            let scale = (b * v).abs() + a[1] * y[1].abs() + a[2] * y[2].abs() + a[0] * y[0].abs();
+            assert!((dx[2] - want).abs() <= 1e-12 * scale, "{} vs {want}", dx[2]);
+        }
     }
 
     /// Pushing against the load lowers b: the valve sees Ps - P_L.

@@ -144,21 +144,8 @@ impl<const L: usize> ValveFlowRk4<L> {
     /// True when this was prepared for these plants (compared when `check_rhs`) and substeps.
     #[inline(always)]
     fn fits(&self, rhs: &[ValveFlowRhs; L], substeps: usize, check_rhs: bool) -> bool {
-        if !check_rhs {
-            return self.substeps == substeps;
-        }
-        // Every field compared, without a branch per field (this runs every interval).
-        let same = |a: &ValveFlowRhs, b: &ValveFlowRhs| {
-            (a.a[0] == b.a[0])
-                & (a.a[1] == b.a[1])
-                & (a.a[2] == b.a[2])
-                & (a.pl[0] == b.pl[0])
-                & (a.pl[1] == b.pl[1])
-                & (a.pl[2] == b.pl[2])
-                & (a.ps == b.ps)
-                & (a.k == b.k)
-        };
-        self.substeps == substeps && (0..L).all(|l| same(&self.rhs[l], &rhs[l]))
+        // The derived comparison: a field added to the right-hand side is compared too.
+        self.substeps == substeps && (!check_rhs || self.rhs == *rhs)
     }
 
     /// `substeps` steps from `x` with the valve inputs `v` [V] held.
