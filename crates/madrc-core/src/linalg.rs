@@ -87,12 +87,23 @@ fn abs(x: f64) -> f64 {
     }
 }
 
-/// Diagonal balancing by powers of two (the Parlett-Reinsch iteration, as in LAPACK `gebal`
-/// without permutations): returns `d` with `B = D^-1 A D` having comparable row and column norms.
-/// Exact in floating point, since only powers of two are applied.
-fn balance(a: &mut Mat) -> [f64; DMAX] {
-    let n = a.n;
-    let mut d = [1.0; DMAX];
+/// A square matrix that [`balance_by`] can balance: read an entry, scale a row and a column.
+pub trait Balanceable {
+    /// Dimension.
+    fn dim(&self) -> usize;
+    /// Entry `(i, j)`.
+    fn at(&self, i: usize, j: usize) -> f64;
+    /// Divides row `i` by `f` and multiplies column `i` by `f` (`B = D^-1 A D` at `d_i = f`).
+    fn scale(&mut self, i: usize, f: f64);
+}
+
+/// Diagonal balancing by powers of two (the Parlett-Reinsch iteration with radix 2, EISPACK
+/// `balanc` and LAPACK `gebal` without permutations): multiplies `d[i]` by the scalings applied, so
+/// that `B = D^-1 A D` has comparable row and column norms, in at most 64 sweeps. Exact in floating
+/// point, since only powers of two are applied. The one statement of the iteration: the core's
+/// fixed-size matrices and the library's dynamic ones both use it.
+pub fn balance_by<M: Balanceable>(a: &mut M, d: &mut [f64]) {
+    let n = a.dim();
     for _sweep in 0..64 {
         let mut done = true;
         for i in 0..n {
@@ -100,8 +111,8 @@ fn balance(a: &mut Mat) -> [f64; DMAX] {
             let mut r = 0.0;
             for j in 0..n {
                 if j != i {
-                    c += abs(a.a[j][i]);
-                    r += abs(a.a[i][j]);
+                    c += abs(a.at(j, i));
+                    r += abs(a.at(i, j));
                 }
             }
             if c == 0.0 || r == 0.0 {
@@ -113,6 +124,8 @@ fn balance(a: &mut Mat) -> [f64; DMAX] {
             if !s.is_finite() {
                 continue;
             }
+            // The power of two f that brings the scaled column norm c f within a factor of two
+            // of the row norm r / f.
             let mut f = 1.0;
             let mut g = r / 2.0;
             while c < g && f < 1e150 {
@@ -120,23 +133,41 @@ fn balance(a: &mut Mat) -> [f64; DMAX] {
                 c *= 4.0;
             }
             g = r * 2.0;
-            while c > g && f > 1e-150 {
+            while c >= g && f > 1e-150 {
                 f /= 2.0;
                 c /= 4.0;
             }
             if (c + r) / f < 0.95 * s {
                 done = false;
                 d[i] *= f;
-                for j in 0..n {
-                    a.a[i][j] /= f;
-                    a.a[j][i] *= f;
-                }
+                a.scale(i, f);
             }
         }
         if done {
             break;
         }
     }
+}
+
+impl Balanceable for Mat {
+    fn dim(&self) -> usize {
+        self.n
+    }
+    fn at(&self, i: usize, j: usize) -> f64 {
+        self.a[i][j]
+    }
+    fn scale(&mut self, i: usize, f: f64) {
+        for j in 0..self.n {
+            self.a[i][j] /= f;
+            self.a[j][i] *= f;
+        }
+    }
+}
+
+/// [`balance_by`] of a [`Mat`]: returns `d` with `B = D^-1 A D`.
+fn balance(a: &mut Mat) -> [f64; DMAX] {
+    let mut d = [1.0; DMAX];
+    balance_by(a, &mut d);
     d
 }
 

@@ -5,9 +5,10 @@
 //! times K0). The QR algorithm is backward stable in the *norm* of the matrix, so without scaling an
 //! eigenvalue of size 10 can be lost in an error of size `1e-16 * 1e16`. [`balance`] first applies a
 //! diagonal similarity by powers of two (exact in floating point) that makes every row and column of
-//! comparable norm, as LAPACK's `dgebal` (job 'S') does; nalgebra offers no balancing, hence this
-//! one (madrc-core's `linalg` balances its fixed-size, at most 9 x 9 `Mat` the same way when a
-//! controller is built; loop matrices are larger and dynamic, so they get this copy). [`Spectrum::uncertainty`] then estimates each eigenvalue's error by solving a perturbed
+//! comparable norm, as LAPACK's `dgebal` (job 'S') does; nalgebra offers no balancing, so the
+//! loop matrices use madrc-core's `linalg::balance_by`, the one statement of the iteration, which
+//! also balances the core's fixed-size matrices when a controller is built.
+//! [`Spectrum::uncertainty`] then estimates each eigenvalue's error by solving a perturbed
 //! problem: the balanced matrix plus random perturbations of the size of the solver's backward
 //! error. This captures both ill-conditioned simple eigenvalues and multiple ones (whose error grows
 //! like `eps^(1/m)`), where a first-order condition number would say "infinite".
@@ -15,9 +16,25 @@
 use nalgebra::{Complex, DMatrix};
 use rand::{Rng, SeedableRng};
 
-/// Sweeps of the balancing iteration at most (LAPACK converges in a handful; each sweep at least
-/// halves or doubles some scale factor, so the bound only matters for non-finite input).
-const MAX_BALANCE_SWEEPS: usize = 64;
+/// A dynamic matrix for madrc-core's balancing (the one statement of Parlett-Reinsch).
+struct Dynamic<'a>(&'a mut DMatrix<f64>);
+
+impl madrc_core::linalg::Balanceable for Dynamic<'_> {
+    fn dim(&self) -> usize {
+        self.0.nrows()
+    }
+    fn at(&self, i: usize, j: usize) -> f64 {
+        self.0[(i, j)]
+    }
+    fn scale(&mut self, i: usize, f: f64) {
+        let n = self.0.nrows();
+        for j in 0..n {
+            self.0[(i, j)] /= f;
+            self.0[(j, i)] *= f;
+        }
+    }
+}
+
 /// QR iterations at most (nalgebra's default is unbounded: a NaN would spin forever).
 const MAX_QR_ITERATIONS: usize = 10_000;
 
@@ -29,46 +46,7 @@ pub fn balance(a: &DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>) {
     if b.iter().any(|x| !x.is_finite()) {
         return (b, d);
     }
-    for _ in 0..MAX_BALANCE_SWEEPS {
-        let mut converged = true;
-        for i in 0..n {
-            let (mut c, mut r) = (0.0f64, 0.0f64);
-            for j in 0..n {
-                if j != i {
-                    c += b[(j, i)].abs();
-                    r += b[(i, j)].abs();
-                }
-            }
-            if c == 0.0 || r == 0.0 {
-                continue;
-            }
-            let s = c + r;
-            // Parlett-Reinsch with radix 2 (EISPACK balanc): the power of two f that brings the
-            // scaled column norm c f within a factor of two of the row norm r / f.
-            let mut f = 1.0f64;
-            let mut g = r / 2.0;
-            while c < g && f < 1e150 {
-                f *= 2.0;
-                c *= 4.0;
-            }
-            g = r * 2.0;
-            while c >= g && f > 1e-150 {
-                f /= 2.0;
-                c /= 4.0;
-            }
-            if (c + r) / f < 0.95 * s {
-                converged = false;
-                d[i] *= f;
-                for j in 0..n {
-                    b[(i, j)] /= f;
-                    b[(j, i)] *= f;
-                }
-            }
-        }
-        if converged {
-            break;
-        }
-    }
+    madrc_core::linalg::balance_by(&mut Dynamic(&mut b), &mut d);
     (b, d)
 }
 
