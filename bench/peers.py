@@ -28,14 +28,20 @@ ROOT = os.path.normpath(os.path.join(HERE, ".."))
 VENV = os.path.join(HERE, ".venv-peers")
 PINS = ["control==0.10.2", "scipy==1.17.1", "numpy==2.4.6", "pyadrc==0.6.1"]
 
+EXE = os.path.join(ROOT, "target", "release", "madrc")
+
+
+def plant_constants():
+    """The paper plant's eq. (1) with b(Y, v), as madrc states it (`madrc scenario show --rhs`):
+    a [1/s^3, 1/s^2, 1/s], pl [Pa/m, Pa s/m, Pa s^2/m] with P_L = pl . Y, Ps [Pa] and
+    k [m/(s^3 V sqrt(Pa))]; read from the built binary rather than copied."""
+    subprocess.check_call(["cargo", "build", "--release", "-q"], cwd=ROOT)
+    rhs = json.loads(subprocess.check_output([EXE, "scenario", "show", "paper", "--rhs"], text=True))
+    return (*rhs["a"], rhs["k"], tuple(rhs["pl"]), rhs["ps"])
+
+
 # The project's EHA model and paper scenario.
-BE, VT, CTL, M, K, C, A, PS, KV = 7.0e8, 4.0e-4, 2.0e-12, 250.0, 500.0, 19932.5, 7.4928e-4, 7.0e6, 1.8e-9
-G4 = 4.0 * BE / VT
-A0 = G4 * CTL * K / M
-A1 = K / M + G4 * (A * A + CTL * C) / M
-A2 = C / M + G4 * CTL
-KVALVE = 4.0 * BE * A * KV / (VT * M)
-PL = (K / A, C / A, M / A)
+A0, A1, A2, KVALVE, PL, PS = plant_constants()
 DL, DR = -0.05, 0.05
 GAMMA, K0 = 15.0, 2.7
 ALPHA = (GAMMA ** 3, 3 * GAMMA ** 2, 3 * GAMMA)
@@ -261,8 +267,7 @@ def madrc_run(rk4x10=False):
     """madrc simulate of the paper scenario (its default, the exponential integrator to 3e-11 m;
     or with rk4x10 the
     fixed RK4 x 10 of the same algorithm as the loops below): best simulation time of 3, and y."""
-    subprocess.check_call(["cargo", "build", "--release", "-q"], cwd=ROOT)
-    exe = os.path.join(ROOT, "target", "release", "madrc")
+    exe = EXE
     args = []
     if rk4x10:
         text = subprocess.check_output([exe, "scenario", "show", "paper"], text=True)

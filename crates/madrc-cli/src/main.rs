@@ -247,7 +247,24 @@ enum ScenarioAction {
         /// b in [50, 200] as an `[uncertainty]` section).
         #[arg(default_value = "paper")]
         name: String,
+        /// Print instead the constants of the scenario's eq. (1) right-hand side with b(Y, v) as
+        /// JSON (`a` [1/s^3, 1/s^2, 1/s], `pl` [Pa/m, Pa s/m, Pa s^2/m] so that P_L = pl . Y, `ps` [Pa],
+        /// `k` [m/(s^3 V sqrt(Pa))]): what other programs read rather than copy.
+        #[arg(long)]
+        rhs: bool,
     },
+}
+
+/// `madrc scenario show --rhs`: the built plant's [`madrc::plant::ValveFlowRhs`] as JSON.
+fn show_rhs(s: &Scenario) -> Result<(), Failure> {
+    let m = s.build().map_err(|e| Failure::Input(e.into()))?;
+    let rhs = madrc::plant::Plant::valve_flow_rhs(&m.plant).ok_or_else(|| {
+        Failure::Input(anyhow::anyhow!(
+            "the scenario's plant is not the valve-flow EHA of eq. (1) (order 3, no disturbance)"
+        ))
+    })?;
+    let js = serde_json::to_string_pretty(&rhs).map_err(|e| Failure::Run(e.into()))?;
+    print(&(js + "\n")).map_err(|e| Failure::Run(e.into()))
 }
 
 mod analyze;
@@ -458,11 +475,19 @@ fn main() -> ExitCode {
             action: ScenarioAction::Reduce { scenario, json },
         } => reduce(&scenario, json),
         Command::Scenario {
-            action: ScenarioAction::Show { name },
+            action: ScenarioAction::Show { name, rhs },
         } => match name.as_str() {
-            "paper" => print(&Scenario::paper().to_toml()).map_err(|e| Failure::Run(e.into())),
-            "paper-uncertain" => {
-                print(&Scenario::paper_uncertain().to_toml()).map_err(|e| Failure::Run(e.into()))
+            "paper" | "paper-uncertain" => {
+                let s = if name == "paper" {
+                    Scenario::paper()
+                } else {
+                    Scenario::paper_uncertain()
+                };
+                if rhs {
+                    show_rhs(&s)
+                } else {
+                    print(&s.to_toml()).map_err(|e| Failure::Run(e.into()))
+                }
             }
             other => Err(Failure::Input(anyhow::anyhow!(
                 "scenario `{other}`: allowed `paper` or `paper-uncertain`"

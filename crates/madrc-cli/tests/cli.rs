@@ -94,6 +94,28 @@ fn scenario_show_round_trips() {
     }
 }
 
+/// `madrc scenario show --rhs` exports eq. (1)'s constants as the plant states them: a equal to
+/// the physical set's coefficients bit for bit (JSON floats round-trip), and b at rest
+/// `k sqrt(Ps)` the paper's b(0, v) of about 99.9.
+#[test]
+fn scenario_show_exports_the_right_hand_side() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = madrc(&["scenario", "show", "paper", "--rhs"], tmp.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let p = madrc::plant::EhaPhysical::default();
+    let a: Vec<f64> = r["a"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    assert_eq!(a, p.coefficients().to_vec());
+    let b = r["k"].as_f64().unwrap() * r["ps"].as_f64().unwrap().sqrt();
+    assert_eq!(b, p.gain_at_rest());
+    assert!((b - 99.9).abs() < 0.1, "{b}");
+}
+
 fn paper_toml_with(edit: impl Fn(&str) -> String) -> String {
     edit(&madrc::scenario::Scenario::paper().to_toml())
 }

@@ -43,8 +43,10 @@ pub trait Plant: Sync {
 
 /// Eq. (1) with the valve-flow gain, constants folded:
 /// `y''' = -(a0 y + a1 y' + a2 y'') + k v sqrt(max(Ps - sgn(v) pl . Y, 0))`, where
-/// `pl . Y = (k_s y + c y' + m y'')/A = P_L` and `k = 4 be A Kv/(Vt m)`.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// `pl . Y = (k_s y + c y' + m y'')/A = P_L` and `k = 4 be A Kv/(Vt m)`. The one statement of
+/// this right-hand side: the plant, [`EhaPhysical::gain`] and every integrator kernel build their
+/// constants from it, and `madrc scenario show --rhs` exports it for other programs.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct ValveFlowRhs {
     /// `[a0, a1, a2]` of eq. (1) [1/s^3, 1/s^2, 1/s].
     pub a: [f64; 3],

@@ -1,5 +1,4 @@
 //! `madrc analyze`: everything the paper states about a scenario, beside what the real loop does.
-//! (Was `report`: it reads scenarios, so it sits above `analysis`, which does not.)
 
 use crate::analysis::paper::{self, FreqPoint, Lemma1};
 use crate::analysis::robust::{self, Kharitonov, LoopPoles, Robust, StabilityMap};

@@ -1,7 +1,7 @@
 //! A valve-controlled cylinder of higher fidelity than eq. (1): a second-order servo-valve spool
 //! with stroke limit and non-symmetric overlap, orifice flow per metering edge, two chamber
 //! pressures with their own volumes, bulk modulus and leakage, an asymmetric piston, Stribeck
-//! friction, a load force and end stops (the equations of `shared/HYDRAULICS.md`, after Merritt,
+//! friction, a load force and end stops (the equations of docs/VALVE-CYLINDER.md, after Merritt,
 //! "Hydraulic Control Systems", 1967, and Jelali and Kroll, "Hydraulic Servo-systems", 2003).
 //!
 //! The state is `[y, v, p1, p2, x_v, v_v, p_s]`: the piston's displacement y = x - x_op [m] from

@@ -303,7 +303,7 @@ impl<const L: usize> ValveFlowRk4<L> {
 /// length and a number of substeps: RK4 ([`ValveFlowRk4`]) or the exponential integrator
 /// (`integrate/exponential.rs`).
 pub(crate) trait Prepared<const L: usize>: Sized {
-    /// Order of the global error in the step length (4 for RK4, 2 for ETD2RK).
+    /// Order of the global error in the step length (4 for RK4, 3 for ETD3RK, 2 for ETD2RK).
     const ORDER: i32;
     /// Right-hand-side (square root) evaluations a step.
     const EVALS: u64;
