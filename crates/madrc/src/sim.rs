@@ -2,10 +2,7 @@
 //! and the plant is integrated between samples.
 
 use crate::controller::{Controller, LaneController, StepReport};
-use crate::integrate::{
-    lanes_cached, Check, IntegrationError, Integrator, Method, Scheme, Stats, ValveFlowEtd,
-    ValveFlowEtd3, ValveFlowRk4,
-};
+use crate::integrate::{IntegrationError, Integrator, Method, Stats};
 use crate::metrics::{Metrics, MetricsAccumulator, MetricsLanes};
 use crate::plant::{Plant, MAX_ORDER};
 use crate::reference::Reference;
@@ -493,14 +490,6 @@ pub fn simulate_stepped<C: Controller, S: Stepper + ?Sized>(
     })
 }
 
-/// The valve-flow kernel a lane group runs (RK4 also for plants of another form).
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum LaneKernel {
-    Rk4,
-    Etd2,
-    Etd3,
-}
-
 /// Runs `L` plants under copies of one controller design in lock-step (RK4 or the exponential
 /// integrator, fixed or to a tolerance), each with its own initial state and measurement seed,
 /// calling `sink(lane, sample)`.
@@ -533,31 +522,18 @@ pub fn simulate_lanes<
 ) -> [Result<Outcome, SimError>; L] {
     // Fixed substeps, or per-lane substeps chosen to a tolerance exactly as the scalar integrator
     // chooses them (lanes with equal substeps share a lock-step call).
-    use LaneKernel::{Etd2, Etd3, Rk4};
-    let (fixed, tolerance, kernel) = match settings.method {
-        Method::Rk4 { substeps } if settings.faults.is_none() => (substeps, None, Rk4),
-        Method::Etd2 { substeps } if settings.faults.is_none() => (substeps, None, Etd2),
-        Method::Etd3 { substeps } if settings.faults.is_none() => (substeps, None, Etd3),
-        Method::Rk4Tolerance {
-            tolerance,
-            intervals,
-        } if settings.faults.is_none() => (1, Some((tolerance, intervals)), Rk4),
-        Method::Etd2Tolerance {
-            tolerance,
-            intervals,
-        } if settings.faults.is_none() => (1, Some((tolerance, intervals)), Etd2),
-        Method::Etd3Tolerance {
-            tolerance,
-            intervals,
-        } if settings.faults.is_none() => (1, Some((tolerance, intervals)), Etd3),
-        _ => {
-            return std::array::from_fn(|l| {
-                let mut s = *settings;
-                s.measurement.seed = seeds[l];
-                s.measurement.noise_std = noise_std[l];
-                simulate(plants[l], controller, reference, &s, &x0[l], |x| sink(l, x))
-            })
-        }
+    let integrator = if settings.faults.is_none() {
+        crate::integrate::Lanes::new::<P, N>(settings.method, plants)
+    } else {
+        None
+    };
+    let Some(mut integrator) = integrator else {
+        return std::array::from_fn(|l| {
+            let mut s = *settings;
+            s.measurement.seed = seeds[l];
+            s.measurement.noise_std = noise_std[l];
+            simulate(plants[l], controller, reference, &s, &x0[l], |x| sink(l, x))
+        });
     };
     let mut x = x0;
     let mut lanes = controller.new_lanes::<L>();
@@ -568,30 +544,9 @@ pub fn simulate_lanes<
     let mut done: [Option<SimError>; L] = std::array::from_fn(|_| None);
     let ts = settings.ts;
     let steps = settings.steps();
-    let mut stats = [Stats::default(); L];
-    let mut subs = [fixed; L];
-    let mut controls = [crate::integrate::ToleranceControl::new(); L];
-    // The first interval any lane checks (the tolerance's work is skipped until then).
-    let mut next_check = 0u64;
     let order = controller.reference_order().min(MAX_ORDER);
     let mut rbuf = [0.0; MAX_ORDER + 1];
     let mut sampler = crate::reference::Sampler::new(reference, ts);
-    let mut rk4_cache = crate::integrate::ValveFlowCache::<ValveFlowRk4<L>>::default();
-    let mut etd_cache = crate::integrate::ValveFlowCache::<ValveFlowEtd<L>>::default();
-    let mut etd3_cache = crate::integrate::ValveFlowCache::<ValveFlowEtd3<L>>::default();
-    let vf = crate::integrate::valve_flow_rhs::<P, N, L>(plants);
-    // The scheme that runs: the valve-flow kernels' own, RK4 for plants of another form.
-    let scheme = match (&vf, kernel) {
-        (Some(_), Etd2) => Scheme::of::<ValveFlowEtd<L>, L>(),
-        (Some(_), Etd3) => Scheme::of::<ValveFlowEtd3<L>, L>(),
-        _ => Scheme::RK4,
-    };
-    // `n` substeps from `x` over the interval, the constants from the method's cache.
-    let mut integrate = |n: usize, x: &mut [[f64; N]; L], v: [f64; L], t, t1| match kernel {
-        Etd2 => lanes_cached(&mut etd_cache, plants, vf.as_ref(), t, t1, n, x, v),
-        Etd3 => lanes_cached(&mut etd3_cache, plants, vf.as_ref(), t, t1, n, x, v),
-        Rk4 => lanes_cached(&mut rk4_cache, plants, vf.as_ref(), t, t1, n, x, v),
-    };
     for k in 0..steps {
         let t = k as f64 * ts;
         sampler.derivatives(k, t, &mut rbuf[..=order]);
@@ -631,69 +586,7 @@ pub fn simulate_lanes<
         // Every lane's metrics in one call; a stopped lane's are never read.
         acc.push(t, &std::array::from_fn(|l| y[l] - y_ref), &reports.u);
         let t1 = (k + 1) as f64 * ts;
-        let start = x;
-        if subs.iter().all(|&n| n == subs[0]) {
-            // The usual case: one call over all lanes, in place.
-            let n = subs[0];
-            integrate(n, &mut x, v, t, t1);
-            for st in stats.iter_mut() {
-                st.count(scheme, n);
-            }
-        } else {
-            // Each distinct substep count once over all lanes; a lane keeps its own's result.
-            let mut done_n = [0usize; L];
-            for l in 0..L {
-                let n = subs[l];
-                if done_n.contains(&n) {
-                    continue;
-                }
-                done_n[l] = n;
-                let mut y = start;
-                integrate(n, &mut y, v, t, t1);
-                for j in 0..L {
-                    if subs[j] == n {
-                        x[j] = y[j];
-                        stats[j].count(scheme, n);
-                    }
-                }
-            }
-        }
-        if let (Some((tol, intervals)), true) = (tolerance, k >= next_check) {
-            // The lanes due for a check, each distinct substep count once over all lanes.
-            let mut done_n = [0usize; L];
-            for l in 0..L {
-                let n = subs[l];
-                if !controls[l].due(k) || done_n.contains(&n) {
-                    continue;
-                }
-                done_n[l] = n;
-                let mut y = start;
-                integrate(2 * n, &mut y, v, t, t1);
-                for j in 0..L {
-                    if subs[j] == n
-                        && controls[j].due(k)
-                        && controls[j].decide(
-                            &mut stats[j],
-                            scheme,
-                            k,
-                            Check {
-                                apart: plants[j].error_ahead(&x[j], &y[j], t1 - t),
-                                scale: plants[j].error_ahead(&y[j], &[0.0; N], t1 - t),
-                            },
-                            tol,
-                            intervals,
-                        )
-                    {
-                        x[j] = y[j];
-                    }
-                }
-            }
-            for j in 0..L {
-                subs[j] = controls[j].n;
-                stats[j].substeps = subs[j];
-            }
-            next_check = controls.iter().map(|c| c.next()).min().unwrap_or(u64::MAX);
-        }
+        integrator.advance(plants, k, t, t1, &mut x, v);
         for l in 0..L {
             if done[l].is_some() {
                 x[l] = [0.0; N];
@@ -709,7 +602,7 @@ pub fn simulate_lanes<
         Some(e) => Err(e),
         None => Ok(Outcome {
             metrics: acc.finish(l),
-            integrator: stats[l],
+            integrator: integrator.stats(l),
         }),
     })
 }

@@ -8,6 +8,7 @@
 use crate::plant::{Plant, MAX_ORDER};
 pub(crate) use exponential::ValveFlowEtd;
 pub(crate) use exponential3::ValveFlowEtd3;
+pub(crate) use lanes::Lanes;
 use serde::Serialize;
 pub(crate) use valve_flow::{Prepared, ValveFlowCache, ValveFlowRk4};
 
@@ -20,6 +21,7 @@ macro_rules! each {
 
 mod exponential;
 mod exponential3;
+mod lanes;
 mod valve_flow;
 
 /// Integration method between samples.
