@@ -4,7 +4,7 @@
 //! lock-step call. The simulation's lanes only call [`Lanes::advance`].
 
 use super::{
-    lanes_cached, valve_flow_rhs, Check, Method, Scheme, Stats, ToleranceControl, ValveFlowCache,
+    rk4_lanes, Check, Method, Prepared, Scheme, Stats, ToleranceControl, ValveFlowCache,
     ValveFlowEtd, ValveFlowEtd3, ValveFlowRk4,
 };
 use crate::plant::{Plant, ValveFlowRhs};
@@ -190,4 +190,66 @@ impl<const L: usize> Lanes<L> {
             .min()
             .unwrap_or(u64::MAX);
     }
+}
+
+/// Runs prepared valve-flow steps on states held in `N`-long buffers (`N` = 3).
+///
+/// Compiled twice, for x86-64-v2 and for AVX, and the processor's choice taken at run time
+/// (the `multiversion` crate: the feature test is cached, the call is a branch). Eight lanes of
+/// four-wide vectors take half the instructions of two-wide ones. There is no FMA in either
+/// version and Rust does not contract a multiply and an add, so both give the same bits.
+#[multiversion::multiversion(targets("x86_64+avx+avx2"))]
+pub(super) fn valve_flow_lanes<K: Prepared<L>, const N: usize, const L: usize>(
+    k: &K,
+    x: &mut [[f64; N]; L],
+    v: [f64; L],
+) {
+    let mut y = [[0.0; 3]; L];
+    for l in 0..L {
+        y[l].copy_from_slice(&x[l][..3]);
+    }
+    k.run(&mut y, v);
+    for l in 0..L {
+        x[l][..3].copy_from_slice(&y[l]);
+    }
+}
+
+/// `substeps` steps over `[t0, t1]` for `L` plants: the valve-flow kernel `K` with its constants
+/// kept in `cache` between calls (its step `span / substeps` as described there) when `vf`, the
+/// [`valve_flow_rhs`] of `plants` (the same at every call on `cache`), is given; [`rk4_lanes`]
+/// otherwise.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn lanes_cached<K: Prepared<L>, P: Plant + ?Sized, const N: usize, const L: usize>(
+    cache: &mut ValveFlowCache<K>,
+    plants: [&P; L],
+    vf: Option<&[crate::plant::ValveFlowRhs; L]>,
+    t0: f64,
+    t1: f64,
+    substeps: usize,
+    x: &mut [[f64; N]; L],
+    v: [f64; L],
+) {
+    if let Some(rhs) = vf {
+        valve_flow_lanes(cache.get(rhs, t1 - t0, substeps, false), x, v);
+        return;
+    }
+    rk4_lanes(plants, t0, t1, substeps, x, v);
+}
+
+/// Every lane's valve-flow form, when every lane's plant has one (state length 3).
+#[inline]
+pub(crate) fn valve_flow_rhs<P: Plant + ?Sized, const N: usize, const L: usize>(
+    plants: [&P; L],
+) -> Option<[crate::plant::ValveFlowRhs; L]> {
+    if N != 3 {
+        return None;
+    }
+    let mut rhs = [None; L];
+    for l in 0..L {
+        rhs[l] = plants[l].valve_flow_rhs();
+    }
+    rhs.iter()
+        .all(Option::is_some)
+        .then(|| rhs.map(|r| r.expect("checked just above")))
 }
