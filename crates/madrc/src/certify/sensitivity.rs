@@ -206,3 +206,55 @@ pub fn ms_bound(lp: &Loop, params: &Params, bounds: &[[f64; 2]], max_boxes: usiz
         boxes,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::certify::ControllerMatrices;
+
+    /// `y' + a0 y = b u` under `u = -K y` at 10 ms over a box of b: the prover refuses a target
+    /// 1 % below the Ms a plant of the box attains (a prover that accepted any target would pass
+    /// the bound's other tests) and proves the bound it returns, which holds at every plant of a
+    /// fine grid of the box, whose peak the float search finds.
+    #[test]
+    fn targets_below_an_attained_ms_are_refused() {
+        let ctrl = ControllerMatrices {
+            a: vec![],
+            b: vec![],
+            c: vec![],
+            d: -5.0,
+        };
+        let params = Params::Plant { order: 1 };
+        let bounds = [[20.0, 20.0], [1.0, 30.0]];
+        let lp = Loop::new(&ctrl, 1, 0.01);
+        let r = ms_bound(&lp, &params, &bounds, 20_000);
+        let bound = r.bound.expect("proven");
+        assert!(prove(&lp, &params, &bounds, r.found * 0.99, 20_000).is_err());
+        assert!(prove(&lp, &params, &bounds, bound, 20_000).is_ok());
+        // |S| = |z - e| / |z - e + K b (1 - e)/a0| on |z| = 1, e = exp(-a0 Ts).
+        let e = (-0.2f64).exp();
+        let mut worst = 0.0f64;
+        for i in 0..=200 {
+            let b = 1.0 + 29.0 * i as f64 / 200.0;
+            let g = 5.0 * b * (1.0 - e) / 20.0;
+            for k in 0..=2000 {
+                let w = std::f64::consts::PI * k as f64 / 2000.0;
+                let (c, s) = (w.cos(), w.sin());
+                let num = (c - e).hypot(s);
+                let den = (c - e + g).hypot(s);
+                assert!(
+                    num / den <= bound,
+                    "b {b}, w Ts {w}: {} above {bound}",
+                    num / den
+                );
+                worst = worst.max(num / den);
+            }
+        }
+        // The float search finds the closed form's peak (at b = 30, z = -1: about 3.96).
+        assert!(
+            (worst - r.found).abs() < 1e-9 * worst,
+            "{worst} vs {}",
+            r.found
+        );
+    }
+}
