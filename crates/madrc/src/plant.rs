@@ -317,7 +317,8 @@ pub struct NthOrderPlant {
     gain: GainLaw,
     /// The valve-flow law's constants (order 3); `None` for a constant b.
     valve: Option<ValveFlowRhs>,
-    /// b of a constant-gain plant, or b(0, v) of a valve-flow law at an order other than 3.
+    /// Nominal b: the constant, or b(0, v) of the valve-flow law (the gain of a valve-flow law at
+    /// an order other than 3).
     b: f64,
     dead_zone: Option<DeadZone>,
     disturbance: Vec<Signal>,
@@ -436,10 +437,7 @@ impl NthOrderPlant {
 
     /// Nominal b: the constant, or b(0, v) for the valve-flow law.
     pub fn b_nominal(&self) -> f64 {
-        match self.gain {
-            GainLaw::Constant(b) => b,
-            GainLaw::ValveFlow(p) => p.gain_at_rest(),
-        }
+        self.b
     }
 }
 

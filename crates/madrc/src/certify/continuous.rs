@@ -12,7 +12,7 @@
 use super::exact::{enclose, rational, transfer};
 use super::interval::{horner, Cx, Iv};
 use super::search::centre;
-use super::{arg_sum, ControllerMatrices, Params};
+use super::{arg_sum, bisect, ControllerMatrices, Params};
 use nalgebra::DMatrix;
 use num_rational::BigRational;
 
@@ -213,20 +213,12 @@ pub fn certify_continuous(
         if r >= 0.0 {
             return outcome("counterexample", Some((cen, r)), boxes);
         }
-        let dim = (0..bx.len()).filter(|&i| full[i] > 0.0).max_by(|&i, &j| {
-            ((bx[i].hi - bx[i].lo) / full[i]).total_cmp(&((bx[j].hi - bx[j].lo) / full[j]))
-        });
-        let Some(dm) = dim else {
+        let Some((_, _, lo, hi)) = bisect(&bx, &full) else {
             return outcome("undecided", None, boxes);
         };
-        let mid = bx[dm].mid();
-        if boxes + queue.len() + 2 > max_boxes || !(mid > bx[dm].lo && mid < bx[dm].hi) {
+        if boxes + queue.len() + 2 > max_boxes {
             return outcome("undecided", None, boxes);
         }
-        let mut lo = bx.clone();
-        lo[dm] = Iv::new(bx[dm].lo, mid);
-        let mut hi = bx;
-        hi[dm] = Iv::new(mid, hi[dm].hi);
         queue.push_back(lo);
         queue.push_back(hi);
     }

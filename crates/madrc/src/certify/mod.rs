@@ -336,6 +336,25 @@ impl PlantPolys {
     }
 }
 
+/// A sub-box `bx` split at the midpoint of its coordinate widest relative to the whole box (`full`
+/// its widths): `(coordinate, split value, lower half, upper half)`; `None` when no coordinate
+/// can be split (every one fixed, or the midpoint an end in floats). The split rule of every
+/// branch and bound here.
+pub(crate) fn bisect(bx: &[Iv], full: &[f64]) -> Option<(usize, f64, Vec<Iv>, Vec<Iv>)> {
+    let d = (0..bx.len()).filter(|&i| full[i] > 0.0).max_by(|&i, &j| {
+        ((bx[i].hi - bx[i].lo) / full[i]).total_cmp(&((bx[j].hi - bx[j].lo) / full[j]))
+    })?;
+    let m = bx[d].mid();
+    if !(m > bx[d].lo && m < bx[d].hi) {
+        return None;
+    }
+    let mut lo = bx.to_vec();
+    lo[d] = Iv::new(bx[d].lo, m);
+    let mut hi = bx.to_vec();
+    hi[d] = Iv::new(m, bx[d].hi);
+    Some((d, m, lo, hi))
+}
+
 /// Breakpoints `0 = t_0 < t_1 < .. < t_K = 1` of both charts.
 pub type Partition = [Vec<f64>; 2];
 

@@ -2,7 +2,8 @@
 
 use super::interval::Iv;
 use super::{
-    leaf_partition, radius_at, winding, ControllerMatrices, Loop, Params, Partition, PlantPolys,
+    bisect, leaf_partition, radius_at, winding, ControllerMatrices, Loop, Params, Partition,
+    PlantPolys,
 };
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -400,22 +401,13 @@ fn run(
             if r >= rho {
                 return Run::Raise(centre(&bx), r);
             }
-            // Split the coordinate widest relative to the box.
-            let dim = (0..bx.len()).filter(|&i| full[i] > 0.0).max_by(|&i, &j| {
-                ((bx[i].hi - bx[i].lo) / full[i]).total_cmp(&((bx[j].hi - bx[j].lo) / full[j]))
-            });
-            let at = dim.map(|d| bx[d].mid());
-            let splittable =
-                matches!((dim, at), (Some(d), Some(m)) if m > bx[d].lo && m < bx[d].hi);
-            if !splittable || depth >= opts.max_depth || boxes + queue.len() + 2 > opts.max_boxes {
+            let split = bisect(&bx, &full);
+            let Some((d, m, lo, hi)) = split
+                .filter(|_| depth < opts.max_depth && boxes + queue.len() + 2 <= opts.max_boxes)
+            else {
                 slots[id] = Slot::Open(bx);
                 continue;
-            }
-            let (d, m) = (dim.unwrap_or(0), at.unwrap_or(0.0));
-            let mut lo = bx.clone();
-            lo[d] = Iv::new(bx[d].lo, m);
-            let mut hi = bx;
-            hi[d] = Iv::new(m, hi[d].hi);
+            };
             let (il, ih) = (slots.len(), slots.len() + 1);
             slots.push(Slot::Pending(lo, depth + 1));
             slots.push(Slot::Pending(hi, depth + 1));

@@ -11,7 +11,7 @@
 
 use super::interval::{Cx, Iv};
 use super::search::worst_of;
-use super::{cover_by, Loop, Params, PlantPolys};
+use super::{bisect, cover_by, Loop, Params, PlantPolys};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -149,18 +149,12 @@ fn prove(
             if ok {
                 continue;
             }
-            let dim = (0..bx.len()).filter(|&i| full[i] > 0.0).max_by(|&i, &j| {
-                ((bx[i].hi - bx[i].lo) / full[i]).total_cmp(&((bx[j].hi - bx[j].lo) / full[j]))
-            });
-            let Some(d) = dim else { return Err(boxes) };
-            let mid = bx[d].mid();
-            if !(mid > bx[d].lo && mid < bx[d].hi) || boxes + queue.len() + 2 > budget {
+            let Some((_, _, lo, hi)) = bisect(&bx, &full) else {
+                return Err(boxes);
+            };
+            if boxes + queue.len() + 2 > budget {
                 return Err(boxes);
             }
-            let mut lo = bx.clone();
-            lo[d] = Iv::new(bx[d].lo, mid);
-            let mut hi = bx;
-            hi[d] = Iv::new(mid, hi[d].hi);
             queue.push(lo);
             queue.push(hi);
         }
