@@ -2,7 +2,7 @@
 """Extended-precision spectra of madrc's closed loops, for the analysis tests.
 
 Builds, in mpmath at 60 significant digits and independently of madrc, the continuous and the
-sampled-data closed loop of `madrc::linear` (state [Y, sigma_u, zeta_hat, u]; plant companion form
+sampled-data closed loop of `madrc::control::linear` (state [Y, sigma_u, zeta_hat, u]; plant companion form
 of eq. 1, filter Q0 of eq. 9-10, ESO of eq. 17-18, law eq. 21; sampled loop: exact ZOH of plant,
 filter and ESO, u(k) = u(k-1) + Ts u_dot(k)) and writes their eigenvalues to
 crates/madrc/tests/data/eig_reference.json. The Rust test `spectra_match_extended_precision`

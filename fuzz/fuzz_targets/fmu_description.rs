@@ -1,5 +1,5 @@
 //! Any byte string as a plant FMU's `modelDescription.xml`: madrc's reading of it
-//! (`madrc::fmu_plant::parse_description`) never panics; what it accepts is FMI 2.0 with a model
+//! (`madrc::solve::fmu_plant::parse_description`) never panics; what it accepts is FMI 2.0 with a model
 //! identifier that is a plain C identifier (never a path) and unique variable names; a refusal
 //! is one bounded sentence without raw control characters.
 #![no_main]
@@ -10,7 +10,7 @@ fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else {
         return;
     };
-    match madrc::fmu_plant::parse_description(text) {
+    match madrc::solve::fmu_plant::parse_description(text) {
         Ok(d) => {
             let id = &d.model_identifier;
             assert!(!id.is_empty() && id.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_'));

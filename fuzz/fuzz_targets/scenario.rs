@@ -26,7 +26,7 @@ fuzz_target!(|data: &[u8]| {
         if let Some(u) = &s.uncertainty {
             let _ = model.parameter_box(Some(u));
             let _ = model.physical_points(Some(u), 64);
-            let sampler = madrc::montecarlo::Sampler::new(&s, &model, 1);
+            let sampler = madrc::study::montecarlo::Sampler::new(&s, &model, 1);
             for i in 0..2 {
                 let _ = sampler.plant(&sampler.draw(i));
             }

@@ -6,7 +6,7 @@
 
 use libfuzzer_sys::fuzz_target;
 use madrc::scenario::Scenario;
-use madrc::sweep::{self, Param};
+use madrc::study::sweep::{self, Param};
 
 fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else {

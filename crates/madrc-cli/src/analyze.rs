@@ -1,11 +1,11 @@
 //! `madrc analyze`.
 
 use crate::{load, print, Failure};
-use madrc::artifacts;
-use madrc::family_report::{analyze_family, FamilyReport};
-use madrc::human::{num, sig};
-use madrc::output::Staged;
-use madrc::report::{self, Report};
+use madrc::base::text::{num, sig};
+use madrc::io::artifacts;
+use madrc::io::family_report::{analyze_family, FamilyReport};
+use madrc::io::output::Staged;
+use madrc::io::report::{self, Report};
 use std::fmt::Write as _;
 use std::io::IsTerminal;
 use std::path::Path;
@@ -307,7 +307,7 @@ fn run_family(
 ) -> Result<(), Failure> {
     let r = analyze_family(scenario, model)
         .map_err(|e| Failure::Input(anyhow::anyhow!("{name}: {e}")))?;
-    let js = madrc::artifacts::family_report_json(&r).map_err(|e| Failure::Run(e.into()))?;
+    let js = madrc::io::artifacts::family_report_json(&r).map_err(|e| Failure::Run(e.into()))?;
     let mut st = Staged::new(out).map_err(|e| Failure::Run(e.into()))?;
     st.write("analysis.json", js.as_bytes())
         .and_then(|()| st.commit().map(|_| ()))

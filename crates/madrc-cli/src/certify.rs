@@ -1,12 +1,12 @@
 //! `madrc certify`.
 
 use crate::{print, Failure};
-use madrc::certification::{self, Report};
+use madrc::base::text::sig;
 use madrc::certify::certificate::{self, Certificate};
 use madrc::certify::{Options, Verdict};
-use madrc::human::sig;
-use madrc::output::Staged;
+use madrc::io::output::Staged;
 use madrc::scenario::Scenario;
+use madrc::study::certification::{self, Report};
 use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;

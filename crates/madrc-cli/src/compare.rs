@@ -1,22 +1,23 @@
 //! `madrc compare`.
 
 use crate::{load, print, Failure};
-use madrc::artifacts;
-use madrc::compare::{self, Row};
-use madrc::output::Staged;
+use madrc::io::artifacts;
+use madrc::io::output::Staged;
+use madrc::study::compare::{self, Row};
 use std::fmt::Write as _;
 use std::path::Path;
 
 /// Gain margin [x], phase margin [deg], delay margin [samples], disk margin, Ms, as printed.
 fn margin_cells(m: &madrc::analysis::margins::Margins) -> [String; 5] {
-    let first = |v: Option<[f64; 2]>| v.map_or("-".to_string(), |x| madrc::human::sig(x[0], 4));
+    let first =
+        |v: Option<[f64; 2]>| v.map_or("-".to_string(), |x| madrc::base::text::sig(x[0], 4));
     [
         first(m.gain_margin),
         first(m.phase_margin_deg),
         m.delay_margin_samples
-            .map_or("-".to_string(), |d| madrc::human::sig(d, 4)),
-        madrc::human::sig(m.disk_margin[0], 3),
-        madrc::human::sig(m.ms[0], 3),
+            .map_or("-".to_string(), |d| madrc::base::text::sig(d, 4)),
+        madrc::base::text::sig(m.disk_margin[0], 3),
+        madrc::base::text::sig(m.ms[0], 3),
     ]
 }
 
@@ -35,10 +36,10 @@ fn table(name: &str, rows: &[Row]) -> String {
                     s,
                     "{:<24}{:>14}{:>16}{:>14}{:>14}  {}",
                     r.controller,
-                    madrc::human::num(m.rms_error),
-                    madrc::human::num(m.max_abs_error),
-                    madrc::human::num(m.max_abs_u),
-                    madrc::human::num(m.total_variation_u),
+                    madrc::base::text::num(m.rms_error),
+                    madrc::base::text::num(m.max_abs_error),
+                    madrc::base::text::num(m.max_abs_u),
+                    madrc::base::text::num(m.total_variation_u),
                     r.outcome
                 );
             }
@@ -68,7 +69,7 @@ fn table(name: &str, rows: &[Row]) -> String {
             dm,
             disk,
             ms,
-            madrc::human::sig(m.mt[0], 3),
+            madrc::base::text::sig(m.mt[0], 3),
             match m.closed_loop_stable {
                 Some(true) => "stable",
                 Some(false) => "UNSTABLE (margins not meaningful)",
@@ -141,14 +142,14 @@ fn bad(flag: &str, value: impl std::fmt::Display, allowed: &str) -> Failure {
     Failure::Input(anyhow::anyhow!("--{flag} = {value}: allowed {allowed}"))
 }
 
-fn fair_table(name: &str, f: &madrc::tune::Fair) -> String {
-    use madrc::human::num;
+fn fair_table(name: &str, f: &madrc::study::tune::Fair) -> String {
+    use madrc::base::text::num;
     let mut s = String::new();
     let _ = writeln!(
         s,
         "{name}: every family tuned on the worst rms error over {} plants (box vertices and nominal, {} s runs), \
          stable over {} plants of the box",
-        f.sim_points, madrc::human::sig(f.horizon, 4), f.stability_points
+        f.sim_points, madrc::base::text::sig(f.horizon, 4), f.stability_points
     );
     let _ = writeln!(
         s,
@@ -184,7 +185,7 @@ fn fair_table(name: &str, f: &madrc::tune::Fair) -> String {
             num(e.max_abs_u),
             num(e.rms_u_dot),
             num(e.sensor_u_rms),
-            madrc::human::sig(e.worst_radius, 4),
+            madrc::base::text::sig(e.worst_radius, 4),
             mc.as_ref().map_or("-".into(), |m| num(m.rms_error.p50)),
             mc.as_ref().map_or("-".into(), |m| format!(
                 "{}{}",
@@ -207,14 +208,14 @@ fn fair_table(name: &str, f: &madrc::tune::Fair) -> String {
         let _ = writeln!(
             s,
             "on the scenario's own plant (designs tuned on its eq. (1) model above, run on the plant itself, {} s):\n{:<15}{:>14}{:>14}{:>12}  outcome",
-            madrc::human::sig(f.full_duration, 4),
+            madrc::base::text::sig(f.full_duration, 4),
             "family",
             "rms [m]",
             "max|e| [m]",
             "max|u| [V]"
         );
         for (t, r) in f.tuned.iter().zip(&f.own_plant) {
-            let cell = |g: fn(&madrc::metrics::Metrics) -> f64| {
+            let cell = |g: fn(&madrc::solve::metrics::Metrics) -> f64| {
                 r.metrics.as_ref().map_or("-".into(), |m| num(g(m)))
             };
             let _ = writeln!(
@@ -237,21 +238,21 @@ fn fair_table(name: &str, f: &madrc::tune::Fair) -> String {
             .map(|m| m.runs)
             .next()
             .unwrap_or(0),
-        madrc::human::sig(f.full_duration, 4)
+        madrc::base::text::sig(f.full_duration, 4)
     );
     for t in &f.tuned {
         let g: Vec<String> = t
             .gain_names
             .iter()
             .zip(&t.design.gains)
-            .map(|(n, g)| format!("{n} = {}", madrc::human::sig(*g, 5)))
+            .map(|(n, g)| format!("{n} = {}", madrc::base::text::sig(*g, 5)))
             .collect();
         let _ = writeln!(
             s,
             "  {:<15}{}  (worst Ms over the vertices {}; {} designs evaluated{})",
             t.family.label(),
             g.join(", "),
-            madrc::human::sig(t.evaluation.worst_ms, 3),
+            madrc::base::text::sig(t.evaluation.worst_ms, 3),
             t.evaluations,
             if t.evaluation.robustly_stable {
                 ""
@@ -272,15 +273,15 @@ fn fair_table(name: &str, f: &madrc::tune::Fair) -> String {
             let line = match (c.verdict.as_str(), &c.counterexample) {
                 ("certified", _) => format!(
                     "proven over the whole box (madrc certify): every pole |z| < {}{cuts}",
-                    madrc::human::sig(c.worst_radius_bound.unwrap_or(1.0), 7)
+                    madrc::base::text::sig(c.worst_radius_bound.unwrap_or(1.0), 7)
                 ),
                 ("counterexample", Some(x)) => format!(
                     "NOT certified: unstable at a = {:?}, b = {} (|z| = {}){cuts}",
                     x.a.iter()
-                        .map(|v| madrc::human::sig(*v, 7))
+                        .map(|v| madrc::base::text::sig(*v, 7))
                         .collect::<Vec<_>>(),
-                    madrc::human::sig(x.b, 7),
-                    madrc::human::sig(x.spectral_radius, 7)
+                    madrc::base::text::sig(x.b, 7),
+                    madrc::base::text::sig(x.spectral_radius, 7)
                 ),
                 ("undecided", _) => {
                     format!("NOT certified: the proof's budget ran out (undecided){cuts}")
@@ -320,8 +321,8 @@ pub(crate) fn run_tuned(
     model
         .madrc("`madrc compare --tune` (it tunes the modified ADRC from the scenario's)")
         .map_err(|e| Failure::Input(anyhow::anyhow!("{name}: {e}")))?;
-    let opts = madrc::tune::FairOptions {
-        tune: madrc::tune::TuneOptions {
+    let opts = madrc::study::tune::FairOptions {
+        tune: madrc::study::tune::TuneOptions {
             seed: a.seed,
             iterations: a.iterations,
             restarts: a.restarts,
@@ -344,8 +345,8 @@ pub(crate) fn run_tuned(
             horizon,
             &format!(
                 "at most {HORIZON_SAMPLES:e} samples of Ts = {} s ({} s): every design the tuner tries is simulated over the horizon on each plant of the box",
-                madrc::human::sig(model.settings.ts, 6),
-                madrc::human::sig(HORIZON_SAMPLES * model.settings.ts, 6)
+                madrc::base::text::sig(model.settings.ts, 6),
+                madrc::base::text::sig(HORIZON_SAMPLES * model.settings.ts, 6)
             ),
         ));
     }
@@ -353,11 +354,11 @@ pub(crate) fn run_tuned(
         "{name}: tuning each family from {} starts of up to {} Nelder-Mead iterations, every design simulated for {} s ({} samples) on each plant of the box",
         a.restarts + 1,
         a.iterations,
-        madrc::human::sig(horizon, 6),
+        madrc::base::text::sig(horizon, 6),
         samples.round()
     );
     let bar = crate::montecarlo::spinner("designs evaluated");
-    let fair = madrc::tune::fair(&scenario, &model, &opts, &|what, k| {
+    let fair = madrc::study::tune::fair(&scenario, &model, &opts, &|what, k| {
         bar.set_message(what.to_string());
         bar.set_position(k as u64);
     })

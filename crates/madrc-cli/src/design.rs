@@ -2,7 +2,7 @@
 
 use crate::{load, print, Failure};
 use madrc::analysis::paper::Bounds;
-use madrc::human::{list, sig};
+use madrc::base::text::{list, sig};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -30,7 +30,7 @@ pub(crate) fn run(
     if let Some(path) = out {
         crate::check_out_file(path)?;
     }
-    let rep = madrc::design::design(&bounds, practical_input.as_ref().map(|(s, m)| (s, m)))
+    let rep = madrc::study::design::design(&bounds, practical_input.as_ref().map(|(s, m)| (s, m)))
         .map_err(|e| Failure::Input(anyhow::anyhow!("{name}: {e}")))?;
     // The file a user takes away is the design the report recommends: the practical one with
     // --practical (none when no practical design exists), Algorithm 1's otherwise.
@@ -39,7 +39,7 @@ pub(crate) fn run(
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
             .unwrap_or(Path::new("."));
-        let mut st = madrc::output::Staged::new(dir).map_err(|e| Failure::Run(e.into()))?;
+        let mut st = madrc::io::output::Staged::new(dir).map_err(|e| Failure::Run(e.into()))?;
         let file = path
             .file_name()
             .and_then(|f| f.to_str())
@@ -67,7 +67,7 @@ pub(crate) fn run(
     Ok(())
 }
 
-fn report_text(name: &str, r: &madrc::design::DesignReport) -> String {
+fn report_text(name: &str, r: &madrc::study::design::DesignReport) -> String {
     let a = &r.algorithm1;
     let mut s = String::new();
     let _ = writeln!(s, "Algorithm 1 for {name} (n = {}):", a.order);
@@ -165,7 +165,7 @@ fn report_text(name: &str, r: &madrc::design::DesignReport) -> String {
 }
 
 /// A proof's verdict in one line.
-fn verdict(c: &madrc::design::Certification) -> String {
+fn verdict(c: &madrc::study::design::Certification) -> String {
     let cuts = if c.added_plants.is_empty() {
         String::new()
     } else {

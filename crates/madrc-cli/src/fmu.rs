@@ -34,7 +34,7 @@ fn write_file(out: &Path, bytes: &[u8]) -> Result<(), Failure> {
             out.display()
         ))
     })?;
-    let mut st = madrc::output::Staged::new(dir).map_err(|e| Failure::Run(e.into()))?;
+    let mut st = madrc::io::output::Staged::new(dir).map_err(|e| Failure::Run(e.into()))?;
     st.write(file, bytes).map_err(|e| Failure::Run(e.into()))?;
     st.commit().map_err(|e| Failure::Run(e.into()))?;
     Ok(())

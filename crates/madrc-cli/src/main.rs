@@ -3,7 +3,7 @@
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use madrc::output::{self, Staged};
+use madrc::io::output::{self, Staged};
 use madrc::scenario::{Model, Scenario};
 use std::io::{self, IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -255,10 +255,10 @@ enum ScenarioAction {
     },
 }
 
-/// `madrc scenario show --rhs`: the built plant's [`madrc::plant::ValveFlowRhs`] as JSON.
+/// `madrc scenario show --rhs`: the built plant's [`madrc::model::plant::ValveFlowRhs`] as JSON.
 fn show_rhs(s: &Scenario) -> Result<(), Failure> {
     let m = s.build().map_err(|e| Failure::Input(e.into()))?;
-    let rhs = madrc::plant::Plant::valve_flow_rhs(&m.plant).ok_or_else(|| {
+    let rhs = madrc::model::plant::Plant::valve_flow_rhs(&m.plant).ok_or_else(|| {
         Failure::Input(anyhow::anyhow!(
             "the scenario's plant is not the valve-flow EHA of eq. (1) (order 3, no disturbance)"
         ))
@@ -296,7 +296,7 @@ fn install_signal_handler() {
         if GRACEFUL.load(Ordering::SeqCst) && !STOP.swap(true, Ordering::SeqCst) {
             return;
         }
-        madrc::output::remove_staged_files();
+        madrc::io::output::remove_staged_files();
         eprintln!("interrupted: nothing written, earlier output kept");
         std::process::exit(130);
     });
@@ -326,9 +326,9 @@ pub(crate) fn check_out_file(out: &Path) -> Result<(), Failure> {
 
 /// An unusable `--out` is bad input (exit 2), found before anything is computed.
 fn check_out(out: &Path) -> Result<(), Failure> {
-    madrc::output::check_dir(out).map_err(|e| {
+    madrc::io::output::check_dir(out).map_err(|e| {
         let cause = match &e {
-            madrc::output::OutputError::Io { cause, .. } => cause.to_string(),
+            madrc::io::output::OutputError::Io { cause, .. } => cause.to_string(),
             other => other.to_string(),
         };
         Failure::Input(anyhow::anyhow!(
@@ -341,7 +341,7 @@ fn check_out(out: &Path) -> Result<(), Failure> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     install_signal_handler();
-    madrc::fmu_plant::watchdog::at_forced_exit(madrc::output::remove_staged_files);
+    madrc::solve::fmu_plant::watchdog::at_forced_exit(madrc::io::output::remove_staged_files);
     let out_dir = match &cli.command {
         Command::Simulate { out, .. }
         | Command::Analyze { out, .. }
@@ -532,7 +532,7 @@ fn reduce(path: &Path, json: bool) -> Result<(), Failure> {
     } else {
         format!(
             "{name}: reference amplitude {} m\n{}\n# The scenario on the reduced plant:\n{}",
-            madrc::human::sig(m.reference_amplitude(), 4),
+            madrc::base::text::sig(m.reference_amplitude(), 4),
             r.report(),
             reduced.to_toml()
         )
@@ -593,12 +593,12 @@ fn simulate(path: Option<&Path>, out: &Path, record_every: u64) -> Result<(), Fa
     let estimate = (steps + 1).saturating_mul(row_bytes);
     if let Some(free) = free_bytes(out) {
         if estimate > free / 10 * 9 {
-            let gb = |b: u64| madrc::human::sig(b as f64 / 1e9, 3);
+            let gb = |b: u64| madrc::base::text::sig(b as f64 / 1e9, 3);
             let k = (all_steps + 1).saturating_mul(row_bytes) / (free / 2).max(1) + 1;
             return Err(Failure::Input(anyhow::anyhow!(
                 "{name}: simulation.duration = {} s at simulation.ts = {} s is {all_steps} samples: trajectory.csv would take about {} GB, and {} has {} GB free; allowed a run that fits, or --record-every {k} or more",
-                madrc::human::sig(model.settings.duration, 6),
-                madrc::human::sig(model.settings.ts, 6),
+                madrc::base::text::sig(model.settings.duration, 6),
+                madrc::base::text::sig(model.settings.ts, 6),
                 gb(estimate),
                 out.display(),
                 gb(free)
@@ -612,7 +612,7 @@ fn simulate(path: Option<&Path>, out: &Path, record_every: u64) -> Result<(), Fa
         1
     };
     let mut staged = Staged::new(out).map_err(|e| Failure::Run(e.into()))?;
-    staged.declare_family(&madrc::artifacts::SIMULATE_FAMILY);
+    staged.declare_family(&madrc::io::artifacts::SIMULATE_FAMILY);
     let csv = staged.path("trajectory.csv");
     let writer =
         output::TrajectoryWriter::create_with(&csv, columns).map_err(|e| Failure::Run(e.into()))?;
@@ -681,7 +681,16 @@ fn simulate(path: Option<&Path>, out: &Path, record_every: u64) -> Result<(), Fa
             writer.push_all(&samples[written..]);
             writer.finish()
         },
-        || madrc::artifacts::simulate_files(&mut staged, &name, &model, &samples, &outcome, wall),
+        || {
+            madrc::io::artifacts::simulate_files(
+                &mut staged,
+                &name,
+                &model,
+                &samples,
+                &outcome,
+                wall,
+            )
+        },
     );
     csv_done
         .and(files_done)
@@ -701,13 +710,13 @@ fn simulate(path: Option<&Path>, out: &Path, record_every: u64) -> Result<(), Fa
     let mut table = format!(
         "{name}: {} samples at Ts = {} s, wall time {} s\n{:<30}{:>12}\n",
         m.steps,
-        madrc::human::sig(model.settings.ts, 6),
-        madrc::human::sig(wall, 3),
+        madrc::base::text::sig(model.settings.ts, 6),
+        madrc::base::text::sig(wall, 3),
         "metric",
         "value"
     );
     for (label, v) in rows {
-        table += &format!("{label:<30}{:>12}\n", madrc::human::sig(v, 6));
+        table += &format!("{label:<30}{:>12}\n", madrc::base::text::sig(v, 6));
     }
     table += &format!("outputs in {}\n", out.display());
     print(&table).map_err(|e| Failure::Run(e.into()))?;
@@ -718,9 +727,9 @@ fn simulate(path: Option<&Path>, out: &Path, record_every: u64) -> Result<(), Fa
 }
 
 /// The warning for a run whose estimated global error exceeds its `tolerance`.
-fn tolerance_warning(name: &str, st: &madrc::integrate::Stats) -> Option<String> {
+fn tolerance_warning(name: &str, st: &madrc::solve::integrate::Stats) -> Option<String> {
     (st.tolerance_met() == Some(false)).then(|| {
-        let cap = if st.substeps >= madrc::integrate::MAX_SUBSTEPS {
+        let cap = if st.substeps >= madrc::solve::integrate::MAX_SUBSTEPS {
             ", the most it takes"
         } else {
             ""
@@ -730,8 +739,8 @@ fn tolerance_warning(name: &str, st: &madrc::integrate::Stats) -> Option<String>
              position error is {} m, with {} substeps an interval at the end{cap}. Where \
              rounding sets the error, more substeps do not lower it. summary.json says \
              tolerance_met = false; a larger tolerance costs less.",
-            madrc::human::sig(st.tolerance, 3),
-            madrc::human::sig(st.error_estimate, 3),
+            madrc::base::text::sig(st.tolerance, 3),
+            madrc::base::text::sig(st.error_estimate, 3),
             st.substeps,
         )
     })

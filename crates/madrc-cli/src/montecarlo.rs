@@ -2,11 +2,11 @@
 
 use crate::{load, print, Failure};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use madrc::artifacts;
-use madrc::human::num;
-use madrc::montecarlo::{self};
-use madrc::output::Staged;
-use madrc::sweep::{self, Param};
+use madrc::base::text::num;
+use madrc::io::artifacts;
+use madrc::io::output::Staged;
+use madrc::study::montecarlo::{self};
+use madrc::study::sweep::{self, Param};
 use std::fmt::Write as _;
 use std::io::IsTerminal;
 use std::path::Path;

@@ -103,7 +103,7 @@ fn scenario_show_exports_the_right_hand_side() {
     let o = madrc(&["scenario", "show", "paper", "--rhs"], tmp.path());
     assert!(o.status.success(), "{}", stderr(&o));
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let p = madrc::plant::EhaPhysical::default();
+    let p = madrc::model::plant::EhaPhysical::default();
     let a: Vec<f64> = r["a"]
         .as_array()
         .unwrap()

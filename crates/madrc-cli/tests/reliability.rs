@@ -411,10 +411,10 @@ fn help_lists_every_accepted_name() {
     let tmp = tempfile::tempdir().unwrap();
     let o = madrc(&["sweep", "--help"], tmp.path());
     let help = String::from_utf8_lossy(&o.stdout).replace('\n', " ");
-    for name in madrc::sweep::METRICS.split(", ") {
+    for name in madrc::study::sweep::METRICS.split(", ") {
         assert!(help.contains(name), "metric {name} missing");
     }
-    for (field, _) in madrc::plant::EhaPhysical::FIELDS {
+    for (field, _) in madrc::model::plant::EhaPhysical::FIELDS {
         assert!(help.contains(field), "eha.{field} missing");
     }
     for name in ["k0", "gamma", "w0", "dead_zone", "noise_std", "eha.FIELD"] {

@@ -208,7 +208,7 @@ fn the_same_commands_as_the_librarys_controller() {
         .build()
         .expect("valid")
         .controller;
-    let lib = madrc::controller::AnyMadrc::<f64>::build(&spec, 1e-3).expect("builds");
+    let lib = madrc::control::controller::AnyMadrc::<f64>::build(&spec, 1e-3).expect("builds");
     let mut st = lib.new_state();
     let (_, c) = new(&paper_config());
     let mut out = MadrcOutput::default();

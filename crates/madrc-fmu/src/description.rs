@@ -1,7 +1,7 @@
 //! The variables of each FMU kind and their `modelDescription.xml` (FMI 2.0, co-simulation).
 
-use madrc::controller::{AnyMadrc, Observer};
-use madrc::family::Family;
+use madrc::control::controller::{AnyMadrc, Observer};
+use madrc::control::family::Family;
 use madrc::scenario::Model;
 
 /// Which FMU.
@@ -256,9 +256,9 @@ fn var(name: &str, causality: Causality, unit: Unit, start: f64, d: &str) -> Var
 }
 
 /// The valve-cylinder plant FMU's outputs after y: `trajectory.csv`'s plant columns, as
-/// (name, unit, index into [`madrc::sim::Stepper::state`]).
-pub fn valve_outputs(model: &Model) -> &'static [madrc::output::PlantColumn] {
-    madrc::output::plant_columns(model)
+/// (name, unit, index into [`madrc::solve::sim::Stepper::state`]).
+pub fn valve_outputs(model: &Model) -> &'static [madrc::io::output::PlantColumn] {
+    madrc::io::output::plant_columns(model)
 }
 
 /// The parameters (name, unit, start, description) of the scenario's controller family, after
@@ -368,7 +368,7 @@ fn family_parameters(model: &Model) -> Vec<(String, Unit, f64, String)> {
 /// How many derivatives of the reference the scenario's controller reads (LADRC's feed-forward
 /// reads n; the modified ADRC and PID none).
 pub fn reference_order(model: &Model) -> usize {
-    use madrc::controller::Controller;
+    use madrc::control::controller::Controller;
     model.built().map_or(0, |c| c.reference_order())
 }
 
@@ -513,7 +513,7 @@ pub fn variables(kind: Kind, model: &Model) -> Vec<Var> {
             ];
             match &model.valve {
                 Some(vm) => {
-                    let s = madrc::stiff::reported_state(&vm.plant, 0.0, &vm.x0, 0.0);
+                    let s = madrc::solve::stiff::reported_state(&vm.plant, 0.0, &vm.x0, 0.0);
                     for (name, unit, i) in valve_outputs(model) {
                         v.push(var(
                             name,

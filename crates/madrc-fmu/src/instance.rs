@@ -8,12 +8,12 @@
 
 use crate::description::{controller_vr as cv, plant_vr as pv, variables, Causality, Kind, Var};
 use crate::description::{valve_outputs, SNAP};
-use madrc::controller::{Controller, Observer, StepReport};
-use madrc::family::{Built, BuiltState, Design, Family};
-use madrc::integrate::Integrator;
-use madrc::plant::{Plant, MAX_ORDER};
+use madrc::control::controller::{Controller, Observer, StepReport};
+use madrc::control::family::{Built, BuiltState, Design, Family};
+use madrc::model::plant::{Plant, MAX_ORDER};
+use madrc::model::valve_cylinder::DIM;
 use madrc::scenario::{Model, Precision, Scenario};
-use madrc::valve_cylinder::DIM;
+use madrc::solve::integrate::Integrator;
 
 /// Where the instance is in the FMI 2.0 co-simulation state machine.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -268,7 +268,7 @@ impl Instance {
                 let n = spec.order;
                 spec.observer =
                     Observer::Explicit((1..=n + 1).map(|i| self.value(&format!("L{i}"))).collect());
-                return madrc::controller::AnyMadrc::build(&spec, ts)
+                return madrc::control::controller::AnyMadrc::build(&spec, ts)
                     .map(Built::Madrc)
                     .map_err(|e| format!("parameters: {e}"));
             }
@@ -479,7 +479,7 @@ impl Instance {
         let u = self.values[pv::U as usize];
         let pieces = self.intervals(t0, t1);
         let bound = self.model.settings.divergence_bound;
-        let diverged = |e: madrc::sim::SimError| e.to_string();
+        let diverged = |e: madrc::solve::sim::SimError| e.to_string();
         let state = match &mut self.plant {
             PlantState::Ode { x, integrator } => {
                 let n = self.model.x0.len();
@@ -487,7 +487,9 @@ impl Instance {
                     integrator
                         .advance(&self.model.plant, a, b, &mut x[..n], u)
                         .map_err(|e| format!("integration failed at t = {a} s: {e:?}"))?;
-                    if let Some(e) = madrc::sim::check_state(&self.model.plant, &x[..n], b, bound) {
+                    if let Some(e) =
+                        madrc::solve::sim::check_state(&self.model.plant, &x[..n], b, bound)
+                    {
                         return Err(diverged(e));
                     }
                 }
@@ -504,17 +506,18 @@ impl Instance {
                 let Some(&(first, _)) = pieces.first() else {
                     return Ok(());
                 };
-                let (raw, s) = madrc::stiff::with_run(&vm.plant, vm.stiff, first, *x, |run| {
-                    for &(a, b) in &pieces {
-                        run.advance(a, b, u)?;
-                        if let Some(e) = run.check(b, bound) {
-                            return Err(e);
+                let (raw, s) =
+                    madrc::solve::stiff::with_run(&vm.plant, vm.stiff, first, *x, |run| {
+                        for &(a, b) in &pieces {
+                            run.advance(a, b, u)?;
+                            if let Some(e) = run.check(b, bound) {
+                                return Err(e);
+                            }
                         }
-                    }
-                    Ok((run.raw(), run.state()))
-                })
-                .and_then(|r| r)
-                .map_err(diverged)?;
+                        Ok((run.raw(), run.state()))
+                    })
+                    .and_then(|r| r)
+                    .map_err(diverged)?;
                 *x = raw;
                 s
             }

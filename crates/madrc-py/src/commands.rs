@@ -4,8 +4,8 @@
 
 use crate::errors::{guard, scenario_error, SimulationError};
 use crate::scenario::{to_toml, RawScenario};
-use madrc::montecarlo as mc;
-use madrc::sim::{Sample, SimError};
+use madrc::solve::sim::{Sample, SimError};
+use madrc::study::montecarlo as mc;
 use numpy::PyArray1;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -50,7 +50,7 @@ fn arrays<'py>(
         d.set_item(*name, PyArray1::from_vec(py, col))?;
     }
     let plant = PyDict::new(py);
-    for (name, _, index) in madrc::output::plant_columns(model) {
+    for (name, _, index) in madrc::io::output::plant_columns(model) {
         let col: Vec<f64> = samples.iter().map(|s| s.state[*index]).collect();
         plant.set_item(*name, PyArray1::from_vec(py, col))?;
     }
@@ -89,7 +89,8 @@ pub fn simulate<'py>(
     match res {
         Ok(outcome) => {
             let d = arrays(py, &samples, model)?;
-            let summary = madrc::artifacts::simulate_summary(&scenario.name, model, &outcome, wall);
+            let summary =
+                madrc::io::artifacts::simulate_summary(&scenario.name, model, &outcome, wall);
             d.set_item("summary", summary.to_string())?;
             Ok(d)
         }
@@ -125,7 +126,7 @@ pub fn analyze(py: Python<'_>, scenario: &RawScenario) -> PyResult<(String, bool
     let model = &scenario.model;
     py.detach(|| {
         guard(|| {
-            madrc::artifacts::analysis_json(&scenario.scenario, model)
+            madrc::io::artifacts::analysis_json(&scenario.scenario, model)
                 .map_err(|e| PyValueError::new_err(format!("{}: {e}", scenario.name)))
         })
     })
@@ -158,7 +159,7 @@ pub fn design(
     let practical = scenario.map(|s| (&s.scenario, &s.model));
     py.detach(|| {
         guard(|| {
-            let rep = madrc::design::design(&b, practical)
+            let rep = madrc::study::design::design(&b, practical)
                 .map_err(|e| scenario_error(format!("bounds: {e}")))?;
             serde_json::to_string(&rep).map_err(|e| PyValueError::new_err(e.to_string()))
         })
@@ -171,7 +172,7 @@ pub fn compare(py: Python<'_>, scenario: &RawScenario) -> PyResult<String> {
     let model = &scenario.model;
     py.detach(|| {
         guard(|| {
-            let c = madrc::compare::comparison(model);
+            let c = madrc::study::compare::comparison(model);
             serde_json::to_string(&c).map_err(|e| PyValueError::new_err(e.to_string()))
         })
     })
@@ -200,8 +201,8 @@ pub fn compare_tuned<'py>(
     progress: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<(Option<String>, Option<Py<PyAny>>)> {
     let model = &scenario.model;
-    let opts = madrc::tune::FairOptions {
-        tune: madrc::tune::TuneOptions {
+    let opts = madrc::study::tune::FairOptions {
+        tune: madrc::study::tune::TuneOptions {
             seed,
             iterations,
             restarts,
@@ -217,7 +218,7 @@ pub fn compare_tuned<'py>(
     opts.check(model.settings.ts)
         .map_err(|(f, v, a)| scenario_error(format!("{f} = {v}: allowed {a}")))?;
     let (fair, raised) = long_call(py, progress, |halt, done| {
-        madrc::tune::fair_until(
+        madrc::study::tune::fair_until(
             &scenario.scenario,
             model,
             &opts,
@@ -358,13 +359,13 @@ pub fn montecarlo<'py>(
     })?;
     let wall = began.elapsed().as_secs_f64();
     let summary = outcome.summary(stop - start, seed);
-    let columns = madrc::artifacts::run_columns(&outcome);
+    let columns = madrc::io::artifacts::run_columns(&outcome);
     let text_cols = ["status", "reason"];
     let mut values: Vec<Vec<f64>> = Vec::with_capacity(outcome.runs.len());
     let mut status = Vec::with_capacity(outcome.runs.len());
     let mut reason = Vec::with_capacity(outcome.runs.len());
     for r in &outcome.runs {
-        let row = madrc::artifacts::run_row(r);
+        let row = madrc::io::artifacts::run_row(r);
         let mut v = Vec::with_capacity(row.len());
         for (c, cell) in columns.iter().zip(&row) {
             match c.as_str() {
@@ -417,7 +418,7 @@ pub fn sweep<'py>(
     let mut ps = Vec::new();
     for p in &params {
         let param = match p.extract::<String>() {
-            Ok(spec) => madrc::sweep::Param::parse(&spec).map_err(scenario_error)?,
+            Ok(spec) => madrc::study::sweep::Param::parse(&spec).map_err(scenario_error)?,
             Err(_) => {
                 let (name, values): (String, Vec<f64>) = p.extract().map_err(|_| {
                     scenario_error("a sweep parameter is \"NAME=LO:HI:N[:log]\" or (NAME, values)")
@@ -428,7 +429,7 @@ pub fn sweep<'py>(
                     )));
                 }
                 let spec = format!("{name}=0:1:2");
-                let mut param = madrc::sweep::Param::parse(&spec).map_err(scenario_error)?;
+                let mut param = madrc::study::sweep::Param::parse(&spec).map_err(scenario_error)?;
                 param.values = values;
                 param
             }
@@ -438,7 +439,7 @@ pub fn sweep<'py>(
     let pool = pool(jobs)?;
     let (points, raised) = long_call(py, progress, |halt, done| {
         pool.install(|| {
-            madrc::sweep::run_until(
+            madrc::study::sweep::run_until(
                 &scenario.scenario,
                 &ps,
                 metric,
@@ -469,7 +470,7 @@ pub fn percentiles(values: Vec<f64>) -> (f64, f64, f64, f64) {
 /// Removes the folders of the plant FMUs this process extracted (called at interpreter exit).
 #[pyfunction]
 pub fn _remove_extracted_fmus() {
-    madrc::fmu_plant::remove_extracted();
+    madrc::solve::fmu_plant::remove_extracted();
 }
 
 /// Raises a Rust panic inside the guard: the test that no panic crosses the boundary.

@@ -2,7 +2,7 @@
 
 use crate::errors::{guard, scenario_error};
 use crate::scenario::raw_of;
-use madrc::controller::{AnyMadrc, AnyMadrcState, ControllerSpec};
+use madrc::control::controller::{AnyMadrc, AnyMadrcState, ControllerSpec};
 use madrc::scenario::{ControllerSection, DiscretizationName, Precision};
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::PyValueError;
@@ -73,12 +73,12 @@ impl Controller {
     }
 
     #[inline]
-    fn step_report(&mut self, y: f64, y_ref: f64) -> madrc::controller::StepReport<f64> {
+    fn step_report(&mut self, y: f64, y_ref: f64) -> madrc::control::controller::StepReport<f64> {
         match &mut self.inner {
             Inner::F64(c, s) => c.step(s, y, y_ref),
             Inner::F32(c, s) => {
                 let o = c.step(s, y as f32, y_ref as f32);
-                madrc::controller::StepReport {
+                madrc::control::controller::StepReport {
                     u: back32(o.u),
                     u_dot: back32(o.u_dot),
                     u_dot_law: back32(o.u_dot_law),
@@ -109,7 +109,7 @@ const OUTPUTS: [(&str, &str); 7] = [
     ("omega_hat", "V/s^n"),
 ];
 
-fn report_values(o: &madrc::controller::StepReport<f64>) -> [f64; 7] {
+fn report_values(o: &madrc::control::controller::StepReport<f64>) -> [f64; 7] {
     [o.u, o.u_dot, o.u_dot_law, o.e, o.z, o.z_hat, o.omega_hat]
 }
 
@@ -134,10 +134,10 @@ impl Controller {
         precision: &str,
     ) -> PyResult<Self> {
         guard(|| {
-            if !(1..=madrc::plant::MAX_ORDER as i64).contains(&order) {
+            if !(1..=madrc::model::plant::MAX_ORDER as i64).contains(&order) {
                 return Err(scenario_error(format!(
                     "field `order` = {order}: allowed 1 ..= {}",
-                    madrc::plant::MAX_ORDER
+                    madrc::model::plant::MAX_ORDER
                 )));
             }
             let discretization = match discretization {
@@ -303,8 +303,8 @@ impl Controller {
     /// `control.ss(A, B, C, D, ts)`.
     fn state_space<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyTuple>> {
         let (a, b, c, d) = match &self.inner {
-            Inner::F64(ctl, _) => madrc::linear::identify_with_reference(ctl),
-            Inner::F32(ctl, _) => madrc::linear::identify_with_reference(ctl),
+            Inner::F64(ctl, _) => madrc::control::linear::identify_with_reference(ctl),
+            Inner::F32(ctl, _) => madrc::control::linear::identify_with_reference(ctl),
         };
         let rows = |m: &nalgebra::DMatrix<f64>| -> Vec<Vec<f64>> {
             (0..m.nrows())

@@ -1,8 +1,8 @@
 //! Plant integration, the whole paper scenario, and (Monte Carlo) throughput.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use madrc::integrate::{rk4_lanes, Integrator, Method};
 use madrc::scenario::Scenario;
+use madrc::solve::integrate::{rk4_lanes, Integrator, Method};
 
 fn plant_step(c: &mut Criterion) {
     let model = Scenario::paper().build().unwrap();
@@ -119,7 +119,7 @@ fn montecarlo(c: &mut Criterion) {
         g.bench_function(format!("32_runs/{threads}_threads"), |b| {
             b.iter(|| {
                 pool.install(|| {
-                    let o = madrc::montecarlo::run(
+                    let o = madrc::study::montecarlo::run(
                         &s,
                         &model,
                         32,

@@ -9,8 +9,8 @@ use madrc::analysis::robust::{
     practical_design, Interval, ParameterBox, PlantPoint, PracticalOptions,
 };
 use madrc::certify::{certify, ControllerMatrices, Options, Params};
-use madrc::controller::AnyMadrc;
-use madrc::family::Built;
+use madrc::control::controller::AnyMadrc;
+use madrc::control::family::Built;
 use madrc::scenario::Scenario;
 use std::time::Instant;
 
@@ -72,7 +72,7 @@ fn main() {
         let mut spec = base.clone();
         spec.gamma = d.gamma;
         spec.k0 = d.k0;
-        spec.observer = madrc::controller::Observer::Bandwidth(d.w0);
+        spec.observer = madrc::control::controller::Observer::Bandwidth(d.w0);
         let ctrl = ControllerMatrices::of(&Built::Madrc(
             AnyMadrc::<f64>::build(&spec, ts).expect("a design"),
         ));

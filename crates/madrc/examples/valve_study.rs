@@ -5,9 +5,9 @@
 //!
 //! `cargo run --release -p madrc --example valve_study [OUT_DIR]`
 
-use madrc::plot::{Figure, Panel, Series, PALETTE};
+use madrc::io::plot::{Figure, Panel, Series, PALETTE};
 use madrc::scenario::Scenario;
-use madrc::tune::{Design, Family, Problem, TuneOptions};
+use madrc::study::tune::{Design, Family, Problem, TuneOptions};
 use rayon::prelude::*;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -18,7 +18,7 @@ struct Factor {
     label: &'static str,
     unit: &'static str,
     values: Vec<f64>,
-    apply: fn(&mut madrc::valve_cylinder::ValveCylinderParams, f64),
+    apply: fn(&mut madrc::model::valve_cylinder::ValveCylinderParams, f64),
 }
 
 /// One run of a design on the full plant.
@@ -101,7 +101,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let opts = TuneOptions::default();
     let tuned: Vec<_> = Family::ALL
         .par_iter()
-        .map(|&f| madrc::tune::tune(&problem, f, &opts, &|_| {}).expect("tunes"))
+        .map(|&f| madrc::study::tune::tune(&problem, f, &opts, &|_| {}).expect("tunes"))
         .collect();
     let designs: Vec<Design> = tuned.iter().map(|t| t.design.clone()).collect();
     let mut md = String::new();
@@ -116,15 +116,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .gain_names
             .iter()
             .zip(&t.design.gains)
-            .map(|(n, g)| format!("{n} = {}", madrc::human::sig(*g, 4)))
+            .map(|(n, g)| format!("{n} = {}", madrc::base::text::sig(*g, 4)))
             .collect();
         writeln!(
             md,
             "| {} | {} | {} | {} |",
             t.family.label(),
             g.join(", "),
-            madrc::human::sig(t.evaluation.worst_rms_error, 3),
-            madrc::human::sig(t.evaluation.worst_ms, 3)
+            madrc::base::text::sig(t.evaluation.worst_rms_error, 3),
+            madrc::base::text::sig(t.evaluation.worst_ms, 3)
         )?;
     }
 
@@ -141,10 +141,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             md,
             "| {} | {} | {} | {} | {} | {} |",
             t.family.label(),
-            madrc::human::sig(c.rms, 3),
-            madrc::human::sig(c.rms_second_half, 3),
-            madrc::human::sig(c.max_u, 3),
-            madrc::human::sig(c.tv_u, 3),
+            madrc::base::text::sig(c.rms, 3),
+            madrc::base::text::sig(c.rms_second_half, 3),
+            madrc::base::text::sig(c.max_u, 3),
+            madrc::base::text::sig(c.tv_u, 3),
             c.outcome
         )?;
     }
@@ -218,7 +218,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         writeln!(md, "|---{}|", "|---".repeat(tuned.len()))?;
         for (i, v) in f.values.iter().enumerate() {
             write!(csv, "{v}")?;
-            write!(md, "| {} |", madrc::human::sig(*v, 4))?;
+            write!(md, "| {} |", madrc::base::text::sig(*v, 4))?;
             for j in 0..designs.len() {
                 let c = at(i, j);
                 write!(
@@ -231,7 +231,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 } else {
                     format!(" ({})", c.outcome.split(';').next().unwrap_or(""))
                 };
-                write!(md, " {}{mark} |", madrc::human::sig(c.rms, 3))?;
+                write!(md, " {}{mark} |", madrc::base::text::sig(c.rms, 3))?;
             }
             csv.push('\n');
             writeln!(md)?;
@@ -274,8 +274,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 },
             ],
         };
-        madrc::plot::write_svg(&fig, &out.join(format!("{}.svg", f.key)))?;
-        madrc::plot::write_png(&fig, &out.join(format!("{}.png", f.key)))?;
+        madrc::io::plot::write_svg(&fig, &out.join(format!("{}.svg", f.key)))?;
+        madrc::io::plot::write_png(&fig, &out.join(format!("{}.png", f.key)))?;
     }
 
     // 4. Speed: the shipped scenario on the full plant and on its reduction (median of 5).
@@ -297,8 +297,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
          | plant | integrator | wall time [s] |\n|---|---|---|\n\
          | valve-cylinder (6 states) | ESDIRK34, 1e-8 m | {} |\n\
          | eq. (1) reduction (3 states) | RK4 to 1e-8 m | {} |",
-        madrc::human::sig(full, 3),
-        madrc::human::sig(red, 3)
+        madrc::base::text::sig(full, 3),
+        madrc::base::text::sig(red, 3)
     )?;
     std::fs::write(out.join("tables.md"), &md)?;
     print!("{md}");

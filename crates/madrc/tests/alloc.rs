@@ -1,9 +1,9 @@
 //! No allocation inside the simulation loop: a counting global allocator sees zero allocations
 //! while the paper scenario runs (the design, plant and buffers are built before).
 
-use madrc::controller::AnyMadrc;
+use madrc::control::controller::AnyMadrc;
 use madrc::scenario::Scenario;
-use madrc::sim::simulate;
+use madrc::solve::sim::simulate;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 

@@ -1,10 +1,10 @@
 //! `madrc::certify`: an analytic boundary, the paper's box (a certified design and the tuned design
 //! of docs/COMPARISON.md with its destabilising plant), the certificate re-checked and tampered.
 
-use madrc::certification;
 use madrc::certify::certificate::{self, Certificate, TreeNode};
 use madrc::certify::{self as cf, ControllerMatrices, Options, Params, Verdict};
 use madrc::scenario::{Model, Scenario};
+use madrc::study::certification;
 use rand::{Rng, SeedableRng};
 use std::path::Path;
 
@@ -232,15 +232,15 @@ fn algorithm1_fails_and_its_correction_is_certified() {
     let (s, m) = Scenario::load(&root.join("scenarios/paper-uncertain.toml"))
         .map_err(|e| e.to_string())
         .unwrap();
-    let r = madrc::design::design(&bounds, Some((&s, &m))).unwrap();
+    let r = madrc::study::design::design(&bounds, Some((&s, &m))).unwrap();
     let a1 = r.algorithm1_certification.as_ref().unwrap();
     assert_eq!(a1.verdict, "counterexample");
     assert!(a1.counterexample.as_ref().unwrap().spectral_radius > 1.5);
     let mut spec = m.controller.clone();
     spec.gamma = r.algorithm1.gamma;
     spec.k0 = r.algorithm1.k0;
-    spec.observer = madrc::controller::Observer::Bandwidth(r.algorithm1.w0);
-    assert!(madrc::design::controller_radius(&spec, m.settings.ts) > 1.1);
+    spec.observer = madrc::control::controller::Observer::Bandwidth(r.algorithm1.w0);
+    assert!(madrc::study::design::controller_radius(&spec, m.settings.ts) > 1.1);
     assert_eq!(
         r.practical_certification.as_ref().unwrap().verdict,
         "certified"

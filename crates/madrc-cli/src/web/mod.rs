@@ -33,7 +33,7 @@ mod server;
 use crate::{load, print, Failure};
 use http::{Limits, Request, Response};
 use madrc::scenario::{Model, Scenario};
-use madrc::sweep::Param;
+use madrc::study::sweep::Param;
 use server::{error, Stop, Watch};
 use std::path::Path;
 use std::time::Duration;
@@ -150,7 +150,7 @@ fn body(req: &Request) -> Result<&str, Reply> {
 
 /// The work a run costs: samples x substeps (one for the integrators that choose their own).
 fn work(m: &Model) -> (u64, u64) {
-    use madrc::integrate::Method;
+    use madrc::solve::integrate::Method;
     let samples = m.settings.steps();
     let substeps = match m.settings.method {
         Method::Rk4 { substeps } | Method::Etd2 { substeps } | Method::Etd3 { substeps } => {
@@ -239,7 +239,7 @@ fn scenario_of(text: &str, base: &Scenario) -> Result<(Scenario, Model), Reply> 
 
 /// The page's scenario certified over its box: `madrc certify --json`'s report.
 fn certify(s: &Scenario, m: &Model, stop: &std::sync::atomic::AtomicBool) -> Reply {
-    use madrc::certification;
+    use madrc::study::certification;
     let p = match certification::problem(s, m) {
         Ok(p) => p,
         Err(r) => return error(400, format!("{}: {}", r.section, r.message)),
@@ -286,14 +286,14 @@ fn simulate(s: &Scenario, m: &Model, stop: &std::sync::atomic::AtomicBool) -> Re
     match res {
         Ok(outcome) => {
             let summary =
-                madrc::artifacts::simulate_summary("the page's scenario", m, &outcome, wall);
+                madrc::io::artifacts::simulate_summary("the page's scenario", m, &outcome, wall);
             let [t, y, y_ref, e, u] = cols;
             json(
                 200,
                 &serde_json::json!({
                     "summary": summary,
                     "t": t, "y": y, "y_ref": y_ref, "e": e, "u": u,
-                    "view": madrc::report::loop_view(m),
+                    "view": madrc::io::report::loop_view(m),
                     "toml": s.to_toml(),
                 }),
             )
@@ -306,9 +306,9 @@ fn simulate(s: &Scenario, m: &Model, stop: &std::sync::atomic::AtomicBool) -> Re
 fn controls(s: &Scenario, m: &Model) -> serde_json::Value {
     let c = &m.controller;
     let w0 = match &c.observer {
-        madrc::controller::Observer::Bandwidth(w) => *w,
+        madrc::control::controller::Observer::Bandwidth(w) => *w,
         // Published gains: the bandwidth whose (s + w0)^(n+1) has the same first coefficient.
-        madrc::controller::Observer::Explicit(l) => l[0] / (c.order as f64 + 1.0),
+        madrc::control::controller::Observer::Explicit(l) => l[0] / (c.order as f64 + 1.0),
     };
     let b = m.plant.b_nominal().abs();
     let dz = m.plant.dead_zone().map_or(0.0, |d| d.right);
@@ -336,7 +336,7 @@ fn controls(s: &Scenario, m: &Model) -> serde_json::Value {
             .iter()
             .zip(&d.gains)
             .zip(match d.family {
-                madrc::family::Family::Pid => ["kp", "ki", "kd", "n"].as_slice(),
+                madrc::control::family::Family::Pid => ["kp", "ki", "kd", "n"].as_slice(),
                 _ => ["wc", "wo", "b0"].as_slice(),
             })
             .map(|((label, value), name)| {
@@ -381,7 +381,7 @@ fn controls(s: &Scenario, m: &Model) -> serde_json::Value {
             ),
             ("load_force", "load force", vc.load_force, -3e4, 3e4),
         ] {
-            let unit = madrc::valve_cylinder::ValveCylinderParams::unit(name).unwrap_or("-");
+            let unit = madrc::model::valve_cylinder::ValveCylinderParams::unit(name).unwrap_or("-");
             v.push(serde_json::json!({"name": format!("valve_cylinder.{name}"), "label": label, "unit": unit, "value": value, "min": lo, "max": hi, "log": name == "spool_frequency"}));
         }
     } else {
@@ -391,7 +391,7 @@ fn controls(s: &Scenario, m: &Model) -> serde_json::Value {
     if s.plant.a.is_some() {
         for (i, &a) in m.plant.a().iter().enumerate() {
             let mag = a.abs().max(1e-3);
-            v.push(serde_json::json!({"name": format!("a{i}"), "label": format!("a{i}"), "unit": madrc::plant::a_unit(m.plant.a().len(), i), "value": a, "min": -mag * 5.0, "max": mag * 5.0, "log": false}));
+            v.push(serde_json::json!({"name": format!("a{i}"), "label": format!("a{i}"), "unit": madrc::model::plant::a_unit(m.plant.a().len(), i), "value": a, "min": -mag * 5.0, "max": mag * 5.0, "log": false}));
         }
     }
     serde_json::json!({
@@ -459,7 +459,7 @@ fn handle(req: &Request, watch: &Watch, base: &Scenario, port: u16) -> Reply {
                 } else if path == "/api/certify" {
                     certify(&s, &m, stop)
                 } else {
-                    match madrc::artifacts::analysis_json(&s, &m) {
+                    match madrc::io::artifacts::analysis_json(&s, &m) {
                         Ok((js, _)) => reply(200, "application/json", js),
                         Err(e) => error(400, e),
                     }

@@ -12,8 +12,8 @@
 //! times the fastest pole (continuous loop); each crossing found between grid points is refined by
 //! bisection in log frequency to 1e-12 relative.
 
-use crate::controller::ControllerSpec;
-use crate::linear;
+use crate::control::controller::ControllerSpec;
+use crate::control::linear;
 use nalgebra::{Complex, DMatrix, DVector};
 use serde::Serialize;
 
@@ -87,7 +87,7 @@ pub fn margins_of(
     ts: Option<f64>,
 ) -> Margins {
     const GRID: usize = 4000;
-    let ws = crate::numeric::logspace(w_lo, w_hi, GRID);
+    let ws = crate::base::grid::logspace(w_lo, w_hi, GRID);
     let vals: Vec<Complex<f64>> = ws.iter().map(|&w| l(w)).collect();
     // Bisection in log w on a sign change of f between a and b.
     let refine = |f: &dyn Fn(Complex<f64>) -> f64, mut a: f64, mut b: f64| -> f64 {
@@ -235,7 +235,7 @@ pub fn margins_of(
 /// Largest |z| of `A + B C^T` (the loop closed).
 /// The spectral radius of the sampled loop of any controller with the plant `a`, constant `b`
 /// (exact ZOH at `ts`), closed: below 1 is stable; infinite when the eigenvalues fail.
-pub fn controller_closed_radius<C: crate::controller::Controller>(
+pub fn controller_closed_radius<C: crate::control::controller::Controller>(
     a: &[f64],
     b: f64,
     ctrl: &C,
@@ -246,7 +246,7 @@ pub fn controller_closed_radius<C: crate::controller::Controller>(
 }
 
 fn closed_radius(a: &DMatrix<f64>, b: &DVector<f64>, c: &DVector<f64>) -> f64 {
-    crate::spectrum::eigenvalues(&(a + b * c.transpose())).map_or(f64::INFINITY, |e| {
+    crate::base::spectrum::eigenvalues(&(a + b * c.transpose())).map_or(f64::INFINITY, |e| {
         e.iter().map(|z| z.norm()).fold(0.0, f64::max)
     })
 }
@@ -320,7 +320,7 @@ fn discrete_margins(am: &DMatrix<f64>, bm: &DVector<f64>, cm: &DVector<f64>, ts:
 /// Margins of the sampled-data loop of any controller (LADRC, PID, the modified ADRC) with the
 /// plant `a`, constant `b` (exact ZOH at `ts`), broken at the plant input; the controller's
 /// linear map is identified from its step function ([`linear::identify`]).
-pub fn controller_margins<C: crate::controller::Controller>(
+pub fn controller_margins<C: crate::control::controller::Controller>(
     a: &[f64],
     b: f64,
     ctrl: &C,
@@ -333,7 +333,7 @@ pub fn controller_margins<C: crate::controller::Controller>(
 /// Margins of the continuous-time loop, broken at the plant input.
 pub fn continuous_margins(a: &[f64], b: f64, spec: &ControllerSpec) -> Margins {
     let (am, bm, cm) = linear::continuous_loop_broken(a, b, spec);
-    let fastest = crate::spectrum::eigenvalues(&am)
+    let fastest = crate::base::spectrum::eigenvalues(&am)
         .map(|e| e.iter().map(|z| z.norm()).fold(1.0, f64::max))
         .unwrap_or(1e3);
     let mut m = margins_of(
@@ -343,7 +343,7 @@ pub fn continuous_margins(a: &[f64], b: f64, spec: &ControllerSpec) -> Margins {
         None,
     );
     m.closed_loop_stable = Some(
-        crate::spectrum::eigenvalues(&(&am + &bm * cm.transpose()))
+        crate::base::spectrum::eigenvalues(&(&am + &bm * cm.transpose()))
             .is_some_and(|e| e.iter().all(|z| z.re < 0.0)),
     );
     m

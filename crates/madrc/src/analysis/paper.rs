@@ -1,7 +1,7 @@
 //! The paper's design procedure and stability analysis (section 5), evaluated numerically.
 
 use super::poly;
-use crate::controller::{ControllerSpec, Observer};
+use crate::control::controller::{ControllerSpec, Observer};
 use madrc_core::{Discretization, Limits};
 use nalgebra::Complex;
 use serde::{Deserialize, Serialize};
@@ -102,7 +102,7 @@ impl Bounds {
                 allowed,
             })
         };
-        if !(1..=crate::plant::MAX_ORDER).contains(&n) {
+        if !(1..=crate::model::plant::MAX_ORDER).contains(&n) {
             return err("order", n as f64, "an integer in 1 ..= 8");
         }
         for (f, v) in [
@@ -169,7 +169,7 @@ impl Bounds {
             limits: Limits::default(),
             discretization: Discretization::ZeroOrderHold,
         };
-        let (_, l) = crate::linear::coefficients(&spec);
+        let (_, l) = crate::control::linear::coefficients(&spec);
         // A design that overflows is no design: name the bound that drove it there.
         let driver = if w_c == self.h_rate_max {
             ("h_rate_max", self.h_rate_max)
@@ -365,7 +365,7 @@ pub fn observer_g(alpha: &[f64], l: &[f64], w: f64) -> Complex<f64> {
         .map_or(Complex::new(f64::NAN, f64::NAN), |x| s * x[n])
 }
 
-pub use crate::numeric::logspace;
+pub use crate::base::grid::logspace;
 
 /// The bound of Theorem 1 (ii) / eq. (54) for k = 1..n, with the worst case |1 - c0_bar| -> 1:
 /// `(H + D) / gamma^(n-k+1) + ||y*^(k)||_inf`.

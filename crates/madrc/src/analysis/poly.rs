@@ -50,7 +50,8 @@ pub fn roots(c: &[f64]) -> Vec<Complex<f64>> {
         }
     });
     // Balanced, as MATLAB's roots; a non-finite coefficient gives NaN roots.
-    crate::spectrum::eigenvalues(&m).unwrap_or_else(|| vec![Complex::new(f64::NAN, f64::NAN); n])
+    crate::base::spectrum::eigenvalues(&m)
+        .unwrap_or_else(|| vec![Complex::new(f64::NAN, f64::NAN); n])
 }
 
 /// Routh-Hurwitz: true when every root has a strictly negative real part. A zero in the first

@@ -6,9 +6,9 @@
 //! Everything here is for the linearised loop: b constant, no dead-zone, no limits.
 
 use super::poly;
-use crate::controller::{ControllerSpec, Observer};
-use crate::linear::{self, LinearSystem};
-pub use crate::uncertainty::{Distribution, Interval, ParameterBox, PlantPoint};
+use crate::control::controller::{ControllerSpec, Observer};
+use crate::control::linear::{self, LinearSystem};
+pub use crate::model::uncertainty::{Distribution, Interval, ParameterBox, PlantPoint};
 use nalgebra::Complex;
 use serde::Serialize;
 
@@ -17,7 +17,7 @@ use serde::Serialize;
 pub struct LoopPoles {
     /// Continuous-time closed-loop poles [rad/s], as [re, im].
     pub continuous: Vec<[f64; 2]>,
-    /// Estimated absolute error of each continuous pole [rad/s] ([`crate::spectrum::Spectrum`]).
+    /// Estimated absolute error of each continuous pole [rad/s] ([`crate::base::spectrum::Spectrum`]).
     pub continuous_uncertainty: Vec<f64>,
     /// Sampled-data closed-loop poles (z-plane), as [re, im].
     pub sampled: Vec<[f64; 2]>,
@@ -39,7 +39,7 @@ fn pairs(v: &[Complex<f64>]) -> Vec<[f64; 2]> {
 
 /// Eigenvalues of a loop matrix (balanced); `None` when the matrix is not finite.
 fn eigs(sys: &LinearSystem) -> Option<Vec<Complex<f64>>> {
-    crate::spectrum::eigenvalues(&sys.a)
+    crate::base::spectrum::eigenvalues(&sys.a)
 }
 
 /// Largest real part of the continuous loop's poles (+infinity when they cannot be computed, so
@@ -60,20 +60,20 @@ pub fn sampled_margin(a: &[f64], b: f64, spec: &ControllerSpec, ts: f64) -> f64 
 /// Both loops' poles for one plant, with error estimates. Continuous poles are sorted by
 /// decreasing real part, sampled ones by decreasing |z|.
 pub fn loop_poles(a: &[f64], b: f64, spec: &ControllerSpec, ts: f64) -> LoopPoles {
-    let nan = |dim: usize| crate::spectrum::Spectrum {
+    let nan = |dim: usize| crate::base::spectrum::Spectrum {
         values: vec![Complex::new(f64::NAN, f64::NAN); dim],
         uncertainty: vec![f64::INFINITY; dim],
     };
     let cs = linear::continuous_loop(a, b, spec);
-    let c = crate::spectrum::spectrum(&cs.a).unwrap_or_else(|| nan(cs.a.nrows()));
+    let c = crate::base::spectrum::spectrum(&cs.a).unwrap_or_else(|| nan(cs.a.nrows()));
     let ss = linear::sampled_loop(a, b, spec, ts);
-    let mut s = crate::spectrum::spectrum(&ss.a).unwrap_or_else(|| nan(ss.a.nrows()));
+    let mut s = crate::base::spectrum::spectrum(&ss.a).unwrap_or_else(|| nan(ss.a.nrows()));
     let mut order: Vec<usize> = (0..s.values.len()).collect();
     order.sort_by(|&i, &j| {
         let (x, y) = (s.values[i], s.values[j]);
         y.norm().total_cmp(&x.norm()).then(y.im.total_cmp(&x.im))
     });
-    s = crate::spectrum::Spectrum {
+    s = crate::base::spectrum::Spectrum {
         values: order.iter().map(|&i| s.values[i]).collect(),
         uncertainty: order.iter().map(|&i| s.uncertainty[i]).collect(),
     };
@@ -122,7 +122,7 @@ pub fn observer_poles(spec: &ControllerSpec) -> Vec<[f64; 2]> {
         }
         v
     });
-    let e = crate::spectrum::eigenvalues(&m)
+    let e = crate::base::spectrum::eigenvalues(&m)
         .unwrap_or_else(|| vec![Complex::new(f64::NAN, f64::NAN); n + 1]);
     pairs(&e)
 }
@@ -422,8 +422,8 @@ pub fn stability_map(
     (y0, y1): (f64, f64),
     res: usize,
 ) -> StabilityMap {
-    let x = crate::numeric::logspace(x0, x1, res);
-    let y = crate::numeric::logspace(y0, y1, res);
+    let x = crate::base::grid::logspace(x0, x1, res);
+    let y = crate::base::grid::logspace(y0, y1, res);
     let margin = y
         .iter()
         .map(|&yv| {
@@ -486,7 +486,7 @@ pub fn practical_design(
     nominal: &PlantPoint,
     bx: &ParameterBox,
     base: &ControllerSpec,
-    reference: &crate::reference::Reference,
+    reference: &crate::model::reference::Reference,
     horizon: f64,
     opt: &PracticalOptions,
     extra: &[PlantPoint],
@@ -521,9 +521,10 @@ pub fn practical_design(
         Some(nominal_rms(nominal, &s, ts, &r))
     };
     let mut best: Option<(f64, f64, f64, f64)> = None;
-    let gammas = crate::numeric::logspace(n as f64 + 0.5, (0.3 / ts).max(2.0 * n as f64 + 1.0), 8);
-    let k0s = crate::numeric::logspace(0.05, 200.0, 10);
-    let w0s = crate::numeric::logspace(10.0, 0.6 / ts, 9);
+    let gammas =
+        crate::base::grid::logspace(n as f64 + 0.5, (0.3 / ts).max(2.0 * n as f64 + 1.0), 8);
+    let k0s = crate::base::grid::logspace(0.05, 200.0, 10);
+    let w0s = crate::base::grid::logspace(10.0, 0.6 / ts, 9);
     for &g in &gammas {
         for &k in &k0s {
             for &w in &w0s {

@@ -121,7 +121,7 @@ impl ContinuousLoop {
                 mat[(n + i, n + j)] = self.ctrl.a[i][j];
             }
         }
-        crate::spectrum::eigenvalues(&mat).map_or(f64::INFINITY, |e| {
+        crate::base::spectrum::eigenvalues(&mat).map_or(f64::INFINITY, |e| {
             e.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max)
         })
     }

@@ -1,7 +1,7 @@
 //! Robust stability of the sampled loop proven over a whole box of plants (`madrc certify`).
 //!
-//! The loop is the one [`crate::sim`] runs: the controller's exact discrete linear map (its float
-//! coefficients, read by [`crate::linear::identify`]) and the plant of eq. (1) with constant b held
+//! The loop is the one [`crate::solve::sim`] runs: the controller's exact discrete linear map (its float
+//! coefficients, read by [`crate::control::linear::identify`]) and the plant of eq. (1) with constant b held
 //! by a zero-order hold at Ts. With the controller `u = K(z) y` and the plant `G = N_p / D_p`, the
 //! closed loop's characteristic polynomial is `chi = D_p D_k - N_p N_k` (a Schur complement and
 //! the matrix determinant lemma), of degree n + m. In the delta operator `gamma = (z - 1)/Ts`
@@ -27,7 +27,7 @@ pub mod zoh;
 
 pub use search::{certify, certify_until, worst_plant, Node, Options, Outcome, Verdict};
 
-use crate::controller::Controller;
+use crate::control::controller::Controller;
 use exact::{enclose, rational, transfer};
 use interval::{horner, Cx, Iv};
 use nalgebra::DMatrix;
@@ -50,7 +50,7 @@ pub struct ControllerMatrices {
 impl ControllerMatrices {
     /// The map of `ctrl` (below its limits), exactly as its step applies it.
     pub fn of<C: Controller>(ctrl: &C) -> ControllerMatrices {
-        let (a, b, c, d) = crate::linear::identify(ctrl);
+        let (a, b, c, d) = crate::control::linear::identify(ctrl);
         let m = a.nrows();
         ControllerMatrices {
             a: (0..m)
@@ -91,7 +91,7 @@ pub enum Params {
         order: usize,
     },
     /// Physical EHA parameters (`[uncertainty.eha]`): the coordinates are the fields named, the
-    /// others stay at `nominal` (the nine values of [`crate::plant::EhaPhysical::FIELDS`], SI);
+    /// others stay at `nominal` (the nine values of [`crate::model::plant::EhaPhysical::FIELDS`], SI);
     /// a and b(0, v) follow from the project's EHA model.
     Eha {
         /// The nine nominal values, in the order of `EhaPhysical::FIELDS`.
@@ -106,13 +106,13 @@ impl Params {
     pub fn names(&self) -> Vec<(String, String)> {
         match self {
             Params::Plant { order } => (0..*order)
-                .map(|i| (format!("a{i}"), crate::plant::a_unit(*order, i)))
-                .chain([("b".to_string(), crate::plant::b_unit(*order))])
+                .map(|i| (format!("a{i}"), crate::model::plant::a_unit(*order, i)))
+                .chain([("b".to_string(), crate::model::plant::b_unit(*order))])
                 .collect(),
             Params::Eha { fields, .. } => fields
                 .iter()
                 .map(|f| {
-                    let unit = crate::plant::EhaPhysical::unit(f).unwrap_or("");
+                    let unit = crate::model::plant::EhaPhysical::unit(f).unwrap_or("");
                     (f.clone(), unit.to_string())
                 })
                 .collect(),
@@ -128,7 +128,7 @@ impl Params {
     }
 
     fn index(name: &str) -> Option<usize> {
-        crate::plant::EhaPhysical::FIELDS
+        crate::model::plant::EhaPhysical::FIELDS
             .iter()
             .position(|f| f.0 == name)
     }
@@ -187,8 +187,8 @@ impl Params {
         match self {
             Params::Plant { order } => (p[..*order].to_vec(), p[*order]),
             Params::Eha { nominal, fields } => {
-                let mut e = crate::plant::EhaPhysical::default();
-                for (k, f) in crate::plant::EhaPhysical::FIELDS.iter().enumerate() {
+                let mut e = crate::model::plant::EhaPhysical::default();
+                for (k, f) in crate::model::plant::EhaPhysical::FIELDS.iter().enumerate() {
                     if let Some(slot) = e.field_mut(f.0) {
                         *slot = nominal[k];
                     }
@@ -205,7 +205,7 @@ impl Params {
 }
 
 /// The EHA model's a (eq. 1) and b(0, v) over intervals of the nine physical parameters, in the
-/// order of `EhaPhysical::FIELDS` (the formulas of [`crate::plant::EhaPhysical::coefficients`] and
+/// order of `EhaPhysical::FIELDS` (the formulas of [`crate::model::plant::EhaPhysical::coefficients`] and
 /// `gain_at_rest`).
 fn eha_plant(v: &[Iv]) -> (Vec<Iv>, Iv) {
     let (be, vt, ctl, m, k, c, area, ps, kv) =
@@ -530,7 +530,7 @@ pub fn radius_at(ctrl: &ControllerMatrices, a: &[f64], b: f64, ts: f64) -> f64 {
         aug[(n - 1, j)] = -a[j] * ts;
     }
     aug[(n - 1, n)] = ts;
-    let e = crate::spectrum::expm(&aug);
+    let e = crate::base::spectrum::expm(&aug);
     let mut mat = DMatrix::zeros(n + m, n + m);
     for i in 0..n {
         for j in 0..n {
@@ -548,7 +548,7 @@ pub fn radius_at(ctrl: &ControllerMatrices, a: &[f64], b: f64, ts: f64) -> f64 {
             mat[(n + i, n + j)] = ctrl.a[i][j];
         }
     }
-    crate::spectrum::eigenvalues(&mat).map_or(f64::INFINITY, |ev| {
+    crate::base::spectrum::eigenvalues(&mat).map_or(f64::INFINITY, |ev| {
         ev.iter().map(|z| z.norm()).fold(0.0, f64::max)
     })
 }

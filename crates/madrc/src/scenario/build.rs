@@ -21,7 +21,7 @@ impl Scenario {
             Some(vc) => Some(build_valve(p, vc)?),
         };
         let plant = if let Some(r) = &valve_params {
-            let red = crate::valve_cylinder::ValveCylinder::new(*r).reduce(0.0);
+            let red = crate::model::valve_cylinder::ValveCylinder::new(*r).reduce(0.0);
             NthOrderPlant::eha(red.eha).with_dead_zone(red.dead_zone)
         } else if let Some(eha) = &p.eha {
             if n != 3 {
@@ -256,7 +256,7 @@ impl Scenario {
                 Method::Rk4Tolerance {
                     tolerance: s
                         .tolerance
-                        .unwrap_or(crate::stiff::DEFAULT_TOLERANCE)
+                        .unwrap_or(crate::solve::stiff::DEFAULT_TOLERANCE)
                         .clamp(1e-15, 0.5),
                     intervals: (s.duration / s.ts).round() as u64,
                 }
@@ -286,7 +286,9 @@ impl Scenario {
                 "\"esdirk34\" with [plant.valve_cylinder] (its pressure dynamics are stiff)",
             ));
         }
-        let valve_tolerance = s.tolerance.unwrap_or(crate::stiff::DEFAULT_TOLERANCE);
+        let valve_tolerance = s
+            .tolerance
+            .unwrap_or(crate::solve::stiff::DEFAULT_TOLERANCE);
         if valve_params.is_some()
             && !(valve_tolerance.is_finite() && (1e-12..1e-3).contains(&valve_tolerance))
         {
@@ -380,7 +382,7 @@ impl Scenario {
                         "absent with [plant.fmu] (the FMU's parameters are its own)",
                     ));
                 }
-                let spec = crate::fmu_plant::FmuPlantSpec {
+                let spec = crate::solve::fmu_plant::FmuPlantSpec {
                     path: f.path.clone().into(),
                     input: f.input.clone(),
                     output: f.output.clone(),
@@ -486,7 +488,7 @@ impl Scenario {
                                 "(given)",
                                 format!(
                                     "a field of [plant.valve_cylinder]: {}",
-                                    crate::valve_cylinder::ValveCylinderParams::FIELDS
+                                    crate::model::valve_cylinder::ValveCylinderParams::FIELDS
                                         .iter()
                                         .map(|f| f.0)
                                         .collect::<Vec<_>>()
@@ -546,11 +548,11 @@ fn build_faults(
     f: &FaultsSection,
     plant: &NthOrderPlant,
 ) -> Result<(Faults, Option<(NthOrderPlant, f64)>), FieldError> {
-    if f.delay_samples > crate::sim::MAX_DELAY {
+    if f.delay_samples > crate::solve::sim::MAX_DELAY {
         return Err(invalid(
             "faults.delay_samples",
             f.delay_samples,
-            format!("0 ..= {}", crate::sim::MAX_DELAY),
+            format!("0 ..= {}", crate::solve::sim::MAX_DELAY),
         ));
     }
     if !(0.0..1.0).contains(&f.drop_probability) {
@@ -864,8 +866,8 @@ impl ControllerSection {
 /// Checks `[plant.valve_cylinder]` and what may not come with it.
 fn build_valve(
     p: &PlantSection,
-    vc: &crate::valve_cylinder::ValveCylinderParams,
-) -> Result<crate::valve_cylinder::ValveCylinderParams, FieldError> {
+    vc: &crate::model::valve_cylinder::ValveCylinderParams,
+) -> Result<crate::model::valve_cylinder::ValveCylinderParams, FieldError> {
     if p.order != 3 {
         return Err(invalid(
             "plant.order",

@@ -9,14 +9,16 @@
 //! [`builtin`] the paper's scenarios, [`model`] what a built scenario does (run, boxes, physical
 //! sets). The section types are re-exported here.
 
-use crate::controller::{AnyMadrc, ControllerSpec, Observer, SpecError};
-use crate::family::{Design, Family};
-use crate::integrate::Method;
-use crate::plant::{DeadZone, EhaPhysical, GainLaw, NthOrderPlant, SwitchedPlant, MAX_ORDER};
-use crate::reference::Reference;
-use crate::signal::Signal;
-use crate::sim::{self, Faults, Measurement, Outcome, Sample, Settings, SimError};
-use crate::uncertainty::{Distribution, Interval, ParameterBox, PlantPoint};
+use crate::control::controller::{AnyMadrc, ControllerSpec, Observer, SpecError};
+use crate::control::family::{Design, Family};
+use crate::model::plant::{
+    DeadZone, EhaPhysical, GainLaw, NthOrderPlant, SwitchedPlant, MAX_ORDER,
+};
+use crate::model::reference::Reference;
+use crate::model::signal::Signal;
+use crate::model::uncertainty::{Distribution, Interval, ParameterBox, PlantPoint};
+use crate::solve::integrate::Method;
+use crate::solve::sim::{self, Faults, Measurement, Outcome, Sample, Settings, SimError};
 use madrc_core::{Discretization, Limits};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -136,7 +138,7 @@ pub struct Model {
     /// The physical parameters the plant was derived from, when `[plant.eha]` gave them.
     pub physical: Option<EhaPhysical>,
     /// The simulated plant as an FMU (`[plant.fmu]`), in place of `plant` in every run.
-    pub plant_fmu: Option<crate::fmu_plant::FmuPlantSpec>,
+    pub plant_fmu: Option<crate::solve::fmu_plant::FmuPlantSpec>,
     /// The simulated plant as a valve-cylinder (`[plant.valve_cylinder]`), in place of `plant`
     /// (then its eq. (1) reduction) in every run.
     pub valve: Option<ValveModel>,
@@ -146,25 +148,25 @@ pub struct Model {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ValveModel {
     /// The plant.
-    pub plant: crate::valve_cylinder::ValveCylinder,
+    pub plant: crate::model::valve_cylinder::ValveCylinder,
     /// The stiff integrator's tolerances.
-    pub stiff: crate::stiff::StiffSettings,
+    pub stiff: crate::solve::stiff::StiffSettings,
     /// The position accuracy they were derived from [m].
     pub tolerance: f64,
     /// Initial state `[y, v, p1, p2, x_v, v_v, p_s]`: at rest at the initial position.
-    pub x0: [f64; crate::valve_cylinder::DIM],
+    pub x0: [f64; crate::model::valve_cylinder::DIM],
 }
 
 impl ValveModel {
     /// The model of `params` (valid), started at rest at `y0` [m], integrated to `tolerance` [m].
     pub fn new(
-        params: crate::valve_cylinder::ValveCylinderParams,
+        params: crate::model::valve_cylinder::ValveCylinderParams,
         y0: f64,
         tolerance: f64,
     ) -> Self {
-        let plant = crate::valve_cylinder::ValveCylinder::new(params);
+        let plant = crate::model::valve_cylinder::ValveCylinder::new(params);
         ValveModel {
-            stiff: crate::stiff::StiffSettings::for_position(&plant, tolerance),
+            stiff: crate::solve::stiff::StiffSettings::for_position(&plant, tolerance),
             x0: plant.rest_state(y0),
             tolerance,
             plant,
@@ -183,7 +185,7 @@ impl Scenario {
                 .to_string()
                 .trim_end()
                 .lines()
-                .map(|l| crate::human::clip_to(l, 160))
+                .map(|l| crate::base::text::clip_to(l, 160))
                 .collect::<Vec<_>>()
                 .join("\n"),
         })

@@ -13,7 +13,7 @@ impl Model {
         // g = 2: the corners alone.
         if let Some(corners) = self.physical_points(uncertainty, 2) {
             let hull = |f: &dyn Fn(&PlantPoint) -> f64| {
-                let (lo, hi) = crate::metrics::extent(corners.iter().map(f));
+                let (lo, hi) = crate::solve::metrics::extent(corners.iter().map(f));
                 Interval {
                     lo,
                     hi,
@@ -109,11 +109,11 @@ impl Model {
     }
 
     /// The scenario's controller, of its family, built at its sample time (f64).
-    pub fn built(&self) -> Result<crate::family::Built, String> {
+    pub fn built(&self) -> Result<crate::control::family::Built, String> {
         match &self.design {
             Some(d) => d.build_with(&self.controller, self.plant.b_nominal(), self.settings.ts),
             None => AnyMadrc::<f64>::build(&self.controller, self.settings.ts)
-                .map(crate::family::Built::Madrc)
+                .map(crate::control::family::Built::Madrc)
                 .map_err(|e| e.to_string()),
         }
     }
@@ -138,7 +138,7 @@ impl Model {
 
     /// Runs `ctrl` on the scenario's simulated plant (its FMU, its valve-cylinder, its plant with a
     /// parameter jump, or its eq. (1) / (3) plant) under `settings`.
-    pub fn simulate<C: crate::controller::Controller>(
+    pub fn simulate<C: crate::control::controller::Controller>(
         &self,
         ctrl: &C,
         settings: &Settings,
@@ -156,7 +156,7 @@ impl Model {
     /// let m = madrc::scenario::Scenario::paper().build().unwrap();
     /// let stop = AtomicBool::new(true);
     /// let r = m.run_stoppable(&stop, |_| {});
-    /// assert!(matches!(r, Err(madrc::sim::SimError::Stopped { time }) if time == 0.0));
+    /// assert!(matches!(r, Err(madrc::solve::sim::SimError::Stopped { time }) if time == 0.0));
     /// ```
     pub fn run_stoppable(
         &self,
@@ -180,7 +180,7 @@ impl Model {
         }
     }
 
-    fn simulate_in<C: crate::controller::Controller>(
+    fn simulate_in<C: crate::control::controller::Controller>(
         &self,
         ctrl: &C,
         settings: &Settings,
@@ -188,7 +188,7 @@ impl Model {
         sink: impl FnMut(&Sample),
     ) -> Result<Outcome, SimError> {
         if let Some(v) = &self.valve {
-            return crate::stiff::with_stepper(&v.plant, v.stiff, v.x0, |st| {
+            return crate::solve::stiff::with_stepper(&v.plant, v.stiff, v.x0, |st| {
                 self.stepped(st, ctrl, settings, stop, sink)
             })?;
         }
@@ -212,7 +212,7 @@ impl Model {
 
     /// [`sim::simulate_stepped`] on `st`, under [`sim::Stoppable`] when a stop flag is given (the
     /// check is compiled only into the runs that ask for it).
-    fn stepped<C: crate::controller::Controller, S: sim::Stepper + ?Sized>(
+    fn stepped<C: crate::control::controller::Controller, S: sim::Stepper + ?Sized>(
         &self,
         st: &mut S,
         ctrl: &C,
@@ -248,7 +248,7 @@ impl Model {
 
     /// With `[plant.valve_cylinder]`: its reduction to eq. (1) at the operating point, the
     /// assumptions judged for this scenario's reference.
-    pub fn reduction(&self) -> Option<crate::valve_cylinder::Reduction> {
+    pub fn reduction(&self) -> Option<crate::model::valve_cylinder::Reduction> {
         let v = self.valve.as_ref()?;
         Some(v.plant.reduce(self.reference_amplitude()))
     }
@@ -256,12 +256,12 @@ impl Model {
 
 impl Scenario {
     /// With `[plant.valve_cylinder]`, the same scenario on the plant's eq. (1) reduction
-    /// ([`crate::valve_cylinder::ValveCylinder::reduce`]): `[plant.eha]` with the valve-flow law and
+    /// ([`crate::model::valve_cylinder::ValveCylinder::reduce`]): `[plant.eha]` with the valve-flow law and
     /// `[plant.dead_zone]` in its place, RK4 to the same position tolerance, and the valve-cylinder's
     /// uncertainty dropped. `None` for any other plant.
     pub fn reduced(&self) -> Option<Scenario> {
         let vc = self.plant.valve_cylinder?;
-        let r = crate::valve_cylinder::ValveCylinder::new(vc).reduce(0.0);
+        let r = crate::model::valve_cylinder::ValveCylinder::new(vc).reduce(0.0);
         let mut s = self.clone();
         s.plant.valve_cylinder = None;
         s.plant.eha = Some(r.eha);
@@ -271,7 +271,7 @@ impl Scenario {
         s.simulation.tolerance = Some(
             self.simulation
                 .tolerance
-                .unwrap_or(crate::stiff::DEFAULT_TOLERANCE),
+                .unwrap_or(crate::solve::stiff::DEFAULT_TOLERANCE),
         );
         if let Some(u) = s.uncertainty.as_mut() {
             u.valve_cylinder.clear();

@@ -226,7 +226,7 @@ pub struct PlantSection {
     /// `[simulation] integrator = "esdirk34"`; not with `a`, `b`, `eha`, `dead_zone` (the
     /// overlap is the valve's own), `disturbance` (the load force is) or `fmu`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub valve_cylinder: Option<crate::valve_cylinder::ValveCylinderParams>,
+    pub valve_cylinder: Option<crate::model::valve_cylinder::ValveCylinderParams>,
 }
 
 /// `[plant.fmu]`: a plant FMU and the names of its variables.

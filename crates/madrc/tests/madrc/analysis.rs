@@ -89,7 +89,7 @@ mod loop_analysis {
     fn paper_report() {
         let s = Scenario::paper_uncertain();
         let m = s.build().unwrap();
-        let (r, _) = madrc::report::analyze(&s, &m);
+        let (r, _) = madrc::io::report::analyze(&s, &m);
         assert!(r.stable_continuous && r.stable_sampled);
         assert_eq!(r.observer_poles.len(), 4);
         // The published L do not put the observer poles at -100.

@@ -2,8 +2,8 @@
 //! margin code (the bisected stable range of b, a simulation with an extra measurement delay).
 
 use madrc::analysis::{margins, robust};
-use madrc::models::{linear_paper_plant, paper_controller};
 use madrc::scenario::{FaultsSection, GainLawName, Scenario};
+use madrc::study::models::{linear_paper_plant, paper_controller};
 
 /// The upper gain margin times b is the upper end of the stable range of b found by bisection,
 /// sampled and continuous (the loop gain is linear in b).
@@ -45,7 +45,7 @@ fn delay_margin_matches_a_delayed_simulation() {
     s.plant.initial_state = Some(vec![1e-3, 0.0, 0.0]);
     s.controller.u_max = None;
     s.controller.u_min = None;
-    s.reference = madrc::reference::Reference::Polynomial {
+    s.reference = madrc::model::reference::Reference::Polynomial {
         coefficients: vec![0.0],
     };
     s.simulation.duration = 200.0;
@@ -85,7 +85,7 @@ fn delay_margin_matches_a_delayed_simulation() {
 /// for b up to 2.8 times the nominal (the test above): its polynomial path is ill-conditioned.
 #[test]
 fn loop_gain_matches_python_control() {
-    use madrc::controller::{ControllerSpec, Observer};
+    use madrc::control::controller::{ControllerSpec, Observer};
     let v: serde_json::Value =
         serde_json::from_str(include_str!("../data/margins_reference.json")).unwrap();
     for case in v["cases"].as_array().unwrap() {
@@ -130,8 +130,8 @@ fn loop_gain_matches_python_control() {
 /// radius by the balanced eigensolver) loses stability.
 #[test]
 fn every_controller_has_consistent_margins() {
-    use madrc::compare::{ladrc_config, pid_config};
-    use madrc::controller::{AnyLadrc, AnyMadrc, PidController};
+    use madrc::control::controller::{AnyLadrc, AnyMadrc, PidController};
+    use madrc::study::compare::{ladrc_config, pid_config};
     let s = Scenario::paper();
     let m = s.build().unwrap();
     let (a, b, ts) = (m.plant.a().to_vec(), m.plant.b_nominal(), 1e-3);
@@ -150,7 +150,7 @@ fn every_controller_has_consistent_margins() {
     assert!((p1[0] - p2[0]).abs() < 1e-7, "{p1:?} {p2:?}");
 
     let radius = |closed: nalgebra::DMatrix<f64>| {
-        madrc::spectrum::eigenvalues(&closed)
+        madrc::base::spectrum::eigenvalues(&closed)
             .unwrap()
             .iter()
             .map(|z| z.norm())
@@ -172,13 +172,13 @@ fn every_controller_has_consistent_margins() {
         "LADRC",
         margins::controller_margins(&a, b, &ladrc, ts),
         &|bb| {
-            let (al, bl, cl) = madrc::linear::controller_loop_broken(&a, bb, &ladrc, ts);
+            let (al, bl, cl) = madrc::control::linear::controller_loop_broken(&a, bb, &ladrc, ts);
             radius(&al + &bl * cl.transpose()) < 1.0
         },
     );
     let pid = PidController::build(&pid_config(&m).unwrap(), ts).unwrap();
     check("PID", margins::controller_margins(&a, b, &pid, ts), &|bb| {
-        let (al, bl, cl) = madrc::linear::controller_loop_broken(&a, bb, &pid, ts);
+        let (al, bl, cl) = madrc::control::linear::controller_loop_broken(&a, bb, &pid, ts);
         radius(&al + &bl * cl.transpose()) < 1.0
     });
 }

@@ -1,7 +1,7 @@
 //! Analysis: the real observer's G(s) and M(s) (eq. 23 from A_m - L C) beside eq. (24)-(25).
 
 use madrc::analysis::paper;
-use madrc::report;
+use madrc::io::report;
 use madrc_core::design::{filter_alpha, place_observer};
 use nalgebra::Complex;
 

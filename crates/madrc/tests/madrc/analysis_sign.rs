@@ -3,7 +3,7 @@
 //! stability boundary, for both signs.
 
 use madrc::analysis::robust;
-use madrc::report::{analyze, Report};
+use madrc::io::report::{analyze, Report};
 use madrc::scenario::Scenario;
 
 /// A constant-b plant of order 3 (the paper EHA's a at rest) or 2, with the paper's controller

@@ -2,7 +2,7 @@
 //! (`tools/eig_reference.py`, mpmath at 60 digits, kept in `tests/data/eig_reference.json`).
 
 use madrc::analysis::robust;
-use madrc::controller::{ControllerSpec, Observer};
+use madrc::control::controller::{ControllerSpec, Observer};
 use madrc_core::{Discretization, Limits};
 use serde_json::Value;
 
@@ -71,7 +71,7 @@ fn nearest(set: &[[f64; 2]], p: [f64; 2]) -> f64 {
 fn placed_gains_match_extended_precision() {
     for case in reference() {
         let spec = spec_of(&case);
-        let (_, l) = madrc::linear::coefficients(&spec);
+        let (_, l) = madrc::control::linear::coefficients(&spec);
         for (x, r) in l.iter().zip(floats(&case["observer_gains"])) {
             assert!(
                 (x - r).abs() <= 1e-12 * r.abs(),
@@ -168,8 +168,8 @@ fn error_estimates_are_of_the_perturbation_size() {
     let a = nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![
         -1.0, -3.0, -10.0, -30.0, -100.0, -300.0,
     ]));
-    let sp = madrc::spectrum::spectrum(&a).unwrap();
-    let bound = 10.0 * (madrc::spectrum::PERTURBATION + 8.0 * f64::EPSILON) * a.norm();
+    let sp = madrc::base::spectrum::spectrum(&a).unwrap();
+    let bound = 10.0 * (madrc::base::spectrum::PERTURBATION + 8.0 * f64::EPSILON) * a.norm();
     for (z, u) in sp.values.iter().zip(&sp.uncertainty) {
         assert!(
             *u <= bound && *u > 0.0,

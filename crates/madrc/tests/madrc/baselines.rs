@@ -108,8 +108,8 @@ mod pyadrc_cross_check {
 }
 
 mod comparison {
-    use madrc::compare;
     use madrc::scenario::Scenario;
+    use madrc::study::compare;
 
     /// The comparison runs the scenario's own controller (its row equals a plain run), and the
     /// Ziegler-Nichols gains follow from the exact ultimate point of the EHA:
@@ -142,8 +142,8 @@ mod comparison {
 /// derivative, the last slot of the simulator's reference buffer.
 #[test]
 fn ladrc_of_the_largest_order_runs() {
-    use madrc::controller::AnyLadrc;
-    use madrc::plant::{GainLaw, NthOrderPlant};
+    use madrc::control::controller::AnyLadrc;
+    use madrc::model::plant::{GainLaw, NthOrderPlant};
     use madrc_core::baseline::LadrcConfig;
     // An order-8 discrete model is observable to working precision only with a long Ts
     // (ts^8 / 8! against 1): 0.5 s.
@@ -156,13 +156,13 @@ fn ladrc_of_the_largest_order_runs() {
         limits: madrc_core::Limits::default(),
     };
     let c = AnyLadrc::build(8, &cfg, 0.5).unwrap();
-    let r = madrc::reference::Reference::Sine {
+    let r = madrc::model::reference::Reference::Sine {
         amplitude: 0.01,
         frequency: 0.01,
         phase: 0.0,
         offset: 0.0,
     };
-    let o = madrc::sim::simulate(
+    let o = madrc::solve::sim::simulate(
         &plant,
         &c,
         &r,
@@ -177,10 +177,10 @@ fn ladrc_of_the_largest_order_runs() {
 /// sample for sample, to rounding; with b0 of the wrong sign it diverges.
 #[test]
 fn ladrc_sign_mirror() {
-    use madrc::controller::AnyLadrc;
-    use madrc::plant::{GainLaw, NthOrderPlant};
+    use madrc::control::controller::AnyLadrc;
+    use madrc::model::plant::{GainLaw, NthOrderPlant};
     use madrc_core::baseline::LadrcConfig;
-    let r = madrc::reference::Reference::Sine {
+    let r = madrc::model::reference::Reference::Sine {
         amplitude: 0.01,
         frequency: 2.0,
         phase: 0.0,
@@ -198,7 +198,8 @@ fn ladrc_sign_mirror() {
         };
         let c = AnyLadrc::build(2, &cfg, 1e-3).unwrap();
         let mut out = Vec::new();
-        let res = madrc::sim::simulate(&plant, &c, &r, &s, &[0.0; 8], |x| out.push((x.y, x.u)));
+        let res =
+            madrc::solve::sim::simulate(&plant, &c, &r, &s, &[0.0; 8], |x| out.push((x.y, x.u)));
         (res, out)
     };
     let (ok_pos, pos) = run(40.0, 40.0);
@@ -215,17 +216,17 @@ fn ladrc_sign_mirror() {
 /// trajectory the simulator reports (independent of the metrics accumulator).
 #[test]
 fn rms_error_is_that_of_the_trajectory() {
-    let plant = madrc::models::linear_paper_plant();
-    let spec = madrc::models::paper_controller();
+    let plant = madrc::study::models::linear_paper_plant();
+    let spec = madrc::study::models::paper_controller();
     let s = crate::settings(1e-3, 3.0, 4);
-    let r = madrc::reference::Reference::Paper {
+    let r = madrc::model::reference::Reference::Paper {
         amplitude: 0.005,
         w1: 0.2,
         w2: 0.5,
     };
-    let c = madrc::controller::AnyMadrc::<f64>::build(&spec, s.ts).unwrap();
+    let c = madrc::control::controller::AnyMadrc::<f64>::build(&spec, s.ts).unwrap();
     let mut es = Vec::new();
-    let o = madrc::sim::simulate(&plant, &c, &r, &s, &[0.0; 8], |x| es.push(x.e)).unwrap();
+    let o = madrc::solve::sim::simulate(&plant, &c, &r, &s, &[0.0; 8], |x| es.push(x.e)).unwrap();
     let rms = (es.iter().map(|e| e * e).sum::<f64>() / es.len() as f64).sqrt();
     assert_eq!(es.len(), 3000);
     assert!(

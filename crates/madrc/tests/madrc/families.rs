@@ -1,10 +1,10 @@
 //! `[controller] family`: a scenario holds an LADRC or a PID as well as the modified ADRC, built
-//! by the same code path as `compare`'s candidates (`madrc::family::Design`), and validated with
+//! by the same code path as `compare`'s candidates (`madrc::control::family::Design`), and validated with
 //! the usual messages.
 
-use madrc::compare::{self, Candidate};
-use madrc::family::Family;
+use madrc::control::family::Family;
 use madrc::scenario::Scenario;
+use madrc::study::compare::{self, Candidate};
 
 /// The paper scenario with `[controller]` replaced by `section` (TOML lines), for 2 s.
 fn with_controller(section: &str) -> Scenario {
@@ -143,7 +143,7 @@ fn the_analysis_of_a_pi_loop_has_its_exact_poles() {
     s.plant.initial_state = None;
     s.uncertainty = None;
     let m = s.build().expect("a first-order PI scenario");
-    let r = madrc::family_report::analyze_family(&s, &m).expect("analysed");
+    let r = madrc::io::family_report::analyze_family(&s, &m).expect("analysed");
     let ts = m.settings.ts;
     let phi = (-a0 * ts).exp();
     let g = b * (1.0 - phi) / a0;

@@ -3,9 +3,9 @@
 //! `tools/hopsan/extract.py` into `tests/data/hopsan/`, reproduced with the same parameters and
 //! inputs. Where and why the models differ: docs/VALVE-CYLINDER.md, "Checked against Hopsan".
 
-use madrc::plant::Plant;
+use madrc::model::plant::Plant;
+use madrc::model::valve_cylinder::{ValveCylinder, ValveCylinderParams, DIM};
 use madrc::scenario::Scenario;
-use madrc::valve_cylinder::{ValveCylinder, ValveCylinderParams, DIM};
 use std::path::Path;
 
 /// Rows of a CSV of `tests/data/hopsan/` (comment lines and the header skipped).
@@ -117,13 +117,13 @@ fn four_three_valve_flows_match_hopsan() {
 
 /// The shipped scenario of Hopsan's Position Servo (`family = "pid"`: Hopsan's PI on the
 /// spool), run at a position accuracy `tolerance` [m].
-fn servo_run(tolerance: f64) -> Vec<madrc::sim::Sample> {
+fn servo_run(tolerance: f64) -> Vec<madrc::solve::sim::Sample> {
     let p =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/hopsan-position-servo.toml");
     let mut s = Scenario::load(&p).expect("valid").0;
     s.simulation.tolerance = Some(tolerance);
     let m = s.build().expect("builds");
-    assert_eq!(m.family(), madrc::family::Family::Pid);
+    assert_eq!(m.family(), madrc::control::family::Family::Pid);
     let mut v = Vec::new();
     m.run(|s| v.push(*s)).expect("runs");
     v

@@ -2,13 +2,13 @@
 //! `controller::eso::...`): the controller against exact linear references, analytic transfer
 //! functions, and the paper scenario. Shared fixtures are here.
 
-use madrc::controller::{AnyMadrc, ControllerSpec, Observer};
-use madrc::integrate::Method;
-use madrc::linear;
-use madrc::models::{linear_paper_plant, paper_controller};
-use madrc::reference::Reference;
+use madrc::control::controller::{AnyMadrc, ControllerSpec, Observer};
+use madrc::control::linear;
+use madrc::model::reference::Reference;
 use madrc::scenario::Scenario;
-use madrc::sim::{simulate, Measurement, Sample, Settings};
+use madrc::solve::integrate::Method;
+use madrc::solve::sim::{simulate, Measurement, Sample, Settings};
+use madrc::study::models::{linear_paper_plant, paper_controller};
 use madrc_core::design::{filter_alpha, observer_matrix, place_observer};
 use madrc_core::{Discretization, Eso, FilterQ0, Limits};
 use nalgebra::{Complex, DMatrix, DVector};
@@ -25,7 +25,7 @@ fn settings(ts: f64, duration: f64, substeps: usize) -> Settings {
 }
 
 fn run(
-    plant: &madrc::plant::NthOrderPlant,
+    plant: &madrc::model::plant::NthOrderPlant,
     spec: &ControllerSpec,
     r: &Reference,
     s: &Settings,

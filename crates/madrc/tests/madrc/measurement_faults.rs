@@ -2,7 +2,7 @@
 //! by the exact effect it must have, not by a bound the fault-free run already meets.
 
 use madrc::scenario::{FaultsSection, Scenario};
-use madrc::sim::Sample;
+use madrc::solve::sim::Sample;
 use std::sync::atomic::AtomicBool;
 
 fn samples(s: &Scenario) -> Vec<Sample> {
@@ -116,7 +116,7 @@ fn divergence_is_where_y_leaves_the_bound() {
     let mut last = Vec::new();
     let err = model.run(|x| last.push(x.y)).unwrap_err();
     match err {
-        madrc::sim::SimError::Diverged { time, state, .. } => {
+        madrc::solve::sim::SimError::Diverged { time, state, .. } => {
             assert!(state[0].abs() > 0.01, "state {state:?}");
             assert!(
                 last.iter().all(|y| y.abs() <= 0.01),
@@ -140,7 +140,7 @@ fn monte_carlo_noise_depends_on_the_run() {
     s.measurement.noise_std = 1e-6;
     let model = s.build().unwrap();
     let stop = AtomicBool::new(false);
-    let out = madrc::montecarlo::run(&s, &model, 10, 1, 16, &stop, |_| {});
+    let out = madrc::study::montecarlo::run(&s, &model, 10, 1, 16, &stop, |_| {});
     let rms: Vec<f64> = out
         .runs
         .iter()
@@ -149,7 +149,7 @@ fn monte_carlo_noise_depends_on_the_run() {
     for i in 1..rms.len() {
         assert_ne!(rms[i], rms[0], "runs 0 and {i} had the same noise");
     }
-    let two = madrc::montecarlo::run(&s, &model, 3, 1, 16, &stop, |_| {});
+    let two = madrc::study::montecarlo::run(&s, &model, 3, 1, 16, &stop, |_| {});
     for i in 0..3 {
         assert_eq!(two.runs[i].metrics, out.runs[i].metrics);
     }

@@ -4,7 +4,7 @@ use super::*;
 
 mod runs {
     use super::*;
-    use madrc::montecarlo::{self, Envelope, Sampler};
+    use madrc::study::montecarlo::{self, Envelope, Sampler};
     use std::sync::atomic::AtomicBool;
 
     fn short_uncertain() -> (Scenario, madrc::scenario::Model) {
@@ -121,8 +121,15 @@ mod runs {
                     let plant = sampler.plant(&d);
                     let mut st = m.settings;
                     st.measurement.noise_std = d.noise_std;
-                    let o = madrc::sim::simulate(&plant, &ctrl, &m.reference, &st, &d.x0, |_| {})
-                        .unwrap();
+                    let o = madrc::solve::sim::simulate(
+                        &plant,
+                        &ctrl,
+                        &m.reference,
+                        &st,
+                        &d.x0,
+                        |_| {},
+                    )
+                    .unwrap();
                     let kernel = match integrator {
                         IntegratorName::Exponential3 => "etd3rk",
                         IntegratorName::Exponential => "etd2rk",
@@ -220,7 +227,7 @@ mod runs {
     fn physical_uncertain() -> (Scenario, madrc::scenario::Model) {
         let mut s = Scenario::paper();
         s.simulation.duration = 1.0;
-        let nominal = madrc::plant::EhaPhysical::default();
+        let nominal = madrc::model::plant::EhaPhysical::default();
         s.uncertainty = Some(madrc::scenario::UncertaintySection {
             eha: Some(madrc::scenario::EhaUncertainty {
                 bulk_modulus: Some(iv(5.0e8, 9.0e8)),
@@ -242,7 +249,7 @@ mod runs {
     fn physical_draws_define_the_plant() {
         let (s, m) = physical_uncertain();
         let sampler = Sampler::new(&s, &m, 2);
-        let nominal = madrc::plant::EhaPhysical::default();
+        let nominal = madrc::model::plant::EhaPhysical::default();
         for i in 0..200 {
             let d = sampler.draw(i);
             let p = d.eha.expect("physical set drawn");
@@ -256,9 +263,9 @@ mod runs {
             );
             assert_eq!(d.a, p.coefficients().to_vec());
             assert_eq!(d.b, p.gain_at_rest());
-            let want =
-                madrc::plant::NthOrderPlant::eha(p).with_dead_zone(madrc::plant::DeadZone::paper());
-            use madrc::plant::Plant;
+            let want = madrc::model::plant::NthOrderPlant::eha(p)
+                .with_dead_zone(madrc::model::plant::DeadZone::paper());
+            use madrc::model::plant::Plant;
             assert_eq!(sampler.plant(&d).valve_flow_rhs(), want.valve_flow_rhs());
             assert!((-1e-3..=1e-3).contains(&d.x0[0]) && (0.0..=1e-3).contains(&d.x0[1]));
             assert_eq!(d.x0[2], 0.0);
@@ -280,7 +287,7 @@ mod runs {
         });
         let m = s.build().unwrap();
         let bx = m.parameter_box(s.uncertainty.as_ref());
-        let with_mass = |mass| madrc::plant::EhaPhysical {
+        let with_mass = |mass| madrc::model::plant::EhaPhysical {
             mass,
             ..Default::default()
         };
@@ -324,7 +331,7 @@ mod runs {
             }
             assert!(bx.b.lo <= p.b && p.b <= bx.b.hi);
         }
-        let nominal = madrc::plant::EhaPhysical::default();
+        let nominal = madrc::model::plant::EhaPhysical::default();
         let corner = |f: fn(&madrc::analysis::robust::Interval) -> f64| {
             let e = u.unwrap().eha.as_ref().unwrap();
             e.apply(&nominal, |_, iv| f(iv))
@@ -369,7 +376,7 @@ mod runs {
     #[test]
     fn dead_zone_slopes_per_side() {
         let mut s = Scenario::paper();
-        s.plant.dead_zone = Some(madrc::plant::DeadZone {
+        s.plant.dead_zone = Some(madrc::model::plant::DeadZone {
             left: -0.1,
             right: 0.05,
             slope_left: 2.0,

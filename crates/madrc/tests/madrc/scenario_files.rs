@@ -118,7 +118,7 @@ mod properties {
 }
 
 mod reference_validation {
-    use madrc::reference::Reference;
+    use madrc::model::reference::Reference;
     use madrc::scenario::Scenario;
 
     /// A bad reference is refused naming its field.

@@ -91,7 +91,7 @@ mod paper_scenario {
         )
         .unwrap_err();
         match err {
-            madrc::sim::SimError::Diverged { time, state, .. } => {
+            madrc::solve::sim::SimError::Diverged { time, state, .. } => {
                 assert!(time > 0.0 && time < 10.0);
                 assert_eq!(state.len(), 3);
             }
@@ -102,8 +102,8 @@ mod paper_scenario {
 
 mod simulator {
     use super::*;
-    use madrc::plant::{GainLaw, NthOrderPlant};
-    use madrc::signal::Signal;
+    use madrc::model::plant::{GainLaw, NthOrderPlant};
+    use madrc::model::signal::Signal;
 
     /// The paper scenario under adaptive Dormand-Prince (rtol 1e-10) and under RK4 with 10
     /// substeps agree to 1e-9 m: RK4's step is small enough and the event-free ZOH interval
@@ -198,7 +198,7 @@ mod faults {
         t0: f64,
         t1: f64,
         linear: bool,
-    ) -> Result<(f64, f64), madrc::sim::SimError> {
+    ) -> Result<(f64, f64), madrc::solve::sim::SimError> {
         let mut s = Scenario::paper();
         s.simulation.duration = 20.0;
         if linear {
@@ -356,7 +356,7 @@ mod faults {
             true,
         );
         match r {
-            Err(madrc::sim::SimError::Diverged { time, state, .. }) => {
+            Err(madrc::solve::sim::SimError::Diverged { time, state, .. }) => {
                 assert!(time > 5.0 && time < 20.0, "diverged at {time}");
                 assert_eq!(state.len(), 3);
             }

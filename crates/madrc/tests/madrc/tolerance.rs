@@ -2,9 +2,9 @@
 //! with their substeps chosen to meet a position accuracy.
 
 use madrc::scenario::Scenario;
-use madrc::sim::Sample;
+use madrc::solve::sim::Sample;
 
-fn run(s: &Scenario) -> (Vec<Sample>, madrc::integrate::Stats) {
+fn run(s: &Scenario) -> (Vec<Sample>, madrc::solve::integrate::Stats) {
     let m = s.build().expect("valid");
     let mut v = Vec::new();
     let o = m.run(|x| v.push(*x)).expect("runs");
@@ -99,7 +99,7 @@ fn a_loose_tolerance_is_rk4_x1_bit_for_bit() {
     let (mut checks, mut k, mut gap) = (0u64, 0u64, 1u64);
     while k < 5000 {
         checks += 1;
-        gap = (2 * gap).min(madrc::integrate::CHECK_EVERY);
+        gap = (2 * gap).min(madrc::solve::integrate::CHECK_EVERY);
         k += gap;
     }
     assert_eq!(checks, 6 + (5000 - 126u64).div_ceil(64));
@@ -154,9 +154,9 @@ fn the_default_keeps_every_printed_digit() {
     let run = |s: &Scenario| s.build().unwrap().run(|_| {}).unwrap();
     let (got, want) = (run(&s), run(&r));
     assert_eq!(got.integrator.kernel, "etd2rk");
-    for name in madrc::sweep::METRICS.split(", ") {
-        let shown = |o: &madrc::sim::Outcome| {
-            madrc::human::sig(madrc::sweep::metric(&o.metrics, name).unwrap(), 6)
+    for name in madrc::study::sweep::METRICS.split(", ") {
+        let shown = |o: &madrc::solve::sim::Outcome| {
+            madrc::base::text::sig(madrc::study::sweep::metric(&o.metrics, name).unwrap(), 6)
         };
         assert_eq!(shown(&got), shown(&want), "{name}");
     }
@@ -164,8 +164,8 @@ fn the_default_keeps_every_printed_digit() {
     loose.simulation.tolerance = Some(1e-9);
     let l = run(&loose);
     assert_ne!(
-        madrc::human::sig(l.metrics.total_variation_u, 6),
-        madrc::human::sig(want.metrics.total_variation_u, 6),
+        madrc::base::text::sig(l.metrics.total_variation_u, 6),
+        madrc::base::text::sig(want.metrics.total_variation_u, 6),
         "1e-9 m would keep every digit too: the default could be looser"
     );
 }

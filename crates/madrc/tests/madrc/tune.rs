@@ -2,7 +2,7 @@
 //! robust stability, and ranking the families as theory says where the answer is known.
 
 use madrc::scenario::Scenario;
-use madrc::tune::{self, Design, Family, Problem, TuneOptions};
+use madrc::study::tune::{self, Design, Family, Problem, TuneOptions};
 use rand::{Rng, SeedableRng};
 
 /// A double integrator b/s^2 (b = 100 m/(s^2 V), uncertain within [80, 125] when `box_b`),
@@ -100,12 +100,13 @@ fn robust_verdict_holds_in_simulation() {
         for _ in 0..40 {
             let b = bx.b.lo + (bx.b.hi - bx.b.lo) * rng.gen::<f64>();
             let plant = m.plant.with_b(b);
-            let o = madrc::sim::simulate(&plant, &c, &m.reference, &m.settings, &m.x0, |_| {})
-                .unwrap_or_else(|e| panic!("{f:?} at b = {b}: {e}"));
+            let o =
+                madrc::solve::sim::simulate(&plant, &c, &m.reference, &m.settings, &m.x0, |_| {})
+                    .unwrap_or_else(|e| panic!("{f:?} at b = {b}: {e}"));
             mc_max = mc_max.max(o.metrics.rms_error);
         }
         for v in [bx.b.lo, bx.b.hi] {
-            let o = madrc::sim::simulate(
+            let o = madrc::solve::sim::simulate(
                 &m.plant.with_b(v),
                 &c,
                 &m.reference,
@@ -232,7 +233,7 @@ fn pareto_levels_span_the_optima() {
         })
         .collect();
     let tops: Vec<f64> = t.iter().map(|t| t.evaluation.sensor_u_rms).collect();
-    let (lo, hi) = madrc::numeric::extent(tops.iter().copied());
+    let (lo, hi) = madrc::base::grid::extent(tops.iter().copied());
     let l = tune::pareto_levels(&t, 4);
     assert_eq!(l.len(), 4);
     assert!(l[0] < hi && l.windows(2).all(|w| w[1] < w[0]), "{l:?}");
@@ -274,7 +275,7 @@ fn robust_verdict_holds_on_the_paper_box() {
     s.measurement.noise_std = 2e-6;
     let m = s.build().unwrap();
     let p = problem(&s, &m);
-    let sampler = madrc::montecarlo::Sampler::new(&s, &m, 17);
+    let sampler = madrc::study::montecarlo::Sampler::new(&s, &m, 17);
     for f in [Family::Pid, Family::Madrc] {
         let t = tune::tune(
             &p,
@@ -292,8 +293,9 @@ fn robust_verdict_holds_on_the_paper_box() {
         for i in 0..30 {
             let d = sampler.draw(i);
             let plant = sampler.plant(&d);
-            let o = madrc::sim::simulate(&plant, &c, &m.reference, &m.settings, &m.x0, |_| {})
-                .unwrap_or_else(|e| panic!("{f:?}, draw {i}: {e}"));
+            let o =
+                madrc::solve::sim::simulate(&plant, &c, &m.reference, &m.settings, &m.x0, |_| {})
+                    .unwrap_or_else(|e| panic!("{f:?}, draw {i}: {e}"));
             mc_max = mc_max.max(o.metrics.rms_error);
         }
         let w = t.evaluation.worst_rms_error;

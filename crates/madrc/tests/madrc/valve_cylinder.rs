@@ -2,17 +2,17 @@
 //! fine-step RK4 reference, its eq. (1) reduction reproduces it where the reduction's assumptions
 //! hold, and every command runs on it.
 
-use madrc::integrate::Method;
+use madrc::model::valve_cylinder::{ValveCylinder, ValveCylinderParams};
 use madrc::scenario::{Model, Scenario};
-use madrc::sim::{Sample, Settings};
-use madrc::valve_cylinder::{ValveCylinder, ValveCylinderParams};
+use madrc::solve::integrate::Method;
+use madrc::solve::sim::{Sample, Settings};
 use std::path::Path;
 
-fn uniform(lo: f64, hi: f64) -> madrc::uncertainty::Interval {
-    madrc::uncertainty::Interval {
+fn uniform(lo: f64, hi: f64) -> madrc::model::uncertainty::Interval {
+    madrc::model::uncertainty::Interval {
         lo,
         hi,
-        distribution: madrc::uncertainty::Distribution::Uniform,
+        distribution: madrc::model::uncertainty::Distribution::Uniform,
     }
 }
 
@@ -66,13 +66,14 @@ fn stiff_integrator_agrees_with_fine_step_rk4() {
     let m = s.build().unwrap();
     let stiff = run(&m);
     let v = m.valve.unwrap();
-    let ctrl = madrc::controller::AnyMadrc::<f64>::build(&m.controller, m.settings.ts).unwrap();
+    let ctrl =
+        madrc::control::controller::AnyMadrc::<f64>::build(&m.controller, m.settings.ts).unwrap();
     let settings = Settings {
         method: Method::Rk4 { substeps: 1000 },
         ..m.settings
     };
     let mut fine = Vec::new();
-    madrc::sim::simulate(&v.plant, &ctrl, &m.reference, &settings, &v.x0, |x| {
+    madrc::solve::sim::simulate(&v.plant, &ctrl, &m.reference, &settings, &v.x0, |x| {
         fine.push(*x)
     })
     .unwrap();
@@ -185,8 +186,8 @@ fn load_step_transient_and_physical_pressures() {
 fn end_stop_holds_the_piston() {
     let plant = ValveCylinder::new(ValveCylinderParams::default());
     let x0 = plant.rest_state(0.0);
-    let set = madrc::stiff::StiffSettings::for_position(&plant, 1e-8);
-    let y = madrc::stiff::with_stepper(&plant, set, x0, |st| {
+    let set = madrc::solve::stiff::StiffSettings::for_position(&plant, 1e-8);
+    let y = madrc::solve::stiff::with_stepper(&plant, set, x0, |st| {
         let mut ymax = f64::MIN;
         for k in 0..2000 {
             let t = k as f64 * 1e-3;
@@ -260,10 +261,10 @@ fn montecarlo_over_physical_parameters() {
         .insert("supply_pressure".into(), uniform(10e6, 20e6));
     s.uncertainty = Some(u);
     let m = s.build().unwrap();
-    madrc::montecarlo::check(&s, &m).unwrap();
+    madrc::study::montecarlo::check(&s, &m).unwrap();
     let stop = std::sync::atomic::AtomicBool::new(false);
-    let a = madrc::montecarlo::run(&s, &m, 4, 7, 4, &stop, |_| {});
-    let b = madrc::montecarlo::run(&s, &m, 4, 7, 1, &stop, |_| {});
+    let a = madrc::study::montecarlo::run(&s, &m, 4, 7, 4, &stop, |_| {});
+    let b = madrc::study::montecarlo::run(&s, &m, 4, 7, 1, &stop, |_| {});
     assert_eq!(a.runs, b.runs);
     let rms: Vec<f64> = a
         .runs
@@ -275,7 +276,7 @@ fn montecarlo_over_physical_parameters() {
     assert!(masses.iter().all(|&x| (50.0..=400.0).contains(&x)));
     let mut bad = s.clone();
     bad.uncertainty.as_mut().unwrap().b = Some(uniform(1.0, 2.0));
-    let e = madrc::montecarlo::check(&bad, &bad.build().unwrap()).unwrap_err();
+    let e = madrc::study::montecarlo::check(&bad, &bad.build().unwrap()).unwrap_err();
     assert!(
         e.contains("uncertainty.b") && e.contains("valve_cylinder"),
         "{e}"
@@ -288,7 +289,7 @@ fn montecarlo_over_physical_parameters() {
 fn sweep_of_supply_pressure() {
     let mut s = shipped();
     s.simulation.duration = 5.0;
-    let p = madrc::sweep::Param::parse("valve_cylinder.supply_pressure=5e6:20e6:2").unwrap();
+    let p = madrc::study::sweep::Param::parse("valve_cylinder.supply_pressure=5e6:20e6:2").unwrap();
     assert_eq!(p.unit(3), "Pa");
     let rms = |v: f64| {
         let mut t = s.clone();
@@ -298,10 +299,10 @@ fn sweep_of_supply_pressure() {
     };
     let (lo, hi) = (rms(5e6), rms(20e6));
     assert!(lo > hi, "{lo:e} vs {hi:e}");
-    let q = madrc::sweep::Param::parse("valve_cylinder.bogus=1:2:2").unwrap();
+    let q = madrc::study::sweep::Param::parse("valve_cylinder.bogus=1:2:2").unwrap();
     let e = q.apply(&mut s.clone(), 1.0).unwrap_err();
     assert!(e.contains("supply_pressure"), "{e}");
-    let b = madrc::sweep::Param::parse("b=1:2:2").unwrap();
+    let b = madrc::study::sweep::Param::parse("b=1:2:2").unwrap();
     assert!(b
         .apply(&mut s.clone(), 1.0)
         .unwrap_err()

@@ -1,0 +1,383 @@
+//! The tuner: Nelder-Mead from the untuned design and seeded restarts, and the cutting-plane
+//! loop that certifies what it returns.
+
+use super::*;
+use crate::model::uncertainty::PlantPoint;
+use argmin::core::{CostFunction, Error as ArgminError, Executor, State};
+use argmin::solver::neldermead::NelderMead;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+/// Tuner settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TuneOptions {
+    /// Seed of the restart simplices.
+    pub seed: u64,
+    /// Nelder-Mead iterations per start.
+    pub iterations: u64,
+    /// Starts besides the untuned design.
+    pub restarts: usize,
+}
+
+impl Default for TuneOptions {
+    fn default() -> Self {
+        TuneOptions {
+            seed: 1,
+            iterations: 60,
+            restarts: 1,
+        }
+    }
+}
+
+/// One tuned family.
+#[derive(Clone, Debug, Serialize)]
+pub struct Tuned {
+    /// Family.
+    pub family: Family,
+    /// Gain names with units.
+    pub gain_names: Vec<String>,
+    /// The untuned design and its evaluation.
+    pub start: Design,
+    /// Evaluation of the untuned design.
+    pub start_evaluation: Evaluation,
+    /// The tuned design.
+    pub design: Design,
+    /// Its evaluation.
+    pub evaluation: Evaluation,
+    /// Designs evaluated.
+    pub evaluations: usize,
+    /// The proof over the scenario's box (`madrc certify`) after the cutting planes; `None`
+    /// until [`certified`] ran.
+    pub certification: Option<Certification>,
+}
+
+/// A tuned design proven over the scenario's whole box: each failed proof adds its
+/// destabilising plant to the tuner's stability set and the family is retuned from its last
+/// design (a cutting plane), until the proof holds or [`CUT_ROUNDS`] tunings are spent.
+#[derive(Clone, Debug, Serialize)]
+pub struct Certification {
+    /// `"certified"`, `"counterexample"` (rounds spent), `"undecided"` or `"not certifiable"`.
+    pub verdict: String,
+    /// The certified bound on the sampled loop's spectral radius over the box.
+    pub worst_radius_bound: Option<f64>,
+    /// The last destabilising plant, when not certified.
+    pub counterexample: Option<crate::certify::certificate::PlantRecord>,
+    /// Plants the failed proofs added to the stability set, in order.
+    pub added_plants: Vec<PlantPoint>,
+    /// Tunings run (1 when the first design was certified).
+    pub rounds: usize,
+    /// Why the scenario cannot be certified, for `"not certifiable"`.
+    pub note: Option<String>,
+}
+
+impl Certification {
+    /// `"not certifiable"`, for the reason `note`.
+    pub fn refused(note: impl Into<String>) -> Certification {
+        Certification {
+            verdict: "not certifiable".into(),
+            worst_radius_bound: None,
+            counterexample: None,
+            added_plants: Vec::new(),
+            rounds: 1,
+            note: Some(note.into()),
+        }
+    }
+}
+
+/// Tunings at most in [`certified`]'s cutting-plane loop.
+pub const CUT_ROUNDS: usize = 4;
+
+/// Sub-boxes a tuned design's proof may examine.
+pub const CERTIFY_BOXES: usize = 50_000;
+
+/// Tunes `start`'s family on `p` and proves the result over the scenario's box, retuning with
+/// each counterexample added to the stability set; returns the tuned design with its
+/// [`Certification`] and the problem with the added plants.
+pub fn certified(
+    scenario: &crate::scenario::Scenario,
+    p: &Problem,
+    start: Design,
+    opts: &TuneOptions,
+    progress: &(dyn Fn(usize) + Sync),
+    stop: &AtomicBool,
+) -> Result<(Tuned, Problem), String> {
+    use crate::study::certification;
+    let base = match certification::problem(scenario, &p.model) {
+        Ok(b) => b,
+        Err(r) => {
+            let mut t = tune_inner(p, start, opts, progress, stop)?;
+            t.certification = Some(Certification::refused(format!(
+                "{}: {}",
+                r.section, r.message
+            )));
+            return Ok((t, p.clone()));
+        }
+    };
+    let mut q = p.clone();
+    let mut start = start;
+    let mut added = Vec::new();
+    let copts = crate::certify::Options {
+        max_boxes: CERTIFY_BOXES,
+        ..Default::default()
+    };
+    for round in 1..=CUT_ROUNDS {
+        let mut t = tune_inner(&q, start.clone(), opts, progress, stop)?;
+        let built = t.design.build(&q.model)?;
+        let spec = if t.family == Family::Madrc {
+            t.design.madrc_spec(&q.model)
+        } else {
+            q.model.controller.clone()
+        };
+        let prob = certification::with_controller(&base, &built, &spec, Some(&t.design));
+        let (o, cert) = certification::certify_until(&prob, &copts, stop)?;
+        if stop.load(Ordering::Relaxed) {
+            return Err(INTERRUPTED.into());
+        }
+        let done = match o.verdict {
+            crate::certify::Verdict::Certified => Some("certified"),
+            crate::certify::Verdict::Undecided => Some("undecided"),
+            crate::certify::Verdict::Counterexample if round == CUT_ROUNDS => {
+                Some("counterexample")
+            }
+            crate::certify::Verdict::Counterexample => None,
+        };
+        if let Some(verdict) = done {
+            t.certification = Some(Certification {
+                verdict: verdict.into(),
+                worst_radius_bound: (verdict == "certified").then_some(o.rho),
+                counterexample: cert.counterexample.clone(),
+                added_plants: added.clone(),
+                rounds: round,
+                note: None,
+            });
+            return Ok((t, q));
+        }
+        if let Some(c) = &cert.counterexample {
+            let point = PlantPoint {
+                a: c.a.clone(),
+                b: c.b,
+            };
+            q.stability_points.push(point.clone());
+            added.push(point);
+        }
+        start = t.design;
+    }
+    unreachable!("the last round returns")
+}
+
+struct Cost<'a> {
+    problem: &'a Problem,
+    family: Family,
+    count: &'a AtomicUsize,
+    progress: &'a (dyn Fn(usize) + Sync),
+    stop: &'a AtomicBool,
+}
+
+/// A stop flag that is never set (the tuner without interruption).
+pub(super) static NEVER: AtomicBool = AtomicBool::new(false);
+
+/// What a stopped tuning returns as its error.
+pub const INTERRUPTED: &str = "interrupted";
+
+/// Gains from log10 coordinates; N of the PID kept in [1, 1000].
+fn design_of(family: Family, x: &[f64]) -> Design {
+    let mut gains: Vec<f64> = x.iter().map(|v| 10f64.powf(v.clamp(-12.0, 12.0))).collect();
+    if family == Family::Pid {
+        gains[3] = gains[3].clamp(1.0, 1e3);
+    }
+    Design { family, gains }
+}
+
+impl CostFunction for Cost<'_> {
+    type Param = Vec<f64>;
+    type Output = f64;
+    fn cost(&self, x: &Vec<f64>) -> Result<f64, ArgminError> {
+        if self.stop.load(Ordering::Relaxed) {
+            return Err(ArgminError::msg(INTERRUPTED));
+        }
+        let e = evaluate(self.problem, &design_of(self.family, x));
+        let k = self.count.fetch_add(1, Ordering::Relaxed) + 1;
+        (self.progress)(k);
+        // The simplex sees ln(cost): its spread is relative, whatever the scale of the error.
+        Ok(e.cost.ln())
+    }
+}
+
+/// Tunes `family` on `p`, calling `progress` with the number of designs evaluated so far.
+///
+/// ```
+/// use madrc::scenario::Scenario;
+/// use madrc::study::tune::{tune, Family, Problem, TuneOptions};
+/// let mut s = Scenario::paper_uncertain();
+/// s.simulation.duration = 0.5;
+/// let m = s.build().unwrap();
+/// let p = Problem::new(&m, &m.parameter_box(s.uncertainty.as_ref()), None);
+/// let opts = TuneOptions { seed: 1, iterations: 3, restarts: 0 };
+/// let t = tune(&p, Family::Pid, &opts, &|_| {}).unwrap();
+/// // The untuned Ziegler-Nichols PID is not stable over the paper's box; the tuned one is.
+/// assert!(!t.start_evaluation.robustly_stable && t.evaluation.robustly_stable);
+/// assert_eq!(t.gain_names[0], "kp [V/m]");
+/// ```
+pub fn tune(
+    p: &Problem,
+    family: Family,
+    opts: &TuneOptions,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<Tuned, String> {
+    tune_inner(
+        p,
+        Design::untuned(&p.model, family)?,
+        opts,
+        progress,
+        &NEVER,
+    )
+}
+
+pub(super) fn tune_inner(
+    p: &Problem,
+    start: Design,
+    opts: &TuneOptions,
+    progress: &(dyn Fn(usize) + Sync),
+    stop: &AtomicBool,
+) -> Result<Tuned, String> {
+    let family = start.family;
+    let start_evaluation = evaluate_all(p, &start);
+    // A start unstable somewhere in the box is first detuned until it is stable there, so the
+    // simplex begins inside the feasible set.
+    let feasible = if start_evaluation.robustly_stable {
+        start.clone()
+    } else {
+        detuned(p, &start).unwrap_or_else(|| start.clone())
+    };
+    let x0: Vec<f64> = feasible.gains.iter().map(|g| g.log10()).collect();
+    let dim = x0.len();
+    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
+    rng.set_stream(family as u64);
+    let count = AtomicUsize::new(0);
+    let mut best: (f64, Vec<f64>) = (start_evaluation.cost, x0.clone());
+    for r in 0..=opts.restarts {
+        // The first simplex: the untuned design and a factor of 3 up each gain; later ones: a
+        // random point within a factor of 10 of the best so far, with random steps of 2x to 10x.
+        let centre: Vec<f64> = if r == 0 {
+            x0.clone()
+        } else {
+            best.1
+                .iter()
+                .map(|v| v + rng.gen_range(-1.0..1.0))
+                .collect()
+        };
+        let mut simplex = vec![centre.clone()];
+        for i in 0..dim {
+            let mut v = centre.clone();
+            v[i] += if r == 0 {
+                0.477
+            } else {
+                rng.gen_range(0.3..1.0) * if rng.gen::<bool>() { 1.0 } else { -1.0 }
+            };
+            simplex.push(v);
+        }
+        let cost = Cost {
+            problem: p,
+            family,
+            count: &count,
+            progress,
+            stop,
+        };
+        let solver = NelderMead::new(simplex)
+            // A spread of 1e-4 in ln(cost): the simplex's costs agree to 0.01 %.
+            .with_sd_tolerance(1e-4)
+            .map_err(|e| e.to_string())?;
+        let res = Executor::new(cost, solver)
+            .configure(|s| s.max_iters(opts.iterations))
+            .run()
+            .map_err(|e| {
+                if stop.load(Ordering::Relaxed) {
+                    INTERRUPTED.to_string()
+                } else {
+                    format!("Nelder-Mead: {e}")
+                }
+            })?;
+        let state = res.state();
+        if let Some(x) = state.get_best_param() {
+            if state.get_best_cost().exp() < best.0 {
+                best = (state.get_best_cost().exp(), x.clone());
+            }
+        }
+    }
+    let design = design_of(family, &best.1);
+    let design = if best.0 < start_evaluation.cost {
+        design
+    } else {
+        start.clone()
+    };
+    let evaluation = evaluate_all(p, &design);
+    Ok(Tuned {
+        family,
+        gain_names: family.gain_names().iter().map(|s| s.to_string()).collect(),
+        start,
+        start_evaluation,
+        design,
+        evaluation,
+        evaluations: count.load(Ordering::Relaxed),
+        certification: None,
+    })
+}
+
+/// The first of `start` detuned by 2^-k (k = 1 ..= 40) that is stable over the box: the loop gain
+/// lowered (the modified ADRC's K0, the PID's three gains, LADRC's b0 raised), then, when that
+/// does not suffice, every rate too (gamma and w0; w_c and w_o).
+pub fn detuned(p: &Problem, start: &Design) -> Option<Design> {
+    let ts = p.model.settings.ts;
+    for rates_too in [false, true] {
+        for k in 1..=40 {
+            let s = 0.5f64.powi(k);
+            let mut g = start.gains.clone();
+            match start.family {
+                Family::Madrc => {
+                    g[1] *= s;
+                    if rates_too {
+                        g[0] *= s;
+                        g[2] *= s;
+                    }
+                }
+                Family::Ladrc => {
+                    g[2] /= s;
+                    if rates_too {
+                        g[0] *= s;
+                        g[1] *= s;
+                    }
+                }
+                Family::Pid => {
+                    for x in &mut g[..3] {
+                        *x *= s;
+                    }
+                    if rates_too {
+                        g[1] *= s;
+                    }
+                }
+            }
+            let d = Design {
+                family: start.family,
+                gains: g,
+            };
+            if let Ok(c) = d.build(&p.model) {
+                if worst_radius(&c, &p.stability_points, ts) < 1.0 {
+                    return Some(d);
+                }
+            }
+        }
+    }
+    None
+}
+
+/// Tunes `family` on `p` from `start` (instead of the untuned design), as [`tune`] does.
+pub fn tune_from(
+    p: &Problem,
+    start: &Design,
+    opts: &TuneOptions,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<Tuned, String> {
+    tune_inner(p, start.clone(), opts, progress, &NEVER)
+}
