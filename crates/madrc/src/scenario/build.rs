@@ -20,7 +20,68 @@ impl Scenario {
             None => None,
             Some(vc) => Some(build_valve(p, vc)?),
         };
-        let plant = if let Some(r) = &valve_params {
+        let (plant, x0) = self.build_plant(n, valve_params.as_ref())?;
+
+        let spec = self.controller.spec_for(n, plant.b_nominal())?;
+        let design = self.controller.design(plant.b_nominal())?;
+
+        validate_reference(&self.reference)?;
+
+        let s = &self.simulation;
+        let (method, valve_tolerance) = self.build_simulation(valve_params.is_some())?;
+        let measurement = self.build_measurement()?;
+        let (faults, plant_after) = match &self.faults {
+            None => (Faults::default(), None),
+            Some(f) => build_faults(f, &plant)?,
+        };
+        let settings = Settings {
+            ts: s.ts,
+            duration: s.duration,
+            method,
+            divergence_bound: s.divergence_bound,
+            measurement,
+            faults,
+        };
+        if let Some(u) = &self.uncertainty {
+            validate_uncertainty(u, n, self.plant.eha.is_some())?;
+        }
+        self.check_controller_builds(&spec, design.is_some())?;
+        let plant_fmu = self.build_fmu(plant_after.is_some())?;
+        let valve =
+            self.build_valve_model(valve_params, plant_after.is_some(), &x0, valve_tolerance)?;
+        let model = Model {
+            valve,
+            plant_fmu,
+            plant,
+            controller: spec,
+            design,
+            reference: self.reference.clone(),
+            settings,
+            x0,
+            precision: s.precision,
+            plant_after,
+            physical: self.plant.eha,
+        };
+        if let Some(d) = &model.design {
+            d.build_with(
+                &model.controller,
+                model.plant.b_nominal(),
+                model.settings.ts,
+            )
+            .map_err(|e| invalid("controller", e, "a buildable design"))?;
+        }
+        Ok(model)
+    }
+
+    /// `[plant]`: the plant of eq. (1) or (3) (or the valve-cylinder's reduction) with its
+    /// dead-zone and disturbance, and the initial state x0.
+    fn build_plant(
+        &self,
+        n: usize,
+        valve_params: Option<&crate::model::valve_cylinder::ValveCylinderParams>,
+    ) -> Result<(NthOrderPlant, Vec<f64>), FieldError> {
+        let p = &self.plant;
+        let plant = if let Some(r) = valve_params {
             let red = crate::model::valve_cylinder::ValveCylinder::new(*r).reduce(0.0);
             NthOrderPlant::eha(red.eha).with_dead_zone(red.dead_zone)
         } else if let Some(eha) = &p.eha {
@@ -161,12 +222,12 @@ impl Scenario {
                 x.clone()
             }
         };
+        Ok((plant, x0))
+    }
 
-        let spec = self.controller.spec_for(n, plant.b_nominal())?;
-        let design = self.controller.design(plant.b_nominal())?;
-
-        validate_reference(&self.reference)?;
-
+    /// `[simulation]`: the sample time and duration, and the integrator with its accuracy; with the
+    /// valve-cylinder, the stiff solver's position tolerance [m].
+    fn build_simulation(&self, valve: bool) -> Result<(Method, f64), FieldError> {
         let s = &self.simulation;
         positive("simulation.ts", s.ts)?;
         positive("simulation.duration", s.duration)?;
@@ -244,7 +305,7 @@ impl Scenario {
                 }
             }
             IntegratorName::Esdirk34 => {
-                if valve_params.is_none() {
+                if !valve {
                     return Err(invalid(
                         "simulation.integrator",
                         "\"esdirk34\"",
@@ -279,7 +340,7 @@ impl Scenario {
                 }
             }
         };
-        if valve_params.is_some() && s.integrator != IntegratorName::Esdirk34 {
+        if valve && s.integrator != IntegratorName::Esdirk34 {
             return Err(invalid(
                 "simulation.integrator",
                 format!("{:?}", s.integrator).to_lowercase(),
@@ -289,15 +350,18 @@ impl Scenario {
         let valve_tolerance = s
             .tolerance
             .unwrap_or(crate::solve::stiff::DEFAULT_TOLERANCE);
-        if valve_params.is_some()
-            && !(valve_tolerance.is_finite() && (1e-12..1e-3).contains(&valve_tolerance))
-        {
+        if valve && !(valve_tolerance.is_finite() && (1e-12..1e-3).contains(&valve_tolerance)) {
             return Err(invalid(
                 "simulation.tolerance",
                 valve_tolerance,
                 "a position accuracy in [1e-12, 1e-3) [m] with [plant.valve_cylinder]",
             ));
         }
+        Ok((method, valve_tolerance))
+    }
+
+    /// `[measurement]`: sensor noise, quantisation and the noise seed.
+    fn build_measurement(&self) -> Result<Measurement, FieldError> {
         let m = &self.measurement;
         if !(m.noise_std.is_finite() && m.noise_std >= 0.0) {
             return Err(invalid(
@@ -320,25 +384,21 @@ impl Scenario {
                 "finite and >= 0 [m]",
             ));
         }
-        let (faults, plant_after) = match &self.faults {
-            None => (Faults::default(), None),
-            Some(f) => build_faults(f, &plant)?,
-        };
-        let settings = Settings {
-            ts: s.ts,
-            duration: s.duration,
-            method,
-            divergence_bound: s.divergence_bound,
-            measurement: Measurement {
-                noise_std: m.noise_std,
-                quantization: m.quantization,
-                seed: m.seed,
-            },
-            faults,
-        };
-        if let Some(u) = &self.uncertainty {
-            validate_uncertainty(u, n, self.plant.eha.is_some())?;
-        }
+        Ok(Measurement {
+            noise_std: m.noise_std,
+            quantization: m.quantization,
+            seed: m.seed,
+        })
+    }
+
+    /// `[controller]`: the modified ADRC builds at Ts (in f32 too when that is the precision), and a
+    /// design of another family runs in f64.
+    fn check_controller_builds(
+        &self,
+        spec: &ControllerSpec,
+        other_family: bool,
+    ) -> Result<(), FieldError> {
+        let s = &self.simulation;
         // Any remaining design failure (e.g. a discretisation overflowing, or coefficients beyond
         // the range of f32 when that is the precision) names its parameter.
         let refused = |e: SpecError| match e {
@@ -351,9 +411,9 @@ impl Scenario {
         };
         let has_madrc = self.controller.family.is_madrc() || self.controller.has_madrc_gains();
         if has_madrc {
-            AnyMadrc::<f64>::build(&spec, s.ts).map_err(refused)?;
+            AnyMadrc::<f64>::build(spec, s.ts).map_err(refused)?;
         }
-        if design.is_some() && s.precision == Precision::F32 {
+        if other_family && s.precision == Precision::F32 {
             return Err(invalid(
                 "simulation.precision",
                 "\"f32\"",
@@ -364,7 +424,7 @@ impl Scenario {
             ));
         }
         if has_madrc && s.precision == Precision::F32 {
-            AnyMadrc::<f32>::build(&spec, s.ts).map_err(|e| {
+            AnyMadrc::<f32>::build(spec, s.ts).map_err(|e| {
                 let mut f = refused(e);
                 // The design as a whole does not fit f32: no single field is at fault.
                 f.field = "controller".into();
@@ -372,10 +432,18 @@ impl Scenario {
                 f
             })?;
         }
+        Ok(())
+    }
+
+    /// `[plant.fmu]` and `[uncertainty.fmu]`: the plant FMU, checked, and the parameters sampled in it.
+    fn build_fmu(
+        &self,
+        parameter_step: bool,
+    ) -> Result<Option<crate::solve::fmu_plant::FmuPlantSpec>, FieldError> {
         let plant_fmu = match &self.plant.fmu {
             None => None,
             Some(f) => {
-                if plant_after.is_some() {
+                if parameter_step {
                     return Err(invalid(
                         "faults.parameter_step",
                         "(given)",
@@ -437,10 +505,22 @@ impl Scenario {
                 })?;
             }
         }
+        Ok(plant_fmu)
+    }
+
+    /// `[plant.valve_cylinder]` and `[uncertainty.valve_cylinder]`: the valve-cylinder at rest at y0,
+    /// and intervals whose ends keep its parameters valid.
+    fn build_valve_model(
+        &self,
+        valve_params: Option<crate::model::valve_cylinder::ValveCylinderParams>,
+        parameter_step: bool,
+        x0: &[f64],
+        valve_tolerance: f64,
+    ) -> Result<Option<ValveModel>, FieldError> {
         let valve = match valve_params {
             None => None,
             Some(params) => {
-                if plant_after.is_some() {
+                if parameter_step {
                     return Err(invalid(
                         "faults.parameter_step",
                         "(given)",
@@ -508,28 +588,7 @@ impl Scenario {
                 }
             }
         }
-        let model = Model {
-            valve,
-            plant_fmu,
-            plant,
-            controller: spec,
-            design,
-            reference: self.reference.clone(),
-            settings,
-            x0,
-            precision: s.precision,
-            plant_after,
-            physical: self.plant.eha,
-        };
-        if let Some(d) = &model.design {
-            d.build_with(
-                &model.controller,
-                model.plant.b_nominal(),
-                model.settings.ts,
-            )
-            .map_err(|e| invalid("controller", e, "a buildable design"))?;
-        }
-        Ok(model)
+        Ok(valve)
     }
 }
 
@@ -651,216 +710,6 @@ fn build_faults(
         },
         after,
     ))
-}
-
-impl ControllerSection {
-    /// Validates the section for a plant of order `n` (the messages name `controller.FIELD`) and
-    /// gives the run-time controller spec.
-    pub fn spec(&self, n: usize) -> Result<ControllerSpec, FieldError> {
-        self.spec_for(n, 1.0)
-    }
-
-    /// True when any of the modified ADRC's gains is given.
-    pub fn has_madrc_gains(&self) -> bool {
-        self.gamma.is_some()
-            || self.k0.is_some()
-            || self.b_sign.is_some()
-            || self.w0.is_some()
-            || self.observer_gains.is_some()
-    }
-
-    /// The family's gains as a [`Design`] (`None` for the modified ADRC), validated: each given
-    /// gain of another family refused, each of this family's checked (`b_sign` [-] is the sign
-    /// of the plant's b, which LADRC's b0 must share).
-    pub fn design(&self, b_sign: f64) -> Result<Option<Design>, FieldError> {
-        let c = self;
-        let family = c.family;
-        let named = |f: Family| -> Vec<(&'static str, Option<f64>)> {
-            match f {
-                Family::Madrc => vec![],
-                Family::Pid => vec![("kp", c.kp), ("ki", c.ki), ("kd", c.kd), ("n", c.n)],
-                Family::Ladrc => vec![("wc", c.wc), ("wo", c.wo), ("b0", c.b0)],
-            }
-        };
-        for other in Family::ALL.into_iter().filter(|f| *f != family) {
-            if let Some((name, _)) = named(other).into_iter().find(|(_, v)| v.is_some()) {
-                return Err(invalid(
-                    format!("controller.{name}"),
-                    "(given)",
-                    format!(
-                        "absent with family = \"{}\" (a gain of family \"{}\")",
-                        family.name(),
-                        other.name()
-                    ),
-                ));
-            }
-        }
-        let need = |name: &str, v: Option<f64>| -> Result<f64, FieldError> {
-            v.ok_or_else(|| {
-                invalid(
-                    format!("controller.{name}"),
-                    "(missing)",
-                    format!("required with family = \"{}\"", family.name()),
-                )
-            })
-        };
-        let gains = match family {
-            Family::Madrc => return Ok(None),
-            Family::Pid => {
-                let kp = need("kp", c.kp)?;
-                positive("controller.kp", kp)?;
-                let ki = need("ki", c.ki)?;
-                let kd = need("kd", c.kd)?;
-                for (name, v) in [("controller.ki", ki), ("controller.kd", kd)] {
-                    if !(v.is_finite() && v >= 0.0) {
-                        return Err(invalid(name, v, "finite and >= 0"));
-                    }
-                }
-                let nf = c.n.unwrap_or(10.0);
-                positive("controller.n", nf)?;
-                vec![kp, ki, kd, nf]
-            }
-            Family::Ladrc => {
-                let wc = need("wc", c.wc)?;
-                positive("controller.wc", wc)?;
-                let wo = need("wo", c.wo)?;
-                positive("controller.wo", wo)?;
-                let b0 = need("b0", c.b0)?;
-                if !(b0.is_finite() && b0 != 0.0 && b0.signum() == b_sign.signum()) {
-                    return Err(invalid(
-                        "controller.b0",
-                        b0,
-                        format!("finite, nonzero and of the sign of the plant's b ({b_sign:+})"),
-                    ));
-                }
-                vec![wc, wo, b0.abs()]
-            }
-        };
-        Ok(Some(Design { family, gains }))
-    }
-
-    /// [`Self::spec`] with the sign of the plant's b [-], which a scenario of another family
-    /// than the modified ADRC and without its gains takes for `b_sign` (its gamma, K0 and w0
-    /// are then NaN: no modified ADRC can be built from that spec, and commands that need one
-    /// say so).
-    pub fn spec_for(&self, n: usize, plant_b_sign: f64) -> Result<ControllerSpec, FieldError> {
-        let c = self;
-        let madrc = c.family.is_madrc() || c.has_madrc_gains();
-        let (gamma, k0, b_sign) = if madrc {
-            let need = |name: &str, v: Option<f64>| -> Result<f64, FieldError> {
-                v.ok_or_else(|| {
-                    invalid(
-                        format!("controller.{name}"),
-                        "(missing)",
-                        "required for the modified ADRC (family = \"madrc\", the default)",
-                    )
-                })
-            };
-            let (gamma, k0, b_sign) = (
-                need("gamma", c.gamma)?,
-                need("k0", c.k0)?,
-                need("b_sign", c.b_sign)?,
-            );
-            positive("controller.gamma", gamma)?;
-            positive("controller.k0", k0)?;
-            if b_sign != 1.0 && b_sign != -1.0 {
-                return Err(invalid("controller.b_sign", b_sign, "1 or -1"));
-            }
-            (gamma, k0, b_sign)
-        } else {
-            (f64::NAN, f64::NAN, plant_b_sign.signum())
-        };
-        let observer = match (&c.w0, &c.observer_gains) {
-            _ if !madrc => Observer::Bandwidth(f64::NAN),
-            (Some(w0), None) => {
-                positive("controller.w0", *w0)?;
-                Observer::Bandwidth(*w0)
-            }
-            (None, Some(l)) => {
-                if l.len() != n + 1 {
-                    return Err(invalid(
-                        "controller.observer_gains",
-                        format!("{l:?}"),
-                        format!("exactly n + 1 = {} numbers", n + 1),
-                    ));
-                }
-                if let Some(i) = l.iter().position(|v| !v.is_finite()) {
-                    return Err(invalid(
-                        format!("controller.observer_gains[{i}]"),
-                        l[i],
-                        "a finite number",
-                    ));
-                }
-                Observer::Explicit(l.clone())
-            }
-            (Some(_), Some(_)) => {
-                return Err(invalid(
-                    "controller.w0",
-                    "(given)",
-                    "absent when controller.observer_gains is given",
-                ))
-            }
-            (None, None) => {
-                return Err(invalid(
-                    "controller.w0",
-                    "(missing)",
-                    "w0 [rad/s] or observer_gains is required",
-                ))
-            }
-        };
-        let u_max = c.u_max.unwrap_or(f64::INFINITY);
-        let u_min = c.u_min.unwrap_or(-u_max);
-        if u_max.is_nan() || u_max <= 0.0 && c.u_min.is_none() {
-            return Err(invalid("controller.u_max", u_max, "> 0 (inf allowed)"));
-        }
-        // u starts at 0 (eq. 21 integrates u_dot from rest): 0 must be a command the valve
-        // may hold.
-        if u_max < 0.0 {
-            return Err(invalid(
-                "controller.u_max",
-                u_max,
-                ">= 0 (u starts at 0, which must lie in [u_min, u_max])",
-            ));
-        }
-        if u_min > 0.0 {
-            return Err(invalid(
-                "controller.u_min",
-                u_min,
-                "<= 0 (u starts at 0, which must lie in [u_min, u_max])",
-            ));
-        }
-        if u_min.is_nan() || u_min >= u_max {
-            return Err(invalid(
-                "controller.u_min",
-                u_min,
-                format!("< controller.u_max = {u_max}"),
-            ));
-        }
-        let rate_max = c.rate_max.unwrap_or(f64::INFINITY);
-        if rate_max.is_nan() || rate_max <= 0.0 {
-            return Err(invalid(
-                "controller.rate_max",
-                rate_max,
-                "> 0 [V/s] (inf allowed)",
-            ));
-        }
-        Ok(ControllerSpec {
-            order: n,
-            gamma,
-            k0,
-            b_sign,
-            observer,
-            limits: Limits {
-                u_min,
-                u_max,
-                rate_max,
-            },
-            discretization: match c.discretization {
-                DiscretizationName::Zoh => Discretization::ZeroOrderHold,
-                DiscretizationName::Euler => Discretization::ForwardEuler,
-            },
-        })
-    }
 }
 
 /// Checks `[plant.valve_cylinder]` and what may not come with it.

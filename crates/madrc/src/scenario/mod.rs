@@ -25,6 +25,7 @@ use std::path::Path;
 
 mod build;
 pub mod builtin;
+mod controller;
 pub mod model;
 pub mod schema;
 mod validate;

@@ -32,7 +32,6 @@ pub use reduction::{Assumption, OperatingPoint, Reduction};
 
 use crate::model::plant::Plant;
 
-
 /// State dimension of the valve-cylinder plant.
 pub const DIM: usize = 7;
 

@@ -85,8 +85,7 @@ fn reduction_of_a_symmetric_cylinder() {
     let (v1, v2) = p.volumes(p.operating_position);
     assert!((v1 - v2).abs() < 1e-15);
     assert!((r.eha.volume / (v1 + v2) - 1.0).abs() < 1e-12);
-    let wh =
-        (4.0 * r.eha.bulk_modulus * r.eha.area.powi(2) / (r.eha.volume * r.eha.mass)).sqrt();
+    let wh = (4.0 * r.eha.bulk_modulus * r.eha.area.powi(2) / (r.eha.volume * r.eha.mass)).sqrt();
     assert!((wh / p.hydraulic_frequency() - 1.0).abs() < 1e-12);
     assert!(r.assumptions[0].holds && !r.assumptions[2].holds);
 }

@@ -158,7 +158,11 @@ mod tests {
         let t = &DOPRI5;
         for s in 0..7 {
             let row: f64 = t.a[s].iter().sum();
-            assert!((row - t.c[s]).abs() < 1e-14, "row {s}: {row} against {}", t.c[s]);
+            assert!(
+                (row - t.c[s]).abs() < 1e-14,
+                "row {s}: {row} against {}",
+                t.c[s]
+            );
         }
         assert!(t.e.iter().sum::<f64>().abs() < 1e-15);
         for q in 1..=5 {

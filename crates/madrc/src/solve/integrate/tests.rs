@@ -14,12 +14,7 @@ impl Prepared<1> for Counted {
         PREPARED.with(|c| c.set(c.get() + 1));
         Counted(substeps)
     }
-    fn fits(
-        &self,
-        _: &[crate::model::plant::ValveFlowRhs; 1],
-        substeps: usize,
-        _: bool,
-    ) -> bool {
+    fn fits(&self, _: &[crate::model::plant::ValveFlowRhs; 1], substeps: usize, _: bool) -> bool {
         self.0 == substeps
     }
     fn run(&self, _: &mut [[f64; 3]; 1], _: valve_flow::Lanes<1>) {}

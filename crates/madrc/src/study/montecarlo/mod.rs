@@ -327,4 +327,3 @@ pub fn run_range(
         interrupted,
     }
 }
-

@@ -350,4 +350,3 @@ fn finish(
         status,
     }
 }
-

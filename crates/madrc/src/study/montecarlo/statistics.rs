@@ -2,7 +2,6 @@
 
 use serde::Serialize;
 
-
 /// Instants at which e(t) enters the envelope.
 pub const ENVELOPE_POINTS: usize = 600;
 /// Smallest |e| resolved by the envelope histogram [m]; smaller values fall in the centre bin.
@@ -165,4 +164,3 @@ impl EnvelopeTrace {
         self.until -= 1;
     }
 }
-

@@ -1,10 +1,13 @@
 //! `madrc analyze`: everything the paper states about a scenario, beside what the real loop does.
 
 use crate::analysis::paper::{self, FreqPoint, Lemma1};
-use crate::analysis::robust::{self, Kharitonov, LoopPoles, Robust, StabilityMap};
+use crate::analysis::robust::{self, Kharitonov, LoopPoles, Robust};
 use crate::scenario::{Model, Scenario};
 use crate::solve::sim::SimError;
 use serde::Serialize;
+
+pub mod figures;
+pub use figures::{margin_figures, Figures};
 
 /// The analysis of one scenario. Poles are [re, im] pairs; SI units throughout.
 #[derive(Clone, Debug, Serialize)]
@@ -219,181 +222,6 @@ pub struct RobustReport {
     pub verdict: String,
 }
 
-/// Plots of the analysis.
-pub struct Figures {
-    /// |M|, |G| and phases against frequency.
-    pub bode: crate::io::plot::Figure,
-    /// Stability map over b x K0.
-    pub map_b_k0: StabilityMap,
-    /// Stability map over b x w0 (gains placed for each w0).
-    pub map_b_w0: StabilityMap,
-    /// u simulated against eq. (56).
-    pub eq56: Option<crate::io::plot::Figure>,
-    /// Bode plot of the sampled loop gain with the crossovers marked.
-    pub loop_bode: crate::io::plot::Figure,
-    /// Nyquist plot with the unit circle and the disk of the disk margin.
-    pub nyquist: crate::io::plot::Figure,
-    /// |S| and |T| of the sampled loop.
-    pub sensitivity: crate::io::plot::Figure,
-}
-
-/// The margin figures of the sampled loop: Bode of L with the crossovers marked, Nyquist with the
-/// unit circle and the disk margin's disk, |S| and |T|.
-pub fn margin_figures(
-    a: &[f64],
-    b: f64,
-    spec: &crate::control::controller::ControllerSpec,
-    ts: f64,
-    m: &crate::analysis::margins::Margins,
-) -> [crate::io::plot::Figure; 3] {
-    use crate::io::plot::{Figure, Panel, Series, PALETTE};
-    let ws = paper::logspace(m.frequency_range[0], m.frequency_range[1], 1500);
-    let l = crate::analysis::margins::sampled_loop_gain(a, b, spec, ts, &ws);
-    let one = nalgebra::Complex::new(1.0, 0.0);
-    let series = |label: &str, points: Vec<(f64, f64)>, k: usize| Series {
-        label: label.into(),
-        points,
-        color: PALETTE[k],
-    };
-    let lw: Vec<f64> = ws.iter().map(|w| w.log10()).collect();
-    let db = |v: f64| 20.0 * v.log10();
-    let mut phase = Vec::with_capacity(l.len());
-    let (mut offset, mut last) = (0.0, None::<f64>);
-    for z in &l {
-        let p = z.arg().to_degrees();
-        if let Some(q) = last {
-            offset -= 360.0 * ((p + offset - q) / 360.0).round();
-        }
-        last = Some(p + offset);
-        phase.push(p + offset);
-    }
-    let mag: Vec<(f64, f64)> = lw.iter().zip(&l).map(|(x, z)| (*x, db(z.norm()))).collect();
-    let (mlo, mhi) = crate::base::grid::extent(mag.iter().map(|p| p.1).filter(|v| v.is_finite()));
-    let (plo, phi) = crate::base::grid::extent(phase.iter().copied());
-    let mut mag_series = vec![
-        series("|L|", mag, 0),
-        series("0 dB", vec![(lw[0], 0.0), (lw[lw.len() - 1], 0.0)], 7),
-    ];
-    let mut ph_series = vec![series(
-        "arg L",
-        lw.iter().copied().zip(phase.iter().copied()).collect(),
-        0,
-    )];
-    if let Some([pm, wc]) = m.phase_margin_deg {
-        mag_series.push(series(
-            &format!("gain crossover {} rad/s", crate::base::text::sig(wc, 4)),
-            vec![(wc.log10(), mlo), (wc.log10(), mhi)],
-            2,
-        ));
-        ph_series.push(series(
-            &format!("phase margin {} deg", crate::base::text::sig(pm, 4)),
-            vec![(wc.log10(), plo), (wc.log10(), phi)],
-            2,
-        ));
-    }
-    if let Some([gm, wp]) = m.gain_margin {
-        mag_series.push(series(
-            &format!(
-                "gain margin x{} ({} dB)",
-                crate::base::text::sig(gm, 4),
-                crate::base::text::sig(db(gm), 3)
-            ),
-            vec![(wp.log10(), mlo), (wp.log10(), mhi)],
-            3,
-        ));
-        ph_series.push(series(
-            &format!("phase crossover {} rad/s", crate::base::text::sig(wp, 4)),
-            vec![(wp.log10(), plo), (wp.log10(), phi)],
-            3,
-        ));
-    }
-    let bode = Figure {
-        title: format!(
-            "loop gain L broken at the plant input, sampled at Ts = {} s (up to Nyquist)",
-            crate::base::text::sig(ts, 4)
-        ),
-        x_label: "log10(w) [w in rad/s]".into(),
-        panels: vec![
-            Panel {
-                y_label: "|L| [dB]".into(),
-                y_range: None,
-                series: mag_series,
-            },
-            Panel {
-                y_label: "arg L [deg]".into(),
-                y_range: None,
-                series: ph_series,
-            },
-        ],
-    };
-    // Nyquist, clipped to |L| <= 4 around the critical point.
-    let circle = |c: f64, r: f64| -> Vec<(f64, f64)> {
-        (0..=200)
-            .map(|k| {
-                let t = std::f64::consts::TAU * k as f64 / 200.0;
-                (c + r * t.cos(), r * t.sin())
-            })
-            .collect()
-    };
-    let keep = |z: &nalgebra::Complex<f64>| z.norm() <= 4.0;
-    let pos: Vec<(f64, f64)> = l.iter().filter(|z| keep(z)).map(|z| (z.re, z.im)).collect();
-    let neg: Vec<(f64, f64)> = l
-        .iter()
-        .rev()
-        .filter(|z| keep(z))
-        .map(|z| (z.re, -z.im))
-        .collect();
-    let [glo, ghi] = m.disk_gain_range;
-    let (x0, x1) = (-1.0 / glo, if ghi.is_finite() { -1.0 / ghi } else { 0.0 });
-    let nyquist = Figure {
-        title: format!(
-            "Nyquist of L (|L| <= 4 shown); disk margin {} : the curve stays outside the disk",
-            crate::base::text::sig(m.disk_margin[0], 4)
-        ),
-        x_label: "Re L [-]".into(),
-        panels: vec![Panel {
-            y_label: "Im L [-]".into(),
-            y_range: Some((-3.0, 3.0)),
-            series: vec![
-                series("L(e^(jwTs)), w > 0", pos, 0),
-                series("w < 0 (mirror)", neg, 7),
-                series("unit circle", circle(0.0, 1.0), 2),
-                series(
-                    "disk-margin disk",
-                    circle(0.5 * (x0 + x1), 0.5 * (x0 - x1).abs()),
-                    3,
-                ),
-                series("-1", vec![(-1.05, 0.0), (-0.95, 0.0)], 1),
-            ],
-        }],
-    };
-    let s_db: Vec<(f64, f64)> = lw
-        .iter()
-        .zip(&l)
-        .map(|(x, z)| (*x, db(1.0 / (one + z).norm())))
-        .collect();
-    let t_db: Vec<(f64, f64)> = lw
-        .iter()
-        .zip(&l)
-        .map(|(x, z)| (*x, db((z / (one + z)).norm())))
-        .collect();
-    let sensitivity = Figure {
-        title: format!(
-            "|S| = 1/|1 + L| (Ms = {} at {} rad/s) and |T| = |L/(1 + L)| (Mt = {})",
-            crate::base::text::sig(m.ms[0], 4),
-            crate::base::text::sig(m.ms[1], 4),
-            crate::base::text::sig(m.mt[0], 4)
-        ),
-        x_label: "log10(w) [w in rad/s]".into(),
-        panels: vec![Panel {
-            y_label: "magnitude [dB]".into(),
-            y_range: None,
-            series: vec![series("|S|", s_db, 0), series("|T|", t_db, 1)],
-        }],
-    };
-    [bode, nyquist, sensitivity]
-}
-
 /// Frequency responses of M(s) (eq. 25) and G(s) (eq. 24) as the formula with `w0`, order `n`,
 /// and of the real observer with filter coefficients `alpha` and gains `l`:
 /// `(formula M, formula G, real M, real G)`.
@@ -584,51 +412,10 @@ pub fn analyze_with_progress(
         ),
     };
 
-    let robust = scenario.uncertainty.as_ref().map(|u| {
-        let bx = model.parameter_box(Some(u));
-        // Physical uncertainty is checked at physical sets (a and b are correlated through
-        // them); the box of a and b, their hull, serves Kharitonov only.
-        let (full, over) = match model.physical_points(Some(u), 20_000) {
-            Some(points) => (
-                robust::robust_check_points_progress(&points, spec, ts, &|d| {
-                    progress(d, points.len())
-                }),
-                "physical parameter sets (corners and grid of [uncertainty.eha]) mapped to a and b",
-            ),
-            None => {
-                let g = grid_per_axis(bx.a.len() as u32 + 1);
-                let what = if g == 7 {
-                    "the box of a and b (vertices and a 7-point grid per axis)"
-                } else {
-                    "the box of a and b (vertices and a coarser grid per axis, at most 20 000 points)"
-                };
-                // The nominal plant lies in the box: when its loop is unstable, so is the box's,
-                // and the vertices alone say where it is worst.
-                let grid = if poles.max_abs_sampled < 1.0 { g } else { 0 };
-                let points = robust::box_points(&bx, grid);
-                let r = robust::robust_check_points_progress(&points, spec, ts, &|d| {
-                    progress(d, points.len())
-                });
-                (r, what)
-            }
-        };
-        let (lo, hi) = robust::paper_interval_polynomial(&bx, spec.k0, spec.gamma, (0.25, 1.0));
-        let kh = robust::kharitonov(&lo, &hi);
-        let say = |ok: bool| if ok { "stable" } else { "not proven stable" };
-        let verdict = format!(
-            "over {over}: the paper's interval polynomial P(s) (Kharitonov, c0 in [0.25, 1)) says {}; the full continuous loop says {} (worst max Re = {:.4e} rad/s); the sampled-data loop at Ts = {ts} s says {} (worst max |z| = {:.6})",
-            say(kh.robustly_stable),
-            if full.stable_continuous { "stable" } else { "UNSTABLE somewhere in the box" },
-            full.worst_continuous,
-            if full.stable_sampled { "stable" } else { "UNSTABLE somewhere in the box" },
-            full.worst_sampled,
-        );
-        RobustReport {
-            full_loop: full,
-            kharitonov: kh,
-            verdict,
-        }
-    });
+    let robust = scenario
+        .uncertainty
+        .as_ref()
+        .map(|u| robust_report(model, u, poles.max_abs_sampled < 1.0, progress));
 
     let w0_axis = match &spec.observer {
         crate::control::controller::Observer::Bandwidth(w) => *w,
@@ -656,76 +443,11 @@ pub fn analyze_with_progress(
         (w0_axis / 20.0, (w0_axis * 20.0).min(3.0 / ts)),
         40,
     );
-    let [m, g, m_real, g_real] = bode(w0_axis, &alpha, &l);
     let obs_response = observer_response(w0_axis, &alpha, &l);
-    let series = |label: &str, pts: Vec<(f64, f64)>, k: usize| crate::io::plot::Series {
-        label: label.into(),
-        points: pts,
-        color: crate::io::plot::PALETTE[k],
-    };
-    // Phases unwrapped (continuous across +-180 deg) for the plot.
-    let curve = |pts: &[FreqPoint], db: bool| -> Vec<(f64, f64)> {
-        let (mut offset, mut last) = (0.0, None::<f64>);
-        pts.iter()
-            .map(|p| {
-                if db {
-                    return (p.w.log10(), p.magnitude_db);
-                }
-                if let Some(l) = last {
-                    let d = p.phase_deg + offset - l;
-                    offset -= 360.0 * (d / 360.0).round();
-                }
-                let ph = p.phase_deg + offset;
-                last = Some(ph);
-                (p.w.log10(), ph)
-            })
-            .collect()
-    };
-    let panel = |db: bool| crate::io::plot::Panel {
-        y_label: if db { "magnitude [dB]" } else { "phase [deg]" }.into(),
-        y_range: None,
-        series: vec![
-            series("M, formula (eq. 25)", curve(&m, db), 0),
-            series("M, real ESO (A_m - L C)", curve(&m_real, db), 2),
-            series("G, formula (eq. 24)", curve(&g, db), 1),
-            series("G, real ESO (A_m - L C)", curve(&g_real, db), 3),
-        ],
-    };
-    let bode_fig = crate::io::plot::Figure {
-        title: format!(
-            "M(s), G(s): formula with w0 = {} rad/s beside the real observer (max |diff| {:.3})",
-            crate::base::text::num(w0_axis),
-            obs_response.max_abs_difference
-        ),
-        x_label: "log10(w) [w in rad/s]".into(),
-        panels: vec![panel(true), panel(false)],
-    };
-    let eq56_fig = eq56.as_ref().map(|_| {
-        let pts = |v: &[f64]| -> Vec<(f64, f64)> {
-            let p: Vec<(f64, f64)> = v
-                .iter()
-                .enumerate()
-                .map(|(k, &u)| (k as f64 * ts, u))
-                .collect();
-            crate::io::plot::decimate(&p, 1500)
-        };
-        crate::io::plot::Figure {
-            title: "u: simulation against eq. (56), corrected (scale -1/b, sign of g)".into(),
-            x_label: "t [s]".into(),
-            panels: vec![crate::io::plot::Panel {
-                y_label: "u [V]".into(),
-                y_range: None,
-                series: vec![
-                    series("simulated u", pts(&us), 2),
-                    series(
-                        "-(1/b) p/(s + p) (g - A(s) y*), p = c0 beta b",
-                        pts(&u_eq56.iter().map(|x| x.0).collect::<Vec<_>>()),
-                        1,
-                    ),
-                ],
-            }],
-        }
-    });
+    let bode_fig = figures::observer_bode(w0_axis, &alpha, &l, obs_response.max_abs_difference);
+    let eq56_fig = eq56
+        .as_ref()
+        .map(|_| figures::eq56_figure(ts, &us, &u_eq56.iter().map(|x| x.0).collect::<Vec<_>>()));
 
     let worst_over_box = scenario.uncertainty.as_ref().map(|u| {
         let points = model
@@ -793,6 +515,59 @@ pub fn analyze_with_progress(
             sensitivity,
         },
     )
+}
+
+/// The robust check over the scenario's `[uncertainty]` box `u`: the full loop at its points
+/// (physical sets when the box is physical), and Kharitonov on the paper's interval polynomial.
+fn robust_report(
+    model: &Model,
+    u: &crate::scenario::UncertaintySection,
+    nominal_stable: bool,
+    progress: &dyn Fn(usize, usize),
+) -> RobustReport {
+    let spec = &model.controller;
+    let ts = model.settings.ts;
+    let bx = model.parameter_box(Some(u));
+    // Physical uncertainty is checked at physical sets (a and b are correlated through
+    // them); the box of a and b, their hull, serves Kharitonov only.
+    let (full, over) = match model.physical_points(Some(u), 20_000) {
+        Some(points) => (
+            robust::robust_check_points_progress(&points, spec, ts, &|d| progress(d, points.len())),
+            "physical parameter sets (corners and grid of [uncertainty.eha]) mapped to a and b",
+        ),
+        None => {
+            let g = grid_per_axis(bx.a.len() as u32 + 1);
+            let what = if g == 7 {
+                "the box of a and b (vertices and a 7-point grid per axis)"
+            } else {
+                "the box of a and b (vertices and a coarser grid per axis, at most 20 000 points)"
+            };
+            // The nominal plant lies in the box: when its loop is unstable, so is the box's,
+            // and the vertices alone say where it is worst.
+            let grid = if nominal_stable { g } else { 0 };
+            let points = robust::box_points(&bx, grid);
+            let r = robust::robust_check_points_progress(&points, spec, ts, &|d| {
+                progress(d, points.len())
+            });
+            (r, what)
+        }
+    };
+    let (lo, hi) = robust::paper_interval_polynomial(&bx, spec.k0, spec.gamma, (0.25, 1.0));
+    let kh = robust::kharitonov(&lo, &hi);
+    let say = |ok: bool| if ok { "stable" } else { "not proven stable" };
+    let verdict = format!(
+        "over {over}: the paper's interval polynomial P(s) (Kharitonov, c0 in [0.25, 1)) says {}; the full continuous loop says {} (worst max Re = {:.4e} rad/s); the sampled-data loop at Ts = {ts} s says {} (worst max |z| = {:.6})",
+        say(kh.robustly_stable),
+        if full.stable_continuous { "stable" } else { "UNSTABLE somewhere in the box" },
+        full.worst_continuous,
+        if full.stable_sampled { "stable" } else { "UNSTABLE somewhere in the box" },
+        full.worst_sampled,
+    );
+    RobustReport {
+        full_loop: full,
+        kharitonov: kh,
+        verdict,
+    }
 }
 
 /// Grid points per axis of the robust check over a box of `dims` parameters: 7, fewer for high
