@@ -1,7 +1,7 @@
 //! The FMI 3.0 co-simulation functions, written for this project from the standard's
 //! `fmi3FunctionTypes.h` (types and signatures below). The same [`Instance`] as FMI 2.0 runs
 //! behind them; value reference 0 is the independent variable `time`, and reference `i + 1` is
-//! the instance's variable `i` ([`crate::description::vr3`]). Every function the standard
+//! the instance's variable `i` ([`crate::xml::vr3`]). Every function the standard
 //! defines is exported, so that a master that looks them all up at load time finds them; those
 //! this FMU does not provide (model exchange, scheduled execution, clocks, event mode, FMU
 //! state, derivatives, variables of other types than Float64) return `fmi3Error` with a logged

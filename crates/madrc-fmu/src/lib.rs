@@ -38,3 +38,4 @@ mod guard;
 pub mod instance;
 pub mod package;
 pub mod ssp;
+pub mod xml;

@@ -2,7 +2,8 @@
 //! (`linux64` for FMI 2.0, `x86_64-linux` for 3.0), `resources/scenario.toml`, `resources/kind`,
 //! `resources/guid` (the GUID or instantiation token).
 
-use crate::description::{guid, model_description, model_description_3, FmiVersion, Kind};
+use crate::description::{guid, FmiVersion, Kind};
+use crate::xml::{model_description, model_description_3};
 use madrc::scenario::{Model, Scenario};
 use std::io::Write;
 

@@ -6,6 +6,7 @@
 //! The reference is an FMU rather than a table component because SSP 1.0 defines components as
 //! FMUs (or SSDs and SSPs); table components are one tool's extension.
 
+use crate::xml::escape;
 use std::io::Write;
 
 /// One component of the system: its name, the FMU's bytes, and its connectors as
@@ -23,13 +24,6 @@ pub struct Part {
 
 /// A connection `(from element, from connector, to element, to connector)`.
 pub type Connection = (String, String, String, String);
-
-fn escape(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
-}
 
 /// `SystemStructure.ssd` of the system `name` of `parts` and `connections`, run from 0 to
 /// `stop` [s] with communication step `step` [s] (a vendor annotation that OMSimulator needs to
