@@ -29,6 +29,7 @@
 // Units are written in square brackets, as in `[V]` or `[m/s]`; they are not links.
 #![allow(rustdoc::broken_intra_doc_links)]
 
+pub mod any;
 pub mod baseline;
 pub mod design;
 pub mod error;
@@ -36,6 +37,7 @@ pub mod lanes;
 pub mod linalg;
 pub mod madrc;
 
+pub use any::{AnyMadrc, AnyMadrcLanes, AnyMadrcState, ConfigSource, StepReport};
 pub use design::Discretization;
 pub use error::DesignError;
 pub use lanes::{MadrcLanes, MadrcLanesOutput};

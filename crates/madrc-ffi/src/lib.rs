@@ -52,10 +52,8 @@
 #![allow(rustdoc::broken_intra_doc_links)]
 
 use core::ffi::{c_char, c_void};
-use madrc_core::{
-    DesignError, Discretization, Limits, Madrc, MadrcConfig as CoreConfig, MadrcState,
-    ObserverGains,
-};
+use madrc_core::any::{AnyMadrc, AnyMadrcState, ConfigSource};
+use madrc_core::{DesignError, Discretization, Limits, MadrcConfig as CoreConfig, ObserverGains};
 use std::cell::RefCell;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
@@ -148,116 +146,108 @@ const TAG_HEAP: u64 = 0x6d61_6472_6368_6561; // "madrchea"
 const TAG_CALLER: u64 = 0x6d61_6472_6363_616c; // "madrccal"
 const TAG_FREED: u64 = 0x6d61_6472_6366_7265; // "madrcfre"
 
-macro_rules! orders {
-    ($($v:ident $n:literal $m:literal),* $(,)?) => {
-        // Inline by design: the no-heap variant needs the whole controller in one fixed block.
-        #[allow(clippy::large_enum_variant)]
-        enum Inner {
-            $($v(Madrc<f64, $n, $m>, MadrcState<f64, $n, $m>)),*
-        }
-
-        fn build(cfg: &MadrcConfig) -> Result<Inner, DesignError> {
-            let limits = Limits { u_min: cfg.u_min, u_max: cfg.u_max, rate_max: cfg.rate_max };
-            let discretization = match cfg.discretization {
-                MADRC_DISCRETIZATION_ZOH => Discretization::ZeroOrderHold,
-                MADRC_DISCRETIZATION_EULER => Discretization::ForwardEuler,
-                d => return Err(DesignError::OutOfRange {
-                    param: "discretization",
-                    value: d as f64,
-                    allowed: "0 (zero-order hold) or 1 (forward Euler)",
-                }),
-            };
-            match cfg.order {
-                $($n => {
-                    let observer = if cfg.w0 == 0.0 {
-                        let mut l = [0.0; $m];
-                        l.copy_from_slice(&cfg.observer_gains[..$m]);
-                        ObserverGains::Explicit(l)
-                    } else {
-                        ObserverGains::Bandwidth { w0: cfg.w0 }
-                    };
-                    let core = CoreConfig::<$n, $m> {
-                        gamma: cfg.gamma,
-                        k0: cfg.k0,
-                        b_sign: cfg.b_sign,
-                        observer,
-                        limits,
-                        discretization,
-                    };
-                    Ok(Inner::$v(core.try_build::<f64>(cfg.ts)?, MadrcState::default()))
-                })*
-                n => Err(DesignError::OutOfRange {
-                    param: "order",
-                    value: n as f64,
-                    allowed: "1 ..= 8",
-                }),
-            }
-        }
-
-        impl Inner {
-            #[inline]
-            fn step(&mut self, y: f64, y_ref: f64) -> MadrcOutput {
-                match self {
-                    $(Inner::$v(d, s) => {
-                        let o = d.step(s, y, y_ref);
-                        MadrcOutput {
-                            u: o.u,
-                            u_dot: o.u_dot,
-                            u_dot_law: o.u_dot_law,
-                            e: o.e,
-                            z: o.z,
-                            z_hat: o.zeta_hat[0],
-                            omega_hat: o.omega_hat,
-                            limited: o.limited as i32,
-                            measurement_ok: o.measurement_ok as i32,
-                        }
-                    })*
-                }
-            }
-
-            fn reset(&mut self) {
-                match self {
-                    $(Inner::$v(_, s) => *s = MadrcState::default(),)*
-                }
-            }
-
-            fn order(&self) -> usize {
-                match self {
-                    $(Inner::$v(..) => $n,)*
-                }
-            }
-
-            /// `[sigma (n), zeta_hat (n + 1), u]` into `buf` (of the right length).
-            fn get_state(&self, buf: &mut [f64]) {
-                match self {
-                    $(Inner::$v(_, s) => {
-                        buf[..$n].copy_from_slice(&s.sigma);
-                        buf[$n..$n + $m].copy_from_slice(&s.zeta_hat);
-                        buf[$n + $m] = s.u;
-                    })*
-                }
-            }
-
-            fn set_state(&mut self, buf: &[f64]) {
-                match self {
-                    $(Inner::$v(_, s) => {
-                        s.sigma.copy_from_slice(&buf[..$n]);
-                        s.zeta_hat.copy_from_slice(&buf[$n..$n + $m]);
-                        s.u = buf[$n + $m];
-                    })*
-                }
-            }
-
-            fn observer_gains(&self, buf: &mut [f64]) {
-                match self {
-                    $(Inner::$v(d, _) => buf.copy_from_slice(d.observer_gains()),)*
-                }
-            }
-        }
-    };
+/// The discretisation a C configuration names.
+fn discretization(cfg: &MadrcConfig) -> Result<Discretization, DesignError> {
+    match cfg.discretization {
+        MADRC_DISCRETIZATION_ZOH => Ok(Discretization::ZeroOrderHold),
+        MADRC_DISCRETIZATION_EULER => Ok(Discretization::ForwardEuler),
+        d => Err(DesignError::OutOfRange {
+            param: "discretization",
+            value: d as f64,
+            allowed: "0 (zero-order hold) or 1 (forward Euler)",
+        }),
+    }
 }
 
-orders!(O1 1 2, O2 2 3, O3 3 4, O4 4 5, O5 5 6, O6 6 7, O7 7 8, O8 8 9);
+/// A C configuration names its design at run-time order: `madrc_core::any` dispatches.
+impl ConfigSource for MadrcConfig {
+    type Error = DesignError;
+    fn order(&self) -> usize {
+        self.order as usize
+    }
+    fn config<const N: usize, const M: usize>(&self) -> Result<CoreConfig<N, M>, DesignError> {
+        let observer = if self.w0 == 0.0 {
+            let mut l = [0.0; M];
+            l.copy_from_slice(&self.observer_gains[..M]);
+            ObserverGains::Explicit(l)
+        } else {
+            ObserverGains::Bandwidth { w0: self.w0 }
+        };
+        Ok(CoreConfig::<N, M> {
+            gamma: self.gamma,
+            k0: self.k0,
+            b_sign: self.b_sign,
+            observer,
+            limits: Limits {
+                u_min: self.u_min,
+                u_max: self.u_max,
+                rate_max: self.rate_max,
+            },
+            discretization: discretization(self)?,
+        })
+    }
+    fn unsupported_order(&self, order: usize) -> DesignError {
+        DesignError::OutOfRange {
+            param: "order",
+            value: order as f64,
+            allowed: "1 ..= 8",
+        }
+    }
+}
+
+/// The discretised design and its state, inline (the no-heap variant needs the whole controller
+/// in one fixed block).
+struct Inner {
+    design: AnyMadrc<f64>,
+    state: AnyMadrcState<f64>,
+}
+
+fn build(cfg: &MadrcConfig) -> Result<Inner, DesignError> {
+    // The discretisation is named before the order, as the C header documents the checks.
+    discretization(cfg)?;
+    let design = AnyMadrc::<f64>::build(cfg, cfg.ts)?;
+    let state = design.new_state();
+    Ok(Inner { design, state })
+}
+
+impl Inner {
+    #[inline]
+    fn step(&mut self, y: f64, y_ref: f64) -> MadrcOutput {
+        let o = self.design.step(&mut self.state, y, y_ref);
+        MadrcOutput {
+            u: o.u,
+            u_dot: o.u_dot,
+            u_dot_law: o.u_dot_law,
+            e: o.e,
+            z: o.z,
+            z_hat: o.z_hat,
+            omega_hat: o.omega_hat,
+            limited: o.limited as i32,
+            measurement_ok: o.measurement_ok as i32,
+        }
+    }
+
+    fn reset(&mut self) {
+        self.state = self.design.new_state();
+    }
+
+    fn order(&self) -> usize {
+        self.design.order()
+    }
+
+    /// `[sigma (n), zeta_hat (n + 1), u]` into `buf` (of the right length).
+    fn get_state(&self, buf: &mut [f64]) {
+        self.state.write(buf, |x| x);
+    }
+
+    fn set_state(&mut self, buf: &[f64]) {
+        self.state.read(buf, |x| x);
+    }
+
+    fn observer_gains(&self, buf: &mut [f64]) {
+        buf.copy_from_slice(self.design.observer_gains());
+    }
+}
 
 /// An opaque controller: the discretised design and its state.
 pub struct MadrcController {

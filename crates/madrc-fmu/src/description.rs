@@ -277,7 +277,7 @@ fn family_parameters(model: &Model) -> Vec<(String, Unit, f64, String)> {
             let gains = match &c.observer {
                 Observer::Explicit(l) => l.clone(),
                 Observer::Bandwidth(_) => AnyMadrc::<f64>::build(c, model.settings.ts)
-                    .map(|d| d.observer_gains())
+                    .map(|d| d.observer_gains().to_vec())
                     .unwrap_or_default(),
             };
             let mut p = vec![

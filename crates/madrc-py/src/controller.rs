@@ -2,7 +2,7 @@
 
 use crate::errors::{guard, scenario_error};
 use crate::scenario::raw_of;
-use madrc::control::controller::{AnyMadrc, AnyMadrcState, ControllerSpec};
+use madrc::control::controller::{AnyMadrc, AnyMadrcState, Controller as _, ControllerSpec};
 use madrc::scenario::{ControllerSection, DiscretizationName, Precision};
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::PyValueError;
@@ -267,8 +267,8 @@ impl Controller {
     #[getter]
     fn get_state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         let v = match &self.inner {
-            Inner::F64(_, s) => s.to_vector(),
-            Inner::F32(_, s) => s.to_vector(),
+            Inner::F64(c, s) => c.state_vector(s),
+            Inner::F32(c, s) => c.state_vector(s),
         };
         PyArray1::from_vec(py, v)
     }
@@ -291,8 +291,8 @@ impl Controller {
             )));
         }
         match &mut self.inner {
-            Inner::F64(_, s) => s.set_vector(&v),
-            Inner::F32(_, s) => s.set_vector(&v),
+            Inner::F64(c, s) => c.set_state_vector(s, &v),
+            Inner::F32(c, s) => c.set_state_vector(s, &v),
         }
         Ok(())
     }
@@ -326,8 +326,8 @@ impl Controller {
     #[getter]
     fn observer_gains<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         let v = match &self.inner {
-            Inner::F64(c, _) => c.observer_gains(),
-            Inner::F32(c, _) => c.observer_gains(),
+            Inner::F64(c, _) => c.observer_gains().to_vec(),
+            Inner::F32(c, _) => c.observer_gains().to_vec(),
         };
         PyArray1::from_vec(py, v)
     }
@@ -336,8 +336,8 @@ impl Controller {
     #[getter]
     fn alpha<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         let v = match &self.inner {
-            Inner::F64(c, _) => c.alpha(),
-            Inner::F32(c, _) => c.alpha(),
+            Inner::F64(c, _) => c.alpha().to_vec(),
+            Inner::F32(c, _) => c.alpha().to_vec(),
         };
         PyArray1::from_vec(py, v)
     }

@@ -2,12 +2,13 @@
 //! const-generic designs of `madrc-core` for orders 1 to [`MAX_ORDER`].
 
 use crate::model::plant::MAX_ORDER;
+use madrc_core::any::ConfigSource;
+pub use madrc_core::any::{AnyMadrc, AnyMadrcLanes, AnyMadrcState, StepReport};
 use madrc_core::baseline::{
     BaselineOutput, Ladrc, LadrcConfig, LadrcState, Pid, PidConfig, PidState,
 };
 use madrc_core::{
-    DesignError, Discretization, Limits, Madrc, MadrcConfig, MadrcLanes, MadrcLanesOutput,
-    MadrcState, ObserverGains,
+    DesignError, Discretization, Limits, MadrcConfig, MadrcLanesOutput, ObserverGains,
 };
 use num_traits::Float;
 
@@ -50,24 +51,6 @@ pub trait LaneController: Controller {
 /// [`StepReport`]s of `L` lanes, by field (units as there; `z_hat` is the ESO's estimate of z).
 pub type LanesReport<const L: usize> = MadrcLanesOutput<f64, L>;
 
-impl StepReport<f64> {
-    /// Lane `lane` of a [`LanesReport`] (`lane < L`).
-    #[inline(always)]
-    pub fn of_lane<const L: usize>(o: &LanesReport<L>, lane: usize) -> Self {
-        StepReport {
-            u: o.u[lane],
-            u_dot: o.u_dot[lane],
-            u_dot_law: o.u_dot_law[lane],
-            e: o.e[lane],
-            z: o.z[lane],
-            z_hat: o.z_hat[lane],
-            omega_hat: o.omega_hat[lane],
-            limited: o.limited[lane],
-            measurement_ok: o.measurement_ok[lane],
-        }
-    }
-}
-
 fn cast<T: Float>(x: f64) -> T {
     T::from(x).unwrap_or_else(T::nan)
 }
@@ -97,10 +80,12 @@ impl<T: Float + Send + Sync> Controller for AnyMadrc<T> {
         }
     }
     fn state_vector(&self, state: &Self::State) -> Vec<f64> {
-        state.to_vector()
+        let mut v = vec![0.0; state.len()];
+        state.write(&mut v, back);
+        v
     }
     fn set_state_vector(&self, state: &mut Self::State, v: &[f64]) {
-        state.set_vector(v);
+        state.read(v, cast);
     }
 }
 
@@ -238,174 +223,6 @@ pub enum SpecError {
     },
 }
 
-/// What one sample of any order computed (see `madrc_core::MadrcOutput`); SI units.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct StepReport<T> {
-    /// Valve command to hold [V].
-    pub u: T,
-    /// Applied rate [V/s].
-    pub u_dot: T,
-    /// Rate of law (21) before limits [V/s].
-    pub u_dot_law: T,
-    /// Tracking error [m].
-    pub e: T,
-    /// New output z (eq. 7) [V].
-    pub z: T,
-    /// ESO estimate of z [V].
-    pub z_hat: T,
-    /// Estimated total disturbance (eq. 14) [V/s^n].
-    pub omega_hat: T,
-    /// A limit was active.
-    pub limited: bool,
-    /// The measurement was finite.
-    pub measurement_ok: bool,
-}
-
-macro_rules! any_order {
-    ($($v:ident $n:literal $m:literal),* $(,)?) => {
-        /// A discretised modified-ADRC design of one of the supported orders.
-        #[derive(Clone, Debug)]
-        pub enum AnyMadrc<T> {
-            $(
-                #[doc = concat!("Order ", $n, ".")]
-                $v(Madrc<T, $n, $m>)
-            ),*
-        }
-
-        /// The state matching an [`AnyMadrc`] of the same order (from [`AnyMadrc::new_state`]).
-        #[derive(Clone, Copy, Debug, PartialEq)]
-        pub enum AnyMadrcState<T> {
-            $(
-                #[doc = concat!("Order ", $n, ".")]
-                $v(MadrcState<T, $n, $m>)
-            ),*
-        }
-
-        impl<T: Float> AnyMadrcState<T> {
-            /// `[sigma.., zeta_hat.., u]` in f64.
-            pub fn to_vector(&self) -> Vec<f64> {
-                match self {
-                    $(AnyMadrcState::$v(s) => s
-                        .sigma
-                        .iter()
-                        .chain(&s.zeta_hat)
-                        .chain(core::iter::once(&s.u))
-                        .map(|x| back(*x))
-                        .collect(),)*
-                }
-            }
-
-            /// Sets the state from [`AnyMadrcState::to_vector`]'s layout.
-            pub fn set_vector(&mut self, v: &[f64]) {
-                match self {
-                    $(AnyMadrcState::$v(s) => {
-                        let (n, m) = (s.sigma.len(), s.zeta_hat.len());
-                        for i in 0..n {
-                            s.sigma[i] = cast(v[i]);
-                        }
-                        for i in 0..m {
-                            s.zeta_hat[i] = cast(v[n + i]);
-                        }
-                        s.u = cast(v[n + m]);
-                    })*
-                }
-            }
-        }
-
-        impl<T: Float> AnyMadrc<T> {
-            /// Checks `spec` and discretises it at sample time `ts` [s].
-            pub fn build(spec: &ControllerSpec, ts: f64) -> Result<Self, SpecError> {
-                match spec.order {
-                    $($n => Ok(AnyMadrc::$v(config::<$n, $m>(spec)?.try_build::<T>(ts)?)),)*
-                    n => Err(SpecError::Order(n)),
-                }
-            }
-
-            /// A zero state of the matching order (the paper's initial condition).
-            pub fn new_state(&self) -> AnyMadrcState<T> {
-                match self {
-                    $(AnyMadrc::$v(_) => AnyMadrcState::$v(MadrcState::default()),)*
-                }
-            }
-
-            /// Filter coefficients alpha (eq. 10).
-            pub fn alpha(&self) -> Vec<f64> {
-                match self {
-                    $(AnyMadrc::$v(d) => d.alpha().to_vec(),)*
-                }
-            }
-
-            /// ESO gains in use (eq. 18).
-            pub fn observer_gains(&self) -> Vec<f64> {
-                match self {
-                    $(AnyMadrc::$v(d) => d.observer_gains().to_vec(),)*
-                }
-            }
-
-            /// One sample; see `madrc_core::Madrc::step`.
-            ///
-            /// # Panics
-            /// If `state` is of another order than `self` (a state must come from `new_state`).
-            #[inline(always)]
-            pub fn step(&self, state: &mut AnyMadrcState<T>, y: T, y_ref: T) -> StepReport<T> {
-                match (self, state) {
-                    $((AnyMadrc::$v(d), AnyMadrcState::$v(s)) => {
-                        let o = d.step(s, y, y_ref);
-                        StepReport {
-                            u: o.u,
-                            u_dot: o.u_dot,
-                            u_dot_law: o.u_dot_law,
-                            e: o.e,
-                            z: o.z,
-                            z_hat: o.zeta_hat[0],
-                            omega_hat: o.omega_hat,
-                            limited: o.limited,
-                            measurement_ok: o.measurement_ok,
-                        }
-                    })*
-                    _ => panic!("controller state of another order than its design"),
-                }
-            }
-
-            /// Zero states of the matching order in `L` lanes.
-            pub fn new_lanes<const L: usize>(&self) -> AnyMadrcLanes<T, L> {
-                match self {
-                    $(AnyMadrc::$v(_) => AnyMadrcLanes::$v(MadrcLanes::default()),)*
-                }
-            }
-
-            /// One sample of `L` lanes; see `madrc_core::Madrc::step_lanes`.
-            ///
-            /// # Panics
-            /// If `lanes` are of another order than `self` (they must come from `new_lanes`).
-            #[inline(always)]
-            pub fn step_lanes<const L: usize>(
-                &self,
-                lanes: &mut AnyMadrcLanes<T, L>,
-                y: &[T; L],
-                y_ref: T,
-            ) -> MadrcLanesOutput<T, L> {
-                match (self, lanes) {
-                    $((AnyMadrc::$v(d), AnyMadrcLanes::$v(s)) => d.step_lanes(s, y, y_ref),)*
-                    _ => panic!("controller lanes of another order than their design"),
-                }
-            }
-        }
-
-        /// The lock-step states of `L` runs matching an [`AnyMadrc`] of the same order (from
-        /// [`AnyMadrc::new_lanes`]).
-        #[derive(Clone, Copy, Debug, PartialEq)]
-        pub enum AnyMadrcLanes<T, const L: usize> {
-            $(
-                #[doc = concat!("Order ", $n, ".")]
-                $v(MadrcLanes<T, $n, $m, L>)
-            ),*
-        }
-    };
-}
-
-any_order!(O1 1 2, O2 2 3, O3 3 4, O4 4 5, O5 5 6, O6 6 7, O7 7 8, O8 8 9);
-
 macro_rules! any_ladrc {
     ($($v:ident $n:literal $m:literal),* $(,)?) => {
         /// A discretised linear ADRC of one of the supported orders (f64).
@@ -495,26 +312,36 @@ macro_rules! any_ladrc {
 
 any_ladrc!(O1 1 2, O2 2 3, O3 3 4, O4 4 5, O5 5 6, O6 6 7, O7 7 8, O8 8 9);
 
-fn config<const N: usize, const M: usize>(
-    spec: &ControllerSpec,
-) -> Result<MadrcConfig<N, M>, SpecError> {
-    let observer = match &spec.observer {
-        Observer::Bandwidth(w0) => ObserverGains::Bandwidth { w0: *w0 },
-        Observer::Explicit(l) => {
-            let arr: [f64; M] = l.as_slice().try_into().map_err(|_| SpecError::GainCount {
-                order: N,
-                got: l.len(),
-                want: M,
-            })?;
-            ObserverGains::Explicit(arr)
-        }
-    };
-    Ok(MadrcConfig {
-        gamma: spec.gamma,
-        k0: spec.k0,
-        b_sign: spec.b_sign,
-        observer,
-        limits: spec.limits,
-        discretization: spec.discretization,
-    })
+/// A scenario's controller spec names its design at run-time order: the one dispatch of
+/// `madrc_core::any` builds it.
+impl ConfigSource for ControllerSpec {
+    type Error = SpecError;
+    fn order(&self) -> usize {
+        self.order
+    }
+    fn config<const N: usize, const M: usize>(&self) -> Result<MadrcConfig<N, M>, SpecError> {
+        let spec = self;
+        let observer = match &spec.observer {
+            Observer::Bandwidth(w0) => ObserverGains::Bandwidth { w0: *w0 },
+            Observer::Explicit(l) => {
+                let arr: [f64; M] = l.as_slice().try_into().map_err(|_| SpecError::GainCount {
+                    order: N,
+                    got: l.len(),
+                    want: M,
+                })?;
+                ObserverGains::Explicit(arr)
+            }
+        };
+        Ok(MadrcConfig {
+            gamma: spec.gamma,
+            k0: spec.k0,
+            b_sign: spec.b_sign,
+            observer,
+            limits: spec.limits,
+            discretization: spec.discretization,
+        })
+    }
+    fn unsupported_order(&self, order: usize) -> SpecError {
+        SpecError::Order(order)
+    }
 }

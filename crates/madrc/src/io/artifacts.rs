@@ -578,7 +578,7 @@ pub fn simulate_summary(
 
 fn model_gains(model: &Model) -> Vec<f64> {
     crate::control::controller::AnyMadrc::<f64>::build(&model.controller, model.settings.ts)
-        .map(|c| c.observer_gains())
+        .map(|c| c.observer_gains().to_vec())
         .unwrap_or_default()
 }
 

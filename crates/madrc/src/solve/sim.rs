@@ -568,7 +568,7 @@ pub fn simulate_lanes<
                 continue;
             }
             let (y, y_meas) = (y[l], y_meas[l]);
-            let r = StepReport::of_lane(&reports, l);
+            let r = reports.lane(l);
             let u = r.u;
             if !u.is_finite() {
                 done[l] = Some(SimError::Diverged {
