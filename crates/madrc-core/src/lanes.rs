@@ -2,9 +2,9 @@
 //! component, `sigma[i][lane]`, so that one operation serves every lane. Each lane's arithmetic
 //! is [`Madrc::step`]'s in the same order, so a lane gives the bits of its own call (tested).
 //!
-//! The one-run step is not written as the one-lane case of this one: so written it took 128
-//! instructions a step against 109, since the compiler pairs the one-run step's rows in vector
-//! registers but not the one-lane form's.
+//! The one-run step is not written as the one-lane case of this one: the compiler pairs the
+//! one-run step's rows in vector registers but not the one-lane form's (the instruction counts
+//! are in docs/BENCHMARKS.md, "Why the kernels are written as they are").
 
 use crate::madrc::{flush_subnormal, Madrc, MadrcState};
 use num_traits::Float;

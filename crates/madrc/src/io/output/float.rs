@@ -42,8 +42,8 @@ fn lower_exp_into(x: f64, num: &mut zmij::Buffer, out: &mut [u8], at: usize) -> 
 /// zmij's text of a number, sign apart, in a zero-padded buffer: the first half of
 /// [`lower_exp_into`]. A row takes all its numbers' texts before it lays any of them out
 /// ([`format_row`]), so that the layout's word loads do not read the buffer straight after the
-/// overlapping stores that filled it (a failed store forward stalls each for a dozen cycles,
-/// which was a third of the formatting's time).
+/// overlapping stores that filled it (a failed store forward stalls each load; docs/BENCHMARKS.md,
+/// "Why the kernels are written as they are").
 #[derive(Clone, Copy)]
 pub(super) struct Text {
     buf: [u8; 64],

@@ -134,8 +134,8 @@ pub(super) trait SignedSteps<const L: usize> {
 
 /// The lanes' states by component. Stored straight from and into `x` (lane by lane), the
 /// compiler pairs a lane's three components in its vectors instead of the lanes' values of one
-/// component (75 against 40 instructions a lane and sample on the Monte Carlo's four lanes; with
-/// the states read in the same way, 36): for more than one lane they pass through memory.
+/// component: for more than one lane they pass through memory (docs/BENCHMARKS.md, "Why the
+/// kernels are written as they are").
 #[inline(always)]
 pub(super) fn load<const L: usize>(x: &[[f64; 3]; L]) -> [Lanes<L>; 3] {
     let by_component: [Lanes<L>; 3] = [0, 1, 2].map(|i| each!(|l| x[l][i]));

@@ -195,8 +195,7 @@ impl<const L: usize> Lanes<L> {
 /// Runs prepared valve-flow steps on states held in `N`-long buffers (`N` = 3).
 ///
 /// Compiled twice, for x86-64-v2 and for AVX, and the processor's choice taken at run time
-/// (the `multiversion` crate: the feature test is cached, the call is a branch). Eight lanes of
-/// four-wide vectors take half the instructions of two-wide ones. There is no FMA in either
+/// (the `multiversion` crate: the feature test is cached, the call is a branch). There is no FMA in either
 /// version and Rust does not contract a multiply and an add, so both give the same bits.
 #[multiversion::multiversion(targets("x86_64+avx+avx2"))]
 pub(super) fn valve_flow_lanes<K: Prepared<L>, const N: usize, const L: usize>(

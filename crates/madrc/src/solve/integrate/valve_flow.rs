@@ -178,9 +178,9 @@ impl<const L: usize> ValveFlowRk4<L> {
         let pos = &self.signed[1];
         let sign: Lanes<L> = each!(|l| if v[l] > 0.0 { 1.0 } else { -1.0 });
         let signed = |w: &Lanes<L>| -> Lanes<L> { each!(|l| sign[l] * w[l]) };
-        // Written out weight by weight: as `pos.wp.map(..)` or a loop over the array the same
-        // multiplies cost 37 M more instructions on 16 Monte Carlo runs (577 M -> 614 M), since
-        // the compiler then forms the whole array before the kernel reads it.
+        // Written out weight by weight: as `pos.wp.map(..)` or a loop over the array the compiler
+        // forms the whole array before the kernel reads it (docs/BENCHMARKS.md, "Why the
+        // kernels are written as they are").
         let s = Signed {
             wp: [
                 [
@@ -347,8 +347,7 @@ const SLOTS: usize = 15;
 /// Prepared steps, one for each substep count in use, rebuilt only when the plants, the interval
 /// or that count change. The Monte Carlo lanes of one group may each run another count, and a
 /// check runs twice as many: with one slot for the interval and one for its check, two lanes at
-/// different counts rebuilt their constants (a matrix exponential) every interval, and a study
-/// at 1e-11 m took 45 times as long as it does now. The step is `span / substeps` with the span of
+/// different counts rebuilt their constants (a matrix exponential) every interval. The step is `span / substeps` with the span of
 /// the first interval seen (a later interval whose rounded length differs by rounding only keeps
 /// it), so every interval of a run takes the same steps.
 #[derive(Clone, Debug)]

@@ -159,8 +159,7 @@ impl Outcome {
 /// Runs simulated together in one lane group. Eight: two AVX registers a value, so that two
 /// groups of four run interleaved and each hides the other's chain of dependent square roots
 /// (ETD3RK's three a step most); with the kernels' states read by component they no longer
-/// spill. Against four, 16 runs on one job (callgrind): 389 M instructions with ETD3RK and
-/// 374 M with ETD2RK against 403 M (docs/BENCHMARKS.md).
+/// spill (the counts against four lanes: docs/BENCHMARKS.md).
 pub const LANES: usize = 8;
 
 /// Most runs one call accepts.
