@@ -184,6 +184,13 @@ mod simulator {
             .map(|x| x.e.abs())
             .fold(0.0, f64::max);
         assert!(bump > 10.0 * end, "the step must disturb the loop");
+        // The step of g is negative (3 -> -2): it pulls y below y* before the ESO catches it, so
+        // the disturbance's direction shows in the error's (a flipped g would push y above).
+        let (low, high) = sim
+            .iter()
+            .filter(|x| x.t > 2.0)
+            .fold((0.0f64, 0.0f64), |(lo, hi), x| (lo.min(x.e), hi.max(x.e)));
+        assert!(-low > 3.0 * high, "e after the step in [{low:e}, {high:e}]");
     }
 }
 
@@ -199,6 +206,26 @@ mod faults {
         t1: f64,
         linear: bool,
     ) -> Result<(f64, f64), madrc::solve::sim::SimError> {
+        signed_run(f, t0, t1, linear).map(|r| (r.during, r.late))
+    }
+
+    /// What a faulty run shows [m]: max |e| over [t0, t1) and over the last 5 s, the signed
+    /// extremes of e over [t0, t1), and the mean of e over the last 5 s.
+    #[derive(Debug)]
+    struct Signed {
+        during: f64,
+        late: f64,
+        low: f64,
+        high: f64,
+        mean_late: f64,
+    }
+
+    fn signed_run(
+        f: FaultsSection,
+        t0: f64,
+        t1: f64,
+        linear: bool,
+    ) -> Result<Signed, madrc::solve::sim::SimError> {
         let mut s = Scenario::paper();
         s.simulation.duration = 20.0;
         if linear {
@@ -209,16 +236,27 @@ mod faults {
         }
         s.faults = Some(f);
         let m = s.build().unwrap();
-        let (mut during, mut late) = (0.0f64, 0.0f64);
+        let (mut during, mut late, mut low, mut high) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        let (mut sum, mut count) = (0.0, 0usize);
         m.run(|x| {
             if x.t >= t0 && x.t < t1 {
                 during = during.max(x.e.abs());
+                low = low.min(x.e);
+                high = high.max(x.e);
             }
             if x.t >= 15.0 {
                 late = late.max(x.e.abs());
+                sum += x.e;
+                count += 1;
             }
         })?;
-        Ok((during, late))
+        Ok(Signed {
+            during,
+            late,
+            low,
+            high,
+            mean_late: sum / count as f64,
+        })
     }
 
     fn run(f: FaultsSection, t0: f64, t1: f64) -> (f64, f64) {
@@ -301,6 +339,30 @@ mod faults {
             7.0,
         );
         assert!(v.0 < 2.2e-3 && v.0 > 5e-4 && v.1 < 1.5 * late, "{v:?}");
+        // The forced command's sign is the error's: +1 V drives the piston (b > 0) above y*,
+        // -1 V below it.
+        for value in [1.0, -1.0] {
+            let r = signed_run(
+                FaultsSection {
+                    valve_forced: Some(ValveForced {
+                        start: 5.0,
+                        end: 5.2,
+                        value,
+                    }),
+                    ..Default::default()
+                },
+                5.0,
+                5.3,
+                false,
+            )
+            .unwrap();
+            let (toward, away) = if value > 0.0 {
+                (r.high, -r.low)
+            } else {
+                (-r.low, r.high)
+            };
+            assert!(toward > 5e-4 && toward > 3.0 * away, "{value} V: {r:?}");
+        }
     }
 
     /// Steps at 5 s: b doubled (measured 8.4e-5 m), halved (8.5e-5 m), a_i by (1.2, 0.8, 0.8)
@@ -364,20 +426,26 @@ mod faults {
         }
     }
 
-    /// A 1 mm sensor bias from 5 s: the loop tracks the biased measurement, so the true error
-    /// settles at the bias (measured 1.06e-3 m over the last 5 s) and never runs away.
+    /// A 1 mm sensor bias from 5 s: the loop tracks the biased measurement y + bias, so the true
+    /// error e = y - y* settles at minus the bias (max |e| over the last 5 s measured 1.06e-3 m)
+    /// and never runs away; a negative bias mirrors it.
     #[test]
     fn sensor_bias() {
-        let v = run(
-            FaultsSection {
-                sensor_bias: 1e-3,
-                sensor_bias_time: 5.0,
-                ..Default::default()
-            },
-            5.0,
-            20.0,
-        );
-        assert!((v.1 - 1e-3).abs() < 1.5e-4 && v.0 < 1.5e-3, "{v:?}");
+        for bias in [1e-3, -1e-3] {
+            let v = signed_run(
+                FaultsSection {
+                    sensor_bias: bias,
+                    sensor_bias_time: 5.0,
+                    ..Default::default()
+                },
+                5.0,
+                20.0,
+                false,
+            )
+            .unwrap();
+            assert!((v.late - 1e-3).abs() < 1.5e-4 && v.during < 1.5e-3, "{bias}: {v:?}");
+            assert!((v.mean_late + bias).abs() < 1e-4, "{bias}: {v:?}");
+        }
     }
 
     /// Faults in a scenario file are validated with the field named.

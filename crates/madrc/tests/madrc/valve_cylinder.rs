@@ -173,6 +173,12 @@ fn load_step_transient_and_physical_pressures() {
         .fold(0.0, f64::max);
     assert!(after > 3.0 * before, "{after:e} vs {before:e}");
     assert!(end < after / 3.0, "{end:e} vs {after:e}");
+    // The load opposes extension (m v' = A1 p1 - A2 p2 - F_L - ...): the piston gives way
+    // below y* before the loop recovers, never above by as much.
+    let (low, high) = v[k..k + 500]
+        .iter()
+        .fold((0.0f64, 0.0f64), |(lo, hi), x| (lo.min(x.e), hi.max(x.e)));
+    assert!(-low > 3.0 * high, "e after the load in [{low:e}, {high:e}]");
     assert!(v.iter().all(|x| x.state[3] >= 0.0 && x.state[4] >= 0.0));
     // The load is carried by a pressure difference: A1 p1 - A2 p2 ~ F_L at the end.
     let last = v.last().unwrap().state;
