@@ -12,7 +12,7 @@ src=crates/madrc/src
 mutants=(
   "$src/solve/sim.rs|y_meas += f.sensor_bias;|y_meas -= f.sensor_bias;|the sensor bias"
   "$src/solve/sim.rs|u_valve = v;|u_valve = -v;|the forced valve command"
-  "$src/model/plant.rs|top += signal::sum(&self.disturbance, t);|top -= signal::sum(\&self.disturbance, t);|the disturbance g(t) of eq. (3)"
+  "$src/model/plant.rs|top += signal::sum(&self.disturbance, t);|top -= signal::sum(&self.disturbance, t);|the disturbance g(t) of eq. (3)"
   "$src/model/plant.rs|self.slope_left * (u - self.left)|self.slope_left * (self.left - u)|the dead-zone's left side"
   "$src/model/plant.rs|self.ps - self.load_pressure(y)|self.ps + self.load_pressure(y)|the valve flow's pressure drop for v > 0"
   "$src/model/valve_cylinder/mod.rs|- self.load(t)|+ self.load(t)|the cylinder's load force"
@@ -26,7 +26,9 @@ for m in "${mutants[@]}"; do
   IFS='|' read -r file from to what <<<"$m"
   grep -qF -- "$from" "$file" || { echo "not found in $file: $from" >&2; exit 2; }
   FROM="$from" TO="$to" perl -0pi -e 's/\Q$ENV{FROM}\E/$ENV{TO}/' "$file"
-  if cargo test -q -p madrc --lib --tests >/dev/null 2>&1; then
+  if ! cargo test -q -p madrc --lib --tests --no-run >/dev/null 2>&1; then
+    echo "UNVIABLE $what ($file): does not compile"
+  elif cargo test -q -p madrc --lib --tests >/dev/null 2>&1; then
     echo "MISSED  $what ($file)"
   else
     echo "caught  $what ($file)"
