@@ -35,7 +35,10 @@ while [ $# -gt 0 ]; do
 done
 if [ ${#files[@]} -eq 0 ]; then
   files=(crates/madrc-core/src/*.rs
-         crates/madrc/src/{sim,plant,integrate,linear,spectrum,uncertainty,montecarlo,numeric}.rs
+         crates/madrc/src/solve/{sim,metrics}.rs crates/madrc/src/solve/integrate/*.rs
+         crates/madrc/src/model/{plant,uncertainty,signal,reference}.rs
+         crates/madrc/src/control/linear.rs crates/madrc/src/base/{spectrum,grid}.rs
+         crates/madrc/src/study/montecarlo/*.rs
          crates/madrc/src/analysis/*.rs crates/madrc/src/scenario/*.rs)
 fi
 args=()

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The tests beside `cargo test --workspace` (README: `cargo test --workspace && bash
+# The tests beside `cargo test --workspace --release` (README: `cargo test --workspace --release && bash
 # tools/test-py-web.sh` runs them all): the Python package (crates/madrc-py) built with maturin into
 # a venv of pinned packages under target/py-venv (created once, reused) and tested with pytest
 # against the release command line; the FMUs under FMPy and pythonfmu (crates/madrc-fmu/tests); the
@@ -24,7 +24,9 @@ VIRTUAL_ENV="$PWD/$venv" PATH="$PWD/$venv/bin:$PATH" \
 # The FMUs under test carry the shared library users ship: stripped, for glibc 2.17.
 MADRC_FMU_BINARY="$(bash tools/build-portable-fmu.sh)"
 export MADRC_FMU_BINARY
-MADRC_BIN="$PWD/target/release/madrc" "$venv/bin/python" -m pytest -q crates/madrc-py/tests crates/madrc-fmu/tests
+# Two workers (pytest-xdist), a test file each at a time, so that a file's fixtures are built once.
+MADRC_BIN="$PWD/target/release/madrc" "$venv/bin/python" -m pytest -q -n 2 --dist loadfile \
+    crates/madrc-py/tests crates/madrc-fmu/tests
 
 # The tuning page in a real browser: Debian's Chromium (apt) driven by Playwright (npm, pinned in
 # web/package-lock.json; no browser download).
