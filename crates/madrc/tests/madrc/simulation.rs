@@ -443,7 +443,10 @@ mod faults {
                 false,
             )
             .unwrap();
-            assert!((v.late - 1e-3).abs() < 1.5e-4 && v.during < 1.5e-3, "{bias}: {v:?}");
+            assert!(
+                (v.late - 1e-3).abs() < 1.5e-4 && v.during < 1.5e-3,
+                "{bias}: {v:?}"
+            );
             assert!((v.mean_late + bias).abs() < 1e-4, "{bias}: {v:?}");
         }
     }
