@@ -436,7 +436,7 @@ fn identical_runs_are_warned_of() {
     );
 }
 
-/// SIGTERM is handled as SIGINT (exit 130, nothing staged left), as the README says.
+/// SIGTERM is handled as SIGINT (exit 130, nothing staged left), as docs/SCENARIOS.md says.
 #[test]
 fn sigterm_is_sigint() {
     let tmp = tempfile::tempdir().unwrap();
