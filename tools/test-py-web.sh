@@ -28,6 +28,9 @@ export MADRC_FMU_BINARY
 MADRC_BIN="$PWD/target/release/madrc" "$venv/bin/python" -m pytest -q -n 2 --dist loadfile \
     crates/madrc-py/tests crates/madrc-fmu/tests
 
+# The guide as a user runs it: every command of docs/GUIDE.md, its shown output checked.
+PATH="$PWD/$venv/bin:$PATH" MADRC_BIN="$PWD/target/release/madrc" bash tools/run-guide.sh
+
 # The tuning page in a real browser: Debian's Chromium (apt) driven by Playwright (npm, pinned in
 # web/package-lock.json; no browser download).
 if ! command -v chromium >/dev/null 2>&1; then
