@@ -204,6 +204,23 @@ enum Command {
         #[arg(long, conflicts_with = "plant")]
         ssp: Option<PathBuf>,
     },
+    /// The scenario's modified ADRC as standalone C99 for firmware: PREFIX.h and PREFIX.c in
+    /// --out (no heap, no stdio, no recursion; every coefficient a hexadecimal literal of the value
+    /// madrc runs). Compiled without fused multiply-add (ISO C, `-std=c99`), its u is madrc's bit
+    /// for bit. docs/EMBEDDED.md.
+    Codegen {
+        /// Scenario TOML file; without it, the built-in paper scenario.
+        scenario: Option<PathBuf>,
+        /// Output directory (created if needed).
+        #[arg(long)]
+        out: PathBuf,
+        /// Arithmetic: f64 (double) or f32 (float, for single-precision FPUs).
+        #[arg(long, default_value = "f64")]
+        precision: String,
+        /// Name of the files, the state type and the functions.
+        #[arg(long, default_value = "madrc_ctrl")]
+        prefix: String,
+    },
     /// A local tuning page: move a gain, see the loop (y and y*, e, u, the poles, the stable
     /// range of b, the metrics), download the scenario that reproduces the view.
     ///
@@ -350,7 +367,8 @@ fn main() -> ExitCode {
         }
         | Command::Compare { out, .. }
         | Command::Montecarlo { out, .. }
-        | Command::Sweep { out, .. } => Some(out.clone()),
+        | Command::Sweep { out, .. }
+        | Command::Codegen { out, .. } => Some(out.clone()),
         Command::Design { out: Some(f), .. }
         | Command::Fmu { out: Some(f), .. }
         | Command::Fmu { ssp: Some(f), .. } => {
@@ -466,6 +484,12 @@ fn main() -> ExitCode {
             ..
         } => fmu::run(scenario.as_deref(), plant, &fmi, &out),
         Command::Fmu { .. } => unreachable!("clap requires --out or --ssp"),
+        Command::Codegen {
+            scenario,
+            out,
+            precision,
+            prefix,
+        } => codegen(scenario.as_deref(), &out, &precision, &prefix),
         Command::Tune {
             scenario,
             port,
@@ -538,6 +562,36 @@ fn reduce(path: &Path, json: bool) -> Result<(), Failure> {
         )
     };
     print(&text).map_err(|e| Failure::Run(e.into()))
+}
+
+/// `madrc codegen`: PREFIX.h and PREFIX.c in `out`, written all-or-nothing.
+fn codegen(path: Option<&Path>, out: &Path, precision: &str, prefix: &str) -> Result<(), Failure> {
+    use madrc::io::codegen::{check_prefix, generate, Real};
+    let real = match precision {
+        "f64" => Real::F64,
+        "f32" => Real::F32,
+        other => {
+            return Err(Failure::Input(anyhow::anyhow!(
+                "--precision `{other}`: allowed f64 or f32"
+            )))
+        }
+    };
+    check_prefix(prefix).map_err(|e| Failure::Input(anyhow::anyhow!(e)))?;
+    let (name, _, model) = load(path)?;
+    let code = generate(&model, real, prefix, &name)
+        .map_err(|e| Failure::Input(anyhow::anyhow!("{name}: {e}")))?;
+    let mut st = Staged::new(out).map_err(|e| Failure::Run(e.into()))?;
+    st.write(&format!("{prefix}.h"), code.header.as_bytes())
+        .map_err(|e| Failure::Run(e.into()))?;
+    st.write(&format!("{prefix}.c"), code.source.as_bytes())
+        .map_err(|e| Failure::Run(e.into()))?;
+    st.commit().map_err(|e| Failure::Run(e.into()))?;
+    print(&format!(
+        "{name}: the modified ADRC as C99 ({}) in {}/{prefix}.h and {prefix}.c\n",
+        if real == Real::F64 { "double" } else { "float" },
+        out.display()
+    ))
+    .map_err(|e| Failure::Run(e.into()))
 }
 
 pub(crate) fn load(path: Option<&Path>) -> Result<(String, Scenario, Model), Failure> {

@@ -57,6 +57,15 @@ pub trait ConfigSource {
     fn unsupported_order(&self, order: usize) -> Self::Error;
 }
 
+/// What runs on a design of any order: [`AnyMadrc::visit`] calls it with the design at its
+/// order as a constant (a code generator, an exporter).
+pub trait DesignVisitor<T> {
+    /// What the visit returns.
+    type Output;
+    /// The visit of `design`, of order `N` with `M = N + 1` observer states.
+    fn visit<const N: usize, const M: usize>(self, design: &Madrc<T, N, M>) -> Self::Output;
+}
+
 /// One sample's output at any order: [`crate::MadrcOutput`] without the full estimate vector.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StepReport<T> {
@@ -184,6 +193,13 @@ macro_rules! any_order {
             pub fn order(&self) -> usize {
                 match self {
                     $(AnyMadrc::$v(_) => $n,)*
+                }
+            }
+
+            /// `visitor` run on the design at its order.
+            pub fn visit<V: DesignVisitor<T>>(&self, visitor: V) -> V::Output {
+                match self {
+                    $(AnyMadrc::$v(d) => visitor.visit(d),)*
                 }
             }
 

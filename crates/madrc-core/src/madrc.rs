@@ -271,6 +271,16 @@ impl<T: Float, const N: usize> FilterQ0<T, N> {
             .all(|x| x.is_finite() && x.to_f64().is_some_and(|v| v.abs() <= COEFFICIENT_MAX))
     }
 
+    /// The discrete state matrix Phi (row i, column j).
+    pub fn phi(&self) -> &[[T; N]; N] {
+        &self.phi
+    }
+
+    /// The discrete input vector Gamma of u_dot.
+    pub fn gamma(&self) -> &[T; N] {
+        &self.gam
+    }
+
     /// One sample with the rate `u_dot` [V/s] held over it.
     #[inline]
     pub fn step(&self, sigma: &mut [T; N], u_dot: T) {
@@ -323,6 +333,21 @@ impl<T: Float, const M: usize> Eso<T, M> {
             .chain(&self.gam_u)
             .chain(&self.gam_z)
             .all(|x| x.is_finite() && x.to_f64().is_some_and(|v| v.abs() <= COEFFICIENT_MAX))
+    }
+
+    /// The discrete state matrix Phi of `A_m - L C` (row i, column j).
+    pub fn phi(&self) -> &[[T; M]; M] {
+        &self.phi
+    }
+
+    /// The discrete input vector of u_dot.
+    pub fn gamma_u(&self) -> &[T; M] {
+        &self.gam_u
+    }
+
+    /// The discrete input vector of z.
+    pub fn gamma_z(&self) -> &[T; M] {
+        &self.gam_z
     }
 
     /// One sample with the measured `z` [V] and the applied `u_dot` [V/s] held over it.
@@ -435,6 +460,16 @@ impl<T: Float, const N: usize, const M: usize> Madrc<T, N, M> {
     /// Sample time [s].
     pub fn ts(&self) -> T {
         self.ts
+    }
+
+    /// beta = K0 sign(b) (eq. 31) [V/m].
+    pub fn beta(&self) -> T {
+        self.beta
+    }
+
+    /// The limits as the step applies them: `(u_min, u_max, rate_max)` [V, V, V/s].
+    pub fn limits(&self) -> (T, T, T) {
+        (self.u_min, self.u_max, self.rate_max)
     }
 
     /// Advance one sample with measured output `y` [m] and reference `y_ref` [m].

@@ -41,7 +41,14 @@ const LAYERS: &[(&str, &[&str])] = &[
     ),
     (
         "io",
-        &["plot", "output", "report", "family_report", "artifacts"],
+        &[
+            "plot",
+            "output",
+            "report",
+            "family_report",
+            "codegen",
+            "artifacts",
+        ],
     ),
 ];
 
