@@ -164,22 +164,16 @@ pub fn generate(model: &Model, real: Real, prefix: &str, scenario: &str) -> Resu
         rate = spec.limits.rate_max,
         ty = real.c_type(),
     );
-    let source = match real {
-        Real::F64 => AnyMadrc::<f64>::build(spec, ts)
-            .map_err(|e| e.to_string())?
-            .visit(Emit {
-                real,
-                prefix,
-                comment: &comment,
-            }),
-        Real::F32 => AnyMadrc::<f32>::build(spec, ts)
-            .map_err(|e| e.to_string())?
-            .visit(Emit {
-                real,
-                prefix,
-                comment: &comment,
-            }),
+    let emit = Emit {
+        real,
+        prefix,
+        comment: &comment,
     };
+    let source = match real {
+        Real::F64 => AnyMadrc::<f64>::build(spec, ts).map(|c| c.visit(emit)),
+        Real::F32 => AnyMadrc::<f32>::build(spec, ts).map(|c| c.visit(emit)),
+    }
+    .map_err(|e| e.to_string())?;
     Ok(Code {
         header: header(real, prefix, spec.order, &comment),
         source,
@@ -226,38 +220,21 @@ struct Emit<'a> {
     comment: &'a str,
 }
 
-trait Lit: Copy {
-    fn f64(self) -> f64;
-}
-impl Lit for f64 {
-    fn f64(self) -> f64 {
-        self
-    }
-}
-impl Lit for f32 {
-    fn f64(self) -> f64 {
-        f64::from(self)
-    }
+/// The rows of a matrix, a brace each, as C initialisers.
+fn c_rows<R: AsRef<[String]>>(rows: impl Iterator<Item = R>) -> String {
+    rows.map(|r| format!("    {{{}}}", r.as_ref().join(", ")))
+        .collect::<Vec<_>>()
+        .join(",\n")
 }
 
-impl<T: Lit + num_traits::Float> DesignVisitor<T> for Emit<'_> {
+impl<T: num_traits::Float> DesignVisitor<T> for Emit<'_> {
     type Output = String;
     fn visit<const N: usize, const M: usize>(self, d: &Madrc<T, N, M>) -> String {
         let (t, p) = (self.real.c_type(), self.prefix);
-        let lit = |x: T| hex_literal(x.f64(), self.real);
-        let row = |v: &[T]| v.iter().map(|x| lit(*x)).collect::<Vec<_>>().join(", ");
-        let matrix = |m: &[[T; N]]| -> String {
-            m.iter()
-                .map(|r| format!("    {{{}}}", row(r)))
-                .collect::<Vec<_>>()
-                .join(",\n")
-        };
-        let matrix_m = |m: &[[T; M]]| -> String {
-            m.iter()
-                .map(|r| format!("    {{{}}}", row(r)))
-                .collect::<Vec<_>>()
-                .join(",\n")
-        };
+        // f32 and f64 both convert to f64 exactly.
+        let lit = |x: T| hex_literal(x.to_f64().unwrap_or(f64::NAN), self.real);
+        let lits = |v: &[T]| v.iter().map(|x| lit(*x)).collect::<Vec<_>>();
+        let row = |v: &[T]| lits(v).join(", ");
         let (u_min, u_max, rate_max) = d.limits();
         let (fabs, fmax, fmin, tiny) = match self.real {
             Real::F32 => ("fabsf", "fmaxf", "fminf", "FLT_MIN"),
@@ -294,9 +271,9 @@ impl<T: Lit + num_traits::Float> DesignVisitor<T> for Emit<'_> {
              static const {t} U_MIN = {};\n\
              static const {t} U_MAX = {};\n\
              \n",
-            matrix(d.filter().phi()),
+            c_rows(d.filter().phi().iter().map(|r| lits(r))),
             row(d.filter().gamma()),
-            matrix_m(d.eso().phi()),
+            c_rows(d.eso().phi().iter().map(|r| lits(r))),
             row(d.eso().gamma_z()),
             row(d.eso().gamma_u()),
             lit(d.beta()),
