@@ -3,7 +3,8 @@
 # tools/test-py-web.sh` runs them all): the Python package (crates/madrc-py) built with maturin into
 # a venv of pinned packages under target/py-venv (created once, reused) and tested with pytest
 # against the release command line; the FMUs under FMPy and pythonfmu (crates/madrc-fmu/tests); the
-# tuning page in Debian's Chromium through Playwright (web/).
+# tuning page in Debian's Chromium through Playwright (web/); the generated C on an emulated
+# Cortex-M4F and under clang (tools/test-codegen-qemu.sh).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -30,6 +31,9 @@ MADRC_BIN="$PWD/target/release/madrc" "$venv/bin/python" -m pytest -q -n 2 --dis
 
 # The guide as a user runs it: every command of docs/GUIDE.md, its shown output checked.
 PATH="$PWD/$venv/bin:$PATH" MADRC_BIN="$PWD/target/release/madrc" bash tools/run-guide.sh
+
+# The generated C on an emulated Cortex-M4F (gcc-arm-none-eabi, qemu-system-arm) and under clang.
+MADRC_BIN="$PWD/target/release/madrc" bash tools/test-codegen-qemu.sh
 
 # The tuning page in a real browser: Debian's Chromium (apt) driven by Playwright (npm, pinned in
 # web/package-lock.json; no browser download).

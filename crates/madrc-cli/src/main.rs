@@ -204,7 +204,7 @@ enum Command {
         #[arg(long, conflicts_with = "plant")]
         ssp: Option<PathBuf>,
     },
-    /// The scenario's modified ADRC as standalone C99 for firmware: PREFIX.h and PREFIX.c in
+    /// The scenario's controller (modified ADRC, LADRC or PID) as standalone C99 for firmware: PREFIX.h and PREFIX.c in
     /// --out (no heap, no stdio, no recursion; every coefficient a hexadecimal literal of the value
     /// madrc runs). Compiled without fused multiply-add (ISO C, `-std=c99`), its u is madrc's bit
     /// for bit. docs/EMBEDDED.md.
@@ -587,7 +587,8 @@ fn codegen(path: Option<&Path>, out: &Path, precision: &str, prefix: &str) -> Re
         .map_err(|e| Failure::Run(e.into()))?;
     st.commit().map_err(|e| Failure::Run(e.into()))?;
     print(&format!(
-        "{name}: the modified ADRC as C99 ({}) in {}/{prefix}.h and {prefix}.c\n",
+        "{name}: the {} as C99 ({}) in {}/{prefix}.h and {prefix}.c\n",
+        model.family().label(),
         if real == Real::F64 { "double" } else { "float" },
         out.display()
     ))

@@ -187,6 +187,27 @@ impl<T: Float, const N: usize, const M: usize> Ladrc<T, N, M> {
         "Ladrc<T, N, M> needs M = N + 1"
     );
 
+    /// The observer of the current form, `xhat(k) = oA xhat(k-1) + oB u(k-1) + L y(k)`:
+    /// `(oA, oB, L)` as stepped.
+    pub fn observer(&self) -> (&[[T; M]; M], &[T; M], &[T; M]) {
+        (&self.oa, &self.ob, &self.l)
+    }
+
+    /// The law's gains `[k0, .., k(n-1)]` (from `(s + w_c)^n`) and `1 / b0`, as stepped.
+    pub fn law(&self) -> (&[T; N], T) {
+        (&self.k, self.inv_b0)
+    }
+
+    /// `(u_min [V], u_max [V], du_max [V per sample])` as stepped (`du_max = rate_max Ts`).
+    pub fn limits(&self) -> (T, T, T) {
+        (self.u_min, self.u_max, self.du_max)
+    }
+
+    /// True when the reference derivatives feed forward.
+    pub fn feedforward(&self) -> bool {
+        self.feedforward
+    }
+
     /// One sample with measurement `y` and reference derivatives `r = [y*, y*', .., y*^(n)]`
     /// (only `r[0]` is used without feed-forward).
     ///
@@ -313,7 +334,39 @@ impl PidConfig {
     }
 }
 
+/// A discretised [`Pid`]'s coefficients as stepped.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PidCoefficients<T> {
+    /// Kp [V/m].
+    pub kp: T,
+    /// Ki Ts [V/m].
+    pub ki_ts: T,
+    /// Kb Ts [1] (back-calculation).
+    pub kb_ts: T,
+    /// Derivative filter pole `tf / (tf + ts)` [1].
+    pub d_a: T,
+    /// Derivative gain `kd / (tf + ts)` [V/m].
+    pub d_b: T,
+    /// Lower output limit [V].
+    pub u_min: T,
+    /// Upper output limit [V].
+    pub u_max: T,
+}
+
 impl<T: Float> Pid<T> {
+    /// The coefficients as stepped.
+    pub fn coefficients(&self) -> PidCoefficients<T> {
+        PidCoefficients {
+            kp: self.kp,
+            ki_ts: self.ki_ts,
+            kb_ts: self.kb_ts,
+            d_a: self.d_a,
+            d_b: self.d_b,
+            u_min: self.u_min,
+            u_max: self.u_max,
+        }
+    }
+
     /// One sample with measurement `y` and reference `y_ref`.
     #[inline]
     pub fn step(&self, s: &mut PidState<T>, y: T, y_ref: T) -> BaselineOutput<T> {

@@ -192,22 +192,189 @@ fn codegen_refusals_name_the_field() {
     let o = madrc(&["codegen", "--out", "g", "--prefix", "9lives"], d);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("--prefix `9lives`"), "{}", stderr(&o));
-    let pid = paper_toml_with(|t| {
+    let o = madrc(&["codegen", "missing.toml", "--out", "g"], d);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("missing.toml"), "{}", stderr(&o));
+    assert!(!d.join("g").join("madrc_ctrl.c").exists());
+}
+
+/// A main that reads samples of `1 + m` doubles (y, then r = [y*, y*', ..]) from argv[1], calls
+/// `call` (an expression of `s`, `p`) on each and writes u in the controller's precision.
+fn main_ref_c(prefix: &str, real: &str, m: usize, call: &str) -> String {
+    format!(
+        "#include <stdio.h>\n#include \"{prefix}.h\"\n\
+         int main(int argc, char **argv)\n{{\n\
+         \x20   FILE *in, *out;\n    double p[{w}];\n    {real} r[{m}];\n    {prefix}_state_t s;\n    int i;\n\
+         \x20   if (argc != 3) return 2;\n\
+         \x20   in = fopen(argv[1], \"rb\");\n    out = fopen(argv[2], \"wb\");\n\
+         \x20   if (!in || !out) return 2;\n\
+         \x20   {prefix}_init(&s);\n\
+         \x20   while (fread(p, sizeof p[0], {w}, in) == {w}) {{\n\
+         \x20       {real} u;\n\
+         \x20       for (i = 0; i < {m}; i++) r[i] = ({real})p[1 + i];\n\
+         \x20       u = {call};\n\
+         \x20       fwrite(&u, sizeof u, 1, out);\n\
+         \x20   }}\n\
+         \x20   (void)r;\n    fclose(in);\n    fclose(out);\n    return 0;\n}}\n",
+        w = m + 1,
+    )
+}
+
+/// The paper scenario (10 s, |u_dot| <= 300 V/s) with `controller` for its [controller] section.
+fn paper_with_controller(controller: &str) -> String {
+    paper_toml_with(|t| {
+        let t = t.replace("duration = 60.0", "duration = 10.0");
         let i = t.find("[controller]").unwrap();
         let j = i + t[i..].find("\n[").unwrap();
-        format!(
-            "{}[controller]\nfamily = \"pid\"\nkp = 100.0\nki = 10.0\nkd = 1.0\nu_max = 10.0\n{}",
-            &t[..i],
-            &t[j + 1..]
-        )
+        format!("{}[controller]\n{controller}\n{}", &t[..i], &t[j + 1..])
+    })
+}
+
+/// Generates `family`'s C in f64 and f32 for `text`, runs both over the scenario's measurement
+/// and reference sequence, and checks f64 against the simulation's u and f32 against `core32`
+/// (madrc-core's f32 step of the same design, given y, r), bit for bit.
+fn check_generated_family(
+    text: &str,
+    ladrc: bool,
+    core32: &mut dyn FnMut(f32, &[f32]) -> f32,
+) -> f64 {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    fs::write(d.join("c.toml"), text).unwrap();
+    let model = madrc::scenario::Scenario::from_toml(text, "c.toml")
+        .unwrap()
+        .build()
+        .unwrap();
+    let m = if ladrc { model.controller.order + 1 } else { 1 };
+    let ts = model.settings.ts;
+    let mut sampler = madrc::model::reference::Sampler::new(&model.reference, ts);
+    let (mut input, mut rows, mut u_sim) = (Vec::new(), Vec::new(), Vec::new());
+    let mut k = 0u64;
+    model
+        .run(|s| {
+            let mut r = vec![0.0; m];
+            sampler.derivatives(k, k as f64 * ts, &mut r);
+            assert_eq!(r[0].to_bits(), s.y_ref.to_bits());
+            k += 1;
+            input.extend(std::iter::once(s.y_meas).chain(r.iter().copied()));
+            rows.push((s.y_meas, r));
+            u_sim.push(s.u);
+        })
+        .unwrap();
+    let bytes: Vec<u8> = input.iter().flat_map(|x| x.to_le_bytes()).collect();
+    fs::write(d.join("input.bin"), bytes).unwrap();
+    let run = |real: &str, prec: &str| -> Vec<u8> {
+        let gen = d.join(format!("gen_{real}"));
+        let o = madrc(
+            &[
+                "codegen",
+                "c.toml",
+                "--out",
+                gen.to_str().unwrap(),
+                "--precision",
+                prec,
+                "--prefix",
+                "ctl",
+            ],
+            d,
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        let call = if ladrc {
+            "ctl_step_ref(&s, (REAL)p[0], r)"
+        } else {
+            "ctl_step(&s, (REAL)p[0], (REAL)p[1])"
+        }
+        .replace("REAL", real);
+        fs::write(gen.join("main.c"), main_ref_c("ctl", real, m, &call)).unwrap();
+        let mut outs = Vec::new();
+        for (k, extra) in [&[][..], &["-ffp-contract=off"][..]].iter().enumerate() {
+            let exe = d.join(format!("run_{real}_{k}"));
+            compile(
+                &gen,
+                &[&gen.join("ctl.c"), &gen.join("main.c")],
+                extra,
+                &exe,
+            );
+            let out = d.join(format!("u_{real}_{k}.bin"));
+            let st = Command::new(&exe)
+                .arg(d.join("input.bin"))
+                .arg(&out)
+                .status()
+                .unwrap();
+            assert!(st.success());
+            outs.push(fs::read(&out).unwrap());
+        }
+        assert_eq!(outs[0], outs[1], "{real}: -ffp-contract=off changes u");
+        outs.swap_remove(0)
+    };
+    let b64 = run("double", "f64");
+    assert_eq!(b64.len(), 8 * u_sim.len());
+    for (i, (c, want)) in b64.chunks(8).zip(&u_sim).enumerate() {
+        let u = f64::from_le_bytes(c.try_into().unwrap());
+        assert_eq!(
+            u.to_bits(),
+            want.to_bits(),
+            "f64 sample {i}: C {u:e}, madrc {want:e}"
+        );
+    }
+    let b32 = run("float", "f32");
+    let mut dev = 0.0f64;
+    for (i, (c, (y, r))) in b32.chunks(4).zip(&rows).enumerate() {
+        let u = f32::from_le_bytes(c.try_into().unwrap());
+        let r32: Vec<f32> = r.iter().map(|x| *x as f32).collect();
+        let want = core32(*y as f32, &r32);
+        assert_eq!(
+            u.to_bits(),
+            want.to_bits(),
+            "f32 sample {i}: C {u:e}, madrc-core {want:e}"
+        );
+        dev = dev.max((f64::from(u) - u_sim[i]).abs());
+    }
+    dev
+}
+
+#[test]
+fn generated_ladrc_and_pid_give_madrcs_u_bit_for_bit() {
+    let paper = madrc::scenario::Scenario::paper().build().unwrap();
+    let b0 = paper.plant.b_nominal();
+    // LADRC with feed-forward, under a rate limit that acts at the start.
+    let text = paper_with_controller(&format!(
+        "family = \"ladrc\"\nwc = 20.0\nwo = 150.0\nb0 = {b0:e}\nu_max = 10.0\nrate_max = 300.0"
+    ));
+    let model = madrc::scenario::Scenario::from_toml(&text, "c.toml")
+        .unwrap()
+        .build()
+        .unwrap();
+    let cfg = model
+        .design
+        .as_ref()
+        .unwrap()
+        .ladrc_config_for(b0, model.controller.limits);
+    let d = cfg.try_build::<f32, 3, 4>(model.settings.ts).unwrap();
+    let mut s = madrc::core::baseline::LadrcState::<f32, 4>::default();
+    let mut limited = 0;
+    let dev = check_generated_family(&text, true, &mut |y, r| {
+        let o = d.step(&mut s, y, r);
+        limited += usize::from(o.limited);
+        o.u
     });
-    fs::write(d.join("pid.toml"), pid).unwrap();
-    let o = madrc(&["codegen", "pid.toml", "--out", "g"], d);
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(
-        stderr(&o).contains("controller.family = \"pid\""),
-        "{}",
-        stderr(&o)
-    );
-    assert!(!d.join("g").join("madrc_ctrl.c").exists());
+    assert!(limited > 0, "the rate limit acts");
+    assert!(dev < 0.05, "LADRC f32 against f64: {dev:e} V");
+
+    // PID (filtered derivative on the measurement, back-calculation), saturating at the start.
+    let text =
+        paper_with_controller("family = \"pid\"\nkp = 400.0\nki = 2000.0\nkd = 2.0\nu_max = 10.0");
+    let model = madrc::scenario::Scenario::from_toml(&text, "c.toml")
+        .unwrap()
+        .build()
+        .unwrap();
+    let cfg = model
+        .design
+        .as_ref()
+        .unwrap()
+        .pid_config_for(model.controller.limits);
+    let p = cfg.try_build::<f32>(model.settings.ts).unwrap();
+    let mut s = madrc::core::baseline::PidState::<f32>::default();
+    let dev = check_generated_family(&text, false, &mut |y, r| p.step(&mut s, y, r[0]).u);
+    assert!(dev < 0.05, "PID f32 against f64: {dev:e} V");
 }
