@@ -1,6 +1,6 @@
 //! C interface of the modified ADRC (`madrc-core`): a plain configuration struct in, an opaque
 //! controller out, stepped once per sample. The header `include/madrc.h` is generated from this
-//! file by cbindgen (`build.rs`); a test fails when the committed header is stale.
+//! file by cbindgen (the test `header_is_current`; it fails when the committed header is stale).
 //!
 //! Two ways to hold a controller:
 //! - on the heap: `madrc_controller_new` / `madrc_controller_free`;

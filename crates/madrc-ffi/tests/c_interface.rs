@@ -34,11 +34,21 @@ fn static_library() -> PathBuf {
     target.join("debug").join("libmadrc_ffi.a")
 }
 
+/// cbindgen's header of src/lib.rs (as configured by cbindgen.toml) is the committed one.
 #[test]
 fn header_is_current() {
-    let generated = std::fs::read_to_string(concat!(env!("OUT_DIR"), "/madrc.h"))
-        .expect("build.rs wrote the header");
-    let committed_path = crate_dir().join("include/madrc.h");
+    let dir = crate_dir();
+    let config = cbindgen::Config::from_file(dir.join("cbindgen.toml"))
+        .expect("crates/madrc-ffi/cbindgen.toml is valid");
+    let mut generated = Vec::new();
+    cbindgen::Builder::new()
+        .with_crate(&dir)
+        .with_config(config)
+        .generate()
+        .expect("cbindgen generates the header")
+        .write(&mut generated);
+    let generated = String::from_utf8(generated).expect("the header is UTF-8");
+    let committed_path = dir.join("include/madrc.h");
     if std::env::var_os("MADRC_BLESS").is_some() {
         std::fs::write(&committed_path, &generated).expect("include/madrc.h is writable");
     }
