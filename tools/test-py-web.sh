@@ -17,9 +17,10 @@ if [ ! -x "$venv/bin/python" ] || ! cmp -s "$req" "$venv/requirements-test.txt";
     "$venv/bin/python" -m pip install --quiet -r "$req"
     cp "$req" "$venv/requirements-test.txt"
 fi
-# The command line and the FMU, built with every member (the features `cargo run --release` resolves),
-# so that the main job's `cargo run --release` after the tests reuses this build.
-cargo build --release --workspace
+# The command line and the FMU's library as `cargo test --workspace --release` builds them (a no-op
+# after it). Every build resolves the same features (crates/madrc/Cargo.toml), so the main job's
+# `cargo run --release` reuses them; the Python extension is left to maturin below.
+cargo test --release --workspace --no-run --quiet
 VIRTUAL_ENV="$PWD/$venv" PATH="$PWD/$venv/bin:$PATH" \
     "$venv/bin/maturin" develop --release --quiet --manifest-path crates/madrc-py/Cargo.toml
 # The FMUs under test carry the shared library users ship: stripped, for glibc 2.17.

@@ -221,6 +221,58 @@ enum Command {
         #[arg(long, default_value = "madrc_ctrl")]
         prefix: String,
     },
+    /// Fits eq. (1)'s a_i and b to a recorded experiment: DATA.csv with columns t [s], u [V],
+    /// y [m] (the headers madrc writes; a trajectory.csv works), evenly sampled. An output-error
+    /// fit of the continuous-time model, started from least squares on filtered signals: each
+    /// parameter with its 95 % interval, the fit, residual checks, and [plant] and [uncertainty]
+    /// sections for a scenario. docs/IDENTIFY.md.
+    Identify {
+        /// The record: CSV, a header row, a row per sample.
+        data: PathBuf,
+        /// Plant order n (1 ..= 8).
+        #[arg(long)]
+        order: usize,
+        /// The fit as JSON instead of text.
+        #[arg(long)]
+        json: bool,
+        /// Also write identified.toml, fit.json, fit.csv and fit.svg/png into this directory.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Name of the time column [s].
+        #[arg(long, default_value = "t [s]")]
+        t_column: String,
+        /// Name of the command column [V].
+        #[arg(long, default_value = "u [V]")]
+        u_column: String,
+        /// Name of the position column [m].
+        #[arg(long, default_value = "y [m]")]
+        y_column: String,
+        /// The [uncertainty] box: each 95 % interval widened this many times about its estimate.
+        #[arg(long, default_value_t = 3.0)]
+        widen: f64,
+    },
+    /// A command sequence to play on the machine (or a plant FMU) for `madrc identify`: a
+    /// logarithmic chirp or a PRBS of +-AMPLITUDE V at the scenario's Ts, exciting 0.1 gamma to
+    /// 2 w0 of the scenario's design (or --band), written as CSV (t [s], u [V]) to --out.
+    Experiment {
+        /// Scenario TOML file; without it, the built-in paper scenario.
+        scenario: Option<PathBuf>,
+        /// chirp or prbs.
+        #[arg(long, default_value = "chirp")]
+        kind: String,
+        /// Amplitude [V].
+        #[arg(long)]
+        amplitude: f64,
+        /// Length [s]; default ten periods of the band's low edge (10 s to 600 s).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// The band LO,HI [rad/s] instead of the design's.
+        #[arg(long, value_delimiter = ',')]
+        band: Option<Vec<f64>>,
+        /// The CSV file to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// A local tuning page: move a gain, see the loop (y and y*, e, u, the poles, the stable
     /// range of b, the metrics), download the scenario that reproduces the view.
     ///
@@ -289,6 +341,7 @@ mod certify;
 mod compare;
 mod design;
 mod fmu;
+mod identify;
 mod montecarlo;
 mod web;
 
@@ -369,7 +422,9 @@ fn main() -> ExitCode {
         | Command::Montecarlo { out, .. }
         | Command::Sweep { out, .. }
         | Command::Codegen { out, .. } => Some(out.clone()),
+        Command::Identify { out: Some(d), .. } => Some(d.clone()),
         Command::Design { out: Some(f), .. }
+        | Command::Experiment { out: f, .. }
         | Command::Fmu { out: Some(f), .. }
         | Command::Fmu { ssp: Some(f), .. } => {
             if f.is_dir() {
@@ -490,6 +545,42 @@ fn main() -> ExitCode {
             precision,
             prefix,
         } => codegen(scenario.as_deref(), &out, &precision, &prefix),
+        Command::Identify {
+            data,
+            order,
+            json,
+            out,
+            t_column,
+            u_column,
+            y_column,
+            widen,
+        } => identify::run(
+            &data,
+            order,
+            json,
+            out.as_deref(),
+            &madrc::study::identify::Columns {
+                t: &t_column,
+                u: &u_column,
+                y: &y_column,
+            },
+            widen,
+        ),
+        Command::Experiment {
+            scenario,
+            kind,
+            amplitude,
+            duration,
+            band,
+            out,
+        } => identify::experiment(
+            scenario.as_deref(),
+            &kind,
+            amplitude,
+            duration,
+            band.as_deref(),
+            &out,
+        ),
         Command::Tune {
             scenario,
             port,

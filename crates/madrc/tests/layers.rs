@@ -37,6 +37,7 @@ const LAYERS: &[(&str, &[&str])] = &[
             "certification",
             "tune",
             "design",
+            "identify",
         ],
     ),
     (

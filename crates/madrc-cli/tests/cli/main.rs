@@ -7,6 +7,7 @@ use std::process::{Command, Output};
 
 mod codegen;
 mod commands;
+mod identify;
 mod studies;
 mod valve;
 

@@ -155,8 +155,8 @@ pub fn continuous_loop(a: &[f64], b: f64, spec: &ControllerSpec) -> LinearSystem
     LinearSystem { a: m, b: bin, c }
 }
 
-/// Zero-order-hold map of `x' = A x + B w`: `(exp(A Ts), int_0^Ts exp(A s) ds B)`.
-fn zoh(a: &DMatrix<f64>, b: &DMatrix<f64>, ts: f64) -> (DMatrix<f64>, DMatrix<f64>) {
+/// Zero-order-hold map of `x' = A x + B w` at `ts` [s]: `(exp(A Ts), int_0^Ts exp(A s) ds B)`.
+pub fn zoh(a: &DMatrix<f64>, b: &DMatrix<f64>, ts: f64) -> (DMatrix<f64>, DMatrix<f64>) {
     let (n, m) = (a.nrows(), b.ncols());
     let mut aug = DMatrix::zeros(n + m, n + m);
     aug.view_mut((0, 0), (n, n)).copy_from(&(a * ts));
