@@ -415,6 +415,28 @@ fn lit_of<T: num_traits::Float>(x: T, real: Real) -> String {
     hex_literal(x.to_f64().unwrap_or(f64::NAN), real)
 }
 
+/// `PREFIX_init` (with `init`, its body), `PREFIX_reset` (init again) and `PREFIX_set_output`
+/// (with `set_output`, its body): the same three functions for every family.
+fn lifecycle(p: &str, t: &str, init: &str, set_output: &str) -> String {
+    format!(
+        "void {p}_init({p}_state_t *s)\n\
+         {{\n\
+         {init}\
+         }}\n\
+         \n\
+         void {p}_reset({p}_state_t *s)\n\
+         {{\n\
+         \x20   {p}_init(s);\n\
+         }}\n\
+         \n\
+         void {p}_set_output({p}_state_t *s, {t} u)\n\
+         {{\n\
+         {set_output}\
+         }}\n\
+         \n"
+    )
+}
+
 /// The LADRC at run-time order `n` (1 ..= 8, as [`AnyLadrc`](crate::control::controller::AnyLadrc)).
 fn ladrc_at_order<T: num_traits::Float>(
     cfg: &LadrcConfig,
@@ -473,23 +495,7 @@ fn ladrc_source<T: num_traits::Float, const N: usize, const M: usize>(
          static const {t} U_MAX = {};\n\
          static const {t} DU_MAX = {};\n\
          \n\
-         void {p}_init({p}_state_t *s)\n\
-         {{\n\
-         \x20   int i;\n\
-         \x20   for (i = 0; i < M; i++) s->xhat[i] = ({t})0;\n\
-         \x20   s->u = ({t})0;\n\
-         }}\n\
-         \n\
-         void {p}_reset({p}_state_t *s)\n\
-         {{\n\
-         \x20   {p}_init(s);\n\
-         }}\n\
-         \n\
-         void {p}_set_output({p}_state_t *s, {t} u)\n\
-         {{\n\
-         \x20   s->u = u;\n\
-         }}\n\
-         \n\
+         {life}\
          {t} {p}_step_ref({p}_state_t *s, {t} y, const {t} r[M])\n\
          {{\n\
          \x20   {t} old[M], acc, v, u_law, du, u;\n\
@@ -529,6 +535,14 @@ fn ladrc_source<T: num_traits::Float, const N: usize, const M: usize>(
         lit(u_max),
         lit(du_max),
         ffline = if ff { "    v = v + r[N];\n" } else { "" },
+        life = lifecycle(
+            p,
+            t,
+            &format!(
+                "    int i;\n    for (i = 0; i < M; i++) s->xhat[i] = ({t})0;\n    s->u = ({t})0;\n"
+            ),
+            "    s->u = u;\n"
+        ),
     );
     s
 }
@@ -556,23 +570,7 @@ fn pid_source<T: num_traits::Float>(
          static const {t} U_MIN = {};\n\
          static const {t} U_MAX = {};\n\
          \n\
-         void {p}_init({p}_state_t *s)\n\
-         {{\n\
-         \x20   s->i = ({t})0;\n\
-         \x20   s->d = ({t})0;\n\
-         \x20   s->y_prev = ({t})NAN;\n\
-         }}\n\
-         \n\
-         void {p}_reset({p}_state_t *s)\n\
-         {{\n\
-         \x20   {p}_init(s);\n\
-         }}\n\
-         \n\
-         void {p}_set_output({p}_state_t *s, {t} u)\n\
-         {{\n\
-         \x20   s->i = u - s->d;\n\
-         }}\n\
-         \n\
+         {life}\
          {t} {p}_step({p}_state_t *s, {t} y, {t} y_ref)\n\
          {{\n\
          \x20   const {t} e = y_ref - y;\n\
@@ -593,6 +591,12 @@ fn pid_source<T: num_traits::Float>(
         lit(c.d_b),
         lit(c.u_min),
         lit(c.u_max),
+        life = lifecycle(
+            p,
+            t,
+            &format!("    s->i = ({t})0;\n    s->d = ({t})0;\n    s->y_prev = ({t})NAN;\n"),
+            "    s->i = u - s->d;\n"
+        ),
     );
     s
 }
@@ -667,24 +671,7 @@ impl<T: num_traits::Float> DesignVisitor<T> for Emit<'_> {
              \x20   return {fabs}(x) < {tiny} ? ({t})0 : x;\n\
              }}\n\
              \n\
-             void {p}_init({p}_state_t *s)\n\
-             {{\n\
-             \x20   int i;\n\
-             \x20   for (i = 0; i < N; i++) s->sigma[i] = ({t})0;\n\
-             \x20   for (i = 0; i < M; i++) s->zeta_hat[i] = ({t})0;\n\
-             \x20   s->u = ({t})0;\n\
-             }}\n\
-             \n\
-             void {p}_reset({p}_state_t *s)\n\
-             {{\n\
-             \x20   {p}_init(s);\n\
-             }}\n\
-             \n\
-             void {p}_set_output({p}_state_t *s, {t} u)\n\
-             {{\n\
-             \x20   s->u = u;\n\
-             }}\n\
-             \n\
+             {life}\
              {t} {p}_step({p}_state_t *s, {t} y, {t} y_ref)\n\
              {{\n\
              \x20   {t} old_sigma[N], old_zeta[M], acc;\n\
@@ -713,7 +700,15 @@ impl<T: num_traits::Float> DesignVisitor<T> for Emit<'_> {
              \x20   }}\n\
              \x20   s->u = u;\n\
              \x20   return u;\n\
-             }}\n"
+             }}\n",
+            life = lifecycle(
+                p,
+                t,
+                &format!(
+                    "    int i;\n    for (i = 0; i < N; i++) s->sigma[i] = ({t})0;\n    for (i = 0; i < M; i++) s->zeta_hat[i] = ({t})0;\n    s->u = ({t})0;\n"
+                ),
+                "    s->u = u;\n"
+            ),
         );
         s
     }
