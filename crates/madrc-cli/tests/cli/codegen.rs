@@ -39,6 +39,22 @@ fn compile(dir: &Path, sources: &[&Path], extra: &[&str], exe: &Path) {
     );
 }
 
+/// Compiles `sources` (with `extra` flags) into `exe` and runs it on `input`, returning what it
+/// wrote to `out`.
+fn compile_and_run(
+    dir: &Path,
+    sources: &[&Path],
+    extra: &[&str],
+    exe: &Path,
+    input: &Path,
+    out: &Path,
+) -> Vec<u8> {
+    compile(dir, sources, extra, exe);
+    let st = Command::new(exe).arg(input).arg(out).status().unwrap();
+    assert!(st.success(), "{}", exe.display());
+    fs::read(out).unwrap()
+}
+
 /// A main that feeds (y, y_ref) pairs of doubles from argv[1] to the controller and writes each u
 /// to argv[2] in the controller's precision.
 fn main_c(prefix: &str, real: &str) -> String {
@@ -97,21 +113,14 @@ fn generated_c_gives_madrcs_u_bit_for_bit() {
     assert!(!src.contains("malloc(") && !src.contains("<stdio.h>") && !src.contains("<stdlib.h>"));
     fs::write(gen.join("main.c"), main_c("madrc_ctrl", "double")).unwrap();
     for (k, extra) in [&[][..], &["-ffp-contract=off"][..]].iter().enumerate() {
-        let exe = d.join(format!("run64_{k}"));
-        compile(
+        let bytes = compile_and_run(
             &gen,
             &[&gen.join("madrc_ctrl.c"), &gen.join("main.c")],
             extra,
-            &exe,
+            &d.join(format!("run64_{k}")),
+            &d.join("input.bin"),
+            &d.join(format!("u64_{k}.bin")),
         );
-        let out = d.join(format!("u64_{k}.bin"));
-        let st = Command::new(&exe)
-            .arg(d.join("input.bin"))
-            .arg(&out)
-            .status()
-            .unwrap();
-        assert!(st.success());
-        let bytes = fs::read(&out).unwrap();
         assert_eq!(bytes.len(), 8 * rows.len());
         for (i, (c, r)) in bytes.chunks(8).zip(&rows).enumerate() {
             let u = f64::from_le_bytes(c.try_into().unwrap());
@@ -141,19 +150,14 @@ fn generated_c_gives_madrcs_u_bit_for_bit() {
     assert!(o.status.success(), "{}", stderr(&o));
     let gen32 = d.join("gen32");
     fs::write(gen32.join("main.c"), main_c("ctl32", "float")).unwrap();
-    let exe = d.join("run32");
-    compile(
+    let bytes = compile_and_run(
         &gen32,
         &[&gen32.join("ctl32.c"), &gen32.join("main.c")],
         &[],
-        &exe,
+        &d.join("run32"),
+        &d.join("input.bin"),
+        &d.join("u32.bin"),
     );
-    let st = Command::new(&exe)
-        .arg(d.join("input.bin"))
-        .arg(d.join("u32.bin"))
-        .status()
-        .unwrap();
-    assert!(st.success());
     let model = madrc::scenario::Scenario::from_toml(&text, "p.toml")
         .unwrap()
         .build()
@@ -162,7 +166,6 @@ fn generated_c_gives_madrcs_u_bit_for_bit() {
         madrc::control::controller::AnyMadrc::<f32>::build(&model.controller, model.settings.ts)
             .unwrap();
     let mut s = ctrl.new_state();
-    let bytes = fs::read(d.join("u32.bin")).unwrap();
     let mut max_vs_f64 = 0.0f64;
     for (i, (c, r)) in bytes.chunks(4).zip(&rows).enumerate() {
         let u = f32::from_le_bytes(c.try_into().unwrap());
@@ -288,21 +291,14 @@ fn check_generated_family(
         fs::write(gen.join("main.c"), main_ref_c("ctl", real, m, &call)).unwrap();
         let mut outs = Vec::new();
         for (k, extra) in [&[][..], &["-ffp-contract=off"][..]].iter().enumerate() {
-            let exe = d.join(format!("run_{real}_{k}"));
-            compile(
+            outs.push(compile_and_run(
                 &gen,
                 &[&gen.join("ctl.c"), &gen.join("main.c")],
                 extra,
-                &exe,
-            );
-            let out = d.join(format!("u_{real}_{k}.bin"));
-            let st = Command::new(&exe)
-                .arg(d.join("input.bin"))
-                .arg(&out)
-                .status()
-                .unwrap();
-            assert!(st.success());
-            outs.push(fs::read(&out).unwrap());
+                &d.join(format!("run_{real}_{k}")),
+                &d.join("input.bin"),
+                &d.join(format!("u_{real}_{k}.bin")),
+            ));
         }
         assert_eq!(outs[0], outs[1], "{real}: -ffp-contract=off changes u");
         outs.swap_remove(0)
@@ -431,16 +427,14 @@ fn generated_madrc_of_every_order_matches_madrc_core() {
             );
             assert!(o.status.success(), "{}", stderr(&o));
             fs::write(gen.join("main.c"), main_c("ctl", real)).unwrap();
-            let exe = gen.join("run");
-            compile(&gen, &[&gen.join("ctl.c"), &gen.join("main.c")], &[], &exe);
-            let out = gen.join("u.bin");
-            assert!(Command::new(&exe)
-                .arg(d.join("in.bin"))
-                .arg(&out)
-                .status()
-                .unwrap()
-                .success());
-            let bytes = fs::read(&out).unwrap();
+            let bytes = compile_and_run(
+                &gen,
+                &[&gen.join("ctl.c"), &gen.join("main.c")],
+                &[],
+                &gen.join("run"),
+                &d.join("in.bin"),
+                &gen.join("u.bin"),
+            );
             assert_eq!(bytes.len(), width * ys.len());
             let mut saturated = 0;
             if width == 8 {

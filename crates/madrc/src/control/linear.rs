@@ -53,7 +53,7 @@ pub fn coefficients(spec: &ControllerSpec) -> (Vec<f64>, Vec<f64>) {
 
 /// The companion matrix of `s^k + c(k-1) s^(k-1) + .. + c0` (ones above the diagonal, `-c` in
 /// the last row), as in eq. (1) and eq. (9).
-fn companion(coef: &[f64]) -> DMatrix<f64> {
+pub fn companion(coef: &[f64]) -> DMatrix<f64> {
     let k = coef.len();
     let mut m = DMatrix::zeros(k, k);
     for i in 0..k - 1 {

@@ -27,7 +27,7 @@
 //! assert!((fit.a[1].value - 2.0).abs() < 1e-6);
 //! ```
 
-use crate::control::linear::zoh;
+use crate::control::linear::{companion, zoh};
 use nalgebra::{DMatrix, DVector};
 
 /// An evenly sampled experiment.
@@ -222,16 +222,9 @@ fn simulate_from(a: &[f64], b: f64, ts: f64, u: &[f64], x0: &[f64]) -> Vec<f64> 
 /// The ZOH discretisation of eq. (1)'s companion form at `ts`: `(Phi, Gamma)`, Gamma for u.
 fn discrete(a: &[f64], b: f64, ts: f64) -> (DMatrix<f64>, DVector<f64>) {
     let n = a.len();
-    let mut am = DMatrix::zeros(n, n);
-    for i in 0..n - 1 {
-        am[(i, i + 1)] = 1.0;
-    }
-    for (j, aj) in a.iter().enumerate() {
-        am[(n - 1, j)] = -aj;
-    }
     let mut bm = DMatrix::zeros(n, 1);
     bm[(n - 1, 0)] = b;
-    let (phi, gam) = zoh(&am, &bm, ts);
+    let (phi, gam) = zoh(&companion(a), &bm, ts);
     (phi, gam.column(0).into_owned())
 }
 
@@ -481,8 +474,8 @@ pub fn identify(rec: &Record, n: usize) -> Result<Fit, IdentifyError> {
         b,
         fit_percent: 100.0 * (1.0 - (cost / total).sqrt()),
         residual_rms: (cost / samples as f64).sqrt(),
-        whiteness: correlation(&r, &r, 1),
-        input_correlation: correlation(&r, &rec.u, 1),
+        whiteness: correlation(&r, &r, false),
+        input_correlation: correlation(&r, &rec.u, true),
         iterations,
         y_sim,
     })
@@ -518,14 +511,14 @@ fn jacobian(theta: &[f64], rec: &Record) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// The normalised correlations of `r(k)` with `w(k - lag)` (means removed) over
-/// `first ..= 25` lags, as a [`Correlation`] check. For the autocorrelation (`w` is `r`) the
-/// statistic is Ljung-Box's `N sum rho^2`; for the input it is
+/// The normalised correlations of `r(k)` with `w(k - lag)` (means removed) over lags
+/// `1 ..= 25`, as a [`Correlation`] check. Unweighted (the autocorrelation, `w = r`) the
+/// statistic is Ljung-Box's `N sum rho^2`; weighted (the input) it is
 /// `N rho^T R^-1 rho` with `R` the input's own autocorrelation over the lags, since the
 /// cross-correlations of white residuals with a coloured input (a held PRBS, a chirp) are
 /// correlated across lags as the input is (Ljung, System Identification, 16.6).
-fn correlation(r: &[f64], w: &[f64], first: usize) -> Correlation {
-    let is_auto = std::ptr::eq(r, w);
+fn correlation(r: &[f64], w: &[f64], weighted: bool) -> Correlation {
+    let first = 1;
     let n = r.len().min(w.len());
     let centred = |v: &[f64]| {
         let m = v[..n].iter().sum::<f64>() / n as f64;
@@ -542,7 +535,7 @@ fn correlation(r: &[f64], w: &[f64], first: usize) -> Correlation {
             (0, 0.0),
             |(bi, bv), (i, v)| if v.abs() > bv { (i, v.abs()) } else { (bi, bv) },
         );
-    let weighted = if !is_auto {
+    let input_weighted = if weighted {
         let ww = sum_sq(&wc).max(1e-300);
         let auto: Vec<f64> = (0..lags)
             .map(|lag| (lag..n).map(|k| wc[k] * wc[k - lag]).sum::<f64>() / ww)
@@ -557,7 +550,7 @@ fn correlation(r: &[f64], w: &[f64], first: usize) -> Correlation {
     } else {
         None
     };
-    let sum2 = weighted.unwrap_or_else(|| rho.iter().map(|c| c * c).sum());
+    let sum2 = input_weighted.unwrap_or_else(|| rho.iter().map(|c| c * c).sum());
     // The chi-squared distribution's 99 % quantile for 25 degrees of freedom.
     debug_assert_eq!(lags, 25);
     let threshold = 44.314;
