@@ -286,18 +286,29 @@ impl Scenario {
                                 "a position accuracy in [1e-15, 1) [m] (below, rounding dominates)",
                             ));
                         }
+                        let relative = s.relative_tolerance;
+                        if !(relative.is_finite() && (0.0..=0.1).contains(&relative)) {
+                            return Err(invalid(
+                                "simulation.relative_tolerance",
+                                relative,
+                                "a share of the RMS tracking error in [0, 0.1] [-] (0: tolerance alone)",
+                            ));
+                        }
                         let intervals = (s.duration / s.ts).round() as u64;
                         match name {
                             IntegratorName::Exponential => Method::Etd2Tolerance {
                                 tolerance: tol,
+                                relative,
                                 intervals,
                             },
                             IntegratorName::Exponential3 => Method::Etd3Tolerance {
                                 tolerance: tol,
+                                relative,
                                 intervals,
                             },
                             _ => Method::Rk4Tolerance {
                                 tolerance: tol,
+                                relative,
                                 intervals,
                             },
                         }
@@ -319,6 +330,7 @@ impl Scenario {
                         .tolerance
                         .unwrap_or(crate::solve::stiff::DEFAULT_TOLERANCE)
                         .clamp(1e-15, 0.5),
+                    relative: s.relative_tolerance.clamp(0.0, 0.1),
                     intervals: (s.duration / s.ts).round() as u64,
                 }
             }

@@ -43,6 +43,7 @@ impl Scenario {
                 // The exponential integrator at 3e-11 m keeps every printed digit of the metrics
                 // (at 1e-9 m total_variation_u, 9.6924850 V, would print 9.69248 for 9.69249).
                 tolerance: Some(PAPER_TOLERANCE),
+                relative_tolerance: default_relative_tolerance(),
                 rtol: default_rtol(),
                 atol: default_atol(),
                 divergence_bound: default_bound(),

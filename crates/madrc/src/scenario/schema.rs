@@ -392,6 +392,14 @@ pub struct SimulationSection {
     /// (`stiff::StiffSettings::for_position`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tolerance: Option<f64>,
+    /// With `tolerance` (RK4 and the exponential integrators): the accuracy asked is
+    /// `max(tolerance, relative_tolerance e_rms)`, `e_rms` the RMS tracking error so far, so
+    /// that a loop tracking badly or in a limit cycle (whose position drifts in phase by every
+    /// error left) has its metrics kept to this share of their size instead of its position to
+    /// `tolerance` at any cost [-] (default 1e-6, the six significant digits `madrc simulate`
+    /// prints; 0 for `tolerance` alone).
+    #[serde(default = "default_relative_tolerance")]
+    pub relative_tolerance: f64,
     /// Dopri5 relative tolerance (default 1e-8).
     #[serde(default = "default_rtol")]
     pub rtol: f64,
@@ -408,6 +416,9 @@ pub struct SimulationSection {
 
 pub(super) fn default_substeps() -> usize {
     10
+}
+pub(super) fn default_relative_tolerance() -> f64 {
+    1e-6
 }
 pub(super) fn default_rtol() -> f64 {
     1e-8

@@ -292,6 +292,11 @@ pub trait Stepper {
     fn check(&self, t1: f64, bound: f64) -> Option<SimError>;
     /// Integrator work so far.
     fn stats(&self) -> Stats;
+    /// Takes the sample's tracking error e = y - r [m], which the relative part of an
+    /// integrator's tolerance scales with ([`Integrator::observe`]). Ignored by default.
+    fn observe(&mut self, e: f64) {
+        let _ = e;
+    }
 }
 
 /// An ODE plant under an integrator: the [`Stepper`] of [`simulate`].
@@ -350,6 +355,10 @@ impl<P: Plant + ?Sized> Stepper for Integrated<'_, P> {
     fn stats(&self) -> Stats {
         self.integrator.stats
     }
+    #[inline(always)]
+    fn observe(&mut self, e: f64) {
+        self.integrator.observe(e);
+    }
 }
 
 /// A [`Stepper`] that ends the run with [`SimError::Stopped`] at the first interval after `stop`
@@ -382,6 +391,9 @@ impl<S: Stepper + ?Sized> Stepper for Stoppable<'_, S> {
     }
     fn stats(&self) -> Stats {
         self.inner.stats()
+    }
+    fn observe(&mut self, e: f64) {
+        self.inner.observe(e);
     }
 }
 
@@ -464,6 +476,7 @@ pub fn simulate_stepped<C: Controller, S: Stepper + ?Sized>(
             ));
         }
         acc.push(t, y - y_ref, u);
+        plant.observe(y - y_ref);
         sink(&Sample::new(t, y, y_meas, y_ref, &r, plant.state()));
         let t1 = (k + 1) as f64 * ts;
         let mut u_valve = u;
@@ -584,7 +597,9 @@ pub fn simulate_lanes<
             v[l] = plants[l].actuator(u);
         }
         // Every lane's metrics in one call; a stopped lane's are never read.
-        acc.push(t, &std::array::from_fn(|l| y[l] - y_ref), &reports.u);
+        let e: [f64; L] = std::array::from_fn(|l| y[l] - y_ref);
+        acc.push(t, &e, &reports.u);
+        integrator.observe(&e);
         let t1 = (k + 1) as f64 * ts;
         integrator.advance(plants, k, t, t1, &mut x, v);
         for l in 0..L {

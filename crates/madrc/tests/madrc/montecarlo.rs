@@ -94,6 +94,8 @@ mod runs {
                 let (mut s, _) = short_uncertain();
                 s.simulation.integrator = integrator;
                 s.simulation.tolerance = Some(tol);
+                // The position tolerance alone: the relative part would let them agree.
+                s.simulation.relative_tolerance = 0.0;
                 s.simulation.ts = ts;
                 let m = s.build().unwrap();
                 (s, m)

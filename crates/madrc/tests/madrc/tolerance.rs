@@ -28,6 +28,9 @@ fn paper_scenario_meets_the_tolerance_against_rk4_x10() {
     let (want, w) = run(&reference);
     let mut s = Scenario::paper();
     s.simulation.tolerance = Some(1e-9);
+    // The position tolerance alone (the relative part, 1e-6 of e_rms = 2.2e-11 m, is tighter
+    // here than 1e-9 m and looser than 1e-11 m).
+    s.simulation.relative_tolerance = 0.0;
     let (got, st) = run(&s);
     assert_eq!(got.len(), want.len());
     let d = max_dy(&got, &want);
@@ -68,6 +71,7 @@ fn a_tolerance_below_rounding_is_reported_as_missed() {
     let mut s = Scenario::paper();
     s.simulation.duration = 2.0;
     s.simulation.tolerance = Some(1e-14);
+    s.simulation.relative_tolerance = 0.0;
     let (_, st) = run(&s);
     assert_eq!(st.tolerance, 1e-14);
     assert!(st.error_estimate > 1e-14, "{st:?}");
@@ -95,7 +99,9 @@ fn a_loose_tolerance_is_rk4_x1_bit_for_bit() {
     assert_eq!(st.substeps, 1);
     assert!(got.iter().zip(&want).all(|(a, b)| a == b));
     // 5000 intervals of 1 step, plus the finer pair on each checked one: the first, then gaps
-    // of 2, 4, .., 64 (the substeps never change), i.e. at 0, 2, 6, 14, 30, 62, 126, 190, ..
+    // of 2, 4, .., 64 (the substeps never change), i.e. at 0, 2, 6, 14, 30, 62, 126, 190, ..,
+    // and, between those, where the held input moved by more than a quarter of its largest
+    // |v| since the last check (the command's first rise from rest, here).
     let (mut checks, mut k, mut gap) = (0u64, 0u64, 1u64);
     while k < 5000 {
         checks += 1;
@@ -103,7 +109,8 @@ fn a_loose_tolerance_is_rk4_x1_bit_for_bit() {
         k += gap;
     }
     assert_eq!(checks, 6 + (5000 - 126u64).div_ceil(64));
-    assert_eq!(st.rhs_evals, 4 * 5000 + 8 * checks);
+    assert!(st.checks >= checks && st.checks < checks + 20, "{st:?}");
+    assert_eq!(st.rhs_evals, 4 * 5000 + 8 * st.checks);
 }
 
 /// A tight tolerance raises the substeps, and the run converges: halving the tolerance moves y
@@ -113,6 +120,7 @@ fn tight_tolerances_raise_the_substeps_and_converge() {
     let mut s = Scenario::paper();
     s.simulation.duration = 5.0;
     s.simulation.tolerance = Some(1e-14);
+    s.simulation.relative_tolerance = 0.0;
     let (a, sa) = run(&s);
     s.simulation.tolerance = Some(5e-15);
     let (b, _) = run(&s);

@@ -4,8 +4,8 @@
 //! lock-step call. The simulation's lanes only call [`Lanes::advance`].
 
 use super::{
-    rk4_lanes, Check, Method, Prepared, Scheme, Stats, ToleranceControl, ValveFlowCache,
-    ValveFlowEtd, ValveFlowEtd3, ValveFlowRk4,
+    rk4_lanes, Check, ErrorScale, Method, Prepared, Scheme, Stats, ToleranceControl,
+    ValveFlowCache, ValveFlowEtd, ValveFlowEtd3, ValveFlowRk4,
 };
 use crate::model::plant::{Plant, ValveFlowRhs};
 
@@ -20,8 +20,11 @@ enum Kernel {
 /// The integration state of `L` lanes over one run of the same plants.
 pub(crate) struct Lanes<const L: usize> {
     kernel: Kernel,
-    /// The tolerance [m] and the run's intervals, or `None` for fixed substeps.
-    tolerance: Option<(f64, u64)>,
+    /// The tolerance [m], its relative part [-] and the run's intervals, or `None` for fixed
+    /// substeps.
+    tolerance: Option<([f64; 2], u64)>,
+    /// Each lane's tracking error so far, for the relative part.
+    errors: [ErrorScale; L],
     vf: Option<[ValveFlowRhs; L]>,
     scheme: Scheme,
     stats: [Stats; L],
@@ -47,16 +50,19 @@ impl<const L: usize> Lanes<L> {
             Method::Etd3 { substeps } => (substeps, None, Kernel::Etd3),
             Method::Rk4Tolerance {
                 tolerance,
+                relative,
                 intervals,
-            } => (1, Some((tolerance, intervals)), Kernel::Rk4),
+            } => (1, Some(([tolerance, relative], intervals)), Kernel::Rk4),
             Method::Etd2Tolerance {
                 tolerance,
+                relative,
                 intervals,
-            } => (1, Some((tolerance, intervals)), Kernel::Etd2),
+            } => (1, Some(([tolerance, relative], intervals)), Kernel::Etd2),
             Method::Etd3Tolerance {
                 tolerance,
+                relative,
                 intervals,
-            } => (1, Some((tolerance, intervals)), Kernel::Etd3),
+            } => (1, Some(([tolerance, relative], intervals)), Kernel::Etd3),
             _ => return None,
         };
         let vf = valve_flow_rhs::<P, N, L>(plants);
@@ -69,6 +75,7 @@ impl<const L: usize> Lanes<L> {
         Some(Lanes {
             kernel,
             tolerance,
+            errors: [ErrorScale::default(); L],
             vf,
             scheme,
             stats: [Stats::default(); L],
@@ -79,6 +86,15 @@ impl<const L: usize> Lanes<L> {
             etd2: ValveFlowCache::default(),
             etd3: ValveFlowCache::default(),
         })
+    }
+
+    /// Takes every lane's tracking error e = y - r [m] of a sample (the scalar
+    /// [`super::Integrator::observe`] per lane).
+    #[inline(always)]
+    pub(crate) fn observe(&mut self, e: &[f64; L]) {
+        for (s, e) in self.errors.iter_mut().zip(e) {
+            s.push(*e);
+        }
     }
 
     /// Lane `l`'s work so far.
@@ -144,10 +160,13 @@ impl<const L: usize> Lanes<L> {
                 }
             }
         }
-        let Some((tol, intervals)) = self.tolerance else {
+        let Some(([tol, relative], intervals)) = self.tolerance else {
             return;
         };
-        if k < self.next_check {
+        for (c, v) in self.controls.iter_mut().zip(v) {
+            c.input(v);
+        }
+        if k < self.next_check && !self.controls.iter().any(|c| c.due(k)) {
             return;
         }
         // The lanes due for a check, each distinct substep count once over all lanes.
@@ -171,7 +190,7 @@ impl<const L: usize> Lanes<L> {
                             apart: plants[j].error_ahead(&x[j], &y[j], t1 - t),
                             scale: plants[j].error_ahead(&y[j], &[0.0; N], t1 - t),
                         },
-                        tol,
+                        self.errors[j].tolerance(tol, relative),
                         intervals,
                     )
                 {

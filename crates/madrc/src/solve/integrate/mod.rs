@@ -51,9 +51,18 @@ pub enum Method {
     /// checked, then the gap between checks doubles up to [`CHECK_EVERY`], so that a short
     /// burst of error costs a few fine intervals, not [`CHECK_EVERY`]. With the substeps
     /// unchanged the result is bit-identical to `Rk4` with the same substeps.
+    ///
+    /// The accuracy asked is `max(tolerance, relative e_rms)`, `e_rms` the RMS tracking error
+    /// so far ([`Integrator::observe`]): every metric of e is then kept to about `relative` of
+    /// its size where that is coarser than `tolerance`. A loop in a limit cycle drifts in phase
+    /// by every error left, so its position cannot be held to a fixed few 1e-11 m at any cost
+    /// near a fixed step's, while its metrics converge (`docs/BENCHMARKS.md`).
     Rk4Tolerance {
         /// Position accuracy of the whole run [m].
         tolerance: f64,
+        /// The share of the RMS tracking error allowed where it exceeds `tolerance` [-]
+        /// (0: `tolerance` alone).
+        relative: f64,
         /// Intervals in the run.
         intervals: u64,
     },
@@ -71,6 +80,8 @@ pub enum Method {
     Etd2Tolerance {
         /// Position accuracy of the whole run [m].
         tolerance: f64,
+        /// As in `Rk4Tolerance` [-].
+        relative: f64,
         /// Intervals in the run.
         intervals: u64,
     },
@@ -87,6 +98,8 @@ pub enum Method {
     Etd3Tolerance {
         /// Position accuracy of the whole run [m].
         tolerance: f64,
+        /// As in `Rk4Tolerance` [-].
+        relative: f64,
         /// Intervals in the run.
         intervals: u64,
     },
@@ -109,6 +122,8 @@ pub struct Stats {
     pub steps: u64,
     /// Rejected steps (adaptive only).
     pub rejected: u64,
+    /// With a tolerance: the intervals checked (integrated again with twice the substeps).
+    pub checks: u64,
     /// With a tolerance: the estimated global position error, the sum of the checked
     /// intervals' estimates, each counted for the intervals up to the next check [m].
     /// Zero for fixed schemes.
@@ -116,7 +131,8 @@ pub struct Stats {
     /// With a tolerance: the substeps per interval in use at the end.
     pub substeps: usize,
     /// With a tolerance (`Method::Rk4Tolerance`, `Method::Etd2Tolerance`,
-    /// `Method::Etd3Tolerance`): the global position accuracy asked for [m]. Zero otherwise.
+    /// `Method::Etd3Tolerance`): the global position accuracy asked for at the last check,
+    /// `max(tolerance, relative e_rms)` [m]. Zero otherwise.
     pub tolerance: f64,
     /// The kernel of the last interval: `"rk4"`, `"etd2rk"` or `"etd3rk"` (the exponential
     /// integrators) or `"dopri5"` (empty before the first).
@@ -144,6 +160,37 @@ impl Stats {
     /// ```
     pub fn tolerance_met(&self) -> Option<bool> {
         (self.tolerance > 0.0).then_some(self.error_estimate <= self.tolerance)
+    }
+}
+
+/// The RMS tracking error so far, which scales the relative part of a tolerance.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct ErrorScale {
+    sum_sq: f64,
+    count: u64,
+}
+
+impl ErrorScale {
+    /// Adds a sample's tracking error e [m].
+    #[inline(always)]
+    pub(crate) fn push(&mut self, e: f64) {
+        self.sum_sq += e * e;
+        self.count += 1;
+    }
+
+    /// The accuracy asked now: `max(tolerance, relative e_rms)` [m] (non-finite errors are the
+    /// divergence test's and leave `tolerance`).
+    #[inline]
+    pub(crate) fn tolerance(&self, tolerance: f64, relative: f64) -> f64 {
+        if self.count == 0 || relative <= 0.0 {
+            return tolerance;
+        }
+        let scaled = relative * (self.sum_sq / self.count as f64).sqrt();
+        if scaled.is_finite() {
+            tolerance.max(scaled)
+        } else {
+            tolerance
+        }
     }
 }
 
@@ -194,6 +241,8 @@ pub struct Integrator {
     control: ToleranceControl,
     /// Intervals advanced so far.
     k: u64,
+    /// The tracking error so far ([`Integrator::observe`]).
+    errors: ErrorScale,
     /// Work done so far.
     pub stats: Stats,
     /// The valve-flow kernels' constants, kept between intervals.
@@ -270,6 +319,7 @@ fn steps<K: Prepared<1>, P: Plant + ?Sized>(
 struct ToTolerance<'a, K> {
     cache: &'a mut ValveFlowCache<K>,
     control: &'a mut ToleranceControl,
+    errors: &'a ErrorScale,
     stats: &'a mut Stats,
     k: &'a mut u64,
 }
@@ -287,11 +337,12 @@ impl<K: Prepared<1>> ToTolerance<'_, K> {
         t1: f64,
         x: &mut [f64],
         u: f64,
-        tolerance: f64,
+        [tolerance, relative]: [f64; 2],
         intervals: u64,
     ) {
         let n = self.control.n;
         let k = *self.k;
+        self.control.input(u);
         // The interval's start, kept only when the interval is checked.
         let start = self.control.due(k).then(|| {
             let mut s = [0.0; MAX_ORDER];
@@ -311,6 +362,7 @@ impl<K: Prepared<1>> ToTolerance<'_, K> {
                 apart,
                 scale: plant.error_ahead(fine, &[0.0; MAX_ORDER][..fine.len()], t1 - t0),
             };
+            let tolerance = self.errors.tolerance(tolerance, relative);
             if self
                 .control
                 .decide(self.stats, scheme, k, check, tolerance, intervals)
@@ -330,11 +382,19 @@ impl Integrator {
             h: 0.0,
             control: ToleranceControl::new(),
             k: 0,
+            errors: ErrorScale::default(),
             stats: Stats::default(),
             rk4: ValveFlowCache::default(),
             etd: ValveFlowCache::default(),
             etd3: ValveFlowCache::default(),
         }
+    }
+
+    /// Takes the tracking error e = y - r [m] of a sample, for the relative part of a
+    /// tolerance (the RMS so far). Without calls the tolerance is absolute.
+    #[inline(always)]
+    pub fn observe(&mut self, e: f64) {
+        self.errors.push(e);
     }
 
     /// Integrates `x` from `t0` to `t1` with the command `u` held (the plant's actuator map is
@@ -369,14 +429,15 @@ impl Integrator {
         let u = plant.actuator(u);
         // One interval to a tolerance with the kernel cache `$cache`.
         macro_rules! to_tolerance {
-            ($cache:ident, $tolerance:expr, $intervals:expr) => {
+            ($cache:ident, $tolerance:expr, $relative:expr, $intervals:expr) => {
                 ToTolerance {
                     cache: &mut self.$cache,
                     control: &mut self.control,
+                    errors: &self.errors,
                     stats: &mut self.stats,
                     k: &mut self.k,
                 }
-                .advance(plant, vf, t0, t1, x, u, $tolerance, $intervals)
+                .advance(plant, vf, t0, t1, x, u, [$tolerance, $relative], $intervals)
             };
         }
         match self.method {
@@ -396,16 +457,19 @@ impl Integrator {
             }
             Method::Rk4Tolerance {
                 tolerance,
+                relative,
                 intervals,
-            } => to_tolerance!(rk4, tolerance, intervals),
+            } => to_tolerance!(rk4, tolerance, relative, intervals),
             Method::Etd2Tolerance {
                 tolerance,
+                relative,
                 intervals,
-            } => to_tolerance!(etd, tolerance, intervals),
+            } => to_tolerance!(etd, tolerance, relative, intervals),
             Method::Etd3Tolerance {
                 tolerance,
+                relative,
                 intervals,
-            } => to_tolerance!(etd3, tolerance, intervals),
+            } => to_tolerance!(etd3, tolerance, relative, intervals),
             Method::Dopri5 { rtol, atol } => {
                 return dormand_prince::advance(
                     &dormand_prince::DOPRI5,

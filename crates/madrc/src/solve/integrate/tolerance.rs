@@ -24,10 +24,16 @@ pub(crate) struct ToleranceControl {
     /// The next interval to check, and the gap before the one after it.
     next: u64,
     gap: u64,
-    /// After a doubling: the substeps and the estimate before it, to see whether it paid.
-    doubled_from: Option<(usize, f64)>,
+    /// After a doubling: the substeps, the estimate and the held input before it, to see
+    /// whether it paid.
+    doubled_from: Option<(usize, f64, f64)>,
     /// No doubling before this interval: the last one did not lower the estimate.
     hold_until: u64,
+    /// The held input of the interval now, of the last checked one, and the largest |v| of
+    /// the run so far [V].
+    input: f64,
+    checked_input: f64,
+    reach: f64,
 }
 
 impl ToleranceControl {
@@ -39,13 +45,27 @@ impl ToleranceControl {
             gap: 1,
             doubled_from: None,
             hold_until: 0,
+            input: 0.0,
+            checked_input: 0.0,
+            reach: 0.0,
         }
     }
 
-    /// True when interval `k` is to be checked.
+    /// Takes the held input v of the interval about to run [V].
+    #[inline(always)]
+    pub(crate) fn input(&mut self, v: f64) {
+        self.input = v;
+        self.reach = self.reach.max(v.abs());
+    }
+
+    /// True when interval `k` is to be checked: as scheduled, or at once when the held input
+    /// has moved by more than a quarter of the run's largest |v| since the last check. The
+    /// last check's estimate stands for the intervals up to the next only while the loop
+    /// does what it did then: a limit cycle's onset or a valve slamming to its limit between
+    /// two checks 64 intervals apart was integrated with the calm stretch's substeps unseen.
     #[inline]
     pub(crate) fn due(&self, k: u64) -> bool {
-        k >= self.next
+        k >= self.next || (self.input - self.checked_input).abs() > 0.25 * self.reach
     }
 
     /// The next interval to check.
@@ -68,8 +88,10 @@ impl ToleranceControl {
         intervals: u64,
     ) -> bool {
         let m = self.n;
+        self.checked_input = self.input;
         stats.tolerance = tolerance;
         stats.rhs_evals += 2 * scheme.evals * m as u64;
+        stats.checks += 1;
         // Richardson: halving the step divides the error by 2^order.
         let gain = f64::from(1u32 << scheme.order);
         let est = check.apart * gain / (gain - 1.0);
@@ -82,13 +104,25 @@ impl ToleranceControl {
         // next check, stay within the share of `tolerance` for the intervals run by then. A calm
         // stretch leaves budget for a short burst, which then need not double the substeps.
         let calm_gap = (2 * self.gap).min(CHECK_EVERY);
-        let allowed = tolerance * ((k + calm_gap) as f64 / intervals.max(1) as f64).min(1.0);
-        let projected = stats.error_estimate + est * calm_gap as f64;
-        // A doubling that did not halve the estimate (where `gain` says 4, 8 or 16): the difference
-        // is rounding, which more substeps only add to. Back to the substeps before it, and no
-        // doubling for CHECK_EVERY intervals.
-        if let Some((before, was)) = self.doubled_from.take() {
-            if m == 2 * before && est > 0.5 * was {
+        let share = |n: u64| tolerance * (n as f64 / intervals.max(1) as f64);
+        // What the intervals up to the next check may add: what is left of the share for the
+        // intervals run by then, but never less than their own share. Once a burst has spent
+        // more than its share (the estimate only ever grows) the rest of the run keeps to the
+        // tolerance's rate: without the floor every later check doubled the substeps up to
+        // MAX_SUBSTEPS, which cannot take back what is spent. The run then reports the
+        // tolerance not met.
+        let room = (share(k + calm_gap).min(tolerance) - stats.error_estimate).max(share(calm_gap));
+        let projected = est * calm_gap as f64;
+        // A doubling that did not halve the estimate (where `gain` says 4, 8 or 16), on an
+        // interval like the one doubled (the held input within a sixteenth of the run's largest
+        // |v| of what it was) and within a thousand rounding floors: the difference is
+        // rounding, which more substeps only add to. Back to the substeps before it, and no
+        // doubling for CHECK_EVERY intervals. Where the input has moved (a valve slamming to its
+        // limit) the interval checked next simply has more error than the one doubled, and that
+        // is no reason to stop refining.
+        if let Some((before, was, input)) = self.doubled_from.take() {
+            let alike = (self.input - input).abs() <= self.reach / 16.0;
+            if m == 2 * before && est > 0.5 * was && est < 1e3 * roundoff && alike {
                 self.hold_until = k + CHECK_EVERY;
                 self.n = before;
                 self.gap = 1;
@@ -98,10 +132,9 @@ impl ToleranceControl {
             }
         }
         let finer =
-            projected > allowed && est > roundoff && 2 * m <= MAX_SUBSTEPS && k >= self.hold_until;
+            projected > room && est > roundoff && 2 * m <= MAX_SUBSTEPS && k >= self.hold_until;
         // Halving multiplies the error by about `gain`; a factor 4 to spare.
-        let coarser =
-            !finer && m > 1 && stats.error_estimate + 4.0 * gain * est * calm_gap as f64 <= allowed;
+        let coarser = !finer && m > 1 && 4.0 * gain * projected <= room;
         // After a change look again at once; while nothing changes, less and less often.
         self.gap = if finer || coarser { 1 } else { calm_gap };
         self.next = k + self.gap;
@@ -111,7 +144,7 @@ impl ToleranceControl {
             stats.error_estimate += est / gain;
             stats.rejected += 1;
             self.n = 2 * m;
-            self.doubled_from = Some((m, est));
+            self.doubled_from = Some((m, est, self.input));
         } else {
             stats.error_estimate += est * self.gap as f64;
             if coarser {
