@@ -881,8 +881,9 @@ fn tolerance_warning(name: &str, st: &madrc::solve::integrate::Stats) -> Option<
             ""
         };
         format!(
-            "warning: {name}: [simulation] tolerance = {} m was not met: the estimated global \
-             position error is {} m, with {} substeps an interval at the end{cap}. Where \
+            "warning: {name}: the accuracy asked, {} m ([simulation] tolerance, or \
+             relative_tolerance times the RMS error where that is larger), was not met: the \
+             estimated global position error is {} m, with {} substeps an interval at the end{cap}. Where \
              rounding sets the error, more substeps do not lower it. summary.json says \
              tolerance_met = false; a larger tolerance costs less.",
             madrc::base::text::sig(st.tolerance, 3),

@@ -41,13 +41,16 @@ pub fn short_uncertain(dir: &Path) -> String {
     "u.toml".into()
 }
 
-/// `text` with its `[simulation] tolerance` line set to `value` [m].
+/// `text` with its `[simulation] tolerance` line set to `value` [m], the position accuracy
+/// alone (`relative_tolerance = 0`).
 pub fn with_tolerance(text: &str, value: &str) -> String {
     let out: String = text
         .lines()
         .map(|l| {
             if l.starts_with("tolerance =") {
                 format!("tolerance = {value}\n")
+            } else if l.starts_with("relative_tolerance =") {
+                "relative_tolerance = 0.0\n".to_string()
             } else {
                 format!("{l}\n")
             }

@@ -67,9 +67,12 @@ fn montecarlo_outputs_and_reproducibility() {
 #[test]
 fn a_missed_tolerance_is_reported() {
     let tmp = tempfile::tempdir().unwrap();
+    // ETD2RK, whose rounding floor on these 2 s lies above 1e-14 m.
     let text = madrc::scenario::Scenario::paper()
         .to_toml()
-        .replace("duration = 60.0", "duration = 2.0");
+        .replace("duration = 60.0", "duration = 2.0")
+        .replace("integrator = \"rk4\"", "integrator = \"exponential\"");
+    assert!(text.contains("integrator = \"exponential\""));
     fs::write(tmp.path().join("ok.toml"), &text).unwrap();
     fs::write(
         tmp.path().join("tight.toml"),
@@ -87,7 +90,7 @@ fn a_missed_tolerance_is_reported() {
     assert!(o.status.success(), "{}", stderr(&o));
     let e = stderr(&o);
     assert!(
-        e.contains("warning: tight.toml") && e.contains("tolerance = 1e-14 m was not met"),
+        e.contains("warning: tight.toml") && e.contains("the accuracy asked, 1e-14 m"),
         "{e}"
     );
     let v = summary(&tmp.path().join("b"));

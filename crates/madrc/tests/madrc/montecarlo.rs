@@ -86,7 +86,7 @@ mod runs {
             // A tolerance at which the lanes' substeps differ. ETD3RK's errors at 1 ms are
             // below rounding here, so it is run at 4 ms a sample.
             let (apart, ts) = match integrator {
-                IntegratorName::Exponential3 => (1e-13, 4e-3),
+                IntegratorName::Exponential3 => (2e-14, 4e-3),
                 IntegratorName::Exponential => (5e-14, 1e-3),
                 _ => (1e-13, 1e-3),
             };

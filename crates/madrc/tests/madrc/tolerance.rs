@@ -27,6 +27,7 @@ fn paper_scenario_meets_the_tolerance_against_rk4_x10() {
     reference.simulation.tolerance = None;
     let (want, w) = run(&reference);
     let mut s = Scenario::paper();
+    s.simulation.integrator = madrc::scenario::IntegratorName::Exponential;
     s.simulation.tolerance = Some(1e-9);
     // The position tolerance alone (the relative part, 1e-6 of e_rms = 2.2e-11 m, is tighter
     // here than 1e-9 m and looser than 1e-11 m).
@@ -69,6 +70,7 @@ fn paper_scenario_meets_the_tolerance_against_rk4_x10() {
 #[test]
 fn a_tolerance_below_rounding_is_reported_as_missed() {
     let mut s = Scenario::paper();
+    s.simulation.integrator = madrc::scenario::IntegratorName::Exponential;
     s.simulation.duration = 2.0;
     s.simulation.tolerance = Some(1e-14);
     s.simulation.relative_tolerance = 0.0;
@@ -118,6 +120,7 @@ fn a_loose_tolerance_is_rk4_x1_bit_for_bit() {
 #[test]
 fn tight_tolerances_raise_the_substeps_and_converge() {
     let mut s = Scenario::paper();
+    s.simulation.integrator = madrc::scenario::IntegratorName::Exponential;
     s.simulation.duration = 5.0;
     s.simulation.tolerance = Some(1e-14);
     s.simulation.relative_tolerance = 0.0;
@@ -147,8 +150,8 @@ fn tolerance_is_validated() {
 }
 
 /// The built-in paper scenario's default tolerance keeps every digit `madrc simulate` prints
-/// (six significant, `human::sig`) of every metric equal to RK4 x 10's, with the exponential
-/// integrator. At 1e-9 m total_variation_u (9.69248504 V) would print 9.69248 against 9.69249.
+/// (six significant, `human::sig`) of every metric equal to RK4 x 10's, with RK4 to the
+/// tolerance.
 #[test]
 fn the_default_keeps_every_printed_digit() {
     let s = Scenario::paper();
@@ -161,19 +164,112 @@ fn the_default_keeps_every_printed_digit() {
     r.simulation.tolerance = None;
     let run = |s: &Scenario| s.build().unwrap().run(|_| {}).unwrap();
     let (got, want) = (run(&s), run(&r));
-    assert_eq!(got.integrator.kernel, "etd2rk");
+    assert_eq!(got.integrator.kernel, "rk4");
     for name in madrc::study::sweep::METRICS.split(", ") {
         let shown = |o: &madrc::solve::sim::Outcome| {
             madrc::base::text::sig(madrc::study::sweep::metric(&o.metrics, name).unwrap(), 6)
         };
         assert_eq!(shown(&got), shown(&want), "{name}");
     }
+    // The comparison sees a digit: ETD2RK at 1e-9 m prints total_variation_u (9.69248504 V)
+    // as 9.69248 against 9.69249. (RK4 keeps every digit down to one substep, 1e-9 m: 3e-11 m
+    // is kept so that the figures other checks compare with stay those of the earlier default.)
     let mut loose = s.clone();
+    loose.simulation.integrator = madrc::scenario::IntegratorName::Exponential;
     loose.simulation.tolerance = Some(1e-9);
     let l = run(&loose);
     assert_ne!(
         madrc::base::text::sig(l.metrics.total_variation_u, 6),
         madrc::base::text::sig(want.metrics.total_variation_u, 6),
-        "1e-9 m would keep every digit too: the default could be looser"
+        "ETD2RK at 1e-9 m keeps every digit: the comparison is blind"
     );
+}
+
+/// One of `madrc compare`'s b-sweep cells: the paper's design plant with the true b, the
+/// comparison's candidate `c`, run for `duration` [s] by `integrator` (a tolerance, or fixed
+/// substeps when `tolerance` is `None`). Returns the RMS error [m] and the work.
+fn cell(
+    b: f64,
+    c: &madrc::study::compare::Candidate,
+    duration: f64,
+    integrator: madrc::scenario::IntegratorName,
+    tolerance: Option<f64>,
+    relative: f64,
+    substeps: usize,
+) -> (f64, madrc::solve::integrate::Stats) {
+    let mut s = Scenario::paper();
+    s.simulation.duration = duration;
+    s.simulation.integrator = integrator;
+    s.simulation.tolerance = tolerance;
+    s.simulation.relative_tolerance = relative;
+    s.simulation.substeps = substeps;
+    let m = s.build().expect("valid");
+    let ctrl = madrc::study::compare::candidate(&m, c).expect("built");
+    let plant = m.plant.with_b(b);
+    let o = madrc::solve::sim::simulate(&plant, &ctrl, &m.reference, &m.settings, &m.x0, |_| {})
+        .expect("runs");
+    (o.metrics.rms_error, o.integrator)
+}
+
+/// A loop in a limit cycle at the valve limit (the LADRC with b0 = b/4 on b = 1000, ten times
+/// the design's, 6 s): its position drifts in phase by every error left, so 3e-11 m over the
+/// run took every kernel to MAX_SUBSTEPS (45 M right-hand sides for ETD2RK, 190 times RK4 x
+/// 10's, and still missed). The relative part asks 1e-6 of the RMS error instead: each
+/// kernel's RMS is within 1e-5 of RK4 x 256's, with RK4 at 4.5 times RK4 x 10's work, ETD3RK
+/// at 15 and ETD2RK at 146 (second order in the valve-flow root, which swings here within
+/// each interval: its floor, docs/BENCHMARKS.md).
+#[test]
+fn a_limit_cycle_is_held_to_its_metrics_not_its_phase() {
+    use madrc::scenario::IntegratorName as I;
+    let c = madrc::study::compare::Candidate::Ladrc(0.25);
+    let (want, _) = cell(1000.0, &c, 6.0, I::Rk4, None, 0.0, 256);
+    let (_, rk4x10) = cell(1000.0, &c, 6.0, I::Rk4, None, 0.0, 10);
+    for (integrator, most) in [(I::Exponential, 200), (I::Exponential3, 20), (I::Rk4, 20)] {
+        let (got, st) = cell(1000.0, &c, 6.0, integrator, Some(3e-11), 1e-6, 10);
+        let rel = (got - want).abs() / want;
+        assert!(rel < 1e-5, "{integrator:?}: {got} against {want}");
+        // Met, or overspent by the onset's burst and then held to the rate (RK4 here: 1.6e-9
+        // m against 1.06e-9 m, and said so).
+        assert!(
+            st.error_estimate < 2.0 * st.tolerance,
+            "{integrator:?}: {st:?}"
+        );
+        assert!(st.tolerance > 1e-10, "{st:?}");
+        assert!(
+            st.rhs_evals < most * rk4x10.rhs_evals,
+            "{integrator:?}: {} against RK4 x 10's {}",
+            st.rhs_evals,
+            rk4x10.rhs_evals
+        );
+    }
+}
+
+/// A tolerance a burst has overspent (the same limit cycle, position alone, 1.2e-6 m): the
+/// rest of the run keeps to the tolerance's rate. Every later check used to double the
+/// substeps, up to MAX_SUBSTEPS for the remaining 5.7 s (45 M right-hand sides), which cannot
+/// take back an error already made.
+#[test]
+fn an_overspent_budget_keeps_to_the_rate() {
+    use madrc::scenario::IntegratorName as I;
+    let c = madrc::study::compare::Candidate::Ladrc(0.25);
+    let (_, st) = cell(1000.0, &c, 6.0, I::Exponential, Some(1.2e-6), 0.0, 10);
+    assert!(st.rhs_evals < 1_000_000, "{st:?}");
+    assert!(st.error_estimate < 2.0 * 1.2e-6, "{st:?}");
+}
+
+/// The onset of a limit cycle between two checks 64 intervals apart (the LADRC with b0 = b/4 on
+/// b = 125.9, 60 s): checked where the held input moves by more than a quarter of its largest
+/// |v|, every kernel's RMS error is within 1e-5 of RK4 x 256's. Checked on the schedule alone,
+/// ETD3RK's was 1.1e-4 off, with an estimate that said it had met the tolerance.
+#[test]
+fn a_burst_between_checks_is_checked() {
+    use madrc::scenario::IntegratorName as I;
+    let c = madrc::study::compare::Candidate::Ladrc(0.25);
+    let b = 125.892_541_179_416_75;
+    let (want, _) = cell(b, &c, 60.0, I::Rk4, None, 0.0, 256);
+    for integrator in [I::Exponential, I::Exponential3, I::Rk4] {
+        let (got, st) = cell(b, &c, 60.0, integrator, Some(3e-11), 1e-6, 10);
+        let rel = (got - want).abs() / want;
+        assert!(rel < 1e-5, "{integrator:?}: {got} against {want}: {st:?}");
+    }
 }

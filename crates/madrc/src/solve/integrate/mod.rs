@@ -45,12 +45,16 @@ pub enum Method {
     /// ([`Plant::error_ahead`]: for `[y, y', ..]` the position error the state's error makes
     /// by the end of the next interval), added up (each standing for the intervals up to the
     /// next check), are held within `tolerance k / intervals` after `k` intervals, so that the
-    /// sum over the run stays below `tolerance`. The substeps double when a check would exceed
+    /// sum over the run stays below `tolerance`; a burst that has overspent its share leaves
+    /// the rest of the run held to the tolerance's rate (`tolerance / intervals` an interval),
+    /// not doubled to [`MAX_SUBSTEPS`]. The substeps double when a check would exceed
     /// that budget (that interval then keeps the finer result) and halve when 64 times its
     /// estimate would still fit. After a change the next interval is
     /// checked, then the gap between checks doubles up to [`CHECK_EVERY`], so that a short
-    /// burst of error costs a few fine intervals, not [`CHECK_EVERY`]. With the substeps
-    /// unchanged the result is bit-identical to `Rk4` with the same substeps.
+    /// burst of error costs a few fine intervals, not [`CHECK_EVERY`]; an interval whose held
+    /// input has moved by more than a quarter of the run's largest |v| since the last check is
+    /// checked at once. With the substeps unchanged the result is bit-identical to `Rk4` with
+    /// the same substeps.
     ///
     /// The accuracy asked is `max(tolerance, relative e_rms)`, `e_rms` the RMS tracking error
     /// so far ([`Integrator::observe`]): every metric of e is then kept to about `relative` of
