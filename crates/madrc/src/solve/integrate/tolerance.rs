@@ -115,14 +115,14 @@ impl ToleranceControl {
         let projected = est * calm_gap as f64;
         // A doubling that did not halve the estimate (where `gain` says 4, 8 or 16), on an
         // interval like the one doubled (the held input within a sixteenth of the run's largest
-        // |v| of what it was) and within a thousand rounding floors: the difference is
-        // rounding, which more substeps only add to. Back to the substeps before it, and no
-        // doubling for CHECK_EVERY intervals. Where the input has moved (a valve slamming to its
+        // |v| of what it was) and within 256 rounding floors: the difference is rounding,
+        // which more substeps only add to. Back to the substeps before it, and no doubling for
+        // CHECK_EVERY intervals. Where the input has moved (a valve slamming to its
         // limit) the interval checked next simply has more error than the one doubled, and that
         // is no reason to stop refining.
         if let Some((before, was, input)) = self.doubled_from.take() {
             let alike = (self.input - input).abs() <= self.reach / 16.0;
-            if m == 2 * before && est > 0.5 * was && est < 1e3 * roundoff && alike {
+            if m == 2 * before && est > 0.5 * was && est < 256.0 * roundoff && alike {
                 self.hold_until = k + CHECK_EVERY;
                 self.n = before;
                 self.gap = 1;
