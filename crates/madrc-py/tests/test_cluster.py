@@ -54,6 +54,7 @@ def test_merge_counts_the_runs_over_the_tolerance():
     # ETD2RK: the scenario's ETD3RK meets 1e-14 m on these 2 s.
     s.simulation.integrator = "exponential"
     s.simulation.tolerance = 1e-14
+    s.simulation.relative_tolerance = 0.0  # the position accuracy alone
     full = madrc.montecarlo(s, runs=8, seed=1)
     assert full.summary["over_tolerance"] > 0
     parts = [madrc.montecarlo(s, runs=range(4, 8), seed=1), madrc.montecarlo(s, runs=range(0, 4), seed=1)]

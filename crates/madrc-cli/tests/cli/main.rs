@@ -48,9 +48,9 @@ pub fn with_tolerance(text: &str, value: &str) -> String {
         .lines()
         .map(|l| {
             if l.starts_with("tolerance =") {
-                format!("tolerance = {value}\n")
+                format!("tolerance = {value}\nrelative_tolerance = 0.0\n")
             } else if l.starts_with("relative_tolerance =") {
-                "relative_tolerance = 0.0\n".to_string()
+                String::new()
             } else {
                 format!("{l}\n")
             }

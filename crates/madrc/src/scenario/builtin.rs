@@ -8,8 +8,8 @@ pub const PAPER_TOLERANCE: f64 = 3e-11;
 impl Scenario {
     /// The paper scenario: the EHA with the default physical set and the +-0.05 V dead-zone, the
     /// paper's gains (gamma = 15, K0 = 2.7, published L), Ts = 1 ms with ZOH, the plant integrated
-    /// by RK4 with its substeps chosen to [`PAPER_TOLERANCE`] (RK4 x 10 without the tolerance),
-    /// eq. (57) for 60 s from rest. The +-10 V valve limit is set; it is never reached.
+    /// by the exponential integrator to [`PAPER_TOLERANCE`] (RK4 x 10 without the tolerance and
+    /// with `integrator = "rk4"`), eq. (57) for 60 s from rest. The +-10 V valve limit is set; it is never reached.
     pub fn paper() -> Self {
         Scenario {
             plant: PlantSection {
@@ -38,13 +38,11 @@ impl Scenario {
             simulation: SimulationSection {
                 ts: 1e-3,
                 duration: 60.0,
-                // RK4 rather than the exponential integrators: `madrc compare` runs this
-                // scenario's settings on b up to ten times the design's, where loops sit in a
-                // limit cycle at the valve limit and the valve-flow root swings within each
-                // interval. There RK4 holds the metrics to 1e-6 at a third of ETD3RK's work and
-                // a tenth of ETD2RK's (the paper's run itself: 6 ms against 2.2 ms by ETD2RK;
-                // docs/BENCHMARKS.md). At 3e-11 m it keeps every printed digit of the metrics.
-                integrator: IntegratorName::Rk4,
+                // The exponential integrator at 3e-11 m keeps every printed digit of the metrics
+                // (at 1e-9 m total_variation_u, 9.6924850 V, would print 9.69248 for 9.69249).
+                // `madrc compare` on this scenario takes 34 s with it, 2.2 s with RK4 to the same
+                // tolerance (docs/BENCHMARKS.md); the switch waits on the FMU masters' checks.
+                integrator: IntegratorName::Exponential,
                 substeps: 10,
                 tolerance: Some(PAPER_TOLERANCE),
                 relative_tolerance: default_relative_tolerance(),

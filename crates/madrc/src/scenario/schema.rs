@@ -398,7 +398,10 @@ pub struct SimulationSection {
     /// error left) has its metrics kept to this share of their size instead of its position to
     /// `tolerance` at any cost [-] (default 1e-6, the six significant digits `madrc simulate`
     /// prints; 0 for `tolerance` alone).
-    #[serde(default = "default_relative_tolerance")]
+    #[serde(
+        default = "default_relative_tolerance",
+        skip_serializing_if = "is_default_relative_tolerance"
+    )]
     pub relative_tolerance: f64,
     /// Dopri5 relative tolerance (default 1e-8).
     #[serde(default = "default_rtol")]
@@ -419,6 +422,9 @@ pub(super) fn default_substeps() -> usize {
 }
 pub(super) fn default_relative_tolerance() -> f64 {
     1e-6
+}
+fn is_default_relative_tolerance(x: &f64) -> bool {
+    *x == default_relative_tolerance()
 }
 pub(super) fn default_rtol() -> f64 {
     1e-8

@@ -150,8 +150,8 @@ fn tolerance_is_validated() {
 }
 
 /// The built-in paper scenario's default tolerance keeps every digit `madrc simulate` prints
-/// (six significant, `human::sig`) of every metric equal to RK4 x 10's, with RK4 to the
-/// tolerance.
+/// (six significant, `human::sig`) of every metric equal to RK4 x 10's, with the exponential
+/// integrator.
 #[test]
 fn the_default_keeps_every_printed_digit() {
     let s = Scenario::paper();
@@ -164,7 +164,7 @@ fn the_default_keeps_every_printed_digit() {
     r.simulation.tolerance = None;
     let run = |s: &Scenario| s.build().unwrap().run(|_| {}).unwrap();
     let (got, want) = (run(&s), run(&r));
-    assert_eq!(got.integrator.kernel, "rk4");
+    assert_eq!(got.integrator.kernel, "etd2rk");
     for name in madrc::study::sweep::METRICS.split(", ") {
         let shown = |o: &madrc::solve::sim::Outcome| {
             madrc::base::text::sig(madrc::study::sweep::metric(&o.metrics, name).unwrap(), 6)
@@ -172,8 +172,7 @@ fn the_default_keeps_every_printed_digit() {
         assert_eq!(shown(&got), shown(&want), "{name}");
     }
     // The comparison sees a digit: ETD2RK at 1e-9 m prints total_variation_u (9.69248504 V)
-    // as 9.69248 against 9.69249. (RK4 keeps every digit down to one substep, 1e-9 m: 3e-11 m
-    // is kept so that the figures other checks compare with stay those of the earlier default.)
+    // as 9.69248 against 9.69249.
     let mut loose = s.clone();
     loose.simulation.integrator = madrc::scenario::IntegratorName::Exponential;
     loose.simulation.tolerance = Some(1e-9);
