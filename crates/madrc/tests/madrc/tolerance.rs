@@ -223,7 +223,7 @@ fn a_limit_cycle_is_held_to_its_metrics_not_its_phase() {
     let c = madrc::study::compare::Candidate::Ladrc(0.25);
     let (want, _) = cell(1000.0, &c, 6.0, I::Rk4, None, 0.0, 256);
     let (_, rk4x10) = cell(1000.0, &c, 6.0, I::Rk4, None, 0.0, 10);
-    for (integrator, most) in [(I::Exponential, 200), (I::Exponential3, 20), (I::Rk4, 20)] {
+    for (integrator, most) in [(I::Exponential, 170), (I::Exponential3, 20), (I::Rk4, 20)] {
         let (got, st) = cell(1000.0, &c, 6.0, integrator, Some(3e-11), 1e-6, 10);
         let rel = (got - want).abs() / want;
         assert!(rel < 1e-5, "{integrator:?}: {got} against {want}");
