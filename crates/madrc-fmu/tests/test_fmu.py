@@ -50,7 +50,10 @@ def fmus(tmp_path_factory):
     d = tmp_path_factory.mktemp("fmu")
     shown = run("scenario", "show", "paper").stdout
     scenario = d / "paper-10s.toml"
-    scenario.write_text(shown.replace("duration = 60.0", "duration = 10.0"))
+    # The plant FMU does not see the reference, so it holds the absolute tolerance alone
+    # (docs/FMI.md); simulate is asked the same, for a loop its own to the bit.
+    shown = shown.replace("duration = 60.0", "duration = 10.0")
+    scenario.write_text(shown.replace("\n[measurement]", "relative_tolerance = 0.0\n\n[measurement]", 1))
     run("fmu", scenario, "--out", d / "controller.fmu")
     run("fmu", scenario, "--plant", "--out", d / "plant.fmu")
     run("simulate", scenario, "--out", d / "sim")
@@ -239,6 +242,25 @@ def test_a_jacobi_master_with_an_accumulated_clock_reproduces_madrc_simulate(fmu
     dy, du = _compare_loop(want, times, rows, ts)
     assert dy < 1e-9 and du < 1e-9  # [m], [V]
     assert np.max(np.abs(want[:, 1])) > 4e-3
+
+
+def test_with_the_relative_tolerance_the_plant_fmu_keeps_to_the_absolute_one(fmus, tmp_path):
+    # The shipped paper scenario (relative_tolerance = 1e-6 of the RMS error): simulate may
+    # loosen its tolerance where that share is larger, the plant FMU keeps 3e-11 m; both loops
+    # stay within that tolerance of each other (measured 6.2e-13 m on these 10 s).
+    d, scenario = fmus
+    shown = scenario.read_text().replace("relative_tolerance = 0.0\n", "")
+    assert "relative_tolerance" not in shown and "tolerance = 0.00000000003" in shown
+    s = tmp_path / "paper-relative.toml"
+    s.write_text(shown)
+    run("fmu", s, "--plant", "--out", tmp_path / "plant.fmu")
+    run("simulate", s, "--out", tmp_path / "sim")
+    want = np.loadtxt(tmp_path / "sim" / "trajectory.csv", delimiter=",", skiprows=1)
+    times, rows = jacobi(
+        {"controller": str(d / "controller.fmu"), "plant": str(tmp_path / "plant.fmu")},
+        LOOP, {("controller", "y_ref"): _reference(want, 1e-3)}, stop=10.0, h=1e-3)
+    dy, du = _compare_loop(want, times, rows, 1e-3)
+    assert dy < 3e-11 and du < 1e-7  # [m], [V]
 
 
 @pytest.mark.parametrize("stop", [1.0, 2.0, 3.7, 0.0125])

@@ -8,8 +8,8 @@ pub const PAPER_TOLERANCE: f64 = 3e-11;
 impl Scenario {
     /// The paper scenario: the EHA with the default physical set and the +-0.05 V dead-zone, the
     /// paper's gains (gamma = 15, K0 = 2.7, published L), Ts = 1 ms with ZOH, the plant integrated
-    /// by the exponential integrator to [`PAPER_TOLERANCE`] (RK4 x 10 without the tolerance and
-    /// with `integrator = "rk4"`), eq. (57) for 60 s from rest. The +-10 V valve limit is set; it is never reached.
+    /// by RK4 with its substeps chosen to [`PAPER_TOLERANCE`] (RK4 x 10 without the tolerance),
+    /// eq. (57) for 60 s from rest. The +-10 V valve limit is set; it is never reached.
     pub fn paper() -> Self {
         Scenario {
             plant: PlantSection {
@@ -38,11 +38,12 @@ impl Scenario {
             simulation: SimulationSection {
                 ts: 1e-3,
                 duration: 60.0,
-                // The exponential integrator at 3e-11 m keeps every printed digit of the metrics
-                // (at 1e-9 m total_variation_u, 9.6924850 V, would print 9.69248 for 9.69249).
-                // `madrc compare` on this scenario takes 34 s with it, 2.2 s with RK4 to the same
-                // tolerance (docs/BENCHMARKS.md); the switch waits on the FMU masters' checks.
-                integrator: IntegratorName::Exponential,
+                // RK4 at 3e-11 m keeps every printed digit of the metrics. The exponential
+                // integrator (ETD2RK) runs this scenario alone faster (2.2 ms against 6 ms), but
+                // `madrc compare`'s unstable cells, limit cycles at the valve limit, cost it 15
+                // times RK4's work: 34 s against 2.2 s for the whole comparison
+                // (docs/BENCHMARKS.md).
+                integrator: IntegratorName::Rk4,
                 substeps: 10,
                 tolerance: Some(PAPER_TOLERANCE),
                 relative_tolerance: default_relative_tolerance(),

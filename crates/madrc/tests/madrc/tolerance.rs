@@ -150,8 +150,8 @@ fn tolerance_is_validated() {
 }
 
 /// The built-in paper scenario's default tolerance keeps every digit `madrc simulate` prints
-/// (six significant, `human::sig`) of every metric equal to RK4 x 10's, with the exponential
-/// integrator.
+/// (six significant, `human::sig`) of every metric equal to RK4 x 10's, with RK4 to that
+/// tolerance.
 #[test]
 fn the_default_keeps_every_printed_digit() {
     let s = Scenario::paper();
@@ -164,7 +164,7 @@ fn the_default_keeps_every_printed_digit() {
     r.simulation.tolerance = None;
     let run = |s: &Scenario| s.build().unwrap().run(|_| {}).unwrap();
     let (got, want) = (run(&s), run(&r));
-    assert_eq!(got.integrator.kernel, "etd2rk");
+    assert_eq!(got.integrator.kernel, "rk4");
     for name in madrc::study::sweep::METRICS.split(", ") {
         let shown = |o: &madrc::solve::sim::Outcome| {
             madrc::base::text::sig(madrc::study::sweep::metric(&o.metrics, name).unwrap(), 6)
