@@ -272,3 +272,50 @@ fn a_burst_between_checks_is_checked() {
         assert!(rel < 1e-5, "{integrator:?}: {got} against {want}: {st:?}");
     }
 }
+
+/// A valve chattering between its limits: the fair comparison's tuned LADRC (w_c 605, w_o 231
+/// rad/s, b0 568) amplifies the sensor's noise (2e-6 m rms, 1e-6 m steps) into +-10 V swings
+/// every few samples. Each swing moved the input by its whole range, so every other interval
+/// was checked (23 448 checks in 30 000 intervals, 1.9 times RK4 x 10's work); with the ends of
+/// the swing remembered as checked, the periodic checks remain. The RMS keeps to RK4 x 40's.
+#[test]
+fn a_chattering_valve_is_not_checked_at_every_swing() {
+    use madrc::scenario::IntegratorName as I;
+    use madrc::study::tune::{Design, Family};
+    let run = |integrator: I, tolerance: Option<f64>, substeps: usize| {
+        let mut s = Scenario::paper();
+        s.simulation.duration = 10.0;
+        s.simulation.integrator = integrator;
+        s.simulation.tolerance = tolerance;
+        s.simulation.relative_tolerance = 0.0;
+        s.simulation.substeps = substeps;
+        s.measurement.noise_std = 2e-6;
+        s.measurement.quantization = 1e-6;
+        s.measurement.seed = 7;
+        let m = s.build().expect("valid");
+        let d = Design {
+            family: Family::Ladrc,
+            gains: vec![604.6, 230.5, 567.6],
+        };
+        let c = d.build(&m).expect("built");
+        let o = madrc::solve::sim::simulate(&m.plant, &c, &m.reference, &m.settings, &m.x0, |_| {})
+            .expect("runs");
+        (o.metrics, o.integrator)
+    };
+    let (want, _) = run(I::Rk4, None, 40);
+    let (_, x10) = run(I::Rk4, None, 10);
+    let (got, st) = run(I::Rk4, Some(1e-9), 10);
+    assert!(
+        want.max_abs_u >= 9.99,
+        "the valve does not reach its limit: {want:?}"
+    );
+    let rel = (got.rms_error - want.rms_error).abs() / want.rms_error;
+    assert!(rel < 1e-6, "{} against {}", got.rms_error, want.rms_error);
+    assert!(st.checks * 4 < 10_000, "{st:?}");
+    assert!(
+        st.rhs_evals < x10.rhs_evals * 3 / 2,
+        "{} against {}",
+        st.rhs_evals,
+        x10.rhs_evals
+    );
+}

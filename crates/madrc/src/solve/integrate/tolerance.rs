@@ -29,12 +29,18 @@ pub(crate) struct ToleranceControl {
     doubled_from: Option<(usize, f64, f64)>,
     /// No doubling before this interval: the last one did not lower the estimate.
     hold_until: u64,
-    /// The held input of the interval now, of the last checked one, and the largest |v| of
-    /// the run so far [V].
+    /// The held input of the interval now, of the last [`RECENT`] checked ones (a ring, the
+    /// newest at `newest`), and the largest |v| of the run so far [V].
     input: f64,
-    checked_input: f64,
+    checked_inputs: [f64; RECENT],
+    newest: usize,
     reach: f64,
 }
+
+/// Checked inputs remembered: a valve chattering between its limits (sensor noise through a
+/// high-gain loop) moves by its whole range every interval; once both ends have been checked,
+/// another swing to one of them is no burst.
+const RECENT: usize = 4;
 
 impl ToleranceControl {
     /// One substep, the first interval checked.
@@ -46,7 +52,8 @@ impl ToleranceControl {
             doubled_from: None,
             hold_until: 0,
             input: 0.0,
-            checked_input: 0.0,
+            checked_inputs: [0.0; RECENT],
+            newest: 0,
             reach: 0.0,
         }
     }
@@ -59,13 +66,19 @@ impl ToleranceControl {
     }
 
     /// True when interval `k` is to be checked: as scheduled, or at once when the held input
-    /// has moved by more than a quarter of the run's largest |v| since the last check. The
-    /// last check's estimate stands for the intervals up to the next only while the loop
-    /// does what it did then: a limit cycle's onset or a valve slamming to its limit between
-    /// two checks 64 intervals apart was integrated with the calm stretch's substeps unseen.
+    /// lies more than a quarter of the run's largest |v| from that of each of the last
+    /// [`RECENT`] checks. The last check's estimate stands for the intervals up to the next
+    /// only while the loop does what it did then: a limit cycle's onset or a valve slamming to
+    /// its limit between two checks 64 intervals apart was integrated with the calm stretch's
+    /// substeps unseen. Checking every swing of a chattering valve instead tripled the work of
+    /// a run whose intervals are two kinds, both checked.
     #[inline]
     pub(crate) fn due(&self, k: u64) -> bool {
-        k >= self.next || (self.input - self.checked_input).abs() > 0.25 * self.reach
+        k >= self.next
+            || self
+                .checked_inputs
+                .iter()
+                .all(|c| (self.input - c).abs() > 0.25 * self.reach)
     }
 
     /// The next interval to check.
@@ -88,7 +101,8 @@ impl ToleranceControl {
         intervals: u64,
     ) -> bool {
         let m = self.n;
-        self.checked_input = self.input;
+        self.newest = (self.newest + 1) % RECENT;
+        self.checked_inputs[self.newest] = self.input;
         stats.tolerance = tolerance;
         stats.rhs_evals += 2 * scheme.evals * m as u64;
         stats.checks += 1;

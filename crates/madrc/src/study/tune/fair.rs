@@ -292,17 +292,18 @@ pub fn fair_until(
             gains: t.design.gains.clone(),
         }];
         let mut start = t.design.clone();
+        // Each point starts from its neighbour's optimum, a warm start: the seeded restart,
+        // there to leave the untuned design's basin, is not run (it took a third of
+        // `compare --tune`'s time and moved no front by more than 1 %, docs/COMPARISON.md).
+        let warm = TuneOptions {
+            restarts: 0,
+            ..opts.tune
+        };
         // Descending common limits; one the optimum already meets is the optimum itself.
         for &limit in levels.iter().filter(|&&l| l < t.evaluation.sensor_u_rms) {
             let mut q = p.clone();
             q.sensor_u_limit = Some(limit);
-            let r = tune_inner(
-                &q,
-                start.clone(),
-                &opts.tune,
-                &|n| progress(&label, n),
-                stop,
-            )?;
+            let r = tune_inner(&q, start.clone(), &warm, &|n| progress(&label, n), stop)?;
             if r.evaluation.sensor_u_rms <= limit * 1.001 && r.evaluation.robustly_stable {
                 front.push(ParetoPoint {
                     sensor_u_limit: Some(limit),

@@ -123,7 +123,13 @@ pub fn certified(
         ..Default::default()
     };
     for round in 1..=CUT_ROUNDS {
-        let mut t = tune_inner(&q, start.clone(), opts, progress, stop)?;
+        // A retuning starts from the last design, a warm start: without the seeded restart
+        // (there to leave the untuned design's basin).
+        let round_opts = TuneOptions {
+            restarts: if round == 1 { opts.restarts } else { 0 },
+            ..*opts
+        };
+        let mut t = tune_inner(&q, start.clone(), &round_opts, progress, stop)?;
         let built = t.design.build(&q.model)?;
         let spec = if t.family == Family::Madrc {
             t.design.madrc_spec(&q.model)
