@@ -275,10 +275,9 @@ fn a_burst_between_checks_is_checked() {
 
 /// A valve chattering between its limits: the fair comparison's tuned LADRC (w_c 605, w_o 231
 /// rad/s, b0 568) amplifies the sensor's noise (2e-6 m rms, 1e-6 m steps) into +-10 V swings
-/// every few samples. Each swing moved the input by its whole range, so most intervals were
-/// checked (7 915 checks in these 10 000, 23 448 in 30 000 on 30 s, 1.9 times RK4 x 10's work);
-/// with the ends of the swing remembered as checked, the periodic checks remain (3 010 here, at
-/// 0.96 times RK4 x 10's work). The RMS keeps to RK4 x 40's.
+/// every few samples. Each swing moved the input by its whole range, so every other interval
+/// was checked (23 448 checks in 30 000 intervals, 1.9 times RK4 x 10's work); with the ends of
+/// the swing remembered as checked, the periodic checks remain. The RMS keeps to RK4 x 40's.
 #[test]
 fn a_chattering_valve_is_not_checked_at_every_swing() {
     use madrc::scenario::IntegratorName as I;
@@ -312,7 +311,7 @@ fn a_chattering_valve_is_not_checked_at_every_swing() {
     );
     let rel = (got.rms_error - want.rms_error).abs() / want.rms_error;
     assert!(rel < 1e-6, "{} against {}", got.rms_error, want.rms_error);
-    assert!(st.checks * 2 < 10_000, "{st:?}");
+    assert!(st.checks * 4 < 10_000, "{st:?}");
     assert!(
         st.rhs_evals < x10.rhs_evals * 3 / 2,
         "{} against {}",

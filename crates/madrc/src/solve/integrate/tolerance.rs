@@ -151,11 +151,7 @@ impl ToleranceControl {
         let coarser = !finer && m > 1 && 4.0 * gain * projected <= room;
         // After a change look again at once; while nothing changes, less and less often.
         self.gap = if finer || coarser { 1 } else { calm_gap };
-        // On the grid of multiples of the gap (a power of two): runs in lock-step lanes, each
-        // choosing alone, then check together once calm. Off the grid, a group of 8 lanes ran
-        // its check (every lane at twice the substeps) whenever any one lane was due: up to 8
-        // checks where one would do, a fifth of a Monte Carlo's time.
-        self.next = (k / self.gap + 1) * self.gap;
+        self.next = k + self.gap;
         // The checked interval itself, then the unchecked ones up to the next check (none after
         // a change).
         if finer {
@@ -164,7 +160,7 @@ impl ToleranceControl {
             self.n = 2 * m;
             self.doubled_from = Some((m, est, self.input));
         } else {
-            stats.error_estimate += est * (self.next - k) as f64;
+            stats.error_estimate += est * self.gap as f64;
             if coarser {
                 self.n = m / 2;
             }
