@@ -305,3 +305,39 @@ fn robust_verdict_holds_on_the_paper_box() {
         );
     }
 }
+
+/// The cutting-plane loop reports the family's untuned design as its start, whatever the rounds:
+/// a retuning starts from the last round's design, which the report showed as "untuned" (the
+/// paper box's modified ADRC, three rounds: 1.87e-6 m where the untuned design has 8.8e-4 m).
+#[test]
+fn a_retuned_family_reports_its_untuned_start() {
+    let mut s: Scenario = toml::from_str(
+        &std::fs::read_to_string(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../../scenarios/paper-fair.toml"),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    // As `compare --tune --horizon 30` runs it (about 17 s; shorter horizons certify at once).
+    let m = s.build().unwrap();
+    let p = Problem::new(&m, &m.parameter_box(s.uncertainty.as_ref()), Some(30.0));
+    let opts = TuneOptions::default();
+    let start = Design::untuned(&p.model, Family::Madrc).unwrap();
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let (t, _) = tune::certified(&s, &p, start.clone(), &opts, &|_| {}, &stop).unwrap();
+    let c = t.certification.as_ref().unwrap();
+    assert!(c.rounds >= 2, "one round: the test sees nothing ({c:?})");
+    assert_eq!(t.start, start);
+    // Worst rms 8.8e-4 m and unstable somewhere in the box, as docs/COMPARISON.md says.
+    let want = tune::evaluate_all(&p, &start);
+    let got = &t.start_evaluation;
+    assert_eq!(
+        (got.worst_rms_error, got.worst_radius, got.robustly_stable),
+        (want.worst_rms_error, want.worst_radius, false)
+    );
+    assert!(
+        got.worst_rms_error > 100.0 * t.evaluation.worst_rms_error,
+        "{got:?}"
+    );
+}

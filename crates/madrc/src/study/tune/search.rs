@@ -118,6 +118,7 @@ pub fn certified(
     let mut q = p.clone();
     let mut start = start;
     let mut added = Vec::new();
+    let mut first: Option<(Design, Evaluation)> = None;
     let copts = crate::certify::Options {
         max_boxes: CERTIFY_BOXES,
         ..Default::default()
@@ -130,6 +131,12 @@ pub fn certified(
             ..*opts
         };
         let mut t = tune_inner(&q, start.clone(), &round_opts, progress, stop)?;
+        // A retuning starts from the last round's design; the report's start is the untuned
+        // design of the first round (the retuning's start is the design before it).
+        match &first {
+            None => first = Some((t.start.clone(), t.start_evaluation.clone())),
+            Some((s, e)) => (t.start, t.start_evaluation) = (s.clone(), e.clone()),
+        }
         let built = t.design.build(&q.model)?;
         let spec = if t.family == Family::Madrc {
             t.design.madrc_spec(&q.model)
