@@ -311,7 +311,7 @@ fn robust_verdict_holds_on_the_paper_box() {
 /// paper box's modified ADRC, three rounds: 1.87e-6 m where the untuned design has 8.8e-4 m).
 #[test]
 fn a_retuned_family_reports_its_untuned_start() {
-    let mut s: Scenario = toml::from_str(
+    let s: Scenario = toml::from_str(
         &std::fs::read_to_string(
             std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
                 .join("../../scenarios/paper-fair.toml"),
