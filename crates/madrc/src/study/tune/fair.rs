@@ -292,13 +292,10 @@ pub fn fair_until(
             gains: t.design.gains.clone(),
         }];
         let mut start = t.design.clone();
-        // Each point starts from its neighbour's optimum, a warm start: the seeded restart,
-        // there to leave the untuned design's basin, is not run (it took a third of
-        // `compare --tune`'s time and moved no front by more than 1 %, docs/COMPARISON.md).
-        let warm = TuneOptions {
-            restarts: 0,
-            ..opts.tune
-        };
+        // Each point starts from its neighbour's optimum, so without the seeded restart: it
+        // took a quarter of `compare --tune`'s time (152 to 114 s) and moved the fronts by at
+        // most 1.2 %, PID's last point (docs/BENCHMARKS.md).
+        let warm = opts.tune.warm();
         // Descending common limits; one the optimum already meets is the optimum itself.
         for &limit in levels.iter().filter(|&&l| l < t.evaluation.sensor_u_rms) {
             let mut q = p.clone();

@@ -21,6 +21,18 @@ pub struct TuneOptions {
     pub restarts: usize,
 }
 
+impl TuneOptions {
+    /// The same without the seeded restarts: for a start that is already a neighbour's
+    /// optimum (a Pareto point, a cutting-plane retuning), where the restart, there to leave
+    /// the untuned design's basin, only costs time.
+    pub(super) fn warm(&self) -> TuneOptions {
+        TuneOptions {
+            restarts: 0,
+            ..*self
+        }
+    }
+}
+
 impl Default for TuneOptions {
     fn default() -> Self {
         TuneOptions {
@@ -124,12 +136,7 @@ pub fn certified(
         ..Default::default()
     };
     for round in 1..=CUT_ROUNDS {
-        // A retuning starts from the last design, a warm start: without the seeded restart
-        // (there to leave the untuned design's basin).
-        let round_opts = TuneOptions {
-            restarts: if round == 1 { opts.restarts } else { 0 },
-            ..*opts
-        };
+        let round_opts = if round == 1 { *opts } else { opts.warm() };
         let mut t = tune_inner(&q, start.clone(), &round_opts, progress, stop)?;
         // A retuning starts from the last round's design; the report's start is the untuned
         // design of the first round (the retuning's start is the design before it).
