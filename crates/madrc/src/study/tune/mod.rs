@@ -16,7 +16,8 @@
 //!   vertex and the nominal plant (a robustness margin: stability alone lets the optimum sit on
 //!   the boundary).
 //!
-//! The optimiser is argmin's Nelder-Mead in the logarithm of the gains (every gain is positive),
+//! The optimiser is Nelder-Mead (argmin's algorithm, in `simplex`) in the logarithm of the gains
+//! (every gain is positive),
 //! from the untuned design (the rules of [`crate::study::compare`]; when it is unstable somewhere in the
 //! box, first [`detuned`] until it is not) and from `restarts` further simplices
 //! drawn from a seeded ChaCha8 stream; the best of all is kept. A violated constraint adds a
@@ -30,6 +31,7 @@
 
 mod fair;
 mod search;
+mod simplex;
 
 pub use fair::*;
 pub use search::*;
@@ -42,6 +44,7 @@ use crate::solve::sim::{self, Settings};
 use crate::study::compare;
 use rayon::prelude::*;
 use serde::Serialize;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::control::controller::{ControllerSpec, Observer};
 pub use crate::control::family::{Built, BuiltState, Design, Family};
@@ -223,22 +226,40 @@ pub struct Evaluation {
 /// rms error [m], max |u| [V], rms u_dot [V/s], TV(u) [V] of one run.
 type RunFigures = (f64, f64, f64, f64);
 
-/// rms error, max |u|, rms u_dot, TV(u) of one run, or `None` when it diverged.
+/// rms error, max |u|, rms u_dot, TV(u) of one run, or `None` when it diverged or was cut
+/// off: every run sharing `cut` stops once one of them knows its rms error exceeds `above` [m]
+/// (the sum of e^2 only grows, so its partial sum is a lower bound) and sets `cut`.
 fn run_figures(
     c: &Built,
     plant: &NthOrderPlant,
     model: &Model,
     settings: &Settings,
     u_out: Option<&mut Vec<f64>>,
+    above: f64,
+    cut: &AtomicBool,
 ) -> Option<RunFigures> {
     let mut sum_du2 = 0.0;
     let mut n = 0usize;
     let mut us = u_out;
-    let r = sim::simulate(plant, c, &model.reference, settings, &model.x0, |s| {
+    // rms > above once sum e^2 > above^2 N; the factor keeps the rounding of the square root
+    // and of the tuner's logarithm on the safe side.
+    let limit = above * above * settings.steps() as f64 * (1.0 + 1e-8);
+    let mut sum_e2 = 0.0;
+    let mut stepper = sim::Integrated::new(plant, settings.method, &model.x0);
+    let mut stoppable = sim::Stoppable {
+        inner: &mut stepper,
+        stop: cut,
+    };
+    let r = sim::simulate_stepped(&mut stoppable, c, &model.reference, settings, |s| {
         sum_du2 += s.u_dot * s.u_dot;
         n += 1;
         if let Some(v) = us.as_deref_mut() {
             v.push(s.u);
+        }
+        let e = s.y - s.y_ref;
+        sum_e2 += e * e;
+        if sum_e2 > limit {
+            cut.store(true, Ordering::Relaxed);
         }
     })
     .ok()?;
@@ -284,17 +305,25 @@ fn penalty_base(p: &Problem) -> f64 {
 
 /// Evaluates `d` on `p` as the tuner does: stability first (a design unstable somewhere in the box
 /// is not simulated: its cost is a penalty falling with the spectral radius), then every plant.
+/// Without a sensor-u limit on `p`, the nominal plant is not run a second time with an ideal
+/// sensor: `sensor_u_rms` is then NaN.
 pub fn evaluate(p: &Problem, d: &Design) -> Evaluation {
-    evaluate_with(p, d, false)
+    evaluate_below(p, d, f64::INFINITY).expect("an infinite bound stops no run")
+}
+
+/// [`evaluate`], or `None` as soon as the design's worst rms error is known to exceed `above`
+/// [m] (its cost, at least that error, then exceeds it too): the runs stop there.
+pub(super) fn evaluate_below(p: &Problem, d: &Design, above: f64) -> Option<Evaluation> {
+    evaluate_with(p, d, false, above)
 }
 
 /// Evaluates `d` on `p`, simulating every plant even when the loop is unstable somewhere in the
 /// box (the figures of an untuned design; a clipped unstable loop may still track).
 pub fn evaluate_all(p: &Problem, d: &Design) -> Evaluation {
-    evaluate_with(p, d, true)
+    evaluate_with(p, d, true, f64::INFINITY).expect("an infinite bound stops no run")
 }
 
-fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool) -> Evaluation {
+fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool, above: f64) -> Option<Evaluation> {
     let bad = |radius: f64, cost: f64| Evaluation {
         worst_rms_error: f64::INFINITY,
         mean_rms_error: f64::INFINITY,
@@ -310,7 +339,7 @@ fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool) -> Evaluation {
     };
     let base = penalty_base(p);
     let Ok(c) = d.build(&p.model) else {
-        return bad(f64::INFINITY, 4.0 * base);
+        return Some(bad(f64::INFINITY, 4.0 * base));
     };
     let radius = worst_radius(&c, &p.stability_points, p.model.settings.ts);
     let stable = radius < 1.0;
@@ -324,10 +353,12 @@ fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool) -> Evaluation {
     // the simplex sees, rising linearly with the excess of the radius over 1.
     let unstable_cost = base * (2.0 * (1.0 + excess.min(1e3))).powi(4);
     if !stable && !always_simulate {
-        return bad(radius, unstable_cost);
+        return Some(bad(radius, unstable_cost));
     }
     let settings = p.model.settings;
     let sensor_on = settings.measurement.noise_std > 0.0 || settings.measurement.quantization > 0.0;
+    // The sensor-induced command only where it is reported or limited.
+    let sensor_on = sensor_on && (always_simulate || p.sensor_u_limit.is_some());
     let last = p.sim_points.len() - 1;
     // Every plant with the real sensor; on the nominal plant (last) u is kept, and with a sensor
     // the nominal plant runs once more with an ideal one: their difference is the
@@ -336,6 +367,7 @@ fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool) -> Evaluation {
         .map(|i| (i, false))
         .chain(sensor_on.then_some((last, true)))
         .collect();
+    let cut = AtomicBool::new(false);
     let mut results: Vec<(Option<RunFigures>, Vec<f64>)> = jobs
         .par_iter()
         .map(|&(i, ideal)| {
@@ -352,10 +384,15 @@ fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool) -> Evaluation {
                 &p.model,
                 &st,
                 keep.then_some(&mut u),
+                above,
+                &cut,
             );
             (r, u)
         })
         .collect();
+    if cut.load(Ordering::Relaxed) {
+        return None;
+    }
     let sensor = if sensor_on {
         let (ideal, u0) = results.pop().expect("the ideal-sensor run");
         let (real, u1) = &results[last];
@@ -366,6 +403,10 @@ fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool) -> Evaluation {
             }
             _ => f64::INFINITY,
         }
+    } else if p.model.settings.measurement.noise_std > 0.0
+        || p.model.settings.measurement.quantization > 0.0
+    {
+        f64::NAN
     } else {
         0.0
     };
@@ -402,7 +443,7 @@ fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool) -> Evaluation {
     if viol > 0.0 && diverged == 0 {
         cost = worst * (1.0 + 100.0 * viol.min(1e6));
     }
-    Evaluation {
+    Some(Evaluation {
         worst_rms_error: worst,
         mean_rms_error: mean,
         max_abs_u: fold(|r| r.1),
@@ -414,5 +455,32 @@ fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool) -> Evaluation {
         robustly_stable: stable,
         diverged,
         cost: if stable { cost } else { unstable_cost },
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::Scenario;
+
+    #[test]
+    fn a_run_stops_only_above_its_bound_and_changes_nothing_below_it() {
+        let mut s = Scenario::paper_uncertain();
+        s.simulation.duration = 0.5;
+        s.measurement.noise_std = 2e-6;
+        let m = s.build().unwrap();
+        let p = Problem::new(&m, &m.parameter_box(s.uncertainty.as_ref()), None);
+        let d = Design::untuned(&p.model, Family::Ladrc).unwrap();
+        let e = evaluate(&p, &d);
+        assert!(e.robustly_stable && e.worst_rms_error.is_finite());
+        // Without a sensor-u limit the tuner's evaluation skips the ideal-sensor run.
+        assert!(e.sensor_u_rms.is_nan());
+        let all = evaluate_all(&p, &d);
+        assert!(all.sensor_u_rms > 0.0);
+        assert_eq!(all.worst_rms_error, e.worst_rms_error);
+        // Every field the same (compared as printed: NaN is not equal to itself).
+        let below = evaluate_below(&p, &d, e.worst_rms_error * 1.001);
+        assert_eq!(format!("{below:?}"), format!("{:?}", Some(e.clone())));
+        assert_eq!(evaluate_below(&p, &d, e.worst_rms_error * 0.999), None);
     }
 }

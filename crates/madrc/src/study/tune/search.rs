@@ -1,10 +1,8 @@
-//! The tuner: Nelder-Mead from the untuned design and seeded restarts, and the cutting-plane
+//! The tuner: Nelder-Mead ([`super::simplex`]) from the untuned design and seeded restarts, and the cutting-plane
 //! loop that certifies what it returns.
 
 use super::*;
 use crate::model::uncertainty::PlantPoint;
-use argmin::core::{CostFunction, Error as ArgminError, Executor, State};
-use argmin::solver::neldermead::NelderMead;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
@@ -187,14 +185,6 @@ pub fn certified(
     unreachable!("the last round returns")
 }
 
-struct Cost<'a> {
-    problem: &'a Problem,
-    family: Family,
-    count: &'a AtomicUsize,
-    progress: &'a (dyn Fn(usize) + Sync),
-    stop: &'a AtomicBool,
-}
-
 /// A stop flag that is never set (the tuner without interruption).
 pub(super) static NEVER: AtomicBool = AtomicBool::new(false);
 
@@ -208,21 +198,6 @@ fn design_of(family: Family, x: &[f64]) -> Design {
         gains[3] = gains[3].clamp(1.0, 1e3);
     }
     Design { family, gains }
-}
-
-impl CostFunction for Cost<'_> {
-    type Param = Vec<f64>;
-    type Output = f64;
-    fn cost(&self, x: &Vec<f64>) -> Result<f64, ArgminError> {
-        if self.stop.load(Ordering::Relaxed) {
-            return Err(ArgminError::msg(INTERRUPTED));
-        }
-        let e = evaluate(self.problem, &design_of(self.family, x));
-        let k = self.count.fetch_add(1, Ordering::Relaxed) + 1;
-        (self.progress)(k);
-        // The simplex sees ln(cost): its spread is relative, whatever the scale of the error.
-        Ok(e.cost.ln())
-    }
 }
 
 /// Tunes `family` on `p`, calling `progress` with the number of designs evaluated so far.
@@ -298,32 +273,22 @@ pub(super) fn tune_inner(
             };
             simplex.push(v);
         }
-        let cost = Cost {
-            problem: p,
-            family,
-            count: &count,
-            progress,
-            stop,
-        };
-        let solver = NelderMead::new(simplex)
-            // A spread of 1e-4 in ln(cost): the simplex's costs agree to 0.01 %.
-            .with_sd_tolerance(1e-4)
-            .map_err(|e| e.to_string())?;
-        let res = Executor::new(cost, solver)
-            .configure(|s| s.max_iters(opts.iterations))
-            .run()
-            .map_err(|e| {
-                if stop.load(Ordering::Relaxed) {
-                    INTERRUPTED.to_string()
-                } else {
-                    format!("Nelder-Mead: {e}")
-                }
-            })?;
-        let state = res.state();
-        if let Some(x) = state.get_best_param() {
-            if state.get_best_cost().exp() < best.0 {
-                best = (state.get_best_cost().exp(), x.clone());
+        // The simplex sees ln(cost): its spread is relative, whatever the scale of the error.
+        // A run stops once its worst rms error is above the cost that still matters
+        // ([`simplex`]): the cost is at least that error.
+        let cost = |x: &[f64], bound: f64| -> Result<f64, String> {
+            if stop.load(Ordering::Relaxed) {
+                return Err(INTERRUPTED.into());
             }
+            let e = evaluate_below(p, &design_of(family, x), bound.exp());
+            let k = count.fetch_add(1, Ordering::Relaxed) + 1;
+            progress(k);
+            Ok(e.map_or(f64::INFINITY, |e| e.cost.ln()))
+        };
+        // A spread of 1e-4 in ln(cost): the simplex's costs agree to 0.01 %.
+        let (x, c) = super::simplex::minimise(simplex, opts.iterations, 1e-4, cost)?;
+        if c.exp() < best.0 {
+            best = (c.exp(), x);
         }
     }
     let design = design_of(family, &best.1);
