@@ -7,7 +7,9 @@ use madrc::base::text::sig;
 use madrc::io::output::Staged;
 use madrc::io::plot::{decimate, Figure, Panel, Series, PALETTE};
 use madrc::model::plant::{a_unit, b_unit};
-use madrc::study::identify::{identify, read_csv, scenario_sections, Columns, Correlation};
+use madrc::study::identify::{
+    identify, into_scenario, read_csv, scenario_sections, Columns, Correlation,
+};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -22,6 +24,7 @@ pub(crate) fn run(
     out: Option<&Path>,
     cols: &Columns,
     widen: f64,
+    into: Option<&Path>,
 ) -> Result<(), Failure> {
     let input = |m: String| Failure::Input(anyhow::anyhow!(m));
     let name = data.display().to_string();
@@ -43,11 +46,22 @@ pub(crate) fn run(
     let rec = read_csv(&text, &name, cols).map_err(input)?;
     let fit = identify(&rec, order).map_err(|e| input(format!("{name}: {e}")))?;
     let sections = scenario_sections(&fit, widen);
+    // The whole scenario before anything is written: a base that does not fit is refused.
+    let scenario = match into {
+        Some(base) => {
+            let bname = base.display().to_string();
+            let text = std::fs::read_to_string(base)
+                .map_err(|e| input(format!("--into {bname}: cannot read: {e}")))?;
+            Some(into_scenario(&text, &bname, &fit, widen).map_err(input)?)
+        }
+        None => None,
+    };
     let js = serde_json::to_string_pretty(&fit).map_err(|e| Failure::Run(e.into()))? + "\n";
     if let Some(dir) = out {
         let mut st = Staged::new(dir).map_err(|e| Failure::Run(e.into()))?;
         st.declare_family(&[
             "identified.toml",
+            "scenario.toml",
             "fit.json",
             "fit.csv",
             "fit.svg",
@@ -55,6 +69,10 @@ pub(crate) fn run(
         ]);
         st.write("identified.toml", sections.as_bytes())
             .map_err(|e| Failure::Run(e.into()))?;
+        if let Some(text) = &scenario {
+            st.write("scenario.toml", text.as_bytes())
+                .map_err(|e| Failure::Run(e.into()))?;
+        }
         st.write("fit.json", js.as_bytes())
             .map_err(|e| Failure::Run(e.into()))?;
         let mut csv = format!("t [s],{},{},y_sim [m],residual [m]\n", cols.u, cols.y);

@@ -250,6 +250,11 @@ enum Command {
         /// The [uncertainty] box: each 95 % interval widened this many times about its estimate.
         #[arg(long, default_value_t = 3.0)]
         widen: f64,
+        /// Also write scenario.toml into --out: this scenario with its [plant] and
+        /// [uncertainty] replaced by the identified ones, ready for certify, compare --tune and
+        /// montecarlo.
+        #[arg(long, requires = "out")]
+        into: Option<PathBuf>,
     },
     /// A command sequence to play on the machine (or a plant FMU) for `madrc identify`: a
     /// logarithmic chirp or a PRBS of +-AMPLITUDE V at the scenario's Ts, exciting 0.1 gamma to
@@ -554,6 +559,7 @@ fn main() -> ExitCode {
             u_column,
             y_column,
             widen,
+            into,
         } => identify::run(
             &data,
             order,
@@ -565,6 +571,7 @@ fn main() -> ExitCode {
                 y: &y_column,
             },
             widen,
+            into.as_deref(),
         ),
         Command::Experiment {
             scenario,

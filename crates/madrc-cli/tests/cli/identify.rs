@@ -288,3 +288,105 @@ fn identify_reads_a_closed_loop_trajectory() {
     assert_eq!(js["whiteness"]["pass"], true, "{js}");
     assert_eq!(js["input_correlation"]["pass"], true, "{js}");
 }
+
+/// `--into BASE` writes the whole scenario for the identified plant: its box goes straight into
+/// `certify` (whose certificate re-checks) and `compare --tune` (every family tuned and proven on
+/// it); a base whose observer gains fit neither the order nor one pole is refused by name.
+#[test]
+fn identify_into_a_scenario_feeds_certify_and_compare_tune() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    fs::write(
+        d.join("log.csv"),
+        record(&[400.0, 20.0], 900.0, 1e-3, 8000, 1e-5, 7),
+    )
+    .unwrap();
+    let base = madrc::scenario::Scenario::paper_uncertain()
+        .to_toml()
+        .replace("duration = 60.0", "duration = 2.0");
+    fs::write(d.join("base.toml"), &base).unwrap();
+    let o = madrc(
+        &[
+            "identify",
+            "log.csv",
+            "--order",
+            "2",
+            "--into",
+            "base.toml",
+            "--out",
+            "id",
+        ],
+        d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = fs::read_to_string(d.join("id/scenario.toml")).unwrap();
+    let s = madrc::scenario::Scenario::from_toml(&text, "scenario.toml").unwrap();
+    assert_eq!((s.plant.order, s.controller.w0), (2, Some(100.0)));
+    assert!(text.contains("# a_0 [1/s^2]"), "{text}");
+    // The paper's gains (made for b up to 200) are not stable over this box (b near 900).
+    let o = madrc(&["certify", "id/scenario.toml", "--out", "cert"], d);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("verdict: COUNTEREXAMPLE"));
+    let o = madrc(&["certify", "--check", "cert/certificate.json"], d);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = madrc(
+        &[
+            "compare",
+            "id/scenario.toml",
+            "--tune",
+            "--horizon",
+            "1",
+            "--iterations",
+            "20",
+            "--restarts",
+            "0",
+            "--pareto",
+            "0",
+            "--runs",
+            "0",
+            "--out",
+            "tune",
+        ],
+        d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let js: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(d.join("tune/fair.json")).unwrap()).unwrap();
+    let tuned = js["tuned"].as_array().unwrap();
+    assert_eq!(tuned.len(), 3);
+    for t in tuned {
+        assert_eq!(t["certification"]["verdict"], "certified", "{t}");
+        assert!(
+            t["evaluation"]["worst_rms_error"].as_f64().unwrap() < 1e-4,
+            "{t}"
+        );
+    }
+    // Observer gains of another order that are not one pole: refused, nothing written.
+    fs::write(
+        d.join("odd.toml"),
+        base.replace(
+            "observer_gains = [400.0, 60000.0, 4000000.0, 100000000.0]",
+            "observer_gains = [400.0, 50000.0, 4000000.0, 100000000.0]",
+        ),
+    )
+    .unwrap();
+    let o = madrc(
+        &[
+            "identify", "log.csv", "--order", "2", "--into", "odd.toml", "--out", "id2",
+        ],
+        d,
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("odd.toml: [controller] observer_gains has 4 gains, not 3"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!d.join("id2").exists());
+    // --into needs --out.
+    let o = madrc(
+        &["identify", "log.csv", "--order", "2", "--into", "base.toml"],
+        d,
+    );
+    assert_eq!(o.status.code(), Some(2));
+}

@@ -608,6 +608,85 @@ pub fn scenario_sections(fit: &Fit, widen: f64) -> String {
     s
 }
 
+/// A whole scenario for the identified plant: `base` (TOML text of a scenario, `base_name` naming
+/// it in errors) with its `[plant]` and `[uncertainty]` replaced by [`scenario_sections`]`(fit,
+/// widen)`, every other section (controller, reference, simulation, sensor) kept. A modified ADRC
+/// whose `observer_gains` are for another order is moved to the identified order when they place
+/// every observer pole at one `-w0` (eq. 18, as the paper's do: `w0` is then written instead);
+/// otherwise it is refused, naming the field. The result parses and builds as a scenario, so
+/// `certify`, `compare --tune` and `montecarlo` run on the identified box directly.
+///
+/// ```
+/// use madrc::scenario::Scenario;
+/// use madrc::study::identify::{identify, into_scenario, simulate, Record};
+/// let u: Vec<f64> = (0..4000).map(|k| if (k / 37) % 3 == 0 { 1.0 } else { -1.0 }).collect();
+/// let y = simulate(&[400.0, 20.0], 900.0, 1e-3, &u, 0.0);
+/// let fit = identify(&Record { ts: 1e-3, u, y }, 2).unwrap();
+/// let base = Scenario::paper_uncertain().to_toml();
+/// let text = into_scenario(&base, "paper-uncertain", &fit, 3.0).unwrap();
+/// let s = Scenario::from_toml(&text, "identified").unwrap();
+/// assert_eq!(s.plant.order, 2);
+/// assert_eq!(s.controller.w0, Some(100.0)); // the paper's ESO, all four poles at -100 rad/s
+/// ```
+pub fn into_scenario(base: &str, base_name: &str, fit: &Fit, widen: f64) -> Result<String, String> {
+    let parse = |text: &str, name: &str| {
+        text.parse::<toml::Table>()
+            .map_err(|e| format!("{name}: not TOML: {}", e.to_string().trim_end()))
+    };
+    let mut table = parse(base, base_name)?;
+    // The base without its plant and box, then the identified sections as written (with their
+    // units), which take their place.
+    let sections = scenario_sections(fit, widen);
+    for key in ["plant", "uncertainty"] {
+        table.remove(key);
+    }
+    let n = fit.order;
+    if let Some(toml::Value::Table(c)) = table.get_mut("controller") {
+        if let Some(toml::Value::Array(g)) = c.get("observer_gains") {
+            let gains: Vec<f64> = g
+                .iter()
+                .filter_map(|v| v.as_float().or(v.as_integer().map(|i| i as f64)))
+                .collect();
+            if gains.len() != n + 1 {
+                let w0 = binomial_w0(&gains).ok_or_else(|| {
+                    format!(
+                        "{base_name}: [controller] observer_gains has {} gains, not {} for the identified plant of order {n}, and they do not place every observer pole at one -w0: give `w0` [rad/s] instead",
+                        gains.len(),
+                        n + 1
+                    )
+                })?;
+                c.remove("observer_gains");
+                c.insert("w0".into(), toml::Value::Float(w0));
+            }
+        }
+    }
+    let text = format!(
+        "# {base_name} with its [plant] and [uncertainty] replaced by madrc identify's\n{}\n{sections}",
+        toml::to_string(&table).map_err(|e| format!("{base_name}: {e}"))?
+    );
+    let s = crate::scenario::Scenario::from_toml(&text, base_name).map_err(|e| e.to_string())?;
+    s.build()
+        .map_err(|e| format!("{base_name} with the identified plant: {e}"))?;
+    Ok(text)
+}
+
+/// `w0` when `g` are the coefficients of `(s + w0)^m` after the leading 1 (m = `g.len()`), each to
+/// 1e-9 relative; `None` otherwise.
+fn binomial_w0(g: &[f64]) -> Option<f64> {
+    let m = g.len();
+    let w0 = *g.first()? / m as f64;
+    let mut c = 1.0;
+    for (i, gi) in g.iter().enumerate() {
+        let k = i + 1;
+        c = c * (m + 1 - k) as f64 / k as f64;
+        let want = c * w0.powi(k as i32);
+        if !(w0 > 0.0 && ((gi - want) / want).abs() < 1e-9) {
+            return None;
+        }
+    }
+    Some(w0)
+}
+
 /// A maximum-length Fibonacci linear-feedback shift register of `m` bits (5 ..= 16): period
 /// `2^m - 1`. The taps are those of primitive polynomials (Xilinx XAPP052's table).
 struct Lfsr {
