@@ -580,3 +580,33 @@ def test_the_loop_as_an_ssp_runs_in_fmpy_as_madrc_simulate(fmus):
     y = _ssp_y(d / "loop.ssp", 10.0, 1e-3)
     n = min(len(y), len(want) - 1)
     assert n >= 9999 and np.max(np.abs(y[:n] - want[1:n + 1, 1])) < 1e-9
+
+
+def test_a_record_of_the_plant_fmu_under_fmpy_identifies_its_plant(tmp_path):
+    """`madrc experiment`'s PRBS played on a plant FMU of known eq. (1) (a = 400, 20; b = 900)
+    by FMPy, 1e-6 m of seeded noise on y: `madrc identify` holds the truth in its intervals."""
+    a, b, ts = (400.0, 20.0), 900.0, 1e-3
+    scenario = tmp_path / "second-order.toml"
+    scenario.write_text(
+        f"[plant]\norder = 2\na = [{a[0]}, {a[1]}]\nb = {b}\nb_law = \"constant\"\n\n"
+        "[controller]\ngamma = 15.0\nk0 = 2.7\nw0 = 100.0\nb_sign = 1.0\nu_max = 10.0\nu_min = -10.0\n\n"
+        "[reference]\nkind = \"paper\"\namplitude = 0.005\nw1 = 0.2\nw2 = 0.5\n\n"
+        f"[simulation]\nts = {ts}\nduration = 8.0\n")
+    run("fmu", scenario, "--plant", "--out", tmp_path / "plant.fmu")
+    # +-0.1 V: y stays within 0.23 m, inside the plant's 1 m divergence bound.
+    run("experiment", scenario, "--kind", "prbs", "--amplitude", "0.1", "--band", "1,60",
+        "--duration", "8", "--out", tmp_path / "plan.csv")
+    t, u = np.loadtxt(tmp_path / "plan.csv", delimiter=",", skiprows=1, unpack=True)
+    times, rows = jacobi({"plant": str(tmp_path / "plant.fmu")}, [],
+                         {("plant", "u"): lambda s: u[min(int(round(s / ts)), len(u) - 1)]},
+                         stop=t[-1], h=ts, record=[("plant", "y")])
+    y = np.array([r[("plant", "y")] for r in rows])[: len(u)]
+    y = y + 1e-6 * np.random.default_rng(3).standard_normal(len(y))
+    np.savetxt(tmp_path / "log.csv", np.column_stack([t, u, y]), delimiter=",",
+               header="t [s],u [V],y [m]", comments="")
+    import json
+    fit = json.loads(run("identify", tmp_path / "log.csv", "--order", "2", "--json").stdout)
+    for est, true in zip(fit["a"] + [fit["b"]], list(a) + [b]):
+        lo, hi = est["interval"]
+        assert lo <= true <= hi, (est, true)
+        assert abs(est["value"] / true - 1) < 1e-3, (est, true)
