@@ -35,6 +35,11 @@ enum Command {
         /// sample. A run whose CSV would not fit the free space is refused, naming this flag.
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
         record_every: u64,
+        /// Open loop: play this plan (CSV `t [s]`, `u [V]`, as `madrc experiment` writes it, at
+        /// the scenario's Ts) on the scenario's plant instead of its controller, for as long as
+        /// the plan lasts; trajectory.csv is then a record for `madrc identify`.
+        #[arg(long)]
+        play: Option<PathBuf>,
     },
     /// Poles, stable ranges, the paper's polynomial, Lemma 1, Theorem 1, robust stability and
     /// stability maps of a scenario (default: the paper scenario).
@@ -459,7 +464,8 @@ fn main() -> ExitCode {
             scenario,
             out,
             record_every,
-        } => simulate(scenario.as_deref(), &out, record_every),
+            play,
+        } => simulate(scenario.as_deref(), &out, record_every, play.as_deref()),
         Command::Analyze {
             scenario,
             json,
@@ -737,8 +743,37 @@ fn free_bytes(path: &Path) -> Option<u64> {
     (rc == 0).then(|| st.f_bavail as u64 * st.f_frsize as u64)
 }
 
-fn simulate(path: Option<&Path>, out: &Path, record_every: u64) -> Result<(), Failure> {
-    let (name, _scenario, model) = load(path)?;
+fn simulate(
+    path: Option<&Path>,
+    out: &Path,
+    record_every: u64,
+    play: Option<&Path>,
+) -> Result<(), Failure> {
+    let (name, _scenario, mut model) = load(path)?;
+    // Open loop: the plan's commands at the scenario's Ts, for as long as the plan lasts.
+    let played = match play {
+        None => None,
+        Some(plan) => {
+            let pname = plan.display().to_string();
+            let bad = |m: String| Failure::Input(anyhow::anyhow!(m));
+            let text = std::fs::read_to_string(plan)
+                .map_err(|e| bad(format!("--play {pname}: cannot read: {e}")))?;
+            let (ts, u) = madrc::study::identify::read_plan(&text, &pname).map_err(bad)?;
+            let want = model.settings.ts;
+            if (ts - want).abs() > 1e-6 * want {
+                return Err(bad(format!(
+                    "--play {pname}: steps by {} s: allowed the scenario's simulation.ts = {} s (write the plan with madrc experiment on this scenario)",
+                    madrc::base::text::sig(ts, 6),
+                    madrc::base::text::sig(want, 6)
+                )));
+            }
+            model.settings.duration = u.len() as f64 * want;
+            Some(
+                madrc::control::played::Played::new(u, want)
+                    .map_err(|e| bad(format!("--play {pname}: {e}")))?,
+            )
+        }
+    };
     let all_steps = model.settings.steps();
     let steps = all_steps.div_ceil(record_every);
     let columns = output::plant_columns(&model);
@@ -785,17 +820,20 @@ fn simulate(path: Option<&Path>, out: &Path, record_every: u64) -> Result<(), Fa
         indicatif::ProgressBar::hidden()
     };
     let start = Instant::now();
-    let outcome = model
-        .run(|s| {
-            if k.is_multiple_of(record_every) || k + 1 == all_steps {
-                recorder.push(s);
-            }
-            if stream && k.is_multiple_of(65_536) {
-                bar.set_position(k);
-            }
-            k += 1;
-        })
-        .with_context(|| name.clone());
+    let sink = |s: &madrc::solve::sim::Sample| {
+        if k.is_multiple_of(record_every) || k + 1 == all_steps {
+            recorder.push(s);
+        }
+        if stream && k.is_multiple_of(65_536) {
+            bar.set_position(k);
+        }
+        k += 1;
+    };
+    let outcome = match &played {
+        Some(p) => model.simulate(p, &model.settings, sink),
+        None => model.run(sink),
+    }
+    .with_context(|| name.clone());
     let wall = start.elapsed().as_secs_f64();
     bar.finish_and_clear();
     let output::Recorded {
@@ -842,6 +880,7 @@ fn simulate(path: Option<&Path>, out: &Path, record_every: u64) -> Result<(), Fa
                 &samples,
                 &outcome,
                 wall,
+                play.map(|p| p.display().to_string()).as_deref(),
             )
         },
     );
@@ -870,6 +909,13 @@ fn simulate(path: Option<&Path>, out: &Path, record_every: u64) -> Result<(), Fa
     );
     for (label, v) in rows {
         table += &format!("{label:<30}{:>12}\n", madrc::base::text::sig(v, 6));
+    }
+    if let Some(p) = play {
+        table += &format!(
+            "open loop: the {} commands of {} played on the scenario's plant in place of its controller (the error columns are y against the scenario's reference)\n",
+            played.as_ref().map_or(0, |p| p.len()),
+            p.display()
+        );
     }
     table += &format!("outputs in {}\n", out.display());
     print(&table).map_err(|e| Failure::Run(e.into()))?;

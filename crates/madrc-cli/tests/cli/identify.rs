@@ -390,3 +390,139 @@ fn identify_into_a_scenario_feeds_certify_and_compare_tune() {
     );
     assert_eq!(o.status.code(), Some(2));
 }
+
+/// `simulate --play` runs a plan open loop on the scenario's plant: on eq. (1) the record is the
+/// exact discretisation's, `identify` on it recovers the plant, and a plan at another Ts is
+/// refused by name.
+#[test]
+fn a_plan_played_on_the_scenario_plant_is_a_record_for_identify() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let (a, b, ts) = ([400.0, 20.0], 900.0, 1e-3);
+    fs::write(
+        d.join("s.toml"),
+        format!(
+            "[plant]\norder = 2\na = [{}, {}]\nb = {b}\nb_law = \"constant\"\n\n\
+             [controller]\ngamma = 15.0\nk0 = 2.7\nw0 = 100.0\nb_sign = 1.0\nu_max = 10.0\nu_min = -10.0\n\n\
+             [reference]\nkind = \"paper\"\namplitude = 0.005\nw1 = 0.2\nw2 = 0.5\n\n\
+             [simulation]\nts = {ts}\nduration = 60.0\nrelative_tolerance = 0.0\n",
+            a[0], a[1]
+        ),
+    )
+    .unwrap();
+    let o = madrc(
+        &[
+            "experiment",
+            "s.toml",
+            "--kind",
+            "prbs",
+            "--amplitude",
+            "0.1",
+            "--band",
+            "1,60",
+            "--duration",
+            "5",
+            "--out",
+            "plan.csv",
+        ],
+        d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = madrc(
+        &["simulate", "s.toml", "--play", "plan.csv", "--out", "run"],
+        d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("5000 samples") && out.contains("open loop: the 5000 commands of plan.csv"),
+        "{out}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(d.join("run/summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["played"], "plan.csv");
+    assert!(summary.get("observer_gains").is_none());
+    let traj = fs::read_to_string(d.join("run/trajectory.csv")).unwrap();
+    let mut lines = traj.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| head.iter().position(|h| *h == n).unwrap();
+    let (iy, iu) = (col("y [m]"), col("u [V]"));
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    let u: Vec<f64> = rows.iter().map(|r| r[iu]).collect();
+    let plan = fs::read_to_string(d.join("plan.csv")).unwrap();
+    let planned: Vec<f64> = plan
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(u, planned);
+    let exact = madrc::study::identify::simulate(&a, b, ts, &u, 0.0);
+    let worst = rows
+        .iter()
+        .zip(&exact)
+        .map(|(r, e)| (r[iy] - e).abs())
+        .fold(0.0, f64::max);
+    let peak = exact.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(worst < 1e-9 && peak > 0.05, "{worst} {peak}");
+    let o = madrc(
+        &["identify", "run/trajectory.csv", "--order", "2", "--json"],
+        d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let js: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let got = js["b"]["value"].as_f64().unwrap();
+    assert!((got / b - 1.0).abs() < 1e-6, "{got}");
+    // A plan at 2 ms on a 1 ms scenario.
+    let slow: String = std::iter::once("t [s],u [V]".to_string())
+        .chain((0..100).map(|k| format!("{},{}", k as f64 * 2e-3, 0.1)))
+        .collect::<Vec<_>>()
+        .join("\n");
+    fs::write(d.join("slow.csv"), slow).unwrap();
+    let o = madrc(
+        &["simulate", "s.toml", "--play", "slow.csv", "--out", "run2"],
+        d,
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains(
+            "--play slow.csv: steps by 0.002 s: allowed the scenario's simulation.ts = 0.001 s"
+        ),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!d.join("run2").exists());
+    // The valve-cylinder played open loop: the piston drifts under the PRBS, against friction
+    // and with its valve's overlap, far from eq. (1) at its operating point; identify fits it
+    // (fit about 99 %) but both residual checks say the model misses dynamics, so its narrow
+    // intervals are not to be trusted.
+    let vc = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/valve-cylinder.toml");
+    let vc = vc.to_str().unwrap();
+    let o = madrc(
+        &[
+            "experiment",
+            vc,
+            "--kind",
+            "prbs",
+            "--amplitude",
+            "0.5",
+            "--duration",
+            "20",
+            "--out",
+            "vplan.csv",
+        ],
+        d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = madrc(&["simulate", vc, "--play", "vplan.csv", "--out", "vc"], d);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = madrc(
+        &["identify", "vc/trajectory.csv", "--order", "3", "--json"],
+        d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let js: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(js["whiteness"]["pass"], false);
+    assert_eq!(js["input_correlation"]["pass"], false);
+}

@@ -510,7 +510,8 @@ pub const SIMULATE_FAMILY: [&str; 5] = [
 ];
 
 /// `madrc simulate`'s files besides the streamed `trajectory.csv`: `summary.json` (every metric,
-/// the integrator's work, the gains, units) and the tracking figure.
+/// the integrator's work, the gains, units) and the tracking figure. For a plan played open loop
+/// (`played`: its file), the summary names the plan in `played` in place of the gains.
 pub fn simulate_files(
     staged: &mut Staged,
     name: &str,
@@ -518,8 +519,13 @@ pub fn simulate_files(
     samples: &[Sample],
     outcome: &Outcome,
     wall: f64,
+    played: Option<&str>,
 ) -> Result<(), OutputError> {
-    let summary = simulate_summary(name, model, outcome, wall);
+    let mut summary = simulate_summary(name, model, outcome, wall);
+    if let (Some(plan), Some(o)) = (played, summary.as_object_mut()) {
+        o.remove("observer_gains");
+        o.insert("played".into(), serde_json::Value::from(plan));
+    }
     staged.write(
         "summary.json",
         serde_json::to_string_pretty(&summary)?.as_bytes(),

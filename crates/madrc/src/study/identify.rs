@@ -134,6 +134,16 @@ pub fn read_csv(text: &str, file: &str, cols: &Columns) -> Result<Record, String
     Ok(Record { ts, u, y })
 }
 
+/// Reads a command plan (`madrc experiment`'s CSV: `t [s]`, `u [V]`) from `text` (the file
+/// `file`, for messages): its sample time [s] and commands [V], refused as [`read_csv`] refuses.
+pub fn read_plan(text: &str, file: &str) -> Result<(f64, Vec<f64>), String> {
+    let cols = Columns {
+        y: "u [V]",
+        ..Columns::default()
+    };
+    read_csv(text, file, &cols).map(|r| (r.ts, r.u))
+}
+
 /// An estimated parameter.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Estimate {
