@@ -8,7 +8,7 @@ use madrc::io::output::Staged;
 use madrc::io::plot::{decimate, Figure, Panel, Series, PALETTE};
 use madrc::model::plant::{a_unit, b_unit};
 use madrc::study::identify::{
-    identify, into_scenario, read_csv, scenario_sections, Columns, Correlation,
+    identify_with, into_scenario, read_csv, scenario_sections, Columns, Correlation,
 };
 use std::fmt::Write as _;
 use std::path::Path;
@@ -25,6 +25,7 @@ pub(crate) fn run(
     cols: &Columns,
     widen: f64,
     into: Option<&Path>,
+    dead_zone: bool,
 ) -> Result<(), Failure> {
     let input = |m: String| Failure::Input(anyhow::anyhow!(m));
     let name = data.display().to_string();
@@ -44,7 +45,7 @@ pub(crate) fn run(
     let text =
         std::fs::read_to_string(data).map_err(|e| input(format!("{name}: cannot read: {e}")))?;
     let rec = read_csv(&text, &name, cols).map_err(input)?;
-    let fit = identify(&rec, order).map_err(|e| input(format!("{name}: {e}")))?;
+    let fit = identify_with(&rec, order, dead_zone).map_err(|e| input(format!("{name}: {e}")))?;
     let sections = scenario_sections(&fit, widen);
     // The whole scenario before anything is written: a base that does not fit is refused.
     let scenario = match into {
@@ -158,6 +159,10 @@ pub(crate) fn run(
         row(&mut s, &format!("a_{i}"), e, &a_unit(order, i));
     }
     row(&mut s, "b", &fit.b, &b_unit(order));
+    if let Some(dz) = &fit.dead_zone {
+        row(&mut s, "dz_l", &dz.left, "V");
+        row(&mut s, "dz_r", &dz.right, "V");
+    }
     let _ = writeln!(
         s,
         "fit {} % (100 (1 - |y - y_sim| / |y - mean y|), MATLAB compare's measure), simulation error rms {} m",

@@ -255,6 +255,10 @@ enum Command {
         /// The [uncertainty] box: each 95 % interval widened this many times about its estimate.
         #[arg(long, default_value_t = 3.0)]
         widen: f64,
+        /// Fit the valve's dead-zone too (its breakpoints [V], slopes 1): needs a command of
+        /// more than two levels (a chirp, not a PRBS).
+        #[arg(long)]
+        dead_zone: bool,
         /// Also write scenario.toml into --out: this scenario with its [plant] and
         /// [uncertainty] replaced by the identified ones, ready for certify, compare --tune and
         /// montecarlo.
@@ -566,6 +570,7 @@ fn main() -> ExitCode {
             y_column,
             widen,
             into,
+            dead_zone,
         } => identify::run(
             &data,
             order,
@@ -578,6 +583,7 @@ fn main() -> ExitCode {
             },
             widen,
             into.as_deref(),
+            dead_zone,
         ),
         Command::Experiment {
             scenario,

@@ -526,3 +526,76 @@ fn a_plan_played_on_the_scenario_plant_is_a_record_for_identify() {
     assert_eq!(js["whiteness"]["pass"], false);
     assert_eq!(js["input_correlation"]["pass"], false);
 }
+
+/// The whole loop for a valve with a dead-zone: a chirp from `madrc experiment`, played on a
+/// scenario whose plant has one, and `identify --dead-zone` finds its breakpoints and the plant.
+#[test]
+fn a_dead_zone_is_identified_from_a_played_chirp() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    fs::write(
+        d.join("s.toml"),
+        "[plant]\norder = 2\na = [400.0, 20.0]\nb = 900.0\nb_law = \"constant\"\n\n\
+         [plant.dead_zone]\nleft = -0.05\nright = 0.08\n\n\
+         [controller]\ngamma = 15.0\nk0 = 2.7\nw0 = 100.0\nb_sign = 1.0\nu_max = 10.0\nu_min = -10.0\n\n\
+         [reference]\nkind = \"paper\"\namplitude = 0.005\nw1 = 0.2\nw2 = 0.5\n\n\
+         [simulation]\nts = 0.001\nduration = 60.0\nrelative_tolerance = 0.0\n",
+    )
+    .unwrap();
+    let o = madrc(
+        &[
+            "experiment",
+            "s.toml",
+            "--kind",
+            "chirp",
+            "--amplitude",
+            "0.3",
+            "--band",
+            "1,100",
+            "--duration",
+            "10",
+            "--out",
+            "plan.csv",
+        ],
+        d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = madrc(
+        &["simulate", "s.toml", "--play", "plan.csv", "--out", "run"],
+        d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = madrc(
+        &[
+            "identify",
+            "run/trajectory.csv",
+            "--order",
+            "2",
+            "--dead-zone",
+            "--json",
+        ],
+        d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let js: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let v = |p: &serde_json::Value| p["value"].as_f64().unwrap();
+    let dz = &js["dead_zone"];
+    assert!((v(&dz["left"]) + 0.05).abs() < 1e-4, "{dz}");
+    assert!((v(&dz["right"]) - 0.08).abs() < 1e-4, "{dz}");
+    assert!((v(&js["b"]) / 900.0 - 1.0).abs() < 1e-4, "{js}");
+    let o = madrc(
+        &[
+            "identify",
+            "run/trajectory.csv",
+            "--order",
+            "2",
+            "--dead-zone",
+        ],
+        d,
+    );
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("dz_l") && out.contains("[plant.dead_zone]"),
+        "{out}"
+    );
+}

@@ -177,6 +177,15 @@ pub struct Correlation {
     pub pass: bool,
 }
 
+/// A fitted dead-zone (slopes 1).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct DeadZoneEstimate {
+    /// Left breakpoint dl [V].
+    pub left: Estimate,
+    /// Right breakpoint dr [V].
+    pub right: Estimate,
+}
+
 /// The fit.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Fit {
@@ -190,6 +199,8 @@ pub struct Fit {
     pub a: Vec<Estimate>,
     /// b [m/(s^n V)].
     pub b: Estimate,
+    /// The dead-zone's breakpoints, when fitted ([`identify_with`]).
+    pub dead_zone: Option<DeadZoneEstimate>,
     /// `100 (1 - |y - y_sim| / |y - mean y|)` [%]: MATLAB's `compare` fit; 100 is exact.
     pub fit_percent: f64,
     /// RMS of the simulation error [m].
@@ -242,15 +253,28 @@ fn sum_sq(r: &[f64]) -> f64 {
     r.iter().map(|v| v * v).sum()
 }
 
-/// The simulation `y_sim(theta)`, `theta = [a_0 .. a_(n-1), b, x0 (n)]`.
-fn simulate_theta(theta: &[f64], rec: &Record) -> Vec<f64> {
-    let n = (theta.len() - 1) / 2;
-    simulate_from(&theta[..n], theta[n], rec.ts, &rec.u, &theta[n + 1..])
+/// The simulation `y_sim(theta)`, `theta = [a_0 .. a_(n-1), b, x0 (n)]`, and with a dead-zone
+/// `[.., dl, dr]` [V] (slopes 1: b carries the gain) through which each held command passes.
+fn simulate_theta(theta: &[f64], n: usize, rec: &Record) -> Vec<f64> {
+    let (a, b, x0) = (&theta[..n], theta[n], &theta[n + 1..2 * n + 1]);
+    match theta.get(2 * n + 1..2 * n + 3) {
+        Some(&[l, r]) => {
+            let dz = crate::model::plant::DeadZone {
+                left: l.min(r),
+                right: l.max(r),
+                slope_left: 1.0,
+                slope_right: 1.0,
+            };
+            let u: Vec<f64> = rec.u.iter().map(|&v| dz.apply(v)).collect();
+            simulate_from(a, b, rec.ts, &u, x0)
+        }
+        _ => simulate_from(a, b, rec.ts, &rec.u, x0),
+    }
 }
 
 /// The simulation error `y - y_sim(theta)`; `None` when the model's response is not finite.
-fn residual(theta: &[f64], rec: &Record) -> Option<Vec<f64>> {
-    let sim = simulate_theta(theta, rec);
+fn residual(theta: &[f64], n: usize, rec: &Record) -> Option<Vec<f64>> {
+    let sim = simulate_theta(theta, n, rec);
     let r: Vec<f64> = rec.y.iter().zip(&sim).map(|(y, s)| y - s).collect();
     r.iter().all(|v| v.is_finite()).then_some(r)
 }
@@ -347,11 +371,19 @@ pub enum IdentifyError {
 
 /// Fits eq. (1) of order `n` to `rec` (see the module's notes).
 pub fn identify(rec: &Record, n: usize) -> Result<Fit, IdentifyError> {
+    identify_with(rec, n, false)
+}
+
+/// [`identify`], and with `dead_zone` the valve's dead-zone too: its breakpoints dl, dr [V]
+/// with slopes 1 (b carries the gain), started at zero. A command of two levels (a PRBS)
+/// cannot tell the dead-zone from b; a chirp or a multi-level command can.
+pub fn identify_with(rec: &Record, n: usize, dead_zone: bool) -> Result<Fit, IdentifyError> {
     if !(1..=8).contains(&n) {
         return Err(IdentifyError::Order(n));
     }
-    // The model's parameters (a, b), and with the initial state all that is fitted.
-    let (p, p_all) = (n + 1, 2 * n + 1);
+    // The model's parameters (a, b), and with the initial state (and the dead-zone) all that
+    // is fitted.
+    let (p, p_all) = (n + 1, 2 * n + 1 + if dead_zone { 2 } else { 0 });
     let samples = rec.y.len().min(rec.u.len());
     if samples < 50 * p_all {
         return Err(IdentifyError::TooShort {
@@ -377,10 +409,13 @@ pub fn identify(rec: &Record, n: usize) -> Result<Fit, IdentifyError> {
     let mut best: Option<(f64, Vec<f64>)> = None;
     for k in 0..16 {
         let lambda = lo * (hi / lo).powf(k as f64 / 15.0);
-        let Some(theta) = svf_start(rec, n, lambda) else {
+        let Some(mut theta) = svf_start(rec, n, lambda) else {
             continue;
         };
-        if let Some(r) = residual(&theta, rec) {
+        if dead_zone {
+            theta.extend([0.0, 0.0]);
+        }
+        if let Some(r) = residual(&theta, n, rec) {
             let c = sum_sq(&r);
             if c < total && best.as_ref().is_none_or(|(b, _)| c < *b) {
                 best = Some((c, theta));
@@ -389,12 +424,12 @@ pub fn identify(rec: &Record, n: usize) -> Result<Fit, IdentifyError> {
     }
     let (mut cost, mut theta) = best.ok_or(IdentifyError::NoFit(n))?;
     let (mut mu, mut iterations) = (1e-3, 0);
-    let mut jac = jacobian(&theta, rec);
+    let mut jac = jacobian(&theta, n, rec);
     // Written here: argmin 0.10 has Gauss-Newton but no Levenberg-Marquardt, and an undamped
     // Gauss-Newton step from a rough start can leave the stable models.
     while iterations < 200 {
         iterations += 1;
-        let r = residual(&theta, rec).expect("the accepted theta simulates");
+        let r = residual(&theta, n, rec).expect("the accepted theta simulates");
         let (jt_j, jt_r) = normal(&jac, &r);
         let mut improved = false;
         for _ in 0..30 {
@@ -407,7 +442,7 @@ pub fn identify(rec: &Record, n: usize) -> Result<Fit, IdentifyError> {
                 continue;
             };
             let trial: Vec<f64> = theta.iter().zip(step.iter()).map(|(t, s)| t + s).collect();
-            match residual(&trial, rec).map(|r| sum_sq(&r)) {
+            match residual(&trial, n, rec).map(|r| sum_sq(&r)) {
                 Some(c) if c < cost => {
                     let gain = (cost - c) / cost;
                     theta = trial;
@@ -422,9 +457,9 @@ pub fn identify(rec: &Record, n: usize) -> Result<Fit, IdentifyError> {
         if !improved {
             break;
         }
-        jac = jacobian(&theta, rec);
+        jac = jacobian(&theta, n, rec);
     }
-    let r = residual(&theta, rec).expect("the accepted theta simulates");
+    let r = residual(&theta, n, rec).expect("the accepted theta simulates");
     let (jt_j, _) = normal(&jac, &r);
     let s2 = cost / (samples - p_all) as f64;
     // Covariance through the scaled matrix (columns normalised), for conditioning.
@@ -446,6 +481,7 @@ pub fn identify(rec: &Record, n: usize) -> Result<Fit, IdentifyError> {
         });
     };
     let est: Vec<Estimate> = (0..p)
+        .chain(if dead_zone { 2 * n + 1..p_all } else { 0..0 })
         .map(|i| {
             let half = 1.96 * (s2 * inv[(i, i)]).max(0.0).sqrt() / d[i];
             Estimate {
@@ -482,6 +518,15 @@ pub fn identify(rec: &Record, n: usize) -> Result<Fit, IdentifyError> {
         samples,
         a: est[..n].to_vec(),
         b,
+        dead_zone: dead_zone.then(|| {
+            // Ordered as the model applies them.
+            let (l, r) = (est[n + 1], est[n + 2]);
+            if l.value <= r.value {
+                DeadZoneEstimate { left: l, right: r }
+            } else {
+                DeadZoneEstimate { left: r, right: l }
+            }
+        }),
         fit_percent: 100.0 * (1.0 - (cost / total).sqrt()),
         residual_rms: (cost / samples as f64).sqrt(),
         whiteness: correlation(&r, &r, false),
@@ -502,20 +547,28 @@ fn normal(jac: &[Vec<f64>], r: &[f64]) -> (DMatrix<f64>, DVector<f64>) {
 }
 
 /// d y_sim / d theta by forward differences, a column per parameter.
-fn jacobian(theta: &[f64], rec: &Record) -> Vec<Vec<f64>> {
-    let n = (theta.len() - 1) / 2;
-    let base = simulate_theta(theta, rec);
+fn jacobian(theta: &[f64], n: usize, rec: &Record) -> Vec<Vec<f64>> {
+    let base = simulate_theta(theta, n, rec);
     let scale = theta[..=n].iter().map(|t| t.abs()).fold(0.0, f64::max);
     let y_scale = crate::base::grid::extent(rec.y.iter().copied());
     let y_scale = (y_scale.1 - y_scale.0).max(1e-300);
+    let u_scale = crate::base::grid::extent(rec.u.iter().copied());
+    let u_scale = (u_scale.1 - u_scale.0).max(1e-300);
     (0..theta.len())
         .map(|i| {
-            // The initial state's entries in their own units: steps relative to y's range.
-            let floor = if i <= n { 1e-6 * scale } else { 1e-6 * y_scale };
+            // The initial state's entries in their own units: steps relative to y's range; the
+            // dead-zone's relative to u's.
+            let floor = if i <= n {
+                1e-6 * scale
+            } else if i <= 2 * n {
+                1e-6 * y_scale
+            } else {
+                1e-6 * u_scale
+            };
             let h = 1e-6 * theta[i].abs().max(floor).max(1e-12);
             let mut t = theta.to_vec();
             t[i] += h;
-            let s = simulate_theta(&t, rec);
+            let s = simulate_theta(&t, n, rec);
             s.iter().zip(&base).map(|(a, b)| (a - b) / h).collect()
         })
         .collect()
@@ -589,6 +642,13 @@ pub fn scenario_sections(fit: &Fit, widen: f64) -> String {
         fit.a.iter().map(|e| fmt(e.value)).collect::<Vec<_>>().join(", "),
         fmt(fit.b.value),
     );
+    if let Some(dz) = &fit.dead_zone {
+        s += &format!(
+            "\n[plant.dead_zone]   # [V], fitted (slopes 1)\nleft = {}\nright = {}\nslope_left = 1.0\nslope_right = 1.0\n",
+            fmt(dz.left.value),
+            fmt(dz.right.value)
+        );
+    }
     let widened = |e: &Estimate| {
         let half = 0.5 * (e.interval[1] - e.interval[0]) * widen;
         (e.value - half, e.value + half)
@@ -839,6 +899,54 @@ mod tests {
         }
         assert!((fit.b.value - b).abs() <= 1e-6 * b, "{:?}", fit.b);
         assert!(fit.fit_percent > 99.99, "{}", fit.fit_percent);
+    }
+
+    /// A plant behind an asymmetric dead-zone (-0.05, 0.08 V), a multi-level command (uniform
+    /// in +-1 V, held 20 samples) and noise: with the dead-zone fitted every interval holds the
+    /// truth and the residuals are white; without it, the residual checks say the model misses
+    /// something.
+    #[test]
+    fn a_dead_zone_is_fitted_with_the_plant() {
+        let (a, b, ts) = ([400.0, 20.0], 900.0, 1e-3);
+        let dz = crate::model::plant::DeadZone {
+            left: -0.05,
+            right: 0.08,
+            slope_left: 1.0,
+            slope_right: 1.0,
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut u = Vec::new();
+        while u.len() < 8000 {
+            let level = rand::Rng::gen_range(&mut rng, -1.0..1.0);
+            u.extend(std::iter::repeat_n(level, 20));
+        }
+        let through: Vec<f64> = u.iter().map(|&v| dz.apply(v)).collect();
+        let clean = simulate(&a, b, ts, &through, 0.0);
+        let noise = Normal::new(0.0, 1e-5).unwrap();
+        let y: Vec<f64> = clean.iter().map(|v| v + noise.sample(&mut rng)).collect();
+        let rec = Record { ts, u, y };
+        let fit = identify_with(&rec, 2, true).unwrap();
+        let got = fit.dead_zone.unwrap();
+        let inside = |e: &Estimate, want: f64| e.interval[0] <= want && want <= e.interval[1];
+        for (e, want) in fit.a.iter().zip(a).chain([(&fit.b, b)]) {
+            assert!(
+                inside(e, want) && (e.value / want - 1.0).abs() < 1e-3,
+                "{e:?} {want}"
+            );
+        }
+        for (e, want) in [(got.left, dz.left), (got.right, dz.right)] {
+            assert!(
+                inside(&e, want) && (e.value - want).abs() < 1e-3,
+                "{e:?} {want}"
+            );
+        }
+        assert!(fit.whiteness.pass && fit.input_correlation.pass, "{fit:?}");
+        let sections = scenario_sections(&fit, 3.0);
+        assert!(sections.contains("[plant.dead_zone]"), "{sections}");
+        // Without the dead-zone: a biased fit, which the checks flag.
+        let plain = identify(&rec, 2).unwrap();
+        assert!(plain.dead_zone.is_none());
+        assert!(!(plain.whiteness.pass && plain.input_correlation.pass));
     }
 
     /// With white measurement noise the 95 % intervals hold the truth (in at least 17 of 20
