@@ -19,7 +19,7 @@ const LAYERS: &[(&str, &[&str])] = &[
             "valve_cylinder",
         ],
     ),
-    ("control", &["controller", "family", "linear"]),
+    ("control", &["controller", "family", "linear", "played"]),
     (
         "solve",
         &["integrate", "metrics", "sim", "stiff", "fmu_plant"],
