@@ -391,6 +391,18 @@ fn identify_into_a_scenario_feeds_certify_and_compare_tune() {
     assert_eq!(o.status.code(), Some(2));
 }
 
+/// A scenario of eq. (1) with a = [400, 20], b = 900 at Ts = 1 ms (`tables`, such as a
+/// `[plant.dead_zone]`, after its `[plant]`), the paper's gains with the ESO at w0 = 100 rad/s,
+/// its accuracy absolute (an open-loop run's error against the reference is large).
+fn second_order(tables: &str) -> String {
+    format!(
+        "[plant]\norder = 2\na = [400.0, 20.0]\nb = 900.0\nb_law = \"constant\"\n\n{tables}\
+         [controller]\ngamma = 15.0\nk0 = 2.7\nw0 = 100.0\nb_sign = 1.0\nu_max = 10.0\nu_min = -10.0\n\n\
+         [reference]\nkind = \"paper\"\namplitude = 0.005\nw1 = 0.2\nw2 = 0.5\n\n\
+         [simulation]\nts = 0.001\nduration = 60.0\nrelative_tolerance = 0.0\n"
+    )
+}
+
 /// `simulate --play` runs a plan open loop on the scenario's plant: on eq. (1) the record is the
 /// exact discretisation's, `identify` on it recovers the plant, and a plan at another Ts is
 /// refused by name.
@@ -399,17 +411,7 @@ fn a_plan_played_on_the_scenario_plant_is_a_record_for_identify() {
     let tmp = tempfile::tempdir().unwrap();
     let d = tmp.path();
     let (a, b, ts) = ([400.0, 20.0], 900.0, 1e-3);
-    fs::write(
-        d.join("s.toml"),
-        format!(
-            "[plant]\norder = 2\na = [{}, {}]\nb = {b}\nb_law = \"constant\"\n\n\
-             [controller]\ngamma = 15.0\nk0 = 2.7\nw0 = 100.0\nb_sign = 1.0\nu_max = 10.0\nu_min = -10.0\n\n\
-             [reference]\nkind = \"paper\"\namplitude = 0.005\nw1 = 0.2\nw2 = 0.5\n\n\
-             [simulation]\nts = {ts}\nduration = 60.0\nrelative_tolerance = 0.0\n",
-            a[0], a[1]
-        ),
-    )
-    .unwrap();
+    fs::write(d.join("s.toml"), second_order("")).unwrap();
     let o = madrc(
         &[
             "experiment",
@@ -535,11 +537,7 @@ fn a_dead_zone_is_identified_from_a_played_chirp() {
     let d = tmp.path();
     fs::write(
         d.join("s.toml"),
-        "[plant]\norder = 2\na = [400.0, 20.0]\nb = 900.0\nb_law = \"constant\"\n\n\
-         [plant.dead_zone]\nleft = -0.05\nright = 0.08\n\n\
-         [controller]\ngamma = 15.0\nk0 = 2.7\nw0 = 100.0\nb_sign = 1.0\nu_max = 10.0\nu_min = -10.0\n\n\
-         [reference]\nkind = \"paper\"\namplitude = 0.005\nw1 = 0.2\nw2 = 0.5\n\n\
-         [simulation]\nts = 0.001\nduration = 60.0\nrelative_tolerance = 0.0\n",
+        second_order("[plant.dead_zone]\nleft = -0.05\nright = 0.08\n\n"),
     )
     .unwrap();
     let o = madrc(
