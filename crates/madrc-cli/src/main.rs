@@ -916,10 +916,10 @@ fn simulate(
     for (label, v) in rows {
         table += &format!("{label:<30}{:>12}\n", madrc::base::text::sig(v, 6));
     }
-    if let Some(p) = play {
+    if let (Some(p), Some(pl)) = (play, &played) {
         table += &format!(
             "open loop: the {} commands of {} played on the scenario's plant in place of its controller (the error columns are y against the scenario's reference)\n",
-            played.as_ref().map_or(0, |p| p.len()),
+            pl.len(),
             p.display()
         );
     }

@@ -356,9 +356,10 @@ fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool, above: f64) -> 
         return Some(bad(radius, unstable_cost));
     }
     let settings = p.model.settings;
-    let sensor_on = settings.measurement.noise_std > 0.0 || settings.measurement.quantization > 0.0;
+    let real_sensor =
+        settings.measurement.noise_std > 0.0 || settings.measurement.quantization > 0.0;
     // The sensor-induced command only where it is reported or limited.
-    let sensor_on = sensor_on && (always_simulate || p.sensor_u_limit.is_some());
+    let sensor_on = real_sensor && (always_simulate || p.sensor_u_limit.is_some());
     let last = p.sim_points.len() - 1;
     // Every plant with the real sensor; on the nominal plant (last) u is kept, and with a sensor
     // the nominal plant runs once more with an ideal one: their difference is the
@@ -403,9 +404,7 @@ fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool, above: f64) -> 
             }
             _ => f64::INFINITY,
         }
-    } else if p.model.settings.measurement.noise_std > 0.0
-        || p.model.settings.measurement.quantization > 0.0
-    {
+    } else if real_sensor {
         f64::NAN
     } else {
         0.0
