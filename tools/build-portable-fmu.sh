@@ -16,6 +16,8 @@ if [ ! -x "$venv/bin/cargo-zigbuild" ] || [ ! -x "$venv/bin/maturin" ] || [ "$(c
     "$venv/bin/python" -m pip install --quiet $want
     echo "$want" > "$venv/pins"
 fi
+# tools/provision.sh: the tools alone.
+if [ "${1:-}" = "--venv-only" ]; then exit 0; fi
 PATH="$PWD/$venv/bin:$PATH" cargo zigbuild --quiet --release -p madrc-fmu \
     --target x86_64-unknown-linux-gnu.2.17 >&2
 echo "$PWD/target/x86_64-unknown-linux-gnu/release/libmadrc_fmu.so"

@@ -10,16 +10,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-need=()
-command -v arm-none-eabi-gcc >/dev/null 2>&1 || need+=(gcc-arm-none-eabi libnewlib-arm-none-eabi)
-command -v qemu-system-arm >/dev/null 2>&1 || need+=(qemu-system-arm)
-command -v clang >/dev/null 2>&1 || need+=(clang)
-if [ ${#need[@]} -gt 0 ]; then
-    sudo=""
-    if [ "$(id -u)" -ne 0 ]; then sudo="sudo"; fi
-    $sudo apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${need[@]}" >/dev/null
-fi
+# gcc-arm-none-eabi, qemu-system-arm and clang from Debian's packages.
+bash tools/provision.sh
 
 madrc="${MADRC_BIN:-$PWD/target/release/madrc}"
 # The reference (madrc's example, built with the workspace as cargo test builds it).

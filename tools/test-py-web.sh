@@ -1,22 +1,15 @@
 #!/usr/bin/env bash
 # The tests beside `cargo test --workspace --release` (README: `cargo test --workspace --release && bash
 # tools/test-py-web.sh` runs them all): the Python package (crates/madrc-py) built with maturin into
-# a venv of pinned packages under target/py-venv (created once, reused) and tested with pytest
-# against the release command line; the FMUs under FMPy and pythonfmu (crates/madrc-fmu/tests); the
-# tuning page in Debian's Chromium through Playwright (web/); the generated C on an emulated
-# Cortex-M4F and under clang (tools/test-codegen-qemu.sh).
+# a venv of pinned packages under target/py-venv and tested with pytest against the release
+# command line; the FMUs under FMPy and pythonfmu (crates/madrc-fmu/tests); the tuning page in
+# Debian's Chromium through Playwright (web/); the generated C on an emulated Cortex-M4F and
+# under clang (tools/test-codegen-qemu.sh). tools/provision.sh installs what they need.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 venv=target/py-venv
-req=crates/madrc-py/requirements-test.txt
-if [ ! -x "$venv/bin/python" ] || ! cmp -s "$req" "$venv/requirements-test.txt"; then
-    rm -rf "$venv"
-    python3 -m venv "$venv"
-    "$venv/bin/python" -m pip install --quiet --upgrade pip
-    "$venv/bin/python" -m pip install --quiet -r "$req"
-    cp "$req" "$venv/requirements-test.txt"
-fi
+bash tools/provision.sh
 # The command line and the FMU's library as `cargo test --workspace --release` builds them (a no-op
 # after it). Every build resolves the same features (crates/madrc/Cargo.toml), so the main job's
 # `cargo run --release` reuses them; the Python extension is left to maturin below.
@@ -36,15 +29,6 @@ PATH="$PWD/$venv/bin:$PATH" MADRC_BIN="$PWD/target/release/madrc" bash tools/run
 # The generated C on an emulated Cortex-M4F (gcc-arm-none-eabi, qemu-system-arm) and under clang.
 MADRC_BIN="$PWD/target/release/madrc" bash tools/test-codegen-qemu.sh
 
-# The tuning page in a real browser: Debian's Chromium (apt) driven by Playwright (npm, pinned in
-# web/package-lock.json; no browser download).
-if ! command -v chromium >/dev/null 2>&1; then
-    sudo=""
-    if [ "$(id -u)" -ne 0 ]; then sudo="sudo"; fi
-    $sudo apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq chromium >/dev/null
-fi
-if ! cmp -s web/package-lock.json web/node_modules/.madrc-lock.json 2>/dev/null; then
-    (cd web && npm ci --no-audit --no-fund --silent && cp package-lock.json node_modules/.madrc-lock.json)
-fi
+# The tuning page in a real browser: Debian's Chromium driven by Playwright (npm, pinned in
+# web/package-lock.json; no browser download), both installed by tools/provision.sh.
 MADRC_BIN="$PWD/target/release/madrc" node web/tune.test.mjs

@@ -20,7 +20,10 @@
 //! (every gain is positive),
 //! from the untuned design (the rules of [`crate::study::compare`]; when it is unstable somewhere in the
 //! box, first [`detuned`] until it is not) and from `restarts` further simplices
-//! drawn from a seeded ChaCha8 stream; the best of all is kept. A violated constraint adds a
+//! drawn from a seeded ChaCha8 stream; the best of all is kept. Candidates are simulated on an
+//! active set of the plants (the nominal plant and those that set the cost of a best point so
+//! far); one that beats its start's best on them is simulated on every plant, so the best point
+//! is always fully evaluated ([`search`]'s `search`). A violated constraint adds a
 //! penalty that grows with the violation, so the simplex is pushed back inside. Deterministic for a
 //! seed: the plants are evaluated in parallel but reduced in a fixed order.
 
@@ -188,6 +191,11 @@ impl Problem {
         }
     }
 
+    /// Indices of every simulated plant.
+    pub(super) fn every_plant(&self) -> Vec<usize> {
+        (0..self.sim_points.len()).collect()
+    }
+
     /// The scenario's plant moved to `p` (dead-zone, disturbance, b-law kept).
     pub fn plant_at(&self, p: &PlantPoint) -> NthOrderPlant {
         self.model.plant.with_a(&p.a).with_b(p.b)
@@ -314,16 +322,33 @@ pub fn evaluate(p: &Problem, d: &Design) -> Evaluation {
 /// [`evaluate`], or `None` as soon as the design's worst rms error is known to exceed `above`
 /// [m] (its cost, at least that error, then exceeds it too): the runs stop there.
 pub(super) fn evaluate_below(p: &Problem, d: &Design, above: f64) -> Option<Evaluation> {
-    evaluate_with(p, d, false, above)
+    evaluate_with(p, d, &p.every_plant(), false, above).map(|(e, _)| e)
 }
 
 /// Evaluates `d` on `p`, simulating every plant even when the loop is unstable somewhere in the
 /// box (the figures of an untuned design; a clipped unstable loop may still track).
 pub fn evaluate_all(p: &Problem, d: &Design) -> Evaluation {
-    evaluate_with(p, d, true, f64::INFINITY).expect("an infinite bound stops no run")
+    evaluate_with(p, d, &p.every_plant(), true, f64::INFINITY)
+        .expect("an infinite bound stops no run")
+        .0
 }
 
-fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool, above: f64) -> Option<Evaluation> {
+/// The figures of each run of an evaluation, in the order of its plants (`None`: diverged, or
+/// the design could not be built or was unstable and not simulated).
+pub(super) type Runs = Vec<Option<RunFigures>>;
+
+/// Evaluates `d` on the simulated plants `plants` (indices into [`Problem::sim_points`],
+/// ascending, the nominal plant among them when a sensor-u limit is set), or `None` once its
+/// worst rms error is known to exceed `above` [m]. The stability constraint and the Ms limit
+/// are always checked at every point. On a subset, every figure and so the cost is at most the
+/// full evaluation's: the tuner's active-set search ([`search`]) minimises such lower bounds.
+pub(super) fn evaluate_with(
+    p: &Problem,
+    d: &Design,
+    plants: &[usize],
+    always_simulate: bool,
+    above: f64,
+) -> Option<(Evaluation, Runs)> {
     let bad = |radius: f64, cost: f64| Evaluation {
         worst_rms_error: f64::INFINITY,
         mean_rms_error: f64::INFINITY,
@@ -334,12 +359,13 @@ fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool, above: f64) -> 
         worst_radius: radius,
         worst_ms: f64::NAN,
         robustly_stable: false,
-        diverged: p.sim_points.len(),
+        diverged: plants.len(),
         cost,
     };
     let base = penalty_base(p);
+    let none = || vec![None; plants.len()];
     let Ok(c) = d.build(&p.model) else {
-        return Some(bad(f64::INFINITY, 4.0 * base));
+        return Some((bad(f64::INFINITY, 4.0 * base), none()));
     };
     let radius = worst_radius(&c, &p.stability_points, p.model.settings.ts);
     let stable = radius < 1.0;
@@ -353,20 +379,24 @@ fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool, above: f64) -> 
     // the simplex sees, rising linearly with the excess of the radius over 1.
     let unstable_cost = base * (2.0 * (1.0 + excess.min(1e3))).powi(4);
     if !stable && !always_simulate {
-        return Some(bad(radius, unstable_cost));
+        return Some((bad(radius, unstable_cost), none()));
     }
     let settings = p.model.settings;
     let real_sensor =
         settings.measurement.noise_std > 0.0 || settings.measurement.quantization > 0.0;
     // The sensor-induced command only where it is reported or limited.
     let sensor_on = real_sensor && (always_simulate || p.sensor_u_limit.is_some());
-    let last = p.sim_points.len() - 1;
+    let nominal = p.sim_points.len() - 1;
+    // Nominal last, so the sensor's pair is the last run and the one before it.
+    let sensor_on = sensor_on && plants.last() == Some(&nominal);
+    let last = plants.len() - 1;
     // Every plant with the real sensor; on the nominal plant (last) u is kept, and with a sensor
     // the nominal plant runs once more with an ideal one: their difference is the
     // sensor-induced command.
-    let jobs: Vec<(usize, bool)> = (0..p.sim_points.len())
-        .map(|i| (i, false))
-        .chain(sensor_on.then_some((last, true)))
+    let jobs: Vec<(usize, bool)> = plants
+        .iter()
+        .map(|&i| (i, false))
+        .chain(sensor_on.then_some((nominal, true)))
         .collect();
     let cut = AtomicBool::new(false);
     let mut results: Vec<(Option<RunFigures>, Vec<f64>)> = jobs
@@ -378,7 +408,7 @@ fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool, above: f64) -> 
                 st.measurement.quantization = 0.0;
             }
             let mut u = Vec::new();
-            let keep = sensor_on && i == last;
+            let keep = sensor_on && i == nominal;
             let r = run_figures(
                 &c,
                 &p.plant_at(&p.sim_points[i]),
@@ -409,7 +439,7 @@ fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool, above: f64) -> 
     } else {
         0.0
     };
-    let runs: Vec<Option<RunFigures>> = results.into_iter().map(|(r, _)| r).collect();
+    let runs: Runs = results.into_iter().map(|(r, _)| r).collect();
     let diverged = runs.iter().filter(|r| r.is_none()).count();
     let ok: Vec<RunFigures> = runs.iter().flatten().copied().collect();
     let fold = |f: fn(&RunFigures) -> f64| ok.iter().map(f).fold(0.0, f64::max);
@@ -425,7 +455,7 @@ fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool, above: f64) -> 
     };
     let rms_u_dot = fold(|r| r.2);
     let mut cost = if diverged > 0 {
-        base * (1.0 + diverged as f64 / p.sim_points.len() as f64)
+        base * (1.0 + diverged as f64 / plants.len() as f64)
     } else {
         worst
     };
@@ -442,7 +472,7 @@ fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool, above: f64) -> 
     if viol > 0.0 && diverged == 0 {
         cost = worst * (1.0 + 100.0 * viol.min(1e6));
     }
-    Some(Evaluation {
+    let e = Evaluation {
         worst_rms_error: worst,
         mean_rms_error: mean,
         max_abs_u: fold(|r| r.1),
@@ -454,7 +484,8 @@ fn evaluate_with(p: &Problem, d: &Design, always_simulate: bool, above: f64) -> 
         robustly_stable: stable,
         diverged,
         cost: if stable { cost } else { unstable_cost },
-    })
+    };
+    Some((e, runs))
 }
 
 #[cfg(test)]

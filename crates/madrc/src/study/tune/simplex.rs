@@ -15,24 +15,64 @@
 /// `sd_tolerance`. `cost(x, bound)` returns the cost at `x`, or any value above `bound` once it
 /// knows the cost exceeds it (`bound` is infinite where the exact value is needed).
 /// Returns the best point and its cost.
+#[cfg(test)]
 pub(super) fn minimise<E>(
     points: Vec<Vec<f64>>,
     iterations: u64,
     sd_tolerance: f64,
     mut cost: impl FnMut(&[f64], f64) -> Result<f64, E>,
 ) -> Result<(Vec<f64>, f64), E> {
-    let mut s: Vec<(Vec<f64>, f64)> = Vec::with_capacity(points.len());
-    for x in points {
-        let c = cost(&x, f64::INFINITY)?;
-        s.push((x, c));
+    let mut s = Simplex::new(points, &mut cost)?;
+    s.run(iterations, sd_tolerance, &mut cost)?;
+    Ok(s.s.swap_remove(0))
+}
+
+/// A simplex between runs of [`minimise`]'s loop: it can be run on, and re-evaluated when the
+/// cost function changes (the tuner's active set of plants grew), keeping its shape.
+pub(super) struct Simplex {
+    s: Vec<(Vec<f64>, f64)>,
+}
+
+impl Simplex {
+    /// `points` (dimension + 1 of them) evaluated exactly, in order.
+    pub(super) fn new<E>(
+        points: Vec<Vec<f64>>,
+        cost: &mut impl FnMut(&[f64], f64) -> Result<f64, E>,
+    ) -> Result<Simplex, E> {
+        let mut s = Simplex {
+            s: points.into_iter().map(|x| (x, f64::NAN)).collect(),
+        };
+        s.reevaluate(cost)?;
+        Ok(s)
     }
-    sort(&mut s);
-    let mut done = 0;
-    while done < iterations && spread(&s) >= sd_tolerance {
-        step(&mut s, &mut cost)?;
-        done += 1;
+
+    /// Every point evaluated again exactly, in order, and sorted.
+    pub(super) fn reevaluate<E>(
+        &mut self,
+        cost: &mut impl FnMut(&[f64], f64) -> Result<f64, E>,
+    ) -> Result<(), E> {
+        for p in &mut self.s {
+            p.1 = cost(&p.0, f64::INFINITY)?;
+        }
+        sort(&mut self.s);
+        Ok(())
     }
-    Ok(s.swap_remove(0))
+
+    /// At most `iterations` steps, fewer once the standard deviation of the costs is below
+    /// `sd_tolerance`; returns the steps taken.
+    pub(super) fn run<E>(
+        &mut self,
+        iterations: u64,
+        sd_tolerance: f64,
+        cost: &mut impl FnMut(&[f64], f64) -> Result<f64, E>,
+    ) -> Result<u64, E> {
+        let mut done = 0;
+        while done < iterations && spread(&self.s) >= sd_tolerance {
+            step(&mut self.s, cost)?;
+            done += 1;
+        }
+        Ok(done)
+    }
 }
 
 /// Stable, by cost (incomparable costs count as equal, as argmin sorts).
