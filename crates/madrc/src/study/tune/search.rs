@@ -349,8 +349,11 @@ fn search(
                 return Err(INTERRUPTED.to_string());
             }
             let e = evaluate_with(p, &design_of(family, x), plants, false, bound);
-            let k = count.fetch_add(1, Ordering::Relaxed) + 1;
-            progress(k);
+            // A design counts once, when first simulated (on the active plants).
+            if plants.len() < every.len() || active.borrow().len() == every.len() {
+                let k = count.fetch_add(1, Ordering::Relaxed) + 1;
+                progress(k);
+            }
             Ok(e)
         };
         // The simplex sees ln(cost): its spread is relative, whatever the scale of the error.
