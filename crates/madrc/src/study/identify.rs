@@ -63,6 +63,9 @@ impl Default for Columns<'_> {
     }
 }
 
+/// How `madrc identify` names other columns: the end of [`read_csv`]'s message for a missing one.
+const COLUMN_FLAGS: &str = "name it with --t-column, --u-column or --y-column";
+
 /// Reads a record from CSV `text` (the file `file`, for messages): a header row, then one row
 /// per sample. Refused, naming the line and the column: a missing column, a value that is not a
 /// finite number, fewer than 3 rows, time that does not increase by one step (within 1e-6 of a
@@ -79,8 +82,12 @@ pub fn read_csv(text: &str, file: &str, cols: &Columns) -> Result<Record, String
     let col = |want: &str| {
         names.iter().position(|h| *h == want).ok_or_else(|| {
             format!(
-                "{file}: no column `{want}` (the header has {}): name it with --t-column, --u-column or --y-column",
-                names.iter().map(|n| format!("`{n}`")).collect::<Vec<_>>().join(", ")
+                "{file}: no column `{want}` (the header has {}): {COLUMN_FLAGS}",
+                names
+                    .iter()
+                    .map(|n| format!("`{n}`"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
             )
         })
     };
@@ -141,7 +148,14 @@ pub fn read_plan(text: &str, file: &str) -> Result<(f64, Vec<f64>), String> {
         y: "u [V]",
         ..Columns::default()
     };
-    read_csv(text, file, &cols).map(|r| (r.ts, r.u))
+    read_csv(text, file, &cols)
+        .map(|r| (r.ts, r.u))
+        .map_err(|e| {
+            e.replace(
+                COLUMN_FLAGS,
+                "a plan has the columns `t [s]` and `u [V]`, as `madrc experiment` writes it",
+            )
+        })
 }
 
 /// An estimated parameter.
@@ -870,6 +884,22 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
     use rand_distr::{Distribution, Normal};
+
+    #[test]
+    fn a_plan_without_its_command_column_is_told_what_a_plan_holds() {
+        let text = "t [s],v [V]\n0,1\n0.001,2\n0.002,3\n";
+        let e = read_plan(text, "plan.csv").unwrap_err();
+        assert!(e.starts_with("plan.csv: no column `u [V]`"), "{e}");
+        assert!(
+            e.contains("`t [s]` and `u [V]`") && !e.contains("--u-column"),
+            "{e}"
+        );
+        // identify's own reader still names its flags.
+        let e = read_csv(text, "rec.csv", &Columns::default()).unwrap_err();
+        assert!(e.contains("--u-column"), "{e}");
+        let (ts, u) = read_plan("t [s],u [V]\n0,1\n0.001,2\n0.002,3\n", "plan.csv").unwrap();
+        assert!((ts - 1e-3).abs() < 1e-15 && u == [1.0, 2.0, 3.0]);
+    }
 
     /// A pseudo-random binary sequence (seeded), switching at most every `hold` samples.
     fn prbs(len: usize, hold: usize, seed: u64) -> Vec<f64> {

@@ -23,7 +23,7 @@
 //! drawn from a seeded ChaCha8 stream; the best of all is kept. Candidates are simulated on an
 //! active set of the plants (the nominal plant and those that set the cost of a best point so
 //! far); one that beats its start's best on them is simulated on every plant, so the best point
-//! is always fully evaluated ([`search`]'s `search`). A violated constraint adds a
+//! is always fully evaluated. A violated constraint adds a
 //! penalty that grows with the violation, so the simplex is pushed back inside. Deterministic for a
 //! seed: the plants are evaluated in parallel but reduced in a fixed order.
 
