@@ -455,7 +455,8 @@ pub(super) fn evaluate_with(
     };
     let rms_u_dot = fold(|r| r.2);
     let mut cost = if diverged > 0 {
-        base * (1.0 + diverged as f64 / plants.len() as f64)
+        // Counted against every simulated plant, so that on a subset it stays a lower bound.
+        base * (1.0 + diverged as f64 / p.sim_points.len() as f64)
     } else {
         worst
     };
